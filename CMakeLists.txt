@@ -1,0 +1,38 @@
+cmake_minimum_required(VERSION 3.25)
+project(orni VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+
+option(ORNI_WERROR "Treat warnings as errors" OFF)
+option(ORNI_BUILD_TESTS "Build tests" ON)
+option(ORNI_BUILD_BENCH "Build benchmarks" ON)
+
+# Every target of the project gets the same warnings; CI turns them into errors.
+add_library(orni_warnings INTERFACE)
+target_compile_options(orni_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
+  -Wno-sign-conversion $<$<BOOL:${ORNI_WERROR}>:-Werror>)
+
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(ODE REQUIRED IMPORTED_TARGET ode)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+
+add_subdirectory(evolve)
+add_subdirectory(sim)
+add_subdirectory(apps)
+
+if(ORNI_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()
+if(ORNI_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,7 @@
+add_library(orni_app_support genome_file.cpp trace_csv.cpp)
+target_include_directories(orni_app_support PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(orni_app_support PUBLIC orni_sim nlohmann_json::nlohmann_json
+  PRIVATE orni_warnings)
+
+add_executable(orni main.cpp)
+target_link_libraries(orni PRIVATE orni_app_support CLI11::CLI11 orni_warnings)

@@ -1,0 +1,58 @@
+#include "apps/genome_file.hpp"
+
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <stdexcept>
+
+namespace orni::app {
+
+evolve::Genome load_genome(const std::string& path, evolve::PatternKind pattern) {
+  auto fail = [&](const std::string& why) {
+    throw std::runtime_error("genome file " + path + ": " + why);
+  };
+  std::ifstream in(path);
+  if (!in) fail("cannot be opened");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+  } catch (const nlohmann::json::parse_error& e) {
+    fail("is not valid JSON (byte " + std::to_string(e.byte) + ")");
+  }
+  if (!j.is_object()) fail("must be a JSON object with a \"genes\" array");
+  if (j.contains("pattern")) {
+    if (!j["pattern"].is_string()) fail("\"pattern\" must be a string");
+    const std::string kind = j["pattern"].get<std::string>();
+    if (kind != evolve::to_string(pattern)) {
+      fail("holds a " + kind + " pattern, the preset needs " +
+           std::string(evolve::to_string(pattern)));
+    }
+  }
+  if (!j.contains("genes") || !j["genes"].is_array()) fail("has no \"genes\" array");
+  evolve::Genome g;
+  for (const auto& v : j["genes"]) {
+    if (!v.is_number()) fail("gene " + std::to_string(g.genes.size()) + " is not a number");
+    g.genes.push_back(v.get<double>());
+  }
+  const std::string why = evolve::validate(g, evolve::gene_count(pattern));
+  if (!why.empty()) fail(why);
+  return g;
+}
+
+void write_file_atomically(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw std::runtime_error("cannot write " + tmp);
+    out << text;
+    out.flush();
+    if (!out) throw std::runtime_error("cannot write " + tmp);
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    throw std::runtime_error("cannot rename " + tmp + " to " + path);
+  }
+}
+
+}  // namespace orni::app

@@ -1,0 +1,197 @@
+// The `orni` command.
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "apps/genome_file.hpp"
+#include "apps/trace_csv.hpp"
+#include "sim/evaluate.hpp"
+#include "sim/presets.hpp"
+#include "sim/stand.hpp"
+
+namespace {
+
+using namespace orni;
+
+// A user error: bad flag, file or value. One line on stderr, exit status 2.
+struct UsageError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+sim::Preset load_preset(const std::string& name, const std::vector<std::string>& overrides) {
+  try {
+    sim::Preset p = sim::preset(name);
+    for (const auto& o : overrides) sim::apply_override(p, o);
+    return p;
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+}
+
+const char* channel_unit(const sim::Preset& p) {
+  return p.model.actuation == sim::Actuation::direct ? "rad" : "m";
+}
+
+struct SimulateArgs {
+  std::string preset = "direct-sine";
+  std::string genome;
+  std::string trace;
+  std::vector<std::string> overrides;
+  double stand_s = 0;
+  bool json = false;
+};
+
+int run_simulate(const SimulateArgs& a) {
+  const sim::Preset p = load_preset(a.preset, a.overrides);
+  evolve::Genome g = p.demo;
+  if (!a.genome.empty()) {
+    try {
+      g = app::load_genome(a.genome, p.pattern);
+    } catch (const std::runtime_error& e) {
+      throw UsageError(e.what());
+    }
+  } else if (g.genes.size() != evolve::gene_count(p.pattern)) {
+    throw UsageError("preset " + p.name + " with pattern.kind=" +
+                     std::string(evolve::to_string(p.pattern)) +
+                     " has no demonstration genome; give one with --genome");
+  }
+  evolve::Pattern pattern;
+  try {
+    pattern = evolve::Pattern::decode(p.pattern, g, p.ranges);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+
+  if (a.stand_s > 0) {
+    sim::StandTrial t;
+    try {
+      t = sim::run_on_stand(p.model, p.flight, pattern, a.stand_s, std::min(1.0, a.stand_s / 4));
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(e.what());
+    }
+    const double weight_N = p.model.total_mass_kg() * p.model.gravity_mps2;
+    if (a.json) {
+      nlohmann::json j = {{"preset", p.name},
+                          {"outcome", sim::to_string(t.outcome)},
+                          {"reason", t.reason},
+                          {"cycles", t.cycles},
+                          {"mean_force_stand_N",
+                           {t.mean_force_stand_N.x(), t.mean_force_stand_N.y(),
+                            t.mean_force_stand_N.z()}},
+                          {"mean_lift_N", t.mean_force_stand_N.z() + weight_N},
+                          {"weight_N", weight_N}};
+      std::cout << j.dump(2) << "\n";
+    } else {
+      std::printf("preset          %s (on the test stand)\n", p.name.c_str());
+      std::printf("outcome         %s%s%s\n", std::string(sim::to_string(t.outcome)).c_str(),
+                  t.reason.empty() ? "" : ": ", t.reason.c_str());
+      std::printf("averaged        %d cycles, %.3f s\n", t.cycles, t.averaged_s);
+      std::printf("mean force      x %.4f  y %.4f  z %.4f N (stand frame, weight included)\n",
+                  t.mean_force_stand_N.x(), t.mean_force_stand_N.y(), t.mean_force_stand_N.z());
+      std::printf("mean lift       %.4f N against a weight of %.4f N\n",
+                  t.mean_force_stand_N.z() + weight_N, weight_N);
+    }
+    return t.outcome == sim::Outcome::completed ? 0 : 1;
+  }
+
+  app::TraceCsv trace;
+  const sim::Evaluation ev =
+      sim::evaluate(p.model, p.flight, pattern, a.trace.empty() ? nullptr : &trace);
+  if (!a.trace.empty()) app::write_file_atomically(a.trace, trace.text());
+  const sim::Metrics& m = ev.metrics;
+  if (a.json) {
+    nlohmann::json j = {{"preset", p.name},
+                        {"fitness", ev.fitness},
+                        {"outcome", sim::to_string(ev.outcome)},
+                        {"reason", ev.reason},
+                        {"max_lift_N", m.max_lift_N},
+                        {"max_up_velocity_mps", m.max_up_velocity_mps},
+                        {"flap_frequency_hz", m.flap_frequency_hz},
+                        {"peak_actuator_speed", m.peak_actuator_speed},
+                        {"peak_actuator_accel", m.peak_actuator_accel},
+                        {"mean_power_W", m.mean_power_W},
+                        {"peak_power_W", m.peak_power_W},
+                        {"simulated_s", m.simulated_s},
+                        {"steps", m.steps}};
+    std::cout << j.dump(2) << "\n";
+  } else {
+    const char* u = channel_unit(p);
+    std::printf("preset             %s\n", p.name.c_str());
+    std::printf("fitness            %.4f m (height gained in %.2f s)\n", ev.fitness,
+                m.simulated_s);
+    std::printf("outcome            %s%s%s\n", std::string(sim::to_string(ev.outcome)).c_str(),
+                ev.reason.empty() ? "" : ": ", ev.reason.c_str());
+    std::printf("max lift           %.4f N (weight %.4f N)\n", m.max_lift_N,
+                p.model.total_mass_kg() * p.model.gravity_mps2);
+    std::printf("max up velocity    %.4f m/s\n", m.max_up_velocity_mps);
+    std::printf("flap frequency     %.4f Hz\n", m.flap_frequency_hz);
+    std::printf("peak actuator      %.4f %s/s, %.1f %s/s^2\n", m.peak_actuator_speed, u,
+                m.peak_actuator_accel, u);
+    std::printf("power              %.4f W mean, %.4f W peak\n", m.mean_power_W, m.peak_power_W);
+    if (!a.trace.empty()) std::printf("trace              %s\n", a.trace.c_str());
+  }
+  return 0;
+}
+
+int run_presets(const std::string& name, const std::vector<std::string>& overrides) {
+  if (name.empty()) {
+    for (const auto& n : sim::preset_names()) {
+      std::printf("%-14s %s\n", n.c_str(), sim::preset(n).description.c_str());
+    }
+    return 0;
+  }
+  const sim::Preset p = load_preset(name, overrides);
+  std::printf("# %s: %s\n", p.name.c_str(), p.description.c_str());
+  for (const auto& [k, v] : sim::settings(p)) {
+    std::printf("%-28s %-14s # %s\n", k.c_str(), v.c_str(),
+                std::string(sim::setting_doc(k)).c_str());
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"Orni: evolve flapping flight in simulation and on the load-cell stand"};
+  app.require_subcommand(1);
+  SimulateArgs sa;
+  auto* simulate = app.add_subcommand("simulate", "fly one genome and print its metrics");
+  simulate->add_option("--preset", sa.preset, "preset (orni presets lists them)");
+  simulate->add_option("--genome", sa.genome, "genome JSON file; default: the demo pattern");
+  simulate->add_option("--trace", sa.trace, "write a CSV trace of every step to this file");
+  simulate->add_option("--set", sa.overrides, "override a setting, key=value (repeatable)");
+  simulate->add_option("--stand", sa.stand_s, "clamp to the test stand for this many seconds")
+      ->check(CLI::PositiveNumber);
+  simulate->add_flag("--json", sa.json, "print the result as JSON");
+
+  std::string show;
+  std::vector<std::string> show_overrides;
+  auto* presets = app.add_subcommand("presets", "list presets, or show one's settings");
+  presets->add_option("name", show, "preset to show");
+  presets->add_option("--set", show_overrides, "override a setting, key=value (repeatable)");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::fprintf(stderr, "orni: %s\n", e.what());
+    return 2;
+  }
+  try {
+    if (*simulate) return run_simulate(sa);
+    if (*presets) return run_presets(show, show_overrides);
+  } catch (const UsageError& e) {
+    std::fprintf(stderr, "orni: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "orni: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

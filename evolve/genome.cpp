@@ -1,0 +1,37 @@
+#include "evolve/genome.hpp"
+
+#include <charconv>
+#include <cmath>
+#include <cstddef>
+#include <string>
+
+namespace orni::evolve {
+namespace {
+
+// Shortest text that reads back as the same double, so 1.0000001 is not printed as "1".
+std::string format_gene(double value) {
+  char buf[32];
+  const auto result = std::to_chars(buf, buf + sizeof buf, value);
+  return std::string(buf, result.ptr);
+}
+
+}  // namespace
+
+std::string validate(const Genome& genome, std::size_t expected) {
+  const std::size_t n = genome.genes.size();
+  if (n != expected) {
+    return "genome has " + std::to_string(n) + (n == 1 ? " gene" : " genes") + ", pattern needs " +
+           std::to_string(expected);
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    const double g = genome.genes[i];
+    if (!std::isfinite(g)) return "gene " + std::to_string(i) + " is not finite";
+    if (g < kGeneMin || g > kGeneMax) {
+      return "gene " + std::to_string(i) + " is " + format_gene(g) + ", outside [" +
+             format_gene(kGeneMin) + ", " + format_gene(kGeneMax) + "]";
+    }
+  }
+  return "";
+}
+
+}  // namespace orni::evolve

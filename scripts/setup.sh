@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Installs every build and test dependency of Orni from Debian packages.
+# Safe to run again: apt only installs what is missing.
+set -euo pipefail
+
+packages=(
+  build-essential cmake ninja-build pkg-config
+  libode-dev          # rigid-body physics (double precision, Debian build)
+  libeigen3-dev       # geometry in the aerodynamics
+  nlohmann-json3-dev  # genome and result files
+  libcli11-dev        # command-line parsing of `orni`
+  libgtest-dev libgmock-dev  # tests
+  libbenchmark-dev    # bench/
+  libsqlite3-dev      # run journal
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "setup: all ${#packages[@]} packages present"
+  exit 0
+fi
+echo "setup: installing ${missing[*]}"
+SUDO=""
+[ "$(id -u)" -eq 0 ] || SUDO="sudo"
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"

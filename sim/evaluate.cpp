@@ -1,0 +1,64 @@
+#include "sim/evaluate.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace orni::sim {
+
+Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
+                    const evolve::Pattern& pattern, StepSink* sink) {
+  if (!(flight.dt_s > 0) || !(flight.duration_s > 0)) {
+    throw std::invalid_argument("flight needs dt_s > 0 and duration_s > 0");
+  }
+  const long steps = std::lround(flight.duration_s / flight.dt_s);
+  const double dt = flight.dt_s;
+
+  World world(model.gravity_mps2);
+  Ornithopter orn(world, model, Vec3(0, 0, flight.start_height_m), /*clamp_to_stand=*/false);
+
+  Evaluation ev;
+  Metrics& m = ev.metrics;
+  m.flap_frequency_hz = pattern.frequency_hz();
+  StepState s;
+  s.body_pos_m = Vec3(0, 0, flight.start_height_m);
+  ChannelValues last_rate{};
+  double positive_energy_J = 0;
+  try {
+    for (long step = 0; step < steps; ++step) {
+      // The command of a step is the pattern at the start of the step.
+      const double t = static_cast<double>(step) * dt;
+      s.command = pattern.velocity(t);
+      s.aero_force_N = orn.apply(s.command);
+      world.step(dt);
+      ++m.steps;
+      orn.observe(s);
+      ev.outcome = orn.check(flight, ev.reason);
+      if (ev.outcome != Outcome::completed) break;
+
+      m.max_lift_N = std::max(m.max_lift_N, s.aero_force_N.z());
+      m.max_up_velocity_mps = std::max(m.max_up_velocity_mps, s.body_vel_mps.z());
+      for (std::size_t k = 0; k < evolve::kChannels; ++k) {
+        m.peak_actuator_speed = std::max(m.peak_actuator_speed, std::abs(s.actuator_rate[k]));
+        if (step > 0) {
+          m.peak_actuator_accel =
+              std::max(m.peak_actuator_accel, std::abs(s.actuator_rate[k] - last_rate[k]) / dt);
+        }
+      }
+      last_rate = s.actuator_rate;
+      m.peak_power_W = std::max(m.peak_power_W, s.power_W);
+      positive_energy_J += std::max(0.0, s.power_W) * dt;
+      if (sink) sink->on_step(t + dt, s, orn);
+    }
+  } catch (const OdeError& e) {
+    ev.outcome = Outcome::ode_error;
+    ev.reason = e.what();
+  }
+  m.simulated_s = static_cast<double>(m.steps) * dt;
+  m.final_height_m = s.body_pos_m.z() - flight.start_height_m;
+  if (m.simulated_s > 0) m.mean_power_W = positive_energy_J / m.simulated_s;
+  ev.fitness = ev.outcome == Outcome::completed ? m.final_height_m : kExplodedFitness;
+  return ev;
+}
+
+}  // namespace orni::sim

@@ -1,0 +1,48 @@
+// One free flight (paper 2.2.2): start at rest at a set height, fly the pattern for the flight's
+// duration, fitness = height gained. An individual that explodes stops at once with fitness 0.
+#pragma once
+
+#include <string>
+
+#include "evolve/pattern.hpp"
+#include "sim/model.hpp"
+#include "sim/ornithopter.hpp"
+
+namespace orni::sim {
+
+struct Metrics {
+  double max_lift_N = 0;           // largest total vertical aerodynamic force on the four wings
+  double max_up_velocity_mps = 0;  // largest upward body velocity
+  double flap_frequency_hz = 0;    // of the pattern (1 / period)
+  double peak_actuator_speed = 0;  // largest |actuator rate|, rad/s (direct) or m/s (cable)
+  double peak_actuator_accel = 0;  // largest |change of actuator rate| / dt, per second squared
+  double mean_power_W = 0;         // time mean of the actuators' positive mechanical power
+  double peak_power_W = 0;         // largest total actuator power
+  double final_height_m = 0;       // above the start
+  double simulated_s = 0;          // time flown before the end or the explosion
+  long steps = 0;
+};
+
+struct Evaluation {
+  double fitness = 0;
+  Outcome outcome = Outcome::completed;
+  std::string reason;  // empty when completed, else one line
+  Metrics metrics;
+};
+
+// Receives every step of a flight (for traces and figures). Called after each world step.
+class StepSink {
+ public:
+  virtual ~StepSink() = default;
+  virtual void on_step(double t_s, const StepState& state, const Ornithopter& orn) = 0;
+};
+
+// Fitness given to an exploded individual (paper: "given zero fitness").
+inline constexpr double kExplodedFitness = 0.0;
+
+// Deterministic: the same inputs give bit-identical results in any thread. Never throws for a
+// bad flight; throws std::invalid_argument for an invalid spec (non-positive dt or duration).
+Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
+                    const evolve::Pattern& pattern, StepSink* sink = nullptr);
+
+}  // namespace orni::sim

@@ -1,0 +1,36 @@
+#include "sim/model.hpp"
+
+#include <stdexcept>
+#include <string>
+
+namespace orni::sim {
+
+std::string_view to_string(Actuation a) {
+  switch (a) {
+    case Actuation::direct: return "direct";
+    case Actuation::cable: return "cable";
+    case Actuation::cable_literal: return "cable-literal";
+  }
+  return "?";
+}
+
+std::string_view to_string(AeroModel a) {
+  return a == AeroModel::paper ? "paper" : "blade-element";
+}
+
+Actuation actuation_from_string(std::string_view s) {
+  if (s == "direct") return Actuation::direct;
+  if (s == "cable") return Actuation::cable;
+  if (s == "cable-literal") return Actuation::cable_literal;
+  throw std::invalid_argument("unknown actuation '" + std::string(s) +
+                              "' (expected direct, cable or cable-literal)");
+}
+
+AeroModel aero_model_from_string(std::string_view s) {
+  if (s == "paper") return AeroModel::paper;
+  if (s == "blade-element") return AeroModel::blade_element;
+  throw std::invalid_argument("unknown aerodynamics '" + std::string(s) +
+                              "' (expected paper or blade-element)");
+}
+
+}  // namespace orni::sim

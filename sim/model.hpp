@@ -1,0 +1,104 @@
+// The constant description of one ornithopter and one flight: the "model" half of the
+// model/data split. Nothing here changes while a world is stepped. Units are in the names;
+// frames: world z up; body frame x forward, y left, z up.
+#pragma once
+
+#include <array>
+#include <string>
+#include <string_view>
+
+namespace orni::sim {
+
+// How the wings are driven.
+//  direct:        each wing on a ball joint, its three rotation axes velocity-controlled (2.1.2).
+//  cable:         three linear actuators per wing (2.1.3), each a massless strut between two
+//                 ball joints, expressed as one constraint row on the wing's rotation (fast).
+//  cable_literal: the same actuators built literally, two strut bodies and a slider each
+//                 (29 bodies); kept as the reference the fast model is checked against.
+enum class Actuation { direct, cable, cable_literal };
+
+// How the air acts on the wings.
+//  paper:         flat-plate drag on the whole wing, 1/2 rho Cd A mean(v_perp^2), v_perp
+//                 relative to the body, applied at the wing centre along the wing normal.
+//  blade_element: the wing cut into spanwise strips, each with its own velocity relative to
+//                 still air; flat-plate normal drag, or the robofly lift/drag fits.
+enum class AeroModel { paper, blade_element };
+
+std::string_view to_string(Actuation a);
+std::string_view to_string(AeroModel a);
+// Throw std::invalid_argument naming the bad value.
+Actuation actuation_from_string(std::string_view s);
+AeroModel aero_model_from_string(std::string_view s);
+
+struct BodySpec {
+  double length_m = 0.30;  // along x
+  double width_m = 0.10;   // along y; wing roots sit on the sides
+  double height_m = 0.05;  // along z
+  double mass_kg = 0.030;
+};
+
+struct WingSpec {
+  double span_m = 0.70;  // root to tip, along +-y at rest
+  double chord_m = 0.30;  // along x, centred on the root
+  double thickness_m = 0.004;  // inertia only; aerodynamically a flat plate
+  double mass_kg = 0.005;
+  double root_x_m = 0.15;  // |x| of the front and back wing roots in the body frame
+};
+
+struct DirectSpec {
+  double max_torque_Nm = 1.0;  // per rotation axis (paper: "maximum force rating of 1")
+  double angle_limit_rad = 1.5359;  // 88 deg: "just under 90 degrees", on all three axes
+};
+
+// An actuator in a wing's mirrored root frame (s outward along the span, c along the chord away
+// from the body's middle, h up), metres from the wing root. `wing` is on the wing, `base` is
+// fixed to the body.
+struct ActuatorGeometry {
+  std::array<double, 3> wing_sch_m;
+  std::array<double, 3> base_sch_m;
+};
+
+struct CableSpec {
+  double max_force_N = 6.0;  // per actuator
+  double range_m = 0.06;     // total travel, centred on the rest length
+  // Centre actuator pulls along the chord (sweep); the two off-centre ones flap together and
+  // pitch the wing when they differ. Chosen so the three torque axes are well independent.
+  std::array<ActuatorGeometry, 3> actuators{{
+      {{0.05, 0.00, 0.0}, {0.00, 0.12, 0.02}},
+      {{0.08, 0.06, 0.0}, {-0.03, 0.10, 0.10}},
+      {{0.08, -0.06, 0.0}, {-0.03, -0.10, 0.10}},
+  }};
+  double strut_mass_kg = 0.0005;  // cable_literal only: each of the two strut halves
+};
+
+struct AeroSpec {
+  AeroModel model = AeroModel::paper;
+  double air_density_kg_m3 = 1.2;
+  double drag_coefficient = 1.28;  // flat plate normal to the flow
+  int strips = 8;                  // blade_element only
+  bool robofly = false;            // blade_element only: Dickinson's C_L/C_D fits
+};
+
+struct ModelSpec {
+  Actuation actuation = Actuation::direct;
+  BodySpec body;
+  WingSpec wing;
+  DirectSpec direct;
+  CableSpec cable;
+  AeroSpec aero;
+  double gravity_mps2 = 9.81;
+
+  double total_mass_kg() const { return body.mass_kg + 4.0 * wing.mass_kg; }
+};
+
+// How one flight is run and when it is declared exploded (paper 2.2.2).
+struct FlightSpec {
+  double duration_s = 10.0;
+  double dt_s = 0.002;
+  double start_height_m = 10.0;   // no ground: fitness is the height gained
+  double max_speed_mps = 100.0;   // any body
+  double max_body_spin_radps = 20.0;  // the main body only; wings legitimately spin faster
+  double max_joint_gap_m = 0.02;  // a ball joint visibly separated
+};
+
+}  // namespace orni::sim

@@ -1,0 +1,420 @@
+#include "sim/ornithopter.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace orni::sim {
+namespace {
+
+Vec3 vec(const dReal* p) { return {p[0], p[1], p[2]}; }
+Vec3 rel_point(dBodyID b, const Vec3& local) {
+  dVector3 out;
+  dBodyGetRelPointPos(b, local.x(), local.y(), local.z(), out);
+  return vec(out);
+}
+Vec3 point_vel(dBodyID b, const Vec3& world) {
+  dVector3 out;
+  dBodyGetPointVel(b, world.x(), world.y(), world.z(), out);
+  return vec(out);
+}
+std::string num(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.4g", v);
+  return b;
+}
+
+bool finite(const dReal* p, int n) {
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(p[i])) return false;
+  }
+  return true;
+}
+
+// Parameter of AMotor axis k (ODE numbers the axes' parameter groups 0, 1, 2).
+int axis_param(int param, int k) { return param + k * dParamGroup; }
+
+Mat3 rotation(dBodyID b) {
+  const dReal* R = dBodyGetRotation(b);
+  Mat3 m;
+  m << R[0], R[1], R[2], R[4], R[5], R[6], R[8], R[9], R[10];
+  return m;
+}
+
+}  // namespace
+
+std::string_view to_string(Outcome o) {
+  switch (o) {
+    case Outcome::completed: return "completed";
+    case Outcome::too_fast: return "too-fast";
+    case Outcome::body_spin: return "body-spin";
+    case Outcome::joint_separated: return "joint-separated";
+    case Outcome::non_finite: return "non-finite";
+    case Outcome::ode_error: return "ode-error";
+  }
+  return "?";
+}
+
+Ornithopter::Ornithopter(World& world, const ModelSpec& spec, const Vec3& position_m,
+                         bool clamp_to_stand)
+    : spec_(spec) {
+  const dWorldID w = world.id();
+  const BodySpec& b = spec_.body;
+  const WingSpec& wg = spec_.wing;
+
+  body_ = dBodyCreate(w);
+  dMass m;
+  dMassSetBoxTotal(&m, b.mass_kg, b.length_m, b.width_m, b.height_m);
+  dBodySetMass(body_, &m);
+  dBodySetPosition(body_, position_m.x(), position_m.y(), position_m.z());
+
+  for (int i = 0; i < kWings; ++i) {
+    sx_[i] = i < 2 ? 1.0 : -1.0;
+    sy_[i] = i % 2 == 0 ? 1.0 : -1.0;
+    root_body_[i] = {sx_[i] * wg.root_x_m, sy_[i] * b.width_m / 2, 0.0};
+    const Vec3 root = position_m + root_body_[i];
+    const Vec3 centre = root + Vec3(0, sy_[i] * wg.span_m / 2, 0);
+    wings_[i] = dBodyCreate(w);
+    // Wing frame: x along the chord, y along the span, z normal to the plate.
+    dMassSetBoxTotal(&m, wg.mass_kg, wg.chord_m, wg.span_m, wg.thickness_m);
+    dBodySetMass(wings_[i], &m);
+    dBodySetPosition(wings_[i], centre.x(), centre.y(), centre.z());
+
+    ball_[i] = dJointCreateBall(w, nullptr);
+    dJointAttach(ball_[i], body_, wings_[i]);
+    dJointSetBallAnchor(ball_[i], root.x(), root.y(), root.z());
+  }
+
+  switch (spec_.actuation) {
+    case Actuation::direct: build_direct(w); break;
+    case Actuation::cable: build_cable(w); break;
+    case Actuation::cable_literal: build_cable_literal(w); break;
+  }
+
+  if (clamp_to_stand) {
+    stand_ = dJointCreateFixed(w, nullptr);
+    dJointAttach(stand_, body_, nullptr);
+    dJointSetFixed(stand_);
+    dJointSetFeedback(stand_, &stand_fb_);
+  }
+}
+
+void Ornithopter::build_direct(dWorldID w) {
+  for (int i = 0; i < kWings; ++i) {
+    // The wing's gimbal frame at rest, columns: flap axis (body-fixed), sweep axis (middle),
+    // pitch axis (wing-fixed, along the span line). Mirrored per wing, and a proper rotation.
+    Mat3 g;
+    g.col(0) = Vec3(sy_[i], 0, 0);
+    g.col(2) = Vec3(0, sx_[i], 0);
+    g.col(1) = g.col(2).cross(g.col(0));
+    gimbal_[i] = g;
+    dJointID j = dJointCreateAMotor(w, nullptr);
+    dJointAttach(j, wings_[i], body_);
+    dJointSetAMotorMode(j, dAMotorUser);
+    dJointSetAMotorNumAxes(j, 3);
+    dJointSetFeedback(j, &motor_fb_[i]);
+    motor_[i] = j;
+  }
+}
+
+void Ornithopter::build_cable(dWorldID w) {
+  const double half_span = spec_.wing.span_m / 2;
+  for (int i = 0; i < kWings; ++i) {
+    const Vec3 root_wing(0, -sy_[i] * half_span, 0);
+    for (int k = 0; k < 3; ++k) {
+      const auto& a = spec_.cable.actuators[k].wing_sch_m;
+      const auto& c = spec_.cable.actuators[k].base_sch_m;
+      // (s, c, h) -> (x, y, z): s along the outward span, c along the outward chord.
+      att_wing_[i][k] = root_wing + Vec3(sx_[i] * a[1], sy_[i] * a[0], a[2]);
+      att_body_[i][k] = root_body_[i] + Vec3(sx_[i] * c[1], sy_[i] * c[0], c[2]);
+      if (i == 0) {
+        rest_length_m_[k] = (rel_point(wings_[0], att_wing_[0][k]) -
+                             rel_point(body_, att_body_[0][k])).norm();
+      }
+    }
+    if (spec_.actuation == Actuation::cable_literal) continue;
+    // Three user-mode axes; apply() points them along each strut's torque axis every step.
+    dJointID j = dJointCreateAMotor(w, nullptr);
+    dJointAttach(j, wings_[i], body_);
+    dJointSetAMotorMode(j, dAMotorUser);
+    dJointSetAMotorNumAxes(j, 3);
+    dJointSetFeedback(j, &motor_fb_[i]);
+    motor_[i] = j;
+  }
+}
+
+void Ornithopter::build_cable_literal(dWorldID w) {
+  build_cable(w);  // attachment points only
+  const CableSpec& cs = spec_.cable;
+  for (int i = 0; i < kWings; ++i) {
+    for (int k = 0; k < 3; ++k) {
+      const Vec3 a = rel_point(wings_[i], att_wing_[i][k]);
+      const Vec3 base = rel_point(body_, att_body_[i][k]);
+      dMass m;
+      dMassSetSphereTotal(&m, cs.strut_mass_kg, 0.005);
+      dBodyID end_wing = dBodyCreate(w), end_base = dBodyCreate(w);
+      dBodySetMass(end_wing, &m);
+      dBodySetMass(end_base, &m);
+      dBodySetPosition(end_wing, a.x(), a.y(), a.z());
+      dBodySetPosition(end_base, base.x(), base.y(), base.z());
+      struts_[i][2 * k] = end_wing;
+      struts_[i][2 * k + 1] = end_base;
+
+      dJointID to_wing = dJointCreateBall(w, nullptr);
+      dJointAttach(to_wing, wings_[i], end_wing);
+      dJointSetBallAnchor(to_wing, a.x(), a.y(), a.z());
+      dJointID to_base = dJointCreateBall(w, nullptr);
+      dJointAttach(to_base, body_, end_base);
+      dJointSetBallAnchor(to_base, base.x(), base.y(), base.z());
+      strut_balls_[i][2 * k] = to_wing;
+      strut_balls_[i][2 * k + 1] = to_base;
+
+      // Positive slider position = the strut lengthens.
+      const Vec3 axis = (a - base).normalized();
+      dJointID s = dJointCreateSlider(w, nullptr);
+      dJointAttach(s, end_wing, end_base);
+      dJointSetSliderAxis(s, axis.x(), axis.y(), axis.z());
+      dJointSetSliderParam(s, dParamFMax, cs.max_force_N);
+      dJointSetSliderParam(s, dParamLoStop, -cs.range_m / 2);
+      dJointSetSliderParam(s, dParamHiStop, cs.range_m / 2);
+      dJointSetFeedback(s, &slider_fb_[i][k]);
+      sliders_[i][k] = s;
+    }
+  }
+}
+
+Ornithopter::GimbalState Ornithopter::gimbal(int i) const {
+  // Relative rotation in the wing's gimbal frame, R = Rx(flap) Ry(sweep) Rz(pitch): the flap
+  // hinge on the body, the sweep hinge between, the pitch hinge on the wing. The sweep angle is
+  // the middle one, so the decomposition is singular only at sweep = +-90 deg, beyond its limit.
+  const Mat3& g = gimbal_[i];
+  const Mat3 Rb = rotation(body_);
+  const Mat3 R = g.transpose() * Rb.transpose() * rotation(wings_[i]) * g;
+  GimbalState s;
+  s.angle[0] = std::atan2(-R(1, 2), R(2, 2));
+  s.angle[1] = std::asin(std::clamp(R(0, 2), -1.0, 1.0));
+  s.angle[2] = std::atan2(-R(0, 1), R(0, 0));
+  // Hinge axes in the world and their dual basis: omega_rel = sum rate_k e_k, so
+  // rate_k = d_k . omega_rel, and hinge torques Q_k reach the wing as sum Q_k d_k (massless
+  // gimbal rings). One AMotor row along each d_k is then exactly one servo-driven hinge.
+  const Vec3 e0 = Rb * g.col(0);
+  const Vec3 e2 = rotation(wings_[i]) * g.col(2);
+  const Vec3 e1 = e2.cross(e0).normalized();
+  const double det = e0.dot(e1.cross(e2));
+  s.dual[0] = e1.cross(e2) / det;
+  s.dual[1] = e2.cross(e0) / det;
+  s.dual[2] = e0.cross(e1) / det;
+  return s;
+}
+
+void Ornithopter::set_row(dJointID j, int k, const Vec3& row, double rate, double max_force,
+                          double position, double half_range) {
+  // ODE normalises AMotor axes, so a row `row` constraining row.omega_rel = rate becomes the
+  // unit row with rate/|row|; a generalised force Q along it is Q|row| in its units, and so is
+  // its position for the stops.
+  const double scale = row.norm();
+  if (!(scale > 1e-12)) {  // degenerate (a strut through the wing root): leave it free
+    dJointSetAMotorParam(j, axis_param(dParamFMax, k), 0.0);
+    return;
+  }
+  const Vec3 axis = row / scale;
+  dJointSetAMotorAxis(j, k, 0, axis.x(), axis.y(), axis.z());
+  dJointSetAMotorAngle(j, k, position / scale);
+  dJointSetAMotorParam(j, axis_param(dParamLoStop, k), -half_range / scale);
+  dJointSetAMotorParam(j, axis_param(dParamHiStop, k), half_range / scale);
+  dJointSetAMotorParam(j, axis_param(dParamVel, k), rate / scale);
+  dJointSetAMotorParam(j, axis_param(dParamFMax, k), max_force * scale);
+}
+
+WingPose Ornithopter::wing_pose(int i) const {
+  const dReal* R = dBodyGetRotation(wings_[i]);
+  WingPose p;
+  p.chord_dir = {R[0], R[4], R[8]};
+  p.span_dir = sy_[i] * Vec3(R[1], R[5], R[9]);
+  p.normal = {R[2], R[6], R[10]};
+  p.span_m = spec_.wing.span_m;
+  p.chord_m = spec_.wing.chord_m;
+  p.root = vec(dBodyGetPosition(wings_[i])) - 0.5 * p.span_m * p.span_dir;
+  return p;
+}
+
+Vec3 Ornithopter::add_aero(int i) {
+  const WingPose pose = wing_pose(i);
+  dBodyID wing = wings_[i];
+  if (spec_.aero.model == AeroModel::paper) {
+    const Vec3 omega_rel = vec(dBodyGetAngularVel(wing)) - vec(dBodyGetAngularVel(body_));
+    const Vec3 f = paper_drag_N(spec_.aero, pose, omega_rel);
+    const Vec3 c = pose.centre();
+    dBodyAddForceAtPos(wing, f.x(), f.y(), f.z(), c.x(), c.y(), c.z());
+    return f;
+  }
+  Vec3 total = Vec3::Zero();
+  blade_element_forces(spec_.aero, pose, vec(dBodyGetLinearVel(wing)),
+                       vec(dBodyGetAngularVel(wing)), [&](const Vec3& p, const Vec3& f) {
+                         dBodyAddForceAtPos(wing, f.x(), f.y(), f.z(), p.x(), p.y(), p.z());
+                         total += f;
+                       });
+  return total;
+}
+
+Vec3 Ornithopter::apply(const ChannelValues& command) {
+  switch (spec_.actuation) {
+    case Actuation::direct: {
+      const DirectSpec& d = spec_.direct;
+      for (int i = 0; i < kWings; ++i) {
+        const GimbalState gs = gimbal(i);
+        for (int k = 0; k < 3; ++k) {
+          set_row(motor_[i], k, gs.dual[k], command[k], d.max_torque_Nm, gs.angle[k],
+                  d.angle_limit_rad);
+        }
+      }
+      break;
+    }
+    case Actuation::cable: {
+      // A massless strut between ball joints at a (wing) and b (body) pushes along u = (a-b)/|a-b|
+      // only. Equal and opposite forces F u at a on both bodies act like the strut (the body's
+      // point a moves along u like its point b), and their linear part is taken up by the root
+      // ball joint at r, leaving a torque F n on the wing's relative rotation, n = (a-r) x u.
+      // So each strut is one AMotor row about n, refreshed every step as the points move.
+      const CableSpec& cs = spec_.cable;
+      for (int i = 0; i < kWings; ++i) {
+        const Vec3 r = rel_point(body_, root_body_[i]);
+        for (int k = 0; k < 3; ++k) {
+          const Vec3 a = rel_point(wings_[i], att_wing_[i][k]);
+          const Vec3 d = a - rel_point(body_, att_body_[i][k]);
+          const double length = d.norm();
+          const Vec3 n = (a - r).cross(d / length);
+          // The strut's length rate is n.omega_rel: one row along n, scaled by |n|.
+          set_row(motor_[i], k, n, command[k], cs.max_force_N, length - rest_length_m_[k],
+                  cs.range_m / 2);
+        }
+      }
+      break;
+    }
+    case Actuation::cable_literal:
+      for (int i = 0; i < kWings; ++i) {
+        for (int k = 0; k < 3; ++k) dJointSetSliderParam(sliders_[i][k], dParamVel, command[k]);
+      }
+      break;
+  }
+  Vec3 total = Vec3::Zero();
+  for (int i = 0; i < kWings; ++i) total += add_aero(i);
+  return total;
+}
+
+double Ornithopter::joint_power_W(dJointID j, const dJointFeedback& fb) const {
+  double p = 0;
+  for (int side = 0; side < 2; ++side) {
+    dBodyID b = dJointGetBody(j, side);
+    if (!b) continue;
+    const dReal* f = side == 0 ? fb.f1 : fb.f2;
+    const dReal* t = side == 0 ? fb.t1 : fb.t2;
+    p += vec(f).dot(vec(dBodyGetLinearVel(b))) + vec(t).dot(vec(dBodyGetAngularVel(b)));
+  }
+  return p;
+}
+
+void Ornithopter::observe(StepState& out) const {
+  out.body_pos_m = vec(dBodyGetPosition(body_));
+  out.body_vel_mps = vec(dBodyGetLinearVel(body_));
+  out.body_omega_radps = vec(dBodyGetAngularVel(body_));
+  double power = 0;
+  switch (spec_.actuation) {
+    case Actuation::direct: {
+      const GimbalState gs = gimbal(0);
+      const Vec3 omega_rel = vec(dBodyGetAngularVel(wings_[0])) - vec(dBodyGetAngularVel(body_));
+      for (int k = 0; k < 3; ++k) {
+        out.actuator_pos[k] = gs.angle[k];
+        out.actuator_rate[k] = gs.dual[k].dot(omega_rel);
+      }
+      for (int i = 0; i < kWings; ++i) power += joint_power_W(motor_[i], motor_fb_[i]);
+      break;
+    }
+    case Actuation::cable:
+      for (int k = 0; k < 3; ++k) {
+        const Vec3 a = rel_point(wings_[0], att_wing_[0][k]);
+        const Vec3 d = a - rel_point(body_, att_body_[0][k]);
+        const double length = d.norm();
+        out.actuator_pos[k] = length - rest_length_m_[k];
+        out.actuator_rate[k] = (d / length).dot(point_vel(wings_[0], a) - point_vel(body_, a));
+      }
+      for (int i = 0; i < kWings; ++i) power += joint_power_W(motor_[i], motor_fb_[i]);
+      break;
+    case Actuation::cable_literal:
+      for (int k = 0; k < 3; ++k) {
+        out.actuator_pos[k] = dJointGetSliderPosition(sliders_[0][k]);
+        out.actuator_rate[k] = dJointGetSliderPositionRate(sliders_[0][k]);
+      }
+      for (int i = 0; i < kWings; ++i) {
+        for (int k = 0; k < 3; ++k) power += joint_power_W(sliders_[i][k], slider_fb_[i][k]);
+      }
+      break;
+  }
+  out.power_W = power;
+}
+
+int Ornithopter::body_count() const {
+  return 1 + kWings + (spec_.actuation == Actuation::cable_literal ? kWings * 6 : 0);
+}
+
+Outcome Ornithopter::check(const FlightSpec& flight, std::string& detail) const {
+  const double max_v2 = flight.max_speed_mps * flight.max_speed_mps;
+  auto check_body = [&](dBodyID b) {
+    const dReal* p = dBodyGetPosition(b);
+    const dReal* v = dBodyGetLinearVel(b);
+    const dReal* w = dBodyGetAngularVel(b);
+    if (!finite(p, 3) || !finite(v, 3) || !finite(w, 3) || !finite(dBodyGetQuaternion(b), 4)) {
+      return Outcome::non_finite;
+    }
+    if (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > max_v2) return Outcome::too_fast;
+    return Outcome::completed;
+  };
+  auto gap = [](dJointID j) {
+    dVector3 p1, p2;
+    dJointGetBallAnchor(j, p1);
+    dJointGetBallAnchor2(j, p2);
+    return (vec(p1) - vec(p2)).norm();
+  };
+
+  Outcome o = check_body(body_);
+  for (int i = 0; i < kWings && o == Outcome::completed; ++i) o = check_body(wings_[i]);
+  if (spec_.actuation == Actuation::cable_literal) {
+    for (int i = 0; i < kWings && o == Outcome::completed; ++i) {
+      for (dBodyID s : struts_[i]) {
+        if (o == Outcome::completed) o = check_body(s);
+      }
+    }
+  }
+  if (o != Outcome::completed) {
+    detail = o == Outcome::non_finite ? "a body's state is not finite"
+                                      : "a body moved faster than " +
+                                            num(flight.max_speed_mps) + " m/s";
+    return o;
+  }
+  const double spin = vec(dBodyGetAngularVel(body_)).norm();
+  if (spin > flight.max_body_spin_radps) {
+    detail = "body spun at " + num(spin) + " rad/s";
+    return Outcome::body_spin;
+  }
+  double worst = 0;
+  for (int i = 0; i < kWings; ++i) {
+    worst = std::max(worst, gap(ball_[i]));
+    if (spec_.actuation == Actuation::cable_literal) {
+      for (dJointID j : strut_balls_[i]) worst = std::max(worst, gap(j));
+    }
+  }
+  if (worst > flight.max_joint_gap_m) {
+    detail = "a ball joint separated by " + num(worst) + " m";
+    return Outcome::joint_separated;
+  }
+  return Outcome::completed;
+}
+
+Vec3 Ornithopter::stand_force_N() const {
+  return stand_ ? Vec3(-vec(stand_fb_.f1)) : Vec3::Zero();
+}
+Vec3 Ornithopter::stand_torque_Nm() const {
+  return stand_ ? Vec3(-vec(stand_fb_.t1)) : Vec3::Zero();
+}
+
+}  // namespace orni::sim

@@ -1,0 +1,107 @@
+// One ornithopter built into an ODE world: the "data" of one evaluation. Built once, stepped
+// without allocation. Used free-flying (evaluate.hpp) and clamped to a load cell (stand.hpp).
+//
+// Wings, by index: 0 front-left, 1 front-right, 2 back-left, 3 back-right. Wing i has mirror
+// signs sx (+1 front, -1 back) and sy (+1 left, -1 right); every joint axis and attachment point
+// of wing i is the front-left one reflected by them, so one set of three channel commands moves
+// the four wings as exact mirror images (paper 2.1.2).
+#pragma once
+
+#include <ode/ode.h>
+
+#include <array>
+#include <string>
+
+#include "evolve/pattern.hpp"
+#include "sim/aero.hpp"
+#include "sim/model.hpp"
+#include "sim/ode.hpp"
+
+namespace orni::sim {
+
+using evolve::ChannelValues;
+inline constexpr int kWings = 4;
+
+// Why a flight stopped early (paper 2.2.2: the model "explodes").
+enum class Outcome { completed, too_fast, body_spin, joint_separated, non_finite, ode_error };
+std::string_view to_string(Outcome o);
+
+// What one step did, gathered after the step.
+struct StepState {
+  Vec3 body_pos_m;
+  Vec3 body_vel_mps;
+  Vec3 body_omega_radps;
+  Vec3 aero_force_N;           // sum over the wings, world frame
+  ChannelValues command;       // velocity command per channel, channel unit (rad/s or m/s)
+  ChannelValues actuator_pos;  // wing 0: joint angles (rad) or extension from rest (m)
+  ChannelValues actuator_rate;  // wing 0, per second
+  double power_W = 0;          // mechanical power of all actuators (negative when braking)
+};
+
+class Ornithopter {
+ public:
+  // Builds the bodies and joints at rest with the body centre at `position_m`. With
+  // `clamp_to_stand` the body is held by a fixed joint whose reaction is the load-cell reading.
+  Ornithopter(World& world, const ModelSpec& spec, const Vec3& position_m, bool clamp_to_stand);
+  ~Ornithopter() = default;
+  Ornithopter(const Ornithopter&) = delete;  // joint feedback lives at fixed addresses
+  Ornithopter& operator=(const Ornithopter&) = delete;
+
+  // Before a world step: set the actuators to the channel velocities (the same for all four
+  // wings) and add the aerodynamic forces of the current motion. Returns the total aero force.
+  Vec3 apply(const ChannelValues& command);
+
+  // After a world step: the state, and the first explosion check that fails (or completed).
+  void observe(StepState& out) const;
+  Outcome check(const FlightSpec& flight, std::string& detail) const;
+
+  // Force and torque the ornithopter exerts on the stand (world = stand frame), from the fixed
+  // joint's feedback of the last step. Zero when not clamped.
+  Vec3 stand_force_N() const;
+  Vec3 stand_torque_Nm() const;
+
+  WingPose wing_pose(int wing) const;
+  dBodyID body() const { return body_; }
+  dBodyID wing(int i) const { return wings_[i]; }
+  int body_count() const;
+  const ModelSpec& spec() const { return spec_; }
+
+  // Actuator rest lengths (cable models), wing-independent by symmetry.
+  const std::array<double, 3>& rest_length_m() const { return rest_length_m_; }
+
+ private:
+  void build_direct(dWorldID w);
+  void build_cable(dWorldID w);
+  void build_cable_literal(dWorldID w);
+  struct GimbalState {
+    ChannelValues angle;        // flap, sweep, pitch (rad)
+    std::array<Vec3, 3> dual;   // rate_k = dual[k] . omega_rel
+  };
+  GimbalState gimbal(int wing) const;
+  static void set_row(dJointID j, int k, const Vec3& row, double rate, double max_force,
+                      double position, double half_range);
+  Vec3 add_aero(int i);
+  double joint_power_W(dJointID j, const dJointFeedback& fb) const;
+
+  ModelSpec spec_;
+  dBodyID body_ = nullptr;
+  std::array<dBodyID, kWings> wings_{};
+  std::array<double, kWings> sx_{}, sy_{};
+  std::array<Vec3, kWings> root_body_{};  // wing root in body frame
+  std::array<dJointID, kWings> ball_{};   // wing root joints
+  std::array<dJointID, kWings> motor_{};  // direct and cable: one AMotor per wing
+  std::array<dJointFeedback, kWings> motor_fb_{};
+  // cable models: attachment points, in wing and body frames, per wing and actuator
+  std::array<std::array<Vec3, 3>, kWings> att_wing_{}, att_body_{};
+  std::array<double, 3> rest_length_m_{};
+  // cable_literal: strut halves, their joints and the sliders' feedback
+  std::array<std::array<dBodyID, 6>, kWings> struts_{};
+  std::array<std::array<dJointID, 6>, kWings> strut_balls_{};
+  std::array<std::array<dJointID, 3>, kWings> sliders_{};
+  std::array<std::array<dJointFeedback, 3>, kWings> slider_fb_{};
+  std::array<Mat3, kWings> gimbal_{};  // direct: each wing's hinge frame at rest
+  dJointID stand_ = nullptr;
+  dJointFeedback stand_fb_{};
+};
+
+}  // namespace orni::sim

@@ -1,0 +1,261 @@
+#include "sim/presets.hpp"
+
+#include <charconv>
+#include <cmath>
+#include <stdexcept>
+#include <variant>
+
+namespace orni::sim {
+namespace {
+
+using evolve::PatternKind;
+
+// A reference to one field of a preset, with its domain.
+struct Field {
+  std::variant<double*, int*, bool*, Actuation*, AeroModel*, PatternKind*> ref;
+  double min = 0;  // numbers must be >= min (> min when `exclusive`)
+  bool exclusive = false;
+};
+
+// Walks every setting of `p` in a stable order. The one table behind listing, documenting
+// and setting, so the three cannot drift.
+template <class F>
+void for_each_setting(Preset& p, F&& f) {
+  constexpr double any = -1e300;
+  auto pos = [](auto* r) { return Field{r, 0.0, true}; };
+  auto nonneg = [](auto* r) { return Field{r, 0.0, false}; };
+  auto& m = p.model;
+  f("pattern.kind", "sine | bezier", Field{&p.pattern});
+  f("pattern.amplitude_max", "sine: largest amplitude A_c, channel unit (rad/s or m/s)",
+    nonneg(&p.ranges.amplitude_max));
+  f("pattern.freq_min_hz", "sine: lowest frequency, Hz", pos(&p.ranges.freq_min_hz));
+  f("pattern.freq_max_hz", "sine: highest frequency, Hz", pos(&p.ranges.freq_max_hz));
+  f("pattern.velocity_max", "bezier: largest control point, channel unit",
+    nonneg(&p.ranges.velocity_max));
+  f("pattern.period_min_s", "bezier: shortest period, s", pos(&p.ranges.period_min_s));
+  f("pattern.period_max_s", "bezier: longest period, s", pos(&p.ranges.period_max_s));
+  f("model.actuation", "direct | cable | cable-literal", Field{&m.actuation});
+  f("model.gravity_mps2", "gravity, m/s^2", nonneg(&m.gravity_mps2));
+  f("body.length_m", "body size along x, m", pos(&m.body.length_m));
+  f("body.width_m", "body size along y (wing roots on its sides), m", pos(&m.body.width_m));
+  f("body.height_m", "body size along z, m", pos(&m.body.height_m));
+  f("body.mass_kg", "body mass without wings, kg", pos(&m.body.mass_kg));
+  f("wing.span_m", "wing length root to tip, m", pos(&m.wing.span_m));
+  f("wing.chord_m", "wing width, m", pos(&m.wing.chord_m));
+  f("wing.thickness_m", "wing thickness (inertia only), m", pos(&m.wing.thickness_m));
+  f("wing.mass_kg", "mass of one wing, kg", pos(&m.wing.mass_kg));
+  f("wing.root_x_m", "|x| of the front and back wing roots, m", nonneg(&m.wing.root_x_m));
+  f("direct.max_torque_Nm", "direct: torque limit per rotation axis, N m",
+    pos(&m.direct.max_torque_Nm));
+  f("direct.angle_limit_rad", "direct: +- limit of each rotation axis, rad",
+    pos(&m.direct.angle_limit_rad));
+  f("cable.max_force_N", "cable: force limit per actuator, N", pos(&m.cable.max_force_N));
+  f("cable.range_m", "cable: total actuator travel, centred on rest, m", pos(&m.cable.range_m));
+  f("cable.strut_mass_kg", "cable-literal: mass of each strut half, kg",
+    pos(&m.cable.strut_mass_kg));
+  f("aero.model", "paper | blade-element", Field{&m.aero.model});
+  f("aero.air_density_kg_m3", "air density, kg/m^3", nonneg(&m.aero.air_density_kg_m3));
+  f("aero.drag_coefficient", "flat-plate drag coefficient C_d", nonneg(&m.aero.drag_coefficient));
+  f("aero.strips", "blade-element: spanwise strips per wing", Field{&m.aero.strips, 1, false});
+  f("aero.robofly", "blade-element: Dickinson lift/drag fits (true | false)",
+    Field{&m.aero.robofly});
+  f("flight.duration_s", "simulated time per evaluation, s", pos(&p.flight.duration_s));
+  f("flight.dt_s", "time step, s", pos(&p.flight.dt_s));
+  f("flight.start_height_m", "start height (there is no ground), m",
+    Field{&p.flight.start_height_m, any, false});
+  f("flight.max_speed_mps", "explosion: any body faster than this, m/s",
+    pos(&p.flight.max_speed_mps));
+  f("flight.max_body_spin_radps", "explosion: body angular speed above this, rad/s",
+    pos(&p.flight.max_body_spin_radps));
+  f("flight.max_joint_gap_m", "explosion: a ball joint separated by more, m",
+    pos(&p.flight.max_joint_gap_m));
+  f("evolution.population", "individuals per generation", Field{&p.evolution.population, 2, false});
+  f("evolution.generations", "generations to run", Field{&p.evolution.generations, 1, false});
+  f("evolution.mutation_range", "largest additive mutation, gene units",
+    pos(&p.evolution.mutation_range));
+}
+
+std::string format(double v) {
+  char buf[32];
+  auto [end, ec] = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, end);
+}
+
+std::string text_of(const Field& f) {
+  return std::visit(
+      [](auto* r) -> std::string {
+        using T = std::remove_pointer_t<decltype(r)>;
+        if constexpr (std::is_same_v<T, double>) return format(*r);
+        else if constexpr (std::is_same_v<T, int>) return std::to_string(*r);
+        else if constexpr (std::is_same_v<T, bool>) return *r ? "true" : "false";
+        else return std::string(to_string(*r));
+      },
+      f.ref);
+}
+
+void set_field(const Field& f, std::string_view key, std::string_view text) {
+  auto bad = [&](std::string_view why) {
+    throw std::invalid_argument("setting " + std::string(key) + ": '" + std::string(text) +
+                                "' " + std::string(why));
+  };
+  auto check_domain = [&](double v) {
+    if (!std::isfinite(v)) bad("is not a finite number");
+    if (f.exclusive ? !(v > f.min) : !(v >= f.min)) {
+      bad((f.exclusive ? "must be > " : "must be >= ") + format(f.min));
+    }
+  };
+  std::visit(
+      [&](auto* r) {
+        using T = std::remove_pointer_t<decltype(r)>;
+        const char* b = text.data();
+        const char* e = b + text.size();
+        if constexpr (std::is_same_v<T, double>) {
+          double v = 0;
+          auto [p, ec] = std::from_chars(b, e, v);
+          if (ec != std::errc() || p != e) bad("is not a number");
+          check_domain(v);
+          *r = v;
+        } else if constexpr (std::is_same_v<T, int>) {
+          int v = 0;
+          auto [p, ec] = std::from_chars(b, e, v);
+          if (ec != std::errc() || p != e) bad("is not an integer");
+          check_domain(v);
+          *r = v;
+        } else if constexpr (std::is_same_v<T, bool>) {
+          if (text == "true") *r = true;
+          else if (text == "false") *r = false;
+          else bad("is not true or false");
+        } else if constexpr (std::is_same_v<T, Actuation>) {
+          *r = actuation_from_string(text);
+        } else if constexpr (std::is_same_v<T, AeroModel>) {
+          *r = aero_model_from_string(text);
+        } else {
+          *r = evolve::pattern_kind_from_string(text);
+        }
+      },
+      f.ref);
+}
+
+Preset direct_sine() {
+  Preset p;
+  p.name = "direct-sine";
+  p.description = "paper 3.1: four wings on ball joints, three velocity-driven axes each, sine";
+  p.pattern = PatternKind::sine;
+  p.ranges.amplitude_max = 20.0;  // rad/s
+  p.ranges.freq_min_hz = 0.25;
+  p.ranges.freq_max_hz = 5.0;
+  p.model.actuation = Actuation::direct;
+  p.model.body.mass_kg = 0.030;  // + 4 x 5 g wings = 50 g
+  p.model.wing.mass_kg = 0.005;
+  p.model.direct.max_torque_Nm = 1.0;
+  p.flight.duration_s = 10.0;
+  p.flight.dt_s = 0.002;
+  p.evolution = {100, 200, 2.0};
+  // Demonstration: 1.2 Hz flapping at 5 rad/s peak starting mid-downstroke (phase -pi/2), no
+  // sweep, pitch 4 rad/s in phase so the wing is flat on the downstroke and turned on the
+  // upstroke: it climbs about 15 m in 10 s (see docs/simulation.md).
+  p.demo.genes = {-0.5, -0.5, -1.0, 0.0, -0.6, 0.0, -0.6};
+  return p;
+}
+
+Preset cable_sine() {
+  Preset p;
+  p.name = "cable-sine";
+  p.description = "paper 3.2.1: three 6 cm / 6 N linear actuators per wing, sine, 250 g";
+  p.pattern = PatternKind::sine;
+  p.ranges.amplitude_max = 50.0;  // m/s: the paper's evolved input reached 50 m/s
+  p.ranges.freq_min_hz = 0.5;
+  p.ranges.freq_max_hz = 20.0;
+  p.model.actuation = Actuation::cable;
+  p.model.body.mass_kg = 0.190;  // + 4 x 15 g wings = 250 g
+  p.model.wing.mass_kg = 0.015;
+  p.model.cable.max_force_N = 6.0;
+  p.model.cable.range_m = 0.06;
+  p.flight.duration_s = 4.0;
+  p.flight.dt_s = 0.002;
+  p.evolution = {100, 80, 1.0};
+  p.demo.genes = {-0.9, 0.0, -0.9, 0.5, -0.9, 0.5, -0.6};
+  return p;
+}
+
+Preset cable_bezier() {
+  Preset p;
+  p.name = "cable-bezier";
+  p.description = "paper 3.2.2: the cable model at 310 g incl. 15 g wings, 50 N, Bezier";
+  p.pattern = PatternKind::bezier;
+  p.ranges.velocity_max = 10.0;  // m/s: the paper's evolved pattern peaked at 8 m/s
+  p.ranges.period_min_s = 0.05;
+  p.ranges.period_max_s = 2.0;
+  p.model.actuation = Actuation::cable;
+  p.model.body.mass_kg = 0.250;  // + 4 x 15 g wings = 310 g
+  p.model.wing.mass_kg = 0.015;
+  p.model.cable.max_force_N = 50.0;
+  p.model.cable.range_m = 0.06;
+  p.flight.duration_s = 4.0;
+  p.flight.dt_s = 0.002;
+  p.evolution = {100, 73, 1.0};
+  // Demonstration: one velocity pulse per period on all three actuators, 6 Hz.
+  p.demo.genes.assign(evolve::gene_count(PatternKind::bezier), 0.0);
+  for (int c = 0; c < 3; ++c) {
+    const double q[10] = {0, 0, 0.4, 0.8, 0.4, -0.4, -0.8, -0.4, 0, 0};
+    for (int k = 0; k < 10; ++k) p.demo.genes[10 * c + k] = q[k];
+  }
+  p.demo.genes[30] = -0.92;  // period ~ 0.128 s
+  return p;
+}
+
+}  // namespace
+
+std::vector<std::string> preset_names() { return {"direct-sine", "cable-sine", "cable-bezier"}; }
+
+Preset preset(std::string_view name) {
+  if (name == "direct-sine") return direct_sine();
+  if (name == "cable-sine") return cable_sine();
+  if (name == "cable-bezier") return cable_bezier();
+  std::string known;
+  for (const auto& n : preset_names()) known += (known.empty() ? "" : ", ") + n;
+  throw std::invalid_argument("unknown preset '" + std::string(name) + "' (known: " + known + ")");
+}
+
+std::vector<std::pair<std::string, std::string>> settings(const Preset& p) {
+  std::vector<std::pair<std::string, std::string>> out;
+  Preset copy = p;
+  for_each_setting(copy, [&](std::string_view key, std::string_view, const Field& f) {
+    out.emplace_back(std::string(key), text_of(f));
+  });
+  return out;
+}
+
+std::string_view setting_doc(std::string_view key) {
+  static Preset scratch;
+  std::string_view doc;
+  for_each_setting(scratch, [&](std::string_view k, std::string_view d, const Field&) {
+    if (k == key) doc = d;
+  });
+  return doc;
+}
+
+void set_setting(Preset& p, std::string_view key, std::string_view value) {
+  bool found = false;
+  for_each_setting(p, [&](std::string_view k, std::string_view, const Field& f) {
+    if (k == key) {
+      set_field(f, key, value);
+      found = true;
+    }
+  });
+  if (!found) {
+    throw std::invalid_argument("unknown setting '" + std::string(key) +
+                                "' (see `orni presets show PRESET`)");
+  }
+}
+
+void apply_override(Preset& p, std::string_view assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string_view::npos || eq == 0) {
+    throw std::invalid_argument("override '" + std::string(assignment) +
+                                "' is not of the form key=value");
+  }
+  set_setting(p, assignment.substr(0, eq), assignment.substr(eq + 1));
+}
+
+}  // namespace orni::sim

@@ -1,0 +1,5 @@
+# Test suites mirror the source tree: one executable per layer.
+include(GoogleTest)
+add_subdirectory(evolve)
+add_subdirectory(sim)
+add_subdirectory(apps)

@@ -1,0 +1,168 @@
+// The two actuation models: joints, limits, and the fast cable model against the literal one.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "sim/evaluate.hpp"
+#include "sim/presets.hpp"
+#include "sim/stand.hpp"
+
+namespace orni::sim {
+namespace {
+
+TEST(Direct, WingTurnedAtConstantRateGetsHandIntegratedDrag) {
+  Preset p = preset("direct-sine");
+  p.model.gravity_mps2 = 0;
+  StandPlant stand(p.model, p.flight.dt_s);
+  // Flap at 3 rad/s: each wing turns about its root, v_perp(s) = 3 s, so each gets
+  // 0.5 * 1.2 * 1.28 * 0.21 * 9 * 0.49 / 3 = 0.2370816 N along its normal whatever its angle;
+  // tilted by the flap angle, the four sum to 4 * 0.2370816 * cos(angle), straight down.
+  double angle = 0;
+  for (int k = 0; k < 150; ++k) {
+    const StandReading r = stand.step({3.0, 0, 0});
+    if (k >= 2) {  // the first step spins the wings up; the force is from the step's start
+      EXPECT_NEAR(r.state.actuator_rate[0], 3.0, 1e-6) << k;
+      EXPECT_NEAR(r.state.aero_force_N.z(), -4 * 0.2370816 * std::cos(angle), 1e-6) << k;
+      EXPECT_NEAR(r.state.aero_force_N.head<2>().norm(), 0.0, 1e-9) << k;
+    }
+    angle = r.state.actuator_pos[0];
+  }
+  // 148 steps at 3 rad/s after the spin-up: about 0.89 rad up.
+  EXPECT_NEAR(stand.last().state.actuator_pos[0], 3.0 * 0.3, 0.02);
+}
+
+TEST(Direct, EveryAxisStaysInsideItsLimit) {
+  Preset p = preset("direct-sine");
+  p.model.gravity_mps2 = 0;
+  for (int axis = 0; axis < 3; ++axis) {
+    for (double sign : {1.0, -1.0}) {
+      StandPlant stand(p.model, p.flight.dt_s);
+      evolve::ChannelValues cmd{};
+      cmd[axis] = sign * 10.0;  // reaches the 88 deg stop in about 0.15 s
+      double extreme = 0;
+      for (int k = 0; k < 500; ++k) {
+        extreme = std::max(extreme, std::abs(stand.step(cmd).state.actuator_pos[axis]));
+      }
+      EXPECT_LT(extreme, p.model.direct.angle_limit_rad + 0.02) << axis << " " << sign;
+      EXPECT_GT(extreme, p.model.direct.angle_limit_rad - 0.02) << axis << " " << sign;
+    }
+  }
+}
+
+TEST(Direct, TorqueLimitBoundsTheSpinUp) {
+  Preset p = preset("direct-sine");
+  p.model.gravity_mps2 = 0;
+  StandPlant stand(p.model, p.flight.dt_s);
+  // Asked for 1000 rad/s, the 1 N m flap motor can give one step's worth of acceleration:
+  // the wing about its root, I = m (L^2/3 + t^2/12) = 0.005 (0.49/3 + 0.004^2/12)
+  // = 8.1667e-4 kg m^2, so omega = 1 * 0.002 / I = 2.449 rad/s.
+  const StandReading r = stand.step({1000.0, 0, 0});
+  EXPECT_NEAR(r.state.actuator_rate[0], 0.002 / 8.1667e-4, 0.01);
+}
+
+TEST(Cable, ExtensionStaysInsideTheRange) {
+  Preset p = preset("cable-bezier");
+  p.model.gravity_mps2 = 0;
+  for (double sign : {1.0, -1.0}) {
+    StandPlant stand(p.model, p.flight.dt_s);
+    double extreme[3] = {0, 0, 0};
+    for (int k = 0; k < 300; ++k) {
+      const StandReading r = stand.step({sign * 0.5, sign * 0.5, sign * 0.5});
+      for (int a = 0; a < 3; ++a) {
+        extreme[a] = std::max(extreme[a], std::abs(r.state.actuator_pos[a]));
+      }
+    }
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_LT(extreme[a], 0.03 + 0.002) << a;
+      EXPECT_GT(extreme[a], 0.03 - 0.002) << a;
+    }
+  }
+}
+
+TEST(Cable, ForceLimitBoundsTheSpinUp) {
+  // The same step asked of 6 N and of 50 N actuators: the speed reached in one step scales
+  // with the force limit while neither reaches the command.
+  double rate[2];
+  int i = 0;
+  for (double force : {6.0, 50.0}) {
+    Preset p = preset("cable-sine");
+    p.model.gravity_mps2 = 0;
+    p.model.cable.max_force_N = force;
+    StandPlant stand(p.model, p.flight.dt_s);
+    rate[i++] = stand.step({100.0, 0, 0}).state.actuator_rate[0];
+  }
+  EXPECT_LT(rate[1], 100.0);
+  EXPECT_NEAR(rate[1] / rate[0], 50.0 / 6.0, 0.05 * 50.0 / 6.0);
+}
+
+TEST(Cable, BodyCounts) {
+  Preset p = preset("cable-sine");
+  World w1(9.81), w2(9.81);
+  Ornithopter fast(w1, p.model, Vec3::Zero(), false);
+  p.model.actuation = Actuation::cable_literal;
+  Ornithopter literal(w2, p.model, Vec3::Zero(), false);
+  EXPECT_EQ(fast.body_count(), 5);
+  EXPECT_EQ(literal.body_count(), 29);
+}
+
+// Wing 0's tip relative to the body, in the body frame.
+Vec3 tip_in_body(const Ornithopter& o) {
+  const WingPose w = o.wing_pose(0);
+  const dReal* R = dBodyGetRotation(o.body());
+  Mat3 Rb;
+  Rb << R[0], R[1], R[2], R[4], R[5], R[6], R[8], R[9], R[10];
+  const dReal* b = dBodyGetPosition(o.body());
+  return Rb.transpose() * (w.root + w.span_m * w.span_dir - Vec3(b[0], b[1], b[2]));
+}
+
+TEST(Cable, FastModelMatchesTheLiteralStrutsWithinFivePercent) {
+  // Reference pattern: 3 Hz, centred strokes of +-2.1, 1.6, 1.6 cm (inside the +-3 cm range and
+  // the force limit), the third actuator in antiphase
+  // (cable-bezier: 50 N); flown free for one second, the literal struts of 0.1 g halves.
+  Preset p = preset("cable-bezier");
+  p.pattern = evolve::PatternKind::sine;
+  p.ranges.amplitude_max = 1.0;
+  p.ranges.freq_min_hz = 3.0;
+  p.ranges.freq_max_hz = 3.0;
+  p.model.cable.strut_mass_kg = 1e-4;
+  const evolve::Pattern pat = evolve::Pattern::decode(
+      p.pattern, evolve::Genome{{-0.2, 0.5, -0.4, 0.5, -0.4, -0.5, 0.0}}, p.ranges);
+
+  ModelSpec literal_spec = p.model;
+  literal_spec.actuation = Actuation::cable_literal;
+  World wf(p.model.gravity_mps2), wl(p.model.gravity_mps2);
+  Ornithopter fast(wf, p.model, Vec3(0, 0, 10), false);
+  Ornithopter literal(wl, literal_spec, Vec3(0, 0, 10), false);
+  const double dt = p.flight.dt_s;
+  Vec3 lo = Vec3::Constant(1e9), hi = Vec3::Constant(-1e9);
+  double worst = 0;
+  double worst_ext = 0, ext_range = 0;
+  for (int k = 0; k < 500; ++k) {
+    const auto cmd = pat.velocity(k * dt);
+    fast.apply(cmd);
+    literal.apply(cmd);
+    wf.step(dt);
+    wl.step(dt);
+    const Vec3 a = tip_in_body(fast), b = tip_in_body(literal);
+    lo = lo.cwiseMin(b);
+    hi = hi.cwiseMax(b);
+    worst = std::max(worst, (a - b).norm());
+    StepState sf, sl;
+    fast.observe(sf);
+    literal.observe(sl);
+    for (int c = 0; c < 3; ++c) {
+      worst_ext = std::max(worst_ext, std::abs(sf.actuator_pos[c] - sl.actuator_pos[c]));
+      ext_range = std::max(ext_range, std::abs(sl.actuator_pos[c]));
+    }
+  }
+  const double travel = (hi - lo).norm();
+  EXPECT_GT(travel, 0.2);  // the wing really moves
+  RecordProperty("tip_error_fraction", std::to_string(worst / travel));
+  RecordProperty("extension_error_fraction", std::to_string(worst_ext / ext_range));
+  EXPECT_LT(worst / travel, 0.05) << "tip error " << worst << " m over " << travel << " m";
+  EXPECT_LT(worst_ext / ext_range, 0.05) << worst_ext << " of " << ext_range;
+}
+
+}  // namespace
+}  // namespace orni::sim
