@@ -169,9 +169,10 @@ int main(int argc, char** argv) {
 
   std::string show;
   std::vector<std::string> show_overrides;
-  auto* presets = app.add_subcommand("presets", "list presets, or show one's settings");
-  presets->add_option("name", show, "preset to show");
-  presets->add_option("--set", show_overrides, "override a setting, key=value (repeatable)");
+  auto* presets = app.add_subcommand("presets", "list the presets");
+  auto* presets_show = presets->add_subcommand("show", "show every setting of a preset");
+  presets_show->add_option("name", show, "preset to show")->required();
+  presets_show->add_option("--set", show_overrides, "override a setting, key=value (repeatable)");
 
   try {
     app.parse(argc, argv);

@@ -103,7 +103,7 @@ Pattern Pattern::decode(PatternKind kind, const Genome& genome, const PatternRan
     // q0, q9, then spread the slope mismatch e = q1 + q8 - 2 p0 evenly over q1 and q8 (the
     // least-squares correction given p0). p2..p7 are q2..q7 unchanged. An already-closed q is
     // left as is (e = 0). p1 and p8 may leave [-velocity_max, velocity_max] slightly (by at most
-    // velocity_max): accepted, the actuator model clamps what it cannot follow.
+    // velocity_max): accepted: the actuators' force or torque limit bounds what the wing follows.
     auto& pts = p.points_[c];
     pts = q;
     const double p0 = 0.5 * (q[0] + q[kDegree]);

@@ -174,7 +174,9 @@ Preset cable_sine() {
   p.flight.duration_s = 4.0;
   p.flight.dt_s = 0.002;
   p.evolution = {100, 80, 1.0};
-  p.demo.genes = {-0.9, 0.0, -0.9, 0.5, -0.9, 0.5, -0.6};
+  // Demonstration: the best of 150 random genomes that completes its 4 s (most random cable-sine
+  // genomes saturate their 6 N actuators and tip the body over); it slows the fall, no more.
+  p.demo.genes = {0.63, -0.49, 0.68, 0.35, -0.83, -0.97, -0.97};
   return p;
 }
 
@@ -194,13 +196,11 @@ Preset cable_bezier() {
   p.flight.duration_s = 4.0;
   p.flight.dt_s = 0.002;
   p.evolution = {100, 73, 1.0};
-  // Demonstration: one velocity pulse per period on all three actuators, 6 Hz.
-  p.demo.genes.assign(evolve::gene_count(PatternKind::bezier), 0.0);
-  for (int c = 0; c < 3; ++c) {
-    const double q[10] = {0, 0, 0.4, 0.8, 0.4, -0.4, -0.8, -0.4, 0, 0};
-    for (int k = 0; k < 10; ++k) p.demo.genes[10 * c + k] = q[k];
-  }
-  p.demo.genes[30] = -0.92;  // period ~ 0.128 s
+  // Demonstration: the best of 80 random genomes (it completes and slows the fall to 23 m in
+  // 4 s against 78 m in free fall; flying is the GA's job).
+  p.demo.genes = {0.41,  0.36,  0.09,  -0.56, 0.95,  0.6,   0.03, -0.55, 0.3,  -0.21, 0.15,
+                  -0.36, 0.26,  -0.88, -0.4,  0.94,  0.75,  -0.39, 0.72, -0.38, 0.88, 0.49,
+                  -0.17, -0.5,  -0.98, 0.76,  -0.92, 0.64,  0.92,  0.14, -0.66};
   return p;
 }
 

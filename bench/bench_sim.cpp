@@ -1,0 +1,269 @@
+// Simulator benchmarks (docs/performance.md).
+//
+//  BM_Evaluate/<model>   one full sim::evaluate of a 1 s flight (500 steps at 2 ms): world and
+//                        ornithopter construction, pattern, actuators, aero, world step,
+//                        observation, explosion checks, metrics.
+//  BM_BareStep/<model>   the same bodies and joints, actuators configured once with the
+//                        pattern's command at t = 0, then only World::step, 500 steps per run
+//                        (construction outside the timing). What ODE alone costs.
+//  BM_Build/<model>      World + Ornithopter construction and destruction (part of Evaluate).
+//  BM_Aero/...           the aerodynamic force of one wing.
+//  BM_PatternVelocity/.. one velocity command of a decoded pattern.
+//
+// bench/overhead.py turns the Evaluate and BareStep medians into the per-model overhead table.
+#include <benchmark/benchmark.h>
+
+#include <array>
+#include <cmath>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "evolve/pattern.hpp"
+#include "sim/aero.hpp"
+#include "sim/evaluate.hpp"
+#include "sim/ode.hpp"
+#include "sim/ornithopter.hpp"
+#include "sim/presets.hpp"
+
+namespace {
+
+using orni::evolve::Genome;
+using orni::evolve::Pattern;
+using orni::evolve::PatternKind;
+using orni::sim::Actuation;
+using orni::sim::AeroModel;
+using orni::sim::FlightSpec;
+using orni::sim::ModelSpec;
+using orni::sim::Outcome;
+using orni::sim::Vec3;
+
+constexpr double kDuration_s = 1.0;
+
+struct Case {
+  const char* name;
+  const char* preset;
+  Actuation actuation;
+  AeroModel aero;
+};
+
+constexpr std::array<Case, 4> kCases{{
+    {"direct", "direct-sine", Actuation::direct, AeroModel::paper},
+    {"direct_blade_element", "direct-sine", Actuation::direct, AeroModel::blade_element},
+    {"cable", "cable-sine", Actuation::cable, AeroModel::paper},
+    {"cable_literal", "cable-sine", Actuation::cable_literal, AeroModel::paper},
+}};
+
+// The model, flight and pattern of one case, chosen once (outside any timing).
+struct Setup {
+  ModelSpec model;
+  FlightSpec flight;
+  std::optional<Pattern> pattern;
+  std::string label;  // which pattern, and how the bare run ends
+  std::string error;  // non-empty: the case cannot be benchmarked
+  long steps = 0;
+};
+
+Setup make_setup(const Case& c) {
+  Setup s;
+  orni::sim::Preset p = orni::sim::preset(c.preset);
+  s.model = p.model;
+  s.model.actuation = c.actuation;
+  s.model.aero.model = c.aero;
+  s.model.aero.strips = 8;
+  s.flight = p.flight;
+  s.flight.duration_s = kDuration_s;
+  s.steps = std::lround(s.flight.duration_s / s.flight.dt_s);
+
+  // The preset's demonstration if it completes the 1 s flight, else the still pattern
+  // (all amplitudes 0: the actuators hold the wings while the body falls).
+  const Pattern demo = Pattern::decode(p.pattern, p.demo, p.ranges);
+  const orni::sim::Evaluation ev = orni::sim::evaluate(s.model, s.flight, demo);
+  if (ev.outcome == Outcome::completed) {
+    s.pattern = demo;
+    s.label = "demo";
+  } else {
+    const Genome still{{-1, 0, -1, 0, -1, 0, 0}};
+    const Pattern st = Pattern::decode(PatternKind::sine, still, p.ranges);
+    const orni::sim::Evaluation ev2 = orni::sim::evaluate(s.model, s.flight, st);
+    if (ev2.outcome != Outcome::completed) {
+      s.error = "demo and still patterns both explode: " + ev2.reason;
+      return s;
+    }
+    s.pattern = st;
+    s.label = "still (demo: " + std::string(orni::sim::to_string(ev.outcome)) + ")";
+  }
+
+  // The bare run once, to say how it ends (explosion checks are not part of its timing).
+  orni::sim::World w(s.model.gravity_mps2);
+  orni::sim::Ornithopter o(w, s.model, Vec3(0, 0, 10), false);
+  o.apply(s.pattern->velocity(0.0));
+  try {
+    for (long i = 0; i < s.steps; ++i) w.step(s.flight.dt_s);
+  } catch (const orni::sim::OdeError& e) {
+    s.error = std::string("bare step: ") + e.what();
+    return s;
+  }
+  std::string detail;
+  const Outcome bare = o.check(s.flight, detail);
+  if (bare == Outcome::non_finite) {
+    s.error = "bare step: state not finite after 1 s";
+    return s;
+  }
+  s.label += "; bare end: " + std::string(orni::sim::to_string(bare));
+  return s;
+}
+
+const Setup& setup(std::size_t i) {
+  static std::array<std::optional<Setup>, kCases.size()> cache;
+  if (!cache[i]) cache[i] = make_setup(kCases[i]);
+  return *cache[i];
+}
+
+void set_step_counters(benchmark::State& state, double steps) {
+  state.counters["steps_per_s"] = benchmark::Counter(steps, benchmark::Counter::kIsRate);
+  // kIsRate | kInvert: seconds per step (the console prints it with an SI prefix, e.g. 7.0us).
+  state.counters["s_per_step"] =
+      benchmark::Counter(steps, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+}
+
+void BM_Evaluate(benchmark::State& state, std::size_t i) {
+  const Setup& s = setup(i);
+  if (!s.error.empty()) {
+    state.SkipWithError(s.error.c_str());
+    return;
+  }
+  long steps = 0;
+  for (auto _ : state) {
+    const orni::sim::Evaluation ev = orni::sim::evaluate(s.model, s.flight, *s.pattern);
+    steps += ev.metrics.steps;
+    benchmark::DoNotOptimize(ev.fitness);
+  }
+  set_step_counters(state, static_cast<double>(steps));
+  state.SetLabel(s.label);
+}
+
+void BM_BareStep(benchmark::State& state, std::size_t i) {
+  const Setup& s = setup(i);
+  if (!s.error.empty()) {
+    state.SkipWithError(s.error.c_str());
+    return;
+  }
+  const double dt = s.flight.dt_s;
+  const orni::evolve::ChannelValues cmd = s.pattern->velocity(0.0);
+  long steps = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    auto w = std::make_unique<orni::sim::World>(s.model.gravity_mps2);
+    auto o = std::make_unique<orni::sim::Ornithopter>(*w, s.model, Vec3(0, 0, 10), false);
+    o->apply(cmd);
+    state.ResumeTiming();
+    for (long k = 0; k < s.steps; ++k) w->step(dt);
+    state.PauseTiming();
+    steps += s.steps;
+    o.reset();
+    w.reset();
+    state.ResumeTiming();
+  }
+  set_step_counters(state, static_cast<double>(steps));
+  state.SetLabel(s.label);
+}
+
+void BM_Build(benchmark::State& state, std::size_t i) {
+  const Setup& s = setup(i);
+  if (!s.error.empty()) {
+    state.SkipWithError(s.error.c_str());
+    return;
+  }
+  for (auto _ : state) {
+    orni::sim::World w(s.model.gravity_mps2);
+    orni::sim::Ornithopter o(w, s.model, Vec3(0, 0, 10), false);
+    benchmark::DoNotOptimize(o.body());
+  }
+}
+
+// A wing 0.3 rad out of the horizontal and slightly pitched: no zero components.
+orni::sim::WingPose bench_pose() {
+  const orni::sim::Mat3 R =
+      (Eigen::AngleAxisd(0.3, Vec3::UnitX()) * Eigen::AngleAxisd(0.2, Vec3::UnitY())).matrix();
+  orni::sim::WingPose p;
+  p.chord_dir = R.col(0);
+  p.span_dir = R.col(1);
+  p.normal = R.col(2);
+  p.span_m = 0.70;
+  p.chord_m = 0.30;
+  p.root = Vec3(0.15, 0.05, 10.0);
+  return p;
+}
+
+void BM_AeroPaper(benchmark::State& state) {
+  const orni::sim::AeroSpec aero;
+  orni::sim::WingPose pose = bench_pose();
+  Vec3 omega(3.0, 1.0, -2.0);
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(pose);
+    benchmark::DoNotOptimize(omega);
+    Vec3 f = orni::sim::paper_drag_N(aero, pose, omega);
+    benchmark::DoNotOptimize(f);
+  }
+}
+
+void BM_AeroBladeElement(benchmark::State& state, bool robofly) {
+  orni::sim::AeroSpec aero;
+  aero.model = AeroModel::blade_element;
+  aero.strips = 8;
+  aero.robofly = robofly;
+  orni::sim::WingPose pose = bench_pose();
+  Vec3 vel(0.5, -0.2, 1.5);
+  Vec3 omega(3.0, 1.0, -2.0);
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(pose);
+    benchmark::DoNotOptimize(vel);
+    benchmark::DoNotOptimize(omega);
+    Vec3 total = Vec3::Zero();
+    orni::sim::blade_element_forces(aero, pose, vel, omega,
+                                    [&](const Vec3& p, const Vec3& f) {
+                                      benchmark::DoNotOptimize(p);
+                                      total += f;
+                                    });
+    benchmark::DoNotOptimize(total);
+  }
+}
+
+void BM_PatternVelocity(benchmark::State& state, const char* preset_name) {
+  const orni::sim::Preset p = orni::sim::preset(preset_name);
+  const Pattern pattern = Pattern::decode(p.pattern, p.demo, p.ranges);
+  double t = 0;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(t);
+    orni::evolve::ChannelValues v = pattern.velocity(t);
+    benchmark::DoNotOptimize(v);
+    t += 0.002;
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  for (std::size_t i = 0; i < kCases.size(); ++i) {
+    const std::string n = kCases[i].name;
+    benchmark::RegisterBenchmark(("BM_Evaluate/" + n).c_str(), BM_Evaluate, i)
+        ->Unit(benchmark::kMillisecond);
+    benchmark::RegisterBenchmark(("BM_BareStep/" + n).c_str(), BM_BareStep, i)
+        ->Unit(benchmark::kMillisecond);
+    benchmark::RegisterBenchmark(("BM_Build/" + n).c_str(), BM_Build, i)
+        ->Unit(benchmark::kMicrosecond);
+  }
+  benchmark::RegisterBenchmark("BM_Aero/paper", BM_AeroPaper);
+  benchmark::RegisterBenchmark("BM_Aero/blade_element", BM_AeroBladeElement, false);
+  benchmark::RegisterBenchmark("BM_Aero/blade_element_robofly", BM_AeroBladeElement, true);
+  benchmark::RegisterBenchmark("BM_PatternVelocity/sine", BM_PatternVelocity, "direct-sine");
+  benchmark::RegisterBenchmark("BM_PatternVelocity/bezier", BM_PatternVelocity, "cable-bezier");
+
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

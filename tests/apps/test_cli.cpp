@@ -1,0 +1,133 @@
+// The `orni` command as a user meets it: exit codes, one-line errors, files left behind.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Result {
+  int status;
+  std::string out, err;
+};
+
+class Cli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("orni_cli_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  std::string path(const std::string& name) const { return (dir_ / name).string(); }
+  void write(const std::string& name, const std::string& text) const {
+    std::ofstream(path(name)) << text;
+  }
+  static std::string slurp(const std::string& p) {
+    std::ifstream in(p);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  }
+  Result run(const std::string& args) const {
+    const std::string cmd = std::string(ORNI_BINARY) + " " + args + " >" + path("out") + " 2>" +
+                            path("err") + " </dev/null";
+    const int raw = std::system(cmd.c_str());
+    return {WIFEXITED(raw) ? WEXITSTATUS(raw) : -1, slurp(path("out")), slurp(path("err"))};
+  }
+  // A user error: exit 2, exactly one line on stderr that contains `what`.
+  void expect_usage_error(const std::string& args, const std::string& what) const {
+    const Result r = run(args);
+    EXPECT_EQ(r.status, 2) << args;
+    EXPECT_NE(r.err.find(what), std::string::npos) << args << " -> " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << " -> " << r.err;
+    EXPECT_EQ(r.err.rfind("orni: ", 0), 0u) << r.err;
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(Cli, BadFlagsAndValuesAreOneLineErrorsWithExitTwo) {
+  expect_usage_error("", "subcommand");
+  expect_usage_error("simulate --bogus", "--bogus");
+  expect_usage_error("simulate --preset hover", "unknown preset 'hover'");
+  expect_usage_error("simulate --set aero.cd=1", "unknown setting 'aero.cd'");
+  expect_usage_error("simulate --set flight.dt_s=-1", "flight.dt_s");
+  expect_usage_error("simulate --set flight.dt_s", "key=value");
+  expect_usage_error("simulate --stand -3", "--stand");
+  expect_usage_error("presets show nope", "unknown preset");
+}
+
+TEST_F(Cli, BadGenomeFilesAreNamedWithWhatIsWrong) {
+  expect_usage_error("simulate --genome " + path("missing.json"), "cannot be opened");
+  write("junk.json", "{\"genes\": [0.1, ");
+  expect_usage_error("simulate --genome " + path("junk.json"), "not valid JSON");
+  write("short.json", "{\"genes\": [0.1, 0.2]}");
+  expect_usage_error("simulate --genome " + path("short.json"), "2 genes, pattern needs 7");
+  write("range.json", "{\"genes\": [0, 0, 0, 1.5, 0, 0, 0]}");
+  expect_usage_error("simulate --genome " + path("range.json"), "gene 3 is 1.5");
+  write("text.json", "{\"genes\": [0, 0, \"x\", 0, 0, 0, 0]}");
+  expect_usage_error("simulate --genome " + path("text.json"), "gene 2 is not a number");
+  write("kind.json", "{\"pattern\": \"bezier\", \"genes\": [0, 0, 0, 0, 0, 0, 0]}");
+  expect_usage_error("simulate --genome " + path("kind.json"), "needs sine");
+  write("array.json", "[1, 2]");
+  expect_usage_error("simulate --genome " + path("array.json"), "JSON object");
+}
+
+TEST_F(Cli, FailedRunLeavesAnExistingTraceUntouched) {
+  write("trace.csv", "precious\n");
+  write("short.json", "{\"genes\": [0.1]}");
+  const Result r = run("simulate --genome " + path("short.json") + " --trace " + path("trace.csv"));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_EQ(slurp(path("trace.csv")), "precious\n");
+}
+
+TEST_F(Cli, SimulateWritesTraceAndJson) {
+  write("g.json", "{\"pattern\": \"sine\", \"genes\": [-0.5, -0.5, -1, 0, -0.6, 0, -0.6]}");
+  const Result r = run("simulate --genome " + path("g.json") + " --set flight.duration_s=0.1 --json" +
+                    " --trace " + path("trace.csv"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["outcome"], "completed");
+  EXPECT_EQ(j["steps"], 50);
+  EXPECT_NEAR(j["flap_frequency_hz"].get<double>(), 1.2, 1e-12);
+  const std::string trace = slurp(path("trace.csv"));
+  EXPECT_EQ(trace.rfind("t_s,body_x_m", 0), 0u);
+  EXPECT_EQ(std::count(trace.begin(), trace.end(), '\n'), 51);  // header + one row a step
+  EXPECT_FALSE(fs::exists(path("trace.csv.tmp")));
+}
+
+TEST_F(Cli, DefaultRunPrintsMetricsAndStandRunPrintsForces) {
+  Result r = run("simulate --set flight.duration_s=0.5");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("fitness"), std::string::npos);
+  EXPECT_NE(r.out.find("max lift"), std::string::npos);
+  r = run("simulate --preset cable-bezier --stand 3 --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_GT(j["cycles"].get<int>(), 3);
+  EXPECT_NEAR(j["weight_N"].get<double>(), 0.310 * 9.81, 1e-9);
+}
+
+TEST_F(Cli, PresetsListAndShow) {
+  Result r = run("presets");
+  ASSERT_EQ(r.status, 0);
+  for (const char* n : {"direct-sine", "cable-sine", "cable-bezier"}) {
+    EXPECT_NE(r.out.find(n), std::string::npos) << n;
+  }
+  r = run("presets show cable-sine --set cable.max_force_N=7");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("cable.max_force_N            7"), std::string::npos) << r.out;
+}
+
+}  // namespace
