@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "apps/commands.hpp"
 #include "apps/genome_file.hpp"
 #include "apps/trace_csv.hpp"
 #include "sim/evaluate.hpp"
@@ -16,10 +17,7 @@ namespace {
 
 using namespace orni;
 
-// A user error: bad flag, file or value. One line on stderr, exit status 2.
-struct UsageError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
+using app::UsageError;
 
 sim::Preset load_preset(const std::string& name, const std::vector<std::string>& overrides) {
   try {
@@ -174,6 +172,33 @@ int main(int argc, char** argv) {
   presets_show->add_option("name", show, "preset to show")->required();
   presets_show->add_option("--set", show_overrides, "override a setting, key=value (repeatable)");
 
+  app::EvolveArgs ea;
+  auto* evolve = app.add_subcommand("evolve", "evolve a wing-beat pattern in simulation");
+  evolve->add_option("--preset", ea.preset, "preset (orni presets lists them)");
+  evolve->add_option("--generations", ea.generations, "generations (default: the preset's)")
+      ->check(CLI::PositiveNumber);
+  evolve->add_option("--population", ea.population, "individuals (default: the preset's)")
+      ->check(CLI::Range(2, 1000000));
+  evolve->add_option("--seed", ea.seed, "random seed (default 1)");
+  evolve->add_option("--threads", ea.threads, "worker threads (default: all cores)")
+      ->check(CLI::Range(0, 4096));
+  evolve->add_option("--out", ea.out, "output directory (default runs/PRESET-sSEED)");
+  evolve->add_option("--resume", ea.resume, "continue the run in this journal (run.db)");
+  evolve->add_option("--set", ea.overrides, "override a setting, key=value (repeatable)");
+  evolve->add_option("--batch", ea.batch, "genomes per journal transaction (default 4/thread)")
+      ->check(CLI::Range(1, 1000000));
+
+  std::string report_db, report_out;
+  auto* report = app.add_subcommand("report", "regenerate a run's files from its journal");
+  report->add_option("journal", report_db, "the run's run.db")->required();
+  report->add_option("--out", report_out, "output directory (default: beside the journal)");
+
+  std::string replay_file, replay_out;
+  auto* replay = app.add_subcommand("replay", "re-simulate a best.json: strip, figures, trace");
+  replay->add_option("best", replay_file, "a best.json (or any genome file with a preset)")
+      ->required();
+  replay->add_option("--out", replay_out, "output directory (default: beside the file)");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -187,6 +212,9 @@ int main(int argc, char** argv) {
   try {
     if (*simulate) return run_simulate(sa);
     if (*presets) return run_presets(show, show_overrides);
+    if (*evolve) return app::run_evolve(ea);
+    if (*report) return app::run_report(report_db, report_out);
+    if (*replay) return app::run_replay(replay_file, replay_out);
   } catch (const UsageError& e) {
     std::fprintf(stderr, "orni: %s\n", e.what());
     return 2;

@@ -6,6 +6,10 @@
 //  BM_BareStep/<model>   the same bodies and joints, actuators configured once with the
 //                        pattern's command at t = 0, then only World::step, 500 steps per run
 //                        (construction outside the timing). What ODE alone costs.
+//  BM_Paired/<model>     one Evaluate and one BareStep run alternated, each timed by the thread
+//                        CPU clock; their ratio is robust to a machine whose speed drifts.
+//  BM_StepWork/<model>   our per-step work alone (pattern, actuators, aero, observe, checks) on
+//                        a frozen state, no world step.
 //  BM_Build/<model>      World + Ornithopter construction and destruction (part of Evaluate).
 //  BM_Aero/...           the aerodynamic force of one wing.
 //  BM_PatternVelocity/.. one velocity command of a decoded pattern.
@@ -15,6 +19,7 @@
 
 #include <array>
 #include <cmath>
+#include <ctime>
 #include <memory>
 #include <optional>
 #include <string>
@@ -97,7 +102,7 @@ Setup make_setup(const Case& c) {
 
   // The bare run once, to say how it ends (explosion checks are not part of its timing).
   orni::sim::World w(s.model.gravity_mps2);
-  orni::sim::Ornithopter o(w, s.model, Vec3(0, 0, 10), false);
+  orni::sim::Ornithopter o(w, s.model, Vec3(0, 0, s.flight.start_height_m), false);
   o.apply(s.pattern->velocity(0.0));
   try {
     for (long i = 0; i < s.steps; ++i) w.step(s.flight.dt_s);
@@ -156,7 +161,8 @@ void BM_BareStep(benchmark::State& state, std::size_t i) {
   for (auto _ : state) {
     state.PauseTiming();
     auto w = std::make_unique<orni::sim::World>(s.model.gravity_mps2);
-    auto o = std::make_unique<orni::sim::Ornithopter>(*w, s.model, Vec3(0, 0, 10), false);
+    auto o = std::make_unique<orni::sim::Ornithopter>(*w, s.model,
+                                                      Vec3(0, 0, s.flight.start_height_m), false);
     o->apply(cmd);
     state.ResumeTiming();
     for (long k = 0; k < s.steps; ++k) w->step(dt);
@@ -170,6 +176,80 @@ void BM_BareStep(benchmark::State& state, std::size_t i) {
   state.SetLabel(s.label);
 }
 
+double thread_cpu_s() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+// Evaluate and bare step alternated one run each, timed by the thread's CPU clock: both see the
+// same machine state, so their ratio holds on a shared machine whose speed drifts between
+// (and during) benchmarks. Counters: us per step of each, and overhead % = eval / bare - 1.
+void BM_Paired(benchmark::State& state, std::size_t i) {
+  const Setup& s = setup(i);
+  if (!s.error.empty()) {
+    state.SkipWithError(s.error.c_str());
+    return;
+  }
+  const double dt = s.flight.dt_s;
+  const orni::evolve::ChannelValues cmd = s.pattern->velocity(0.0);
+  double eval_s = 0, bare_s = 0;
+  long eval_steps = 0, bare_steps = 0;
+  for (auto _ : state) {
+    double t0 = thread_cpu_s();
+    const orni::sim::Evaluation ev = orni::sim::evaluate(s.model, s.flight, *s.pattern);
+    eval_s += thread_cpu_s() - t0;
+    eval_steps += ev.metrics.steps;
+    benchmark::DoNotOptimize(ev.fitness);
+
+    orni::sim::World w(s.model.gravity_mps2);
+    orni::sim::Ornithopter o(w, s.model, Vec3(0, 0, s.flight.start_height_m), false);
+    o.apply(cmd);
+    t0 = thread_cpu_s();
+    for (long k = 0; k < s.steps; ++k) w.step(dt);
+    bare_s += thread_cpu_s() - t0;
+    bare_steps += s.steps;
+  }
+  const double e = eval_s / static_cast<double>(eval_steps);
+  const double b = bare_s / static_cast<double>(bare_steps);
+  state.counters["eval_us_per_step"] = e * 1e6;
+  state.counters["bare_us_per_step"] = b * 1e6;
+  state.counters["overhead_pct"] = (e / b - 1) * 100;
+  state.SetLabel(s.label);
+}
+
+// Our per-step work alone, without the world step: pattern command, actuators and aero
+// (apply), observation and explosion checks, on a state frozen 0.2 s into the flight. apply()
+// keeps adding to ODE's force accumulators, which no step consumes; harmless.
+void BM_StepWork(benchmark::State& state, std::size_t i) {
+  const Setup& s = setup(i);
+  if (!s.error.empty()) {
+    state.SkipWithError(s.error.c_str());
+    return;
+  }
+  const double dt = s.flight.dt_s;
+  orni::sim::World w(s.model.gravity_mps2);
+  orni::sim::Ornithopter o(w, s.model, Vec3(0, 0, s.flight.start_height_m), false);
+  orni::sim::StepState st;
+  std::string reason;
+  double t = 0;
+  for (int k = 0; k < 100; ++k, t += dt) {
+    o.apply(s.pattern->velocity(t));
+    w.step(dt);
+  }
+  long steps = 0;
+  for (auto _ : state) {
+    st.command = s.pattern->velocity(t);
+    st.aero_force_N = o.apply(st.command);
+    o.observe(st);
+    Outcome out = o.check(s.flight, reason);
+    benchmark::DoNotOptimize(st);
+    benchmark::DoNotOptimize(out);
+    ++steps;
+  }
+  set_step_counters(state, static_cast<double>(steps));
+}
+
 void BM_Build(benchmark::State& state, std::size_t i) {
   const Setup& s = setup(i);
   if (!s.error.empty()) {
@@ -178,7 +258,7 @@ void BM_Build(benchmark::State& state, std::size_t i) {
   }
   for (auto _ : state) {
     orni::sim::World w(s.model.gravity_mps2);
-    orni::sim::Ornithopter o(w, s.model, Vec3(0, 0, 10), false);
+    orni::sim::Ornithopter o(w, s.model, Vec3(0, 0, s.flight.start_height_m), false);
     benchmark::DoNotOptimize(o.body());
   }
 }
@@ -222,11 +302,10 @@ void BM_AeroBladeElement(benchmark::State& state, bool robofly) {
     benchmark::DoNotOptimize(vel);
     benchmark::DoNotOptimize(omega);
     Vec3 total = Vec3::Zero();
-    orni::sim::blade_element_forces(aero, pose, vel, omega,
-                                    [&](const Vec3& p, const Vec3& f) {
-                                      benchmark::DoNotOptimize(p);
-                                      total += f;
-                                    });
+    orni::sim::blade_element_forces(aero, pose, vel, omega, [&](const Vec3& p, const Vec3& f) {
+      benchmark::DoNotOptimize(p);
+      total += f;
+    });
     benchmark::DoNotOptimize(total);
   }
 }
@@ -252,6 +331,10 @@ int main(int argc, char** argv) {
         ->Unit(benchmark::kMillisecond);
     benchmark::RegisterBenchmark(("BM_BareStep/" + n).c_str(), BM_BareStep, i)
         ->Unit(benchmark::kMillisecond);
+    benchmark::RegisterBenchmark(("BM_Paired/" + n).c_str(), BM_Paired, i)
+        ->Unit(benchmark::kMillisecond);
+    benchmark::RegisterBenchmark(("BM_StepWork/" + n).c_str(), BM_StepWork, i)
+        ->Unit(benchmark::kMicrosecond);
     benchmark::RegisterBenchmark(("BM_Build/" + n).c_str(), BM_Build, i)
         ->Unit(benchmark::kMicrosecond);
   }

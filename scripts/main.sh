@@ -5,4 +5,9 @@ cd "$(dirname "$0")/.."
 scripts/setup.sh
 scripts/build.sh
 BUILD_DIR=${BUILD_DIR:-build}
-exec "$BUILD_DIR/apps/orni" simulate --preset direct-sine "$@"
+# A second run of the default would find its journal: continue it if unfinished, else report.
+out=runs/direct-sine-s1
+if [ -f "$out/run.db" ]; then
+  exec "$BUILD_DIR/apps/orni" evolve --resume "$out/run.db" "$@"
+fi
+exec "$BUILD_DIR/apps/orni" evolve --preset direct-sine --out "$out" "$@"

@@ -12,6 +12,8 @@ packages=(
   libgtest-dev libgmock-dev  # tests
   libbenchmark-dev    # bench/
   libsqlite3-dev      # run journal
+  libcairo2-dev       # figures (SVG and PNG)
+  sqlite3             # inspecting journals by hand
 )
 
 missing=()

@@ -69,10 +69,22 @@ void for_each_setting(Preset& p, F&& f) {
     pos(&p.flight.max_body_spin_radps));
   f("flight.max_joint_gap_m", "explosion: a ball joint separated by more, m",
     pos(&p.flight.max_joint_gap_m));
-  f("evolution.population", "individuals per generation", Field{&p.evolution.population, 2, false});
+  auto& ga = p.evolution.ga;
+  f("evolution.population", "individuals per generation", Field{&ga.population, 2, false});
   f("evolution.generations", "generations to run", Field{&p.evolution.generations, 1, false});
+  f("evolution.parent_fraction", "top fraction that mates", nonneg(&ga.parent_fraction));
+  f("evolution.replaced_fraction", "bottom fraction replaced by offspring",
+    nonneg(&ga.replaced_fraction));
+  f("evolution.crossover_rate", "probability of two-point crossover per mating",
+    nonneg(&ga.crossover_rate));
+  f("evolution.mutations_per_genome", "mean mutated genes per offspring",
+    nonneg(&ga.mutations_per_genome));
   f("evolution.mutation_range", "largest additive mutation, gene units",
-    pos(&p.evolution.mutation_range));
+    pos(&ga.mutation_range));
+  f("evolution.mutation_scale", "exponential scale of mutations, fraction of the range",
+    pos(&ga.mutation_scale));
+  f("evolution.reevaluate_survivors", "evaluate survivors again (noisy evaluators)",
+    Field{&ga.reevaluate_survivors});
 }
 
 std::string format(double v) {
@@ -150,7 +162,9 @@ Preset direct_sine() {
   p.model.direct.max_torque_Nm = 1.0;
   p.flight.duration_s = 10.0;
   p.flight.dt_s = 0.002;
-  p.evolution = {100, 200, 2.0};
+  p.evolution.ga.population = 100;
+  p.evolution.ga.mutation_range = 2.0;
+  p.evolution.generations = 200;
   // Demonstration: 1.2 Hz flapping at 5 rad/s peak starting mid-downstroke (phase -pi/2), no
   // sweep, pitch 4 rad/s in phase so the wing is flat on the downstroke and turned on the
   // upstroke: it climbs about 15 m in 10 s (see docs/simulation.md).
@@ -173,7 +187,9 @@ Preset cable_sine() {
   p.model.cable.range_m = 0.06;
   p.flight.duration_s = 4.0;
   p.flight.dt_s = 0.002;
-  p.evolution = {100, 80, 1.0};
+  p.evolution.ga.population = 100;
+  p.evolution.ga.mutation_range = 1.0;
+  p.evolution.generations = 80;
   // Demonstration: the best of 150 random genomes that completes its 4 s (most random cable-sine
   // genomes saturate their 6 N actuators and tip the body over); it slows the fall, no more.
   p.demo.genes = {0.63, -0.49, 0.68, 0.35, -0.83, -0.97, -0.97};
@@ -195,7 +211,9 @@ Preset cable_bezier() {
   p.model.cable.range_m = 0.06;
   p.flight.duration_s = 4.0;
   p.flight.dt_s = 0.002;
-  p.evolution = {100, 73, 1.0};
+  p.evolution.ga.population = 100;
+  p.evolution.ga.mutation_range = 1.0;
+  p.evolution.generations = 73;
   // Demonstration: the best of 80 random genomes (it completes and slows the fall to 23 m in
   // 4 s against 78 m in free fall; flying is the GA's job).
   p.demo.genes = {0.41,  0.36,  0.09,  -0.56, 0.95,  0.6,   0.03, -0.55, 0.3,  -0.21, 0.15,

@@ -7,6 +7,7 @@
 #include <utility>
 #include <vector>
 
+#include "evolve/ga.hpp"
 #include "evolve/genome.hpp"
 #include "evolve/pattern.hpp"
 #include "sim/model.hpp"
@@ -15,9 +16,8 @@ namespace orni::sim {
 
 // The GA's numbers from the paper, carried by the preset for `orni evolve`.
 struct EvolutionSpec {
-  int population = 100;
+  evolve::GaConfig ga;  // population, fractions, rates, mutation range
   int generations = 200;
-  double mutation_range = 2.0;  // largest additive mutation, in gene units
 };
 
 struct Preset {

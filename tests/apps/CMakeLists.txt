@@ -4,3 +4,14 @@ target_link_libraries(test_cli PRIVATE orni_app_support nlohmann_json::nlohmann_
 target_compile_definitions(test_cli PRIVATE ORNI_BINARY="$<TARGET_FILE:orni>")
 add_dependencies(test_cli orni)
 gtest_discover_tests(test_cli)
+
+add_executable(test_cli_evolve test_cli_evolve.cpp)
+target_link_libraries(test_cli_evolve PRIVATE nlohmann_json::nlohmann_json orni_warnings
+  GTest::gtest_main)
+target_compile_definitions(test_cli_evolve PRIVATE ORNI_BINARY="$<TARGET_FILE:orni>")
+add_dependencies(test_cli_evolve orni)
+gtest_discover_tests(test_cli_evolve PROPERTIES TIMEOUT 300)
+
+add_executable(test_figures test_figures.cpp)
+target_link_libraries(test_figures PRIVATE orni_app_support orni_warnings GTest::gtest_main)
+gtest_discover_tests(test_figures)

@@ -10,9 +10,9 @@ namespace {
 
 TEST(Presets, CarryThePapersNumbers) {
   const Preset d = preset("direct-sine");
-  EXPECT_EQ(d.evolution.population, 100);
+  EXPECT_EQ(d.evolution.ga.population, 100);
   EXPECT_EQ(d.evolution.generations, 200);
-  EXPECT_DOUBLE_EQ(d.evolution.mutation_range, 2.0);
+  EXPECT_DOUBLE_EQ(d.evolution.ga.mutation_range, 2.0);
   EXPECT_DOUBLE_EQ(d.flight.duration_s, 10.0);
   EXPECT_DOUBLE_EQ(d.flight.dt_s, 0.002);
   EXPECT_NEAR(d.model.total_mass_kg(), 0.050, 1e-12);
@@ -26,7 +26,7 @@ TEST(Presets, CarryThePapersNumbers) {
   EXPECT_DOUBLE_EQ(cs.model.cable.max_force_N, 6.0);
   EXPECT_DOUBLE_EQ(cs.model.cable.range_m, 0.06);
   EXPECT_DOUBLE_EQ(cs.flight.duration_s, 4.0);
-  EXPECT_DOUBLE_EQ(cs.evolution.mutation_range, 1.0);
+  EXPECT_DOUBLE_EQ(cs.evolution.ga.mutation_range, 1.0);
   EXPECT_EQ(cs.pattern, evolve::PatternKind::sine);
 
   const Preset cb = preset("cable-bezier");
@@ -35,6 +35,14 @@ TEST(Presets, CarryThePapersNumbers) {
   EXPECT_DOUBLE_EQ(cb.model.cable.max_force_N, 50.0);
   EXPECT_DOUBLE_EQ(cb.flight.duration_s, 4.0);
   EXPECT_EQ(cb.pattern, evolve::PatternKind::bezier);
+  EXPECT_EQ(cs.evolution.generations, 80);
+  EXPECT_EQ(cb.evolution.generations, 73);
+  // GA defaults are the paper's: top 40 % mate, bottom 40 % replaced, crossover 80 %, one
+  // mutation per genome on average.
+  EXPECT_DOUBLE_EQ(d.evolution.ga.parent_fraction, 0.4);
+  EXPECT_DOUBLE_EQ(d.evolution.ga.replaced_fraction, 0.4);
+  EXPECT_DOUBLE_EQ(d.evolution.ga.crossover_rate, 0.8);
+  EXPECT_DOUBLE_EQ(d.evolution.ga.mutations_per_genome, 1.0);
   for (const auto& n : preset_names()) {
     const Preset p = preset(n);
     EXPECT_EQ(p.demo.genes.size(), evolve::gene_count(p.pattern)) << n;

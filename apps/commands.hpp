@@ -1,0 +1,30 @@
+// The subcommands of `orni`, one function each. A UsageError becomes one line and exit 2.
+#pragma once
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace orni::app {
+
+struct UsageError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct EvolveArgs {
+  std::string preset = "direct-sine";
+  std::vector<std::string> overrides;
+  int generations = 0;  // 0: the preset's
+  int population = 0;   // 0: the preset's
+  std::uint64_t seed = 1;
+  int threads = 0;      // 0: all cores
+  std::string out;      // default runs/<preset>-s<seed>
+  std::string resume;   // a run.db to continue
+  int batch = 0;        // 0: 4 per thread
+};
+int run_evolve(const EvolveArgs& a);
+int run_report(const std::string& journal, const std::string& out);
+int run_replay(const std::string& best_json, const std::string& out);
+
+}  // namespace orni::app

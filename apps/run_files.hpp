@@ -1,0 +1,38 @@
+// What a run leaves behind, all of it derivable from the journal alone: generations.csv,
+// best.json and the paper's figures (fitness against generation, the best pattern, its
+// actuator positions, a strip of one flap cycle).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "evolve/journal.hpp"
+#include "sim/presets.hpp"
+
+namespace orni::app {
+
+using ConfigPairs = std::vector<std::pair<std::string, std::string>>;
+
+// A run's config as the journal keeps it: ("preset", name) then every setting.
+ConfigPairs config_pairs(const sim::Preset& p);
+// Rebuilds the preset from a journal's config; throws std::runtime_error naming an unknown
+// setting or value (a journal from another version of orni).
+sim::Preset preset_from_config(const ConfigPairs& config);
+
+// The best ok individual of the whole run (highest fitness, then lowest id); false if none.
+bool best_individual(const evolve::Journal& journal, evolve::Individual& out);
+
+// best.json text for an individual flown with `p`.
+std::string best_json(const sim::Preset& p, const evolve::Individual& ind);
+
+// Writes every output of a run into `dir` (created if missing). Returns the files written.
+std::vector<std::string> write_run_outputs(const evolve::Journal& journal, const std::string& dir);
+
+// Re-simulates a genome: writes <dir>/strip.{svg,png}, pattern and actuator figures and
+// <dir>/trace.csv. Returns the files written.
+std::vector<std::string> write_replay(const sim::Preset& p, const evolve::Genome& genome,
+                                      const std::string& dir);
+
+}  // namespace orni::app

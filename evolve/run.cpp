@@ -1,0 +1,83 @@
+#include "evolve/run.hpp"
+
+#include <chrono>
+#include <stdexcept>
+#include <string>
+
+namespace orni::evolve {
+
+RunStatus run_evolution(Journal& journal, Evaluator& evaluator, const RunSettings& settings,
+                        const std::function<void(const Progress&)>& report,
+                        const std::atomic<bool>& stop) {
+  validate(settings.ga);
+  if (settings.generations < 1) throw std::invalid_argument("generations must be >= 1");
+  if (settings.batch_size < 1) throw std::invalid_argument("batch size must be >= 1");
+  using clock = std::chrono::steady_clock;
+  const auto started = clock::now();
+  const int n = settings.ga.population;
+  // New individuals per later generation: the offspring, plus the survivors when re-evaluated.
+  const std::int64_t per_generation =
+      settings.ga.reevaluate_survivors
+          ? n
+          : static_cast<std::int64_t>(std::lround(settings.ga.replaced_fraction * n));
+
+  Progress p;
+  p.generations = settings.generations;
+  auto elapsed = [&] { return std::chrono::duration<double>(clock::now() - started).count(); };
+
+  int g = journal.last_generation();
+  if (g < 0) {
+    journal.add_generation(initial_population(settings.ga, evaluator.gene_count(), settings.seed,
+                                              journal.next_id()));
+    g = 0;
+  }
+  for (;;) {
+    std::vector<Individual> pop = journal.generation(g);
+    if (static_cast<int>(pop.size()) != n) {
+      throw std::runtime_error("journal generation " + std::to_string(g) + " has " +
+                               std::to_string(pop.size()) + " individuals, the run needs " +
+                               std::to_string(n));
+    }
+    std::vector<const Individual*> pending;
+    for (const auto& ind : pop) {
+      if (!ind.result) pending.push_back(&ind);
+    }
+    p.generation = g;
+    for (std::size_t at = 0; at < pending.size();) {
+      const std::size_t end = std::min(pending.size(), at + settings.batch_size);
+      std::vector<Genome> genomes;
+      for (std::size_t i = at; i < end; ++i) genomes.push_back(pending[i]->genome);
+      const auto t0 = clock::now();
+      std::vector<Result> results = evaluator.evaluate(genomes);
+      if (results.size() != genomes.size()) {
+        throw std::runtime_error("evaluator returned " + std::to_string(results.size()) +
+                                 " results for " + std::to_string(genomes.size()) + " genomes");
+      }
+      std::vector<std::pair<std::int64_t, Result>> rows;
+      for (std::size_t i = at; i < end; ++i) rows.emplace_back(pending[i]->id, std::move(results[i - at]));
+      journal.record_results(rows, std::chrono::duration<double>(clock::now() - t0).count());
+      p.done += static_cast<std::int64_t>(end - at);
+      at = end;
+      p.elapsed_s = elapsed();
+      p.rate_per_s = p.elapsed_s > 0 ? static_cast<double>(p.done) / p.elapsed_s : 0;
+      p.remaining = static_cast<std::int64_t>(pending.size() - at) +
+                    per_generation * (settings.generations - 1 - g);
+      p.eta_s = p.rate_per_s > 0 ? static_cast<double>(p.remaining) / p.rate_per_s : 0;
+      p.generation_finished = false;
+      if (report) report(p);
+      if (stop.load() && at < pending.size()) return RunStatus::stopped;
+    }
+    if (!journal.generation_complete(g)) journal.complete_generation(g);
+    p.generation_finished = true;
+    p.summary = journal.summaries().back();
+    p.elapsed_s = elapsed();
+    if (report) report(p);
+    if (g + 1 >= settings.generations) return RunStatus::finished;
+    if (stop.load()) return RunStatus::stopped;
+    journal.add_generation(next_generation(settings.ga, journal.generation(g), settings.seed,
+                                           journal.next_id()));
+    ++g;
+  }
+}
+
+}  // namespace orni::evolve

@@ -1,0 +1,82 @@
+#include "sim/sim_evaluator.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <exception>
+#include <stdexcept>
+#include <thread>
+
+#include "sim/evaluate.hpp"
+
+namespace orni::sim {
+
+SimEvaluator::SimEvaluator(const Preset& preset, int threads) : preset_(preset) {
+  if (threads < 0) throw std::invalid_argument("threads must be >= 0");
+  threads_ = threads > 0 ? threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  ensure_ode_ready();  // dInitODE2 before any worker starts
+}
+
+std::size_t SimEvaluator::gene_count() const { return evolve::gene_count(preset_.pattern); }
+
+std::string SimEvaluator::describe() const {
+  return "simulator " + preset_.name + ", " + std::string(to_string(preset_.model.actuation)) +
+         " model, " + std::string(to_string(preset_.model.aero.model)) + " aero, " +
+         std::to_string(threads_) + (threads_ == 1 ? " thread" : " threads");
+}
+
+std::vector<std::pair<std::string, double>> metric_pairs(const Metrics& m) {
+  return {{"max_lift_N", m.max_lift_N},
+          {"max_up_velocity_mps", m.max_up_velocity_mps},
+          {"flap_frequency_hz", m.flap_frequency_hz},
+          {"peak_actuator_speed", m.peak_actuator_speed},
+          {"peak_actuator_accel", m.peak_actuator_accel},
+          {"mean_power_W", m.mean_power_W},
+          {"peak_power_W", m.peak_power_W},
+          {"final_height_m", m.final_height_m},
+          {"simulated_s", m.simulated_s}};
+}
+
+evolve::Result SimEvaluator::evaluate_one(const evolve::Genome& genome) const {
+  evolve::Result r;
+  evolve::Pattern pattern;
+  try {
+    pattern = evolve::Pattern::decode(preset_.pattern, genome, preset_.ranges);
+  } catch (const std::invalid_argument& e) {
+    r.ok = false;
+    r.outcome = "invalid-genome";
+    r.reason = e.what();
+    return r;
+  }
+  const Evaluation ev = sim::evaluate(preset_.model, preset_.flight, pattern);
+  r.fitness = ev.fitness;
+  r.ok = ev.outcome == Outcome::completed;
+  r.outcome = std::string(to_string(ev.outcome));
+  r.reason = ev.reason;
+  r.metrics = metric_pairs(ev.metrics);
+  return r;
+}
+
+std::vector<evolve::Result> SimEvaluator::evaluate(std::span<const evolve::Genome> batch) {
+  std::vector<evolve::Result> out(batch.size());
+  std::atomic<std::size_t> next{0};
+  std::exception_ptr failure;
+  std::atomic<bool> failed{false};
+  auto work = [&] {
+    try {
+      for (std::size_t i; (i = next.fetch_add(1)) < batch.size();) out[i] = evaluate_one(batch[i]);
+    } catch (...) {
+      if (!failed.exchange(true)) failure = std::current_exception();
+    }
+  };
+  const int n = std::min<int>(threads_, static_cast<int>(batch.size()));
+  if (n <= 1) {
+    work();
+  } else {
+    std::vector<std::jthread> pool;
+    for (int t = 0; t < n; ++t) pool.emplace_back(work);
+  }
+  if (failure) std::rethrow_exception(failure);
+  return out;
+}
+
+}  // namespace orni::sim

@@ -1,0 +1,197 @@
+// `orni evolve`, `report` and `replay` as a user runs them, including Ctrl-C and SIGKILL.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// generations.csv without its last column (wall time, the one thing allowed to differ).
+std::string without_wall_time(const std::string& csv) {
+  std::string out;
+  std::istringstream in(csv);
+  for (std::string line; std::getline(in, line);) out += line.substr(0, line.rfind(',')) + "\n";
+  return out;
+}
+
+// Small and quick, but a real run: 10 individuals, 5 generations, 0.4 s flights.
+const std::vector<std::string> kSmall = {"--preset",     "direct-sine",  "--population",
+                                         "10",           "--generations", "5",
+                                         "--seed",       "3",            "--set",
+                                         "flight.duration_s=0.4", "--threads", "2"};
+
+class EvolveCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("orni_evolve_" +
+            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  // Starts orni with args, stdout/stderr to files in dir_; returns the pid.
+  pid_t start(std::vector<std::string> args, const std::string& tag) const {
+    const pid_t pid = fork();
+    if (pid == 0) {
+      const std::string out = (dir_ / (tag + ".out")).string();
+      const std::string err = (dir_ / (tag + ".err")).string();
+      if (!freopen(out.c_str(), "w", stdout) || !freopen(err.c_str(), "w", stderr)) _exit(99);
+      std::vector<char*> argv;
+      std::string bin = ORNI_BINARY;
+      argv.push_back(bin.data());
+      for (auto& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      execv(bin.c_str(), argv.data());
+      _exit(98);
+    }
+    return pid;
+  }
+  static int wait_for(pid_t pid) {
+    int status = 0;
+    waitpid(pid, &status, 0);
+    if (WIFEXITED(status)) return WEXITSTATUS(status);
+    return WIFSIGNALED(status) ? 128 + WTERMSIG(status) : -1;
+  }
+  int run(std::vector<std::string> args, const std::string& tag = "run") const {
+    return wait_for(start(std::move(args), tag));
+  }
+  std::string err(const std::string& tag = "run") const { return slurp(dir_ / (tag + ".err")); }
+  std::vector<std::string> small(const fs::path& out) const {
+    auto a = kSmall;
+    a.insert(a.begin(), "evolve");
+    a.push_back("--out");
+    a.push_back(out.string());
+    return a;
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(EvolveCli, RunLeavesJournalCsvBestAndFigures) {
+  ASSERT_EQ(run(small(dir_ / "a")), 0) << err();
+  for (const char* f : {"run.db", "generations.csv", "best.json", "fitness.svg", "fitness.png",
+                        "pattern.svg", "pattern.png", "actuators.svg", "actuators.png",
+                        "strip.svg", "strip.png", "trace.csv"}) {
+    EXPECT_TRUE(fs::exists(dir_ / "a" / f)) << f;
+  }
+  const std::string csv = slurp(dir_ / "a" / "generations.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 6);  // header + 5 generations
+  const auto best = nlohmann::json::parse(slurp(dir_ / "a" / "best.json"));
+  EXPECT_EQ(best["preset"], "direct-sine");
+  EXPECT_EQ(best["genes"].size(), 7u);
+  EXPECT_TRUE(best.contains("decoded"));
+  EXPECT_TRUE(best["decoded"]["frequency_hz"].get<double>() > 0);
+  // Not a terminal: one plain line per generation on stderr.
+  EXPECT_NE(err().find("generation 5/5:"), std::string::npos) << err();
+  EXPECT_EQ(err().find('\r'), std::string::npos);
+}
+
+TEST_F(EvolveCli, SameConfigAndSeedSameRunWhateverTheThreads) {
+  ASSERT_EQ(run(small(dir_ / "a")), 0) << err();
+  auto one = small(dir_ / "b");
+  one[one.size() - 3] = "1";  // --threads 1
+  ASSERT_EQ(run(one), 0) << err();
+  EXPECT_EQ(without_wall_time(slurp(dir_ / "a" / "generations.csv")),
+            without_wall_time(slurp(dir_ / "b" / "generations.csv")));
+  const auto a = nlohmann::json::parse(slurp(dir_ / "a" / "best.json"));
+  const auto b = nlohmann::json::parse(slurp(dir_ / "b" / "best.json"));
+  EXPECT_EQ(a["genes"], b["genes"]);
+  EXPECT_EQ(a["fitness"], b["fitness"]);
+}
+
+TEST_F(EvolveCli, ExistingJournalIsNeverOverwrittenAndBadJournalsAreRefused) {
+  ASSERT_EQ(run(small(dir_ / "a")), 0) << err();
+  const std::string before = slurp(dir_ / "a" / "run.db");
+  EXPECT_EQ(run(small(dir_ / "a")), 2);
+  EXPECT_NE(err().find("exists"), std::string::npos) << err();
+  EXPECT_EQ(slurp(dir_ / "a" / "run.db"), before);
+
+  std::ofstream(dir_ / "junk.db") << "this is not a journal";
+  EXPECT_EQ(run({"evolve", "--resume", (dir_ / "junk.db").string()}), 2);
+  EXPECT_NE(err().find("junk.db"), std::string::npos) << err();
+  EXPECT_EQ(slurp(dir_ / "junk.db"), "this is not a journal");
+  const std::string e = err();
+  EXPECT_EQ(std::count(e.begin(), e.end(), '\n'), 1) << e;
+  EXPECT_EQ(run({"report", (dir_ / "missing.db").string()}), 2);
+}
+
+TEST_F(EvolveCli, KilledRunsResumeToTheUninterruptedResult) {
+  ASSERT_EQ(run(small(dir_ / "ref")), 0) << err();
+  const std::string reference = slurp(dir_ / "ref" / "generations.csv");
+  const fs::path db = dir_ / "k" / "run.db";
+
+  // SIGKILL at growing delays until a run gets through; resume each time.
+  pid_t pid = start(small(dir_ / "k"), "k0");
+  std::this_thread::sleep_for(std::chrono::milliseconds(150));
+  kill(pid, SIGKILL);
+  wait_for(pid);
+  int rc = -1;
+  for (int attempt = 1; attempt < 30 && rc != 0; ++attempt) {
+    ASSERT_TRUE(fs::exists(db));
+    pid = start({"evolve", "--resume", db.string(), "--threads", "2"}, "k");
+    std::this_thread::sleep_for(std::chrono::milliseconds(100 + 40 * attempt));
+    kill(pid, SIGKILL);
+    rc = wait_for(pid);
+  }
+  if (rc != 0) {
+    ASSERT_EQ(run({"evolve", "--resume", db.string()}), 0) << err();
+  }
+  // Generation statistics are bit-identical (wall time aside).
+  EXPECT_EQ(without_wall_time(slurp(dir_ / "k" / "generations.csv")),
+            without_wall_time(reference));
+  EXPECT_EQ(nlohmann::json::parse(slurp(dir_ / "k" / "best.json"))["genes"],
+            nlohmann::json::parse(slurp(dir_ / "ref" / "best.json"))["genes"]);
+}
+
+TEST_F(EvolveCli, CtrlCStopsAfterTheBatchAndLeavesAResumableJournal) {
+  auto args = small(dir_ / "c");
+  args[6] = "300";  // --generations 300: a couple of seconds, long enough to interrupt
+  const pid_t pid = start(args, "c");
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  kill(pid, SIGINT);
+  EXPECT_EQ(wait_for(pid), 130);
+  EXPECT_NE(err("c").find("--resume"), std::string::npos) << err("c");
+  EXPECT_EQ(run({"evolve", "--resume", (dir_ / "c" / "run.db").string()}), 0) << err();
+  const std::string csv = slurp(dir_ / "c" / "generations.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 301);
+}
+
+TEST_F(EvolveCli, ReportAndReplayRegenerateFromJournalAndBestJson) {
+  ASSERT_EQ(run(small(dir_ / "a")), 0) << err();
+  ASSERT_EQ(run({"report", (dir_ / "a" / "run.db").string(), "--out", (dir_ / "r").string()}), 0)
+      << err();
+  EXPECT_EQ(slurp(dir_ / "r" / "generations.csv"), slurp(dir_ / "a" / "generations.csv"));
+  EXPECT_EQ(slurp(dir_ / "r" / "best.json"), slurp(dir_ / "a" / "best.json"));
+  EXPECT_TRUE(fs::exists(dir_ / "r" / "fitness.png"));
+  ASSERT_EQ(run({"replay", (dir_ / "a" / "best.json").string(), "--out",
+                 (dir_ / "p").string()}),
+            0)
+      << err();
+  EXPECT_TRUE(fs::exists(dir_ / "p" / "strip.png"));
+  EXPECT_EQ(slurp(dir_ / "p" / "trace.csv"), slurp(dir_ / "a" / "trace.csv"));
+  std::ofstream(dir_ / "bad.json") << "{\"genes\": [1]}";
+  EXPECT_EQ(run({"replay", (dir_ / "bad.json").string()}), 2);
+}
+
+}  // namespace

@@ -1,0 +1,194 @@
+// A whole run: the journal is complete, and a run killed with SIGKILL at random moments and
+// resumed ends with exactly the population of a run never interrupted.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <thread>
+
+#include "evolve/rng.hpp"
+#include "evolve/run.hpp"
+
+namespace orni::evolve {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Fitness known in advance: closeness of every gene to 0.3; genomes whose first gene is above
+// 0.9 "explode". Optionally slow, so a kill can land anywhere.
+class FakeEvaluator : public Evaluator {
+ public:
+  explicit FakeEvaluator(int delay_us = 0) : delay_us_(delay_us) {}
+  std::vector<Result> evaluate(std::span<const Genome> batch) override {
+    std::vector<Result> out;
+    for (const auto& g : batch) {
+      if (delay_us_) std::this_thread::sleep_for(std::chrono::microseconds(delay_us_));
+      Result r;
+      for (double x : g.genes) r.fitness -= (x - 0.3) * (x - 0.3);
+      r.ok = g.genes[0] <= 0.9;
+      r.outcome = r.ok ? "completed" : "too-fast";
+      if (!r.ok) {
+        r.reason = "first gene above 0.9";
+        r.fitness = 0;
+      }
+      r.metrics = {{"sum", g.genes[0] + g.genes[1]}};
+      out.push_back(std::move(r));
+      ++calls;
+    }
+    return out;
+  }
+  bool deterministic() const override { return true; }
+  std::size_t gene_count() const override { return 7; }
+  std::string describe() const override { return "fake"; }
+  long calls = 0;
+
+ private:
+  int delay_us_;
+};
+
+RunSettings settings() {
+  RunSettings s;
+  s.ga.population = 20;
+  s.ga.mutation_range = 1.0;
+  s.generations = 12;
+  s.seed = 42;
+  s.batch_size = 3;
+  return s;
+}
+
+class RunTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("orni_run_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string path(const char* n) const { return (dir_ / n).string(); }
+  fs::path dir_;
+};
+
+bool same_population(const std::vector<Individual>& a, const std::vector<Individual>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (a[i].genome.genes != b[i].genome.genes) return false;
+    if (!a[i].result || !b[i].result) return false;
+    if (std::memcmp(&a[i].result->fitness, &b[i].result->fitness, sizeof(double)) != 0) {
+      return false;
+    }
+    if (a[i].id != b[i].id || a[i].parent_a != b[i].parent_a || a[i].origin != b[i].origin) {
+      return false;
+    }
+  }
+  return true;
+}
+
+TEST_F(RunTest, JournalHoldsEveryGenerationAndOnlyNewIndividualsAreEvaluated) {
+  Journal j = Journal::create(path("a.db"), {{"preset", "fake"}}, 42);
+  FakeEvaluator ev;
+  std::atomic<bool> stop{false};
+  int reports = 0, generations_seen = 0;
+  const RunStatus st = run_evolution(j, ev, settings(), [&](const Progress& p) {
+    ++reports;
+    if (p.generation_finished) {
+      EXPECT_EQ(p.generation, generations_seen);
+      ++generations_seen;
+    }
+  }, stop);
+  EXPECT_EQ(st, RunStatus::finished);
+  EXPECT_EQ(generations_seen, 12);
+  EXPECT_GT(reports, 12);
+  EXPECT_EQ(j.last_generation(), 11);
+  // 20 at first, then the 8 offspring of each later generation (survivors keep their result).
+  EXPECT_EQ(ev.calls, 20 + 11 * 8);
+  EXPECT_EQ(j.evaluations(), 20 + 11 * 8);
+  const auto s = j.summaries();
+  ASSERT_EQ(s.size(), 12u);
+  // Elitism: the best never gets worse.
+  for (std::size_t g = 1; g < s.size(); ++g) EXPECT_GE(s[g].best, s[g - 1].best);
+  EXPECT_GT(s.back().best, s.front().best);
+}
+
+TEST_F(RunTest, StopFlagFinishesTheBatchAndResumesToTheSameResult) {
+  std::vector<Individual> reference;
+  {
+    Journal j = Journal::create(path("ref.db"), {{"preset", "fake"}}, 42);
+    FakeEvaluator ev;
+    std::atomic<bool> stop{false};
+    run_evolution(j, ev, settings(), nullptr, stop);
+    reference = j.generation(11);
+  }
+  Journal j = Journal::create(path("b.db"), {{"preset", "fake"}}, 42);
+  FakeEvaluator ev;
+  std::atomic<bool> stop{false};
+  int batches = 0;
+  // Ask to stop in the middle of generation 3.
+  const RunStatus st = run_evolution(j, ev, settings(), [&](const Progress& p) {
+    if (!p.generation_finished && p.generation == 3 && ++batches == 1) stop = true;
+  }, stop);
+  EXPECT_EQ(st, RunStatus::stopped);
+  EXPECT_EQ(j.last_generation(), 3);
+  EXPECT_FALSE(j.generation_complete(3));
+  stop = false;
+  EXPECT_EQ(run_evolution(j, ev, settings(), nullptr, stop), RunStatus::finished);
+  EXPECT_TRUE(same_population(j.generation(11), reference));
+  EXPECT_EQ(j.evaluations(), 20 + 11 * 8);  // nothing evaluated twice in the journal
+}
+
+TEST_F(RunTest, KilledAtRandomMomentsResumesToExactlyTheUninterruptedPopulation) {
+  std::vector<Individual> reference;
+  std::int64_t reference_evaluations = 0;
+  {
+    Journal j = Journal::create(path("ref.db"), {{"preset", "fake"}}, 42);
+    FakeEvaluator ev;
+    std::atomic<bool> stop{false};
+    run_evolution(j, ev, settings(), nullptr, stop);
+    reference = j.generation(11);
+    reference_evaluations = j.evaluations();
+  }
+  const std::string db = path("killed.db");
+  { Journal::create(db, {{"preset", "fake"}}, 42); }
+  // 2 ms per evaluation: the uninterrupted run takes about 0.25 s; kill within it repeatedly.
+  Rng rng(2026, 0);
+  int kills = 0;
+  for (int attempt = 0; attempt < 40; ++attempt) {
+    const pid_t child = fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      try {
+        Journal j = Journal::open(db);
+        FakeEvaluator ev(2000);
+        std::atomic<bool> stop{false};
+        run_evolution(j, ev, settings(), nullptr, stop);
+      } catch (...) {
+        _exit(3);
+      }
+      _exit(0);
+    }
+    const auto delay = std::chrono::microseconds(5000 + rng.below(60000));
+    std::this_thread::sleep_for(delay);
+    kill(child, SIGKILL);
+    int status = 0;
+    waitpid(child, &status, 0);
+    if (WIFEXITED(status)) {
+      ASSERT_EQ(WEXITSTATUS(status), 0) << "the resumed run failed";
+      break;  // it finished before the kill
+    }
+    ++kills;
+  }
+  EXPECT_GE(kills, 3);
+  Journal j = Journal::open(db);
+  FakeEvaluator ev;
+  std::atomic<bool> stop{false};
+  ASSERT_EQ(run_evolution(j, ev, settings(), nullptr, stop), RunStatus::finished);
+  EXPECT_TRUE(same_population(j.generation(11), reference));
+  EXPECT_EQ(j.evaluations(), reference_evaluations);
+}
+
+}  // namespace
+}  // namespace orni::evolve
