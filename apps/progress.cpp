@@ -28,10 +28,19 @@ void ProgressPrinter::operator()(const evolve::Progress& p) {
                     "gen %d/%d  best %.3f  mean %.3f  failed %d  %.1f eval/s  ETA %s",
                     p.generation + 1, p.generations, s.best, s.mean, s.failed, p.rate_per_s,
                     format_duration(p.eta_s).c_str());
+    } else if (have_summary_) {
+      std::snprintf(line, sizeof line,
+                    "gen %d/%d  evaluating (last: best %.3f  mean %.3f)  %.1f eval/s  ETA %s",
+                    p.generation + 1, p.generations, last_.best, last_.mean, p.rate_per_s,
+                    format_duration(p.eta_s).c_str());
     } else {
       std::snprintf(line, sizeof line, "gen %d/%d  evaluating...  %.1f eval/s  ETA %s",
                     p.generation + 1, p.generations, p.rate_per_s,
                     format_duration(p.eta_s).c_str());
+    }
+    if (p.generation_finished) {
+      last_ = s;
+      have_summary_ = true;
     }
     std::fprintf(out_, "\r\033[K%s", line);
     line_open_ = true;

@@ -22,6 +22,8 @@ class ProgressPrinter {
   std::FILE* out_;
   bool terminal_;
   bool line_open_ = false;
+  bool have_summary_ = false;
+  evolve::GenerationSummary last_;
 };
 
 }  // namespace orni::app

@@ -1,5 +1,7 @@
 #include "evolve/journal.hpp"
 
+#include <sys/file.h>
+
 #include <fcntl.h>
 #include <sqlite3.h>
 #include <sys/stat.h>
@@ -385,19 +387,37 @@ void bind_result(Stmt& st, int first, const Result& r) {
 Journal::Journal(sqlite3* db, std::string path) : db_(db), path_(std::move(path)) {}
 
 Journal::Journal(Journal&& other) noexcept
-    : db_(std::exchange(other.db_, nullptr)), path_(std::move(other.path_)) {}
+    : db_(std::exchange(other.db_, nullptr)),
+      path_(std::move(other.path_)),
+      lock_fd_(std::exchange(other.lock_fd_, -1)) {}
 
 Journal& Journal::operator=(Journal&& other) noexcept {
   if (this != &other) {
     sqlite3_close_v2(db_);
+    if (lock_fd_ >= 0) ::close(lock_fd_);
     db_ = std::exchange(other.db_, nullptr);
     path_ = std::move(other.path_);
+    lock_fd_ = std::exchange(other.lock_fd_, -1);
   }
   return *this;
 }
 
 Journal::~Journal() {
   sqlite3_close_v2(db_);
+  if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the flock
+}
+
+void Journal::lock_for_writing() {
+  // One writer per journal: two runs appending to one journal would fail on their first
+  // duplicate row at best. flock is independent of SQLite's own POSIX locks on Linux, and the
+  // kernel drops it when the process dies, so a killed run never leaves a stale lock.
+  const int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) fail(path_, "cannot be opened for locking");
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    ::close(fd);
+    fail(path_, "is in use by another orni process");
+  }
+  lock_fd_ = fd;
 }
 
 Journal Journal::create(const std::string& path,
@@ -502,11 +522,15 @@ Journal Journal::create(const std::string& path,
     tx.commit();
   }
   remove.keep = true;
-  return Journal(db.release(), path);
+  Journal j(db.release(), path);
+  j.lock_for_writing();
+  return j;
 }
 
 Journal Journal::open(const std::string& path) {
-  return Journal(open_checked(path, false), path);
+  Journal j(open_checked(path, false), path);
+  j.lock_for_writing();
+  return j;
 }
 
 Journal Journal::open_read_only(const std::string& path) {

@@ -42,7 +42,8 @@ class Journal {
                         const std::vector<std::pair<std::string, std::string>>& config,
                         std::uint64_t seed);
   // Opens an existing journal read-write for resuming; JournalError if it is missing, not a
-  // SQLite database, fails its integrity check, or has another schema version.
+  // SQLite database, fails its integrity check, has another schema version, or is open for
+  // writing in another process (create() and open() hold an exclusive flock until closed).
   static Journal open(const std::string& path);
   // Opens read-only (orni report).
   static Journal open_read_only(const std::string& path);
@@ -79,8 +80,10 @@ class Journal {
 
  private:
   Journal(sqlite3* db, std::string path);
+  void lock_for_writing();
   sqlite3* db_ = nullptr;
   std::string path_;
+  int lock_fd_ = -1;  // flock held by a read-write journal
 };
 
 }  // namespace orni::evolve

@@ -1,4 +1,4 @@
-add_executable(test_cli test_cli.cpp)
+add_executable(test_cli test_cli.cpp test_progress.cpp)
 target_link_libraries(test_cli PRIVATE orni_app_support nlohmann_json::nlohmann_json orni_warnings
   GTest::gtest_main)
 target_compile_definitions(test_cli PRIVATE ORNI_BINARY="$<TARGET_FILE:orni>")

@@ -192,3 +192,22 @@ TEST_F(RunTest, KilledAtRandomMomentsResumesToExactlyTheUninterruptedPopulation)
 
 }  // namespace
 }  // namespace orni::evolve
+
+namespace orni::evolve {
+namespace {
+
+TEST_F(RunTest, OnlyOneWriterAtATime) {
+  Journal a = Journal::create(path("lock.db"), {{"preset", "fake"}}, 1);
+  try {
+    Journal::open(path("lock.db"));
+    FAIL() << "a second writer was let in";
+  } catch (const JournalError& e) {
+    EXPECT_NE(std::string(e.what()).find("in use"), std::string::npos) << e.what();
+  }
+  EXPECT_NO_THROW(Journal::open_read_only(path("lock.db")));  // readers are welcome
+  a = Journal::open_read_only(path("lock.db"));                // closes the writer
+  EXPECT_NO_THROW(Journal::open(path("lock.db")));
+}
+
+}  // namespace
+}  // namespace orni::evolve
