@@ -14,7 +14,7 @@
 //  BM_Aero/...           the aerodynamic force of one wing.
 //  BM_PatternVelocity/.. one velocity command of a decoded pattern.
 //
-// bench/overhead.py turns the Evaluate and BareStep medians into the per-model overhead table.
+// bench/overhead.py turns the medians of these into the per-model overhead table.
 #include <benchmark/benchmark.h>
 
 #include <array>
@@ -23,7 +23,6 @@
 #include <memory>
 #include <optional>
 #include <string>
-#include <vector>
 
 #include "evolve/pattern.hpp"
 #include "sim/aero.hpp"

@@ -101,13 +101,9 @@ Ornithopter::Ornithopter(World& world, const ModelSpec& spec, const Vec3& positi
 
 void Ornithopter::build_direct(dWorldID w) {
   for (int i = 0; i < kWings; ++i) {
-    // The wing's gimbal frame at rest, columns: flap axis (body-fixed), sweep axis (middle),
-    // pitch axis (wing-fixed, along the span line). Mirrored per wing, and a proper rotation.
-    Mat3 g;
-    g.col(0) = Vec3(sy_[i], 0, 0);
-    g.col(2) = Vec3(0, sx_[i], 0);
-    g.col(1) = g.col(2).cross(g.col(0));
-    gimbal_[i] = g;
+    // The wing's gimbal frame g at rest has columns: flap axis (body-fixed, sy x), sweep axis
+    // (the middle one, g2 x g0 = -sx sy z), pitch axis (wing-fixed, along the span line, sx y).
+    // Mirrored per wing, and a proper rotation; gimbal() uses it implicitly.
     dJointID j = dJointCreateAMotor(w, nullptr);
     dJointAttach(j, wings_[i], body_);
     dJointSetAMotorMode(j, dAMotorUser);
@@ -183,13 +179,20 @@ void Ornithopter::build_cable_literal(dWorldID w) {
   }
 }
 
-Ornithopter::GimbalState Ornithopter::gimbal(int i) const {
-  // Relative rotation in the wing's gimbal frame, R = Rx(flap) Ry(sweep) Rz(pitch): the flap
-  // hinge on the body, the sweep hinge between, the pitch hinge on the wing. The sweep angle is
-  // the middle one, so the decomposition is singular only at sweep = +-90 deg, beyond its limit.
-  const Mat3& g = gimbal_[i];
-  const Mat3 Rb = rotation(body_);
-  const Mat3 R = g.transpose() * Rb.transpose() * rotation(wings_[i]) * g;
+Ornithopter::GimbalState Ornithopter::gimbal(int i) const { return gimbal(i, rotation(body_)); }
+
+Ornithopter::GimbalState Ornithopter::gimbal(int i, const Mat3& Rb) const {
+  // Relative rotation in the wing's gimbal frame, R = g^T Rb^T Rw g = Rx(flap) Ry(sweep)
+  // Rz(pitch): the flap hinge on the body, the sweep hinge between, the pitch hinge on the wing.
+  // The sweep angle is the middle one, so the decomposition is singular only at sweep = +-90
+  // deg, beyond its limit. g is a signed permutation (column a is s[a] times the unit vector
+  // p[a]), so R(a, b) = s[a] s[b] Rb.col(p[a]) . Rw.col(p[b]): five dot products, no products
+  // of whole matrices on the hot path.
+  const Mat3 Rw = rotation(wings_[i]);
+  const double sx = sx_[i], sy = sy_[i];
+  constexpr int p[3] = {0, 2, 1};
+  const double sg[3] = {sy, -sx * sy, sx};
+  auto R = [&](int a, int b) { return sg[a] * sg[b] * Rb.col(p[a]).dot(Rw.col(p[b])); };
   GimbalState s;
   s.angle[0] = std::atan2(-R(1, 2), R(2, 2));
   s.angle[1] = std::asin(std::clamp(R(0, 2), -1.0, 1.0));
@@ -197,8 +200,8 @@ Ornithopter::GimbalState Ornithopter::gimbal(int i) const {
   // Hinge axes in the world and their dual basis: omega_rel = sum rate_k e_k, so
   // rate_k = d_k . omega_rel, and hinge torques Q_k reach the wing as sum Q_k d_k (massless
   // gimbal rings). One AMotor row along each d_k is then exactly one servo-driven hinge.
-  const Vec3 e0 = Rb * g.col(0);
-  const Vec3 e2 = rotation(wings_[i]) * g.col(2);
+  const Vec3 e0 = sy * Rb.col(0);
+  const Vec3 e2 = sx * Rw.col(1);
   const Vec3 e1 = e2.cross(e0).normalized();
   const double det = e0.dot(e1.cross(e2));
   s.dual[0] = e1.cross(e2) / det;
@@ -207,11 +210,12 @@ Ornithopter::GimbalState Ornithopter::gimbal(int i) const {
   return s;
 }
 
-void Ornithopter::set_row(dJointID j, int k, const Vec3& row, double rate, double max_force,
+void Ornithopter::set_row(int wing, int k, const Vec3& row, double rate, double max_force,
                           double position, double half_range) {
   // ODE normalises AMotor axes, so a row `row` constraining row.omega_rel = rate becomes the
   // unit row with rate/|row|; a generalised force Q along it is Q|row| in its units, and so is
   // its position for the stops.
+  const dJointID j = motor_[wing];
   const double scale = row.norm();
   if (!(scale > 1e-12)) {  // degenerate (a strut through the wing root): leave it free
     dJointSetAMotorParam(j, axis_param(dParamFMax, k), 0.0);
@@ -219,11 +223,23 @@ void Ornithopter::set_row(dJointID j, int k, const Vec3& row, double rate, doubl
   }
   const Vec3 axis = row / scale;
   dJointSetAMotorAxis(j, k, 0, axis.x(), axis.y(), axis.z());
+  dJointSetAMotorParam(j, axis_param(dParamVel, k), rate / scale);
+  dJointSetAMotorParam(j, axis_param(dParamFMax, k), max_force * scale);
+  // ODE engages a stop only when the step starts at or beyond it, so strictly inside the range
+  // the stops may as well be open; they are set (with the position) only when they can act.
+  bool& on = stops_on_[wing][k];
+  if (position > -half_range && position < half_range) {
+    if (on) {
+      dJointSetAMotorParam(j, axis_param(dParamLoStop, k), -dInfinity);
+      dJointSetAMotorParam(j, axis_param(dParamHiStop, k), dInfinity);
+      on = false;
+    }
+    return;
+  }
   dJointSetAMotorAngle(j, k, position / scale);
   dJointSetAMotorParam(j, axis_param(dParamLoStop, k), -half_range / scale);
   dJointSetAMotorParam(j, axis_param(dParamHiStop, k), half_range / scale);
-  dJointSetAMotorParam(j, axis_param(dParamVel, k), rate / scale);
-  dJointSetAMotorParam(j, axis_param(dParamFMax, k), max_force * scale);
+  on = true;
 }
 
 WingPose Ornithopter::wing_pose(int i) const {
@@ -261,10 +277,11 @@ Vec3 Ornithopter::apply(const ChannelValues& command) {
   switch (spec_.actuation) {
     case Actuation::direct: {
       const DirectSpec& d = spec_.direct;
+      const Mat3 Rb = rotation(body_);
       for (int i = 0; i < kWings; ++i) {
-        const GimbalState gs = gimbal(i);
+        const GimbalState gs = gimbal(i, Rb);
         for (int k = 0; k < 3; ++k) {
-          set_row(motor_[i], k, gs.dual[k], command[k], d.max_torque_Nm, gs.angle[k],
+          set_row(i, k, gs.dual[k], command[k], d.max_torque_Nm, gs.angle[k],
                   d.angle_limit_rad);
         }
       }
@@ -285,7 +302,7 @@ Vec3 Ornithopter::apply(const ChannelValues& command) {
           const double length = d.norm();
           const Vec3 n = (a - r).cross(d / length);
           // The strut's length rate is n.omega_rel: one row along n, scaled by |n|.
-          set_row(motor_[i], k, n, command[k], cs.max_force_N, length - rest_length_m_[k],
+          set_row(i, k, n, command[k], cs.max_force_N, length - rest_length_m_[k],
                   cs.range_m / 2);
         }
       }

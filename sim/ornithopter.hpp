@@ -78,8 +78,9 @@ class Ornithopter {
     std::array<Vec3, 3> dual;   // rate_k = dual[k] . omega_rel
   };
   GimbalState gimbal(int wing) const;
-  static void set_row(dJointID j, int k, const Vec3& row, double rate, double max_force,
-                      double position, double half_range);
+  GimbalState gimbal(int wing, const Mat3& body_rotation) const;
+  void set_row(int wing, int k, const Vec3& row, double rate, double max_force,
+               double position, double half_range);
   Vec3 add_aero(int i);
   double joint_power_W(dJointID j, const dJointFeedback& fb) const;
 
@@ -91,6 +92,7 @@ class Ornithopter {
   std::array<dJointID, kWings> ball_{};   // wing root joints
   std::array<dJointID, kWings> motor_{};  // direct and cable: one AMotor per wing
   std::array<dJointFeedback, kWings> motor_fb_{};
+  std::array<std::array<bool, 3>, kWings> stops_on_{};  // AMotor stops currently set
   // cable models: attachment points, in wing and body frames, per wing and actuator
   std::array<std::array<Vec3, 3>, kWings> att_wing_{}, att_body_{};
   std::array<double, 3> rest_length_m_{};
@@ -99,7 +101,6 @@ class Ornithopter {
   std::array<std::array<dJointID, 6>, kWings> strut_balls_{};
   std::array<std::array<dJointID, 3>, kWings> sliders_{};
   std::array<std::array<dJointFeedback, 3>, kWings> slider_fb_{};
-  std::array<Mat3, kWings> gimbal_{};  // direct: each wing's hinge frame at rest
   dJointID stand_ = nullptr;
   dJointFeedback stand_fb_{};
 };
