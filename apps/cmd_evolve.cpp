@@ -25,6 +25,8 @@ extern "C" void on_sigint(int) {
   std::signal(SIGINT, SIG_DFL);
 }
 
+}  // namespace
+
 sim::Preset preset_with(const std::string& name, const std::vector<std::string>& overrides) {
   try {
     sim::Preset p = sim::preset(name);
@@ -34,8 +36,6 @@ sim::Preset preset_with(const std::string& name, const std::vector<std::string>&
     throw UsageError(e.what());
   }
 }
-
-}  // namespace
 
 int run_evolve(const EvolveArgs& a) {
   sim::Preset p;

@@ -6,11 +6,16 @@
 #include <string>
 #include <vector>
 
+#include "sim/presets.hpp"
+
 namespace orni::app {
 
 struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
+
+// A preset with `key=value` overrides applied; UsageError naming a bad name or override.
+sim::Preset preset_with(const std::string& name, const std::vector<std::string>& overrides);
 
 struct EvolveArgs {
   std::string preset = "direct-sine";

@@ -11,6 +11,7 @@
 #include "apps/trace_csv.hpp"
 #include "sim/evaluate.hpp"
 #include "sim/presets.hpp"
+#include "sim/sim_evaluator.hpp"
 #include "sim/stand.hpp"
 
 namespace {
@@ -18,16 +19,6 @@ namespace {
 using namespace orni;
 
 using app::UsageError;
-
-sim::Preset load_preset(const std::string& name, const std::vector<std::string>& overrides) {
-  try {
-    sim::Preset p = sim::preset(name);
-    for (const auto& o : overrides) sim::apply_override(p, o);
-    return p;
-  } catch (const std::invalid_argument& e) {
-    throw UsageError(e.what());
-  }
-}
 
 const char* channel_unit(const sim::Preset& p) {
   return p.model.actuation == sim::Actuation::direct ? "rad" : "m";
@@ -43,7 +34,7 @@ struct SimulateArgs {
 };
 
 int run_simulate(const SimulateArgs& a) {
-  const sim::Preset p = load_preset(a.preset, a.overrides);
+  const sim::Preset p = app::preset_with(a.preset, a.overrides);
   evolve::Genome g = p.demo;
   if (!a.genome.empty()) {
     try {
@@ -105,15 +96,8 @@ int run_simulate(const SimulateArgs& a) {
                         {"fitness", ev.fitness},
                         {"outcome", sim::to_string(ev.outcome)},
                         {"reason", ev.reason},
-                        {"max_lift_N", m.max_lift_N},
-                        {"max_up_velocity_mps", m.max_up_velocity_mps},
-                        {"flap_frequency_hz", m.flap_frequency_hz},
-                        {"peak_actuator_speed", m.peak_actuator_speed},
-                        {"peak_actuator_accel", m.peak_actuator_accel},
-                        {"mean_power_W", m.mean_power_W},
-                        {"peak_power_W", m.peak_power_W},
-                        {"simulated_s", m.simulated_s},
                         {"steps", m.steps}};
+    for (const auto& [name, value] : sim::metric_pairs(m)) j[name] = value;
     std::cout << j.dump(2) << "\n";
   } else {
     const char* u = channel_unit(p);
@@ -141,7 +125,7 @@ int run_presets(const std::string& name, const std::vector<std::string>& overrid
     }
     return 0;
   }
-  const sim::Preset p = load_preset(name, overrides);
+  const sim::Preset p = app::preset_with(name, overrides);
   std::printf("# %s: %s\n", p.name.c_str(), p.description.c_str());
   for (const auto& [k, v] : sim::settings(p)) {
     std::printf("%-28s %-14s # %s\n", k.c_str(), v.c_str(),

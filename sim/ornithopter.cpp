@@ -99,18 +99,22 @@ Ornithopter::Ornithopter(World& world, const ModelSpec& spec, const Vec3& positi
   }
 }
 
+void Ornithopter::add_motor(dWorldID w, int i) {
+  // Three user-mode rows on the wing's rotation relative to the body (wing first, so a row
+  // constrains (omega_wing - omega_body) . axis); apply() points and drives them every step.
+  dJointID j = dJointCreateAMotor(w, nullptr);
+  dJointAttach(j, wings_[i], body_);
+  dJointSetAMotorMode(j, dAMotorUser);
+  dJointSetAMotorNumAxes(j, 3);
+  dJointSetFeedback(j, &motor_fb_[i]);
+  motor_[i] = j;
+}
+
 void Ornithopter::build_direct(dWorldID w) {
-  for (int i = 0; i < kWings; ++i) {
-    // The wing's gimbal frame g at rest has columns: flap axis (body-fixed, sy x), sweep axis
-    // (the middle one, g2 x g0 = -sx sy z), pitch axis (wing-fixed, along the span line, sx y).
-    // Mirrored per wing, and a proper rotation; gimbal() uses it implicitly.
-    dJointID j = dJointCreateAMotor(w, nullptr);
-    dJointAttach(j, wings_[i], body_);
-    dJointSetAMotorMode(j, dAMotorUser);
-    dJointSetAMotorNumAxes(j, 3);
-    dJointSetFeedback(j, &motor_fb_[i]);
-    motor_[i] = j;
-  }
+  // The wing's gimbal frame g at rest has columns: flap axis (body-fixed, sy x), sweep axis
+  // (the middle one, g2 x g0 = -sx sy z), pitch axis (wing-fixed, along the span line, sx y).
+  // Mirrored per wing, and a proper rotation; gimbal() uses it implicitly.
+  for (int i = 0; i < kWings; ++i) add_motor(w, i);
 }
 
 void Ornithopter::build_cable(dWorldID w) {
@@ -128,14 +132,7 @@ void Ornithopter::build_cable(dWorldID w) {
                              rel_point(body_, att_body_[0][k])).norm();
       }
     }
-    if (spec_.actuation == Actuation::cable_literal) continue;
-    // Three user-mode axes; apply() points them along each strut's torque axis every step.
-    dJointID j = dJointCreateAMotor(w, nullptr);
-    dJointAttach(j, wings_[i], body_);
-    dJointSetAMotorMode(j, dAMotorUser);
-    dJointSetAMotorNumAxes(j, 3);
-    dJointSetFeedback(j, &motor_fb_[i]);
-    motor_[i] = j;
+    if (spec_.actuation != Actuation::cable_literal) add_motor(w, i);
   }
 }
 

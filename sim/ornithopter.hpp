@@ -70,6 +70,7 @@ class Ornithopter {
   const std::array<double, 3>& rest_length_m() const { return rest_length_m_; }
 
  private:
+  void add_motor(dWorldID w, int wing);
   void build_direct(dWorldID w);
   void build_cable(dWorldID w);
   void build_cable_literal(dWorldID w);

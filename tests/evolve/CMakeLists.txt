@@ -1,10 +1,4 @@
-set(_tests test_genome.cpp test_pattern.cpp test_rng.cpp test_ga.cpp test_journal.cpp test_run.cpp)
-set(_present)
-foreach(f IN LISTS _tests)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${f})
-    list(APPEND _present ${f})
-  endif()
-endforeach()
-add_executable(test_evolve ${_present})
+add_executable(test_evolve test_genome.cpp test_pattern.cpp test_rng.cpp test_ga.cpp
+  test_journal.cpp test_run.cpp)
 target_link_libraries(test_evolve PRIVATE orni_evolve orni_warnings GTest::gtest_main)
 gtest_discover_tests(test_evolve)
