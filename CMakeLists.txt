@@ -25,6 +25,7 @@ find_package(CLI11 REQUIRED)
 find_package(SQLite3 REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
 
+add_subdirectory(protocols)
 add_subdirectory(evolve)
 add_subdirectory(sim)
 add_subdirectory(apps)

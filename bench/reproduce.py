@@ -91,8 +91,11 @@ def main():
                 f"{fmt(r['final_best'])} | {fmt(r['max_lift'])} | {fmt(r['max_up'])} | "
                 f"{fmt(r['freq'])} | {fmt(r['peak_speed'])} | {r['wall']:.0f} s |")
     lines.append("")
-    with open(a.doc + ".table", "w") as f:
-        f.write("\n".join(lines) + "\n")
+    notes = os.path.join(os.path.dirname(os.path.abspath(__file__)), "reproduction_notes.md")
+    with open(notes) as f:
+        lines.append(f.read())
+    with open(a.doc, "w") as f:
+        f.write("\n".join(lines))
     print("\n".join(lines))
 
 
