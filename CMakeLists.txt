@@ -26,9 +26,11 @@ find_package(SQLite3 REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
 
 add_subdirectory(protocols)
+add_subdirectory(firmware)
 add_subdirectory(evolve)
 add_subdirectory(sim)
 add_subdirectory(apps)
+add_subdirectory(tools)
 
 if(ORNI_BUILD_TESTS)
   enable_testing()

@@ -53,6 +53,8 @@ enum class Reject : std::uint8_t {
   incomplete_table = 14, // samples missing or out of order
   faulted = 15,          // refused while a fault is latched
   read_only = 16,        // a key that cannot be set
+  reserved_bits = 17,    // a bit no field covers is set
+  not_ready = 18,        // arm refused: no live heartbeat or load-cell stream
 };
 
 // Configuration keys (config_set / config_get / config_value). Indexed by channel (c) or axis

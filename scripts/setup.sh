@@ -14,6 +14,10 @@ packages=(
   libsqlite3-dev      # run journal
   libcairo2-dev       # figures (SVG and PNG)
   sqlite3             # inspecting journals by hand
+  librapidcheck-dev   # property tests of the firmware core
+  python3-canmatrix   # cross-check of rig.dbc (runs under Debian's /usr/bin/python3)
+  clang               # libFuzzer targets (scripts/fuzz.sh)
+  gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib  # the rig's MCU
 )
 
 missing=()

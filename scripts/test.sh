@@ -5,4 +5,8 @@ cd "$(dirname "$0")/.."
 scripts/setup.sh
 scripts/build.sh
 BUILD_DIR=${BUILD_DIR:-build}
+# The freestanding layers, cross-compiled for the rig's MCU (flash and RAM use printed).
+scripts/check_arm.sh
+# Every decoder under libFuzzer with ASan and UBSan, briefly (FUZZ_SECONDS to fuzz longer).
+FUZZ_SECONDS=${FUZZ_SECONDS:-15} scripts/fuzz.sh
 ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$(nproc)"

@@ -1,0 +1,899 @@
+#include "firmware/core.hpp"
+
+#include "protocols/codec.hpp"
+#include "protocols/crc.hpp"
+
+namespace orni::fw {
+
+namespace msg = proto::msg;
+using proto::ConfigKey;
+using proto::EventCode;
+using proto::MessageId;
+
+namespace {
+
+constexpr std::int64_t kPsPerUs = 1000000;
+
+constexpr std::uint16_t id_of(MessageId m) { return static_cast<std::uint16_t>(m); }
+
+constexpr std::int64_t clamp64(std::int64_t v, std::int64_t lo, std::int64_t hi) {
+  return v < lo ? lo : (v > hi ? hi : v);
+}
+
+constexpr std::int32_t sat32(std::int64_t v) {
+  return static_cast<std::int32_t>(clamp64(v, -2147483647LL, 2147483647LL));
+}
+
+constexpr std::int16_t sat16(std::int64_t v) {
+  return static_cast<std::int16_t>(clamp64(v, -32767, 32767));
+}
+
+constexpr std::int64_t abs64(std::int64_t v) { return v < 0 ? -v : v; }
+
+// Elapsed time from `then` to `now` on the wrapping us clock; a `now` before `then` (a frame
+// stamped just ahead of the last step) counts as no time.
+constexpr std::uint32_t since(std::uint32_t now, std::uint32_t then) {
+  const std::uint32_t d = now - then;
+  return static_cast<std::int32_t>(d) < 0 ? 0u : d;
+}
+
+// Division rounding half away from zero (den > 0).
+constexpr std::int64_t div_round(std::int64_t num, std::int64_t den) {
+  return num >= 0 ? (num + den / 2) / den : -((-num + den / 2) / den);
+}
+
+constexpr std::uint16_t ps_to_us(std::int64_t ps) {
+  return static_cast<std::uint16_t>(clamp64((ps + kPsPerUs / 2) / kPsPerUs, 0, 65535));
+}
+
+void put_le32(std::uint8_t* p, std::uint32_t v) {
+  p[0] = static_cast<std::uint8_t>(v);
+  p[1] = static_cast<std::uint8_t>(v >> 8);
+  p[2] = static_cast<std::uint8_t>(v >> 16);
+  p[3] = static_cast<std::uint8_t>(v >> 24);
+}
+
+bool channel_ok(const ChannelLimits& c) {
+  return 500 <= c.min_pulse_us && c.min_pulse_us < c.rest_pulse_us &&
+         c.rest_pulse_us < c.max_pulse_us && c.max_pulse_us <= 2500 && c.max_speed_us_per_s > 0;
+}
+
+bool same_limits(const Config& a, const Config& b) {
+  for (int c = 0; c < kChannels; ++c) {
+    if (!(a.channel[c] == b.channel[c])) return false;
+  }
+  return true;
+}
+
+bool same_offsets(const Config& a, const Config& b) {
+  for (int i = 0; i < kAxes; ++i) {
+    if (a.offset_counts[i] != b.offset_counts[i]) return false;
+  }
+  return true;
+}
+
+// Where a configuration key lives; null for unknown keys and bad indices.
+enum class KeyKind : std::uint8_t { unknown, channel, axis, scalar, read_only };
+
+KeyKind kind_of(std::uint8_t key) {
+  switch (static_cast<ConfigKey>(key)) {
+    case ConfigKey::channel_min_pulse_us:
+    case ConfigKey::channel_max_pulse_us:
+    case ConfigKey::channel_rest_pulse_us:
+    case ConfigKey::channel_max_speed_us_per_s: return KeyKind::channel;
+    case ConfigKey::loadcell_gain_uN_per_count:
+    case ConfigKey::loadcell_offset_counts:
+    case ConfigKey::force_limit_mN: return KeyKind::axis;
+    case ConfigKey::watchdog_timeout_ms:
+    case ConfigKey::sample_rate_hz: return KeyKind::scalar;
+    case ConfigKey::tick_us:
+    case ConfigKey::limits_crc32:
+    case ConfigKey::rig_id: return KeyKind::read_only;
+  }
+  return KeyKind::unknown;
+}
+
+Reject check_index(KeyKind kind, std::uint8_t index) {
+  switch (kind) {
+    case KeyKind::unknown: return Reject::unknown_key;
+    case KeyKind::channel: return index < kChannels ? Reject::ok : Reject::bad_index;
+    case KeyKind::axis: return index < kAxes ? Reject::ok : Reject::bad_index;
+    case KeyKind::scalar:
+    case KeyKind::read_only: return index == 0 ? Reject::ok : Reject::bad_index;
+  }
+  return Reject::unknown_key;
+}
+
+// The storage of a settable key (kind channel, axis or scalar, index checked).
+std::int32_t* slot(Config& c, std::uint8_t key, std::uint8_t index) {
+  switch (static_cast<ConfigKey>(key)) {
+    case ConfigKey::channel_min_pulse_us: return &c.channel[index].min_pulse_us;
+    case ConfigKey::channel_max_pulse_us: return &c.channel[index].max_pulse_us;
+    case ConfigKey::channel_rest_pulse_us: return &c.channel[index].rest_pulse_us;
+    case ConfigKey::channel_max_speed_us_per_s: return &c.channel[index].max_speed_us_per_s;
+    case ConfigKey::loadcell_gain_uN_per_count: return &c.gain_uN_per_count[index];
+    case ConfigKey::loadcell_offset_counts: return &c.offset_counts[index];
+    case ConfigKey::force_limit_mN: return &c.force_limit_mN[index];
+    case ConfigKey::watchdog_timeout_ms: return &c.watchdog_timeout_ms;
+    case ConfigKey::sample_rate_hz: return &c.sample_rate_hz;
+    default: return nullptr;
+  }
+}
+
+std::int64_t rest_ps(const ChannelLimits& c) { return c.rest_pulse_us * kPsPerUs; }
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Free checks
+
+Reject validate_config(const Config& config, std::uint32_t tick_us) {
+  for (const ChannelLimits& c : config.channel) {
+    if (!channel_ok(c)) return Reject::inconsistent;
+  }
+  for (int a = 0; a < kAxes; ++a) {
+    if (config.gain_uN_per_count[a] == 0) return Reject::inconsistent;
+    if (config.force_limit_mN[a] <= 0) return Reject::inconsistent;
+  }
+  if (config.watchdog_timeout_ms < 20 || config.watchdog_timeout_ms > 5000) {
+    return Reject::inconsistent;
+  }
+  if (config.sample_rate_hz < 1 || config.sample_rate_hz > 2000) return Reject::inconsistent;
+  // The sample period must be a whole number of ticks: 1 s divisible by rate * tick.
+  const std::uint64_t per = static_cast<std::uint64_t>(config.sample_rate_hz) * tick_us;
+  if (per == 0 || 1000000u % per != 0) return Reject::inconsistent;
+  return Reject::ok;
+}
+
+std::uint32_t limits_crc32(const Config& config) {
+  std::uint8_t bytes[kChannels * 16];
+  std::uint8_t* p = bytes;
+  for (const ChannelLimits& c : config.channel) {
+    put_le32(p + 0, static_cast<std::uint32_t>(c.min_pulse_us));
+    put_le32(p + 4, static_cast<std::uint32_t>(c.max_pulse_us));
+    put_le32(p + 8, static_cast<std::uint32_t>(c.rest_pulse_us));
+    put_le32(p + 12, static_cast<std::uint32_t>(c.max_speed_us_per_s));
+    p += 16;
+  }
+  return proto::crc32(bytes, sizeof bytes);
+}
+
+std::uint32_t table_crc32(const std::uint16_t (*samples)[kChannels], std::uint16_t count,
+                          std::uint8_t channels) {
+  std::uint32_t crc = 0;
+  for (std::uint16_t k = 0; k < count; ++k) {
+    std::uint8_t bytes[2 * kChannels] = {};
+    for (std::uint8_t c = 0; c < channels; ++c) {
+      bytes[2 * c] = static_cast<std::uint8_t>(samples[k][c]);
+      bytes[2 * c + 1] = static_cast<std::uint8_t>(samples[k][c] >> 8);
+    }
+    crc = proto::crc32(bytes, static_cast<std::size_t>(2 * channels), crc);
+  }
+  return crc;
+}
+
+TableVerdict check_table(const std::uint16_t (*samples)[kChannels], std::uint16_t count,
+                         std::uint8_t channels, std::uint32_t tick_us, const Config& config) {
+  TableVerdict v;
+  if (count < 2 || count > kMaxTableSamples || channels < 1 || channels > kChannels) {
+    v.result = Reject::out_of_range;
+    return v;
+  }
+  // Every sample inside its channel's [min, max], in sample order.
+  for (std::uint16_t k = 0; k < count; ++k) {
+    for (std::uint8_t c = 0; c < channels; ++c) {
+      const ChannelLimits& l = config.channel[c];
+      const std::int32_t s = samples[k][c];
+      if (s < l.min_pulse_us || s > l.max_pulse_us) {
+        v.result = Reject::outside_limits;
+        v.channel = c;
+        v.index = k;
+        return v;
+      }
+    }
+  }
+  // Every step (k-1 -> k) and the wrap (last -> 0) within max_speed * tick:
+  // |delta_us| * 1e6 <= speed_us_per_s * tick_us.
+  for (std::uint16_t n = 1; n <= count; ++n) {
+    const std::uint16_t k = n == count ? 0 : n;
+    const std::uint16_t prev = static_cast<std::uint16_t>(n - 1);
+    for (std::uint8_t c = 0; c < channels; ++c) {
+      const std::int64_t delta = abs64(std::int64_t{samples[k][c]} - samples[prev][c]);
+      const std::int64_t budget =
+          std::int64_t{config.channel[c].max_speed_us_per_s} * std::int64_t{tick_us};
+      if (delta * kPsPerUs > budget) {
+        v.result = Reject::slew_exceeded;
+        v.channel = c;
+        v.index = k;
+        v.detail = n == count ? 1 : 0;
+        return v;
+      }
+    }
+  }
+  return v;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Core
+
+Core::Core(const Hal& hal, const Identity& identity)
+    : hal_(hal), rig_id_(identity.rig_id), tick_us_(identity.tick_us) {
+  // A tick the tables cannot be timed against is a broken build: run safely on 1 ms and
+  // latch a fault nobody can clear.
+  if (tick_us_ == 0 || tick_us_ > 65535) {
+    tick_us_ = 1000;
+    state_ = State::fault;
+    fault_code_ = FaultCode::internal;
+    action_ = Action::cut;
+  }
+}
+
+void Core::send(const Frame& f) {
+  if (hal_.transmit != nullptr) hal_.transmit(hal_.ctx, f);
+}
+
+std::uint32_t Core::clock_ms(std::uint32_t now) const {
+  const std::uint64_t t = uptime_us_ + (stepped_ ? since(now, last_step_us_) : 0u);
+  return static_cast<std::uint32_t>(t / 1000u);
+}
+
+void Core::send_event(EventCode code, std::uint8_t arg, std::uint16_t value,
+                      std::uint32_t now) {
+  msg::event e{};
+  e.code = static_cast<std::uint8_t>(code);
+  e.arg = arg;
+  e.value = value;
+  e.t_ms = clock_ms(now);
+  send(proto::encode(e));
+}
+
+void Core::send_status() {
+  msg::status s{};
+  s.state = static_cast<std::uint8_t>(state_);
+  s.fault_code = static_cast<std::uint8_t>(fault_code_);
+  s.protocol_version = proto::kProtocolVersion;
+  s.flags = static_cast<std::uint8_t>((limits_valid_ ? 1u : 0u) | (table_valid_ ? 2u : 0u) |
+                                      (tared_ ? 4u : 0u) | (estop_pressed_ ? 8u : 0u));
+  s.rx_frames = rx_frames_;
+  s.rx_errors = rx_errors_;
+  send(proto::encode(s));
+}
+
+void Core::reject_frame(const Frame& f, Reject why, std::uint32_t now) {
+  ++rx_errors_;
+  send_event(EventCode::frame_rejected, static_cast<std::uint8_t>(why), f.id, now);
+}
+
+void Core::set_state(State s, std::uint32_t now) {
+  if (s == state_) return;
+  state_ = s;
+  send_event(EventCode::state_changed, static_cast<std::uint8_t>(s), 0, now);
+  send_status();
+  status_acc_us_ = 0;
+}
+
+void Core::cancel_motion() {
+  player_ = Player{};
+  for (bool& j : jog_active_) j = false;
+}
+
+void Core::cut_outputs() {
+  for (int c = 0; c < kChannels; ++c) {
+    pulsing_[c] = false;
+    out_ps_[c] = 0;
+    out_us_[c] = kNoPulse;
+    if (hal_.set_pulse_us != nullptr) hal_.set_pulse_us(hal_.ctx, c, kNoPulse);
+  }
+}
+
+bool Core::any_pulsing() const {
+  for (bool p : pulsing_) {
+    if (p) return true;
+  }
+  return false;
+}
+
+void Core::latch_fault(FaultCode code, std::uint8_t channel, std::int32_t value,
+                       std::uint32_t now) {
+  const bool cut = code == FaultCode::estop_message || code == FaultCode::estop_input;
+  // A latched fault only ever escalates (park -> cut); the first cause is kept otherwise.
+  if (state_ == State::fault && (!cut || action_ == Action::cut)) return;
+  const State before = state_;
+  fault_code_ = code;
+  action_ = cut ? Action::cut : Action::park;
+  cancel_motion();
+  if (cut) cut_outputs();
+
+  msg::fault f{};
+  f.code = static_cast<std::uint8_t>(code);
+  f.state = static_cast<std::uint8_t>(before);
+  f.channel = channel;
+  f.value = value;
+  send(proto::encode(f));
+  if (before == State::fault) {
+    send_status();  // escalation: same state, new code
+  } else {
+    set_state(State::fault, now);
+  }
+}
+
+bool Core::heartbeat_alive(std::uint32_t now) const {
+  if (!hb_alive_ || !limits_valid_) return false;
+  const std::uint64_t timeout_us = std::uint64_t(active_.watchdog_timeout_ms) * 1000u;
+  return since(now, last_hb_us_) <= timeout_us;
+}
+
+bool Core::loadcell_alive(std::uint32_t now) const {
+  if (!lc_alive_ || sample_period_us_ == 0) return false;
+  return since(now, last_sample_us_) <= std::uint64_t(sample_period_us_) * 2u;
+}
+
+bool Core::fault_cause_gone(std::uint32_t now) const {
+  switch (fault_code_) {
+    case FaultCode::none:
+    case FaultCode::estop_message: return true;
+    case FaultCode::estop_input: return !estop_pressed_;
+    case FaultCode::watchdog: return heartbeat_alive(now);
+    case FaultCode::over_force:
+      for (int a = 0; a < kAxes; ++a) {
+        if (abs64(force_mN_[a]) > active_.force_limit_mN[a]) return false;
+      }
+      return loadcell_alive(now);
+    case FaultCode::stale_loadcell: return loadcell_alive(now);
+    case FaultCode::protocol_version: return hb_version_ok_ && heartbeat_alive(now);
+    case FaultCode::internal: return false;
+  }
+  return false;
+}
+
+// ---------------------------------------------------------------------------------------------
+// ingest
+
+void Core::ingest(const Frame& f, std::uint32_t now) {
+  ++rx_frames_;
+  switch (f.id) {
+    case id_of(MessageId::estop): on_estop(f, now); return;
+    case id_of(MessageId::heartbeat): on_heartbeat(f, now); return;
+    case id_of(MessageId::control): on_control(f, now); return;
+    case id_of(MessageId::run): on_run(f, now); return;
+    case id_of(MessageId::stop): on_stop(f, now); return;
+    case id_of(MessageId::tare): on_tare(f, now); return;
+    case id_of(MessageId::jog): on_jog(f, now); return;
+    case id_of(MessageId::config_set): on_config_set(f, now); return;
+    case id_of(MessageId::config_get): on_config_get(f, now); return;
+    case id_of(MessageId::table_begin): on_table_begin(f, now); return;
+    case id_of(MessageId::table_data): on_table_data(f, now); return;
+    case id_of(MessageId::table_end): on_table_end(f, now); return;
+    default:
+      // Unknown ids and the rig's own messages: nothing a host may send.
+      reject_frame(f, Reject::unknown_id, now);
+      return;
+  }
+}
+
+void Core::on_estop(const Frame& f, std::uint32_t now) {
+  msg::estop m{};
+  // An e-stop stops the rig even when its frame is malformed: the id alone is the request.
+  const Reject r = proto::decode(f, m);
+  if (r != Reject::ok) {
+    ++rx_errors_;
+    send_event(EventCode::frame_rejected, static_cast<std::uint8_t>(r), f.id, now);
+  }
+  latch_fault(FaultCode::estop_message, kNone, r == Reject::ok ? m.reason : 0, now);
+}
+
+void Core::on_heartbeat(const Frame& f, std::uint32_t now) {
+  msg::heartbeat m{};
+  if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
+  if (m.protocol_version != proto::kProtocolVersion) {
+    hb_version_ok_ = false;
+    latch_fault(FaultCode::protocol_version, kNone, m.protocol_version, now);
+    return;
+  }
+  hb_version_ok_ = true;
+  hb_alive_ = true;
+  last_hb_us_ = now;
+}
+
+void Core::on_control(const Frame& f, std::uint32_t now) {
+  msg::control m{};
+  if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
+  if (m.key != proto::kControlKey) return reject_frame(f, Reject::bad_key, now);
+  switch (m.op) {
+    case 1:  // arm
+      if (state_ == State::fault) return reject_frame(f, Reject::faulted, now);
+      if (state_ == State::armed) return;  // already armed: nothing to do
+      if (state_ != State::idle) return reject_frame(f, Reject::wrong_state, now);
+      if (!limits_valid_) return reject_frame(f, Reject::no_limits, now);
+      if (hal_.estop_input != nullptr && hal_.estop_input(hal_.ctx)) {
+        return reject_frame(f, Reject::faulted, now);  // latched at the next tick
+      }
+      if (!heartbeat_alive(now) || !loadcell_alive(now)) {
+        return reject_frame(f, Reject::not_ready, now);
+      }
+      cancel_motion();
+      for (int c = 0; c < kChannels; ++c) hold_ps_[c] = rest_ps(active_.channel[c]);
+      set_state(State::armed, now);
+      return;
+    case 2:  // disarm
+      if (state_ == State::fault) return reject_frame(f, Reject::faulted, now);
+      cancel_motion();
+      set_state(State::idle, now);
+      return;
+    case 3:  // clear fault
+      if (state_ != State::fault) return reject_frame(f, Reject::wrong_state, now);
+      // The input is read now, not at the last tick: a clear must never race a press.
+      if (hal_.estop_input != nullptr) estop_pressed_ = hal_.estop_input(hal_.ctx);
+      if (estop_pressed_ || !fault_cause_gone(now)) return reject_frame(f, Reject::faulted, now);
+      fault_code_ = FaultCode::none;
+      action_ = Action::none;
+      cancel_motion();
+      set_state(State::idle, now);
+      return;
+    default: return reject_frame(f, Reject::out_of_range, now);
+  }
+}
+
+void Core::on_run(const Frame& f, std::uint32_t now) {
+  msg::run m{};
+  if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
+  if (state_ == State::fault) return reject_frame(f, Reject::faulted, now);
+  if (state_ != State::armed) return reject_frame(f, Reject::wrong_state, now);
+  if (!table_valid_) return reject_frame(f, Reject::no_table, now);
+  cancel_motion();
+  const std::uint32_t n = table_samples_;
+  player_.starting = true;
+  player_.phase = Phase::done;  // so that the first phase is announced
+  player_.ramp_in_end = m.ramp_in_cycles * n;
+  player_.ramp_out_begin = (std::uint32_t{m.ramp_in_cycles} + m.cycles) * n;
+  player_.end = player_.ramp_out_begin + std::uint32_t{m.ramp_out_cycles} * n;
+  player_.ramp_out_a0_q16 = 65536;
+  for (int c = 0; c < kChannels; ++c) {
+    player_.target_us[c] = active_.channel[c].rest_pulse_us;
+  }
+  set_state(State::running, now);
+}
+
+void Core::on_stop(const Frame& f, std::uint32_t now) {
+  msg::stop m{};
+  if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
+  if (state_ == State::running) {
+    player_.stop_pending = true;
+    player_.stop_cycles = m.ramp_out_cycles;
+  } else if (state_ == State::armed) {
+    // Stop a jog where it is.
+    for (int c = 0; c < kChannels; ++c) {
+      if (jog_active_[c]) {
+        jog_active_[c] = false;
+        hold_ps_[c] = out_ps_[c];
+      }
+    }
+  }
+  // idle, fault: nothing moves; a stop is never refused.
+}
+
+void Core::on_tare(const Frame& f, std::uint32_t now) {
+  msg::tare m{};
+  if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
+  if (state_ == State::running) return reject_frame(f, Reject::wrong_state, now);
+  tare_target_ = m.samples;
+  tare_count_ = 0;
+  for (std::int64_t& s : tare_sum_) s = 0;
+}
+
+void Core::on_jog(const Frame& f, std::uint32_t now) {
+  msg::jog m{};
+  if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
+  if (state_ == State::fault) return reject_frame(f, Reject::faulted, now);
+  if (state_ != State::armed) return reject_frame(f, Reject::wrong_state, now);
+  if (m.channel >= kChannels) return reject_frame(f, Reject::bad_index, now);
+  const ChannelLimits& l = active_.channel[m.channel];
+  if (m.target_pulse_us < l.min_pulse_us || m.target_pulse_us > l.max_pulse_us) {
+    return reject_frame(f, Reject::out_of_range, now);
+  }
+  const std::int32_t speed =
+      m.speed_us_per_s < l.max_speed_us_per_s ? std::int32_t{m.speed_us_per_s} : l.max_speed_us_per_s;
+  jog_active_[m.channel] = true;
+  jog_target_ps_[m.channel] = std::int64_t{m.target_pulse_us} * kPsPerUs;
+  jog_speed_us_per_s_[m.channel] = speed;
+}
+
+Reject Core::commit(std::uint32_t now) {
+  if (validate_config(pending_, tick_us_) != Reject::ok) return Reject::inconsistent;
+  // Never move the limits under a driven servo: a new range could put it outside at once.
+  if (!same_limits(pending_, active_) &&
+      (state_ == State::armed || state_ == State::running || any_pulsing())) {
+    return Reject::wrong_state;
+  }
+  if (!same_offsets(pending_, active_)) {
+    // The tare was taken against the old offsets.
+    tared_ = false;
+    for (std::int32_t& t : tare_counts_) t = 0;
+  }
+  const bool rate_changed = pending_.sample_rate_hz != active_.sample_rate_hz;
+  active_ = pending_;
+  limits_valid_ = true;
+  sample_period_us_ = 1000000u / static_cast<std::uint32_t>(active_.sample_rate_hz);
+  if (rate_changed) stream_acc_us_ = 0;
+  if (table_valid_ &&
+      check_table(table_, table_samples_, table_channels_, table_tick_us_, active_).result !=
+          Reject::ok) {
+    table_valid_ = false;
+  }
+  send_event(EventCode::config_committed, 0, 0, now);
+  return Reject::ok;
+}
+
+void Core::on_config_set(const Frame& f, std::uint32_t now) {
+  msg::config_set m{};
+  if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
+  const KeyKind kind = kind_of(m.key);
+  Reject result = check_index(kind, m.index);
+  if (result == Reject::ok && kind == KeyKind::read_only) result = Reject::read_only;
+  if (result == Reject::ok && state_ == State::running) result = Reject::wrong_state;
+  if (result == Reject::ok) {
+    *slot(pending_, m.key, m.index) = m.value;
+    if (m.commit != 0) result = commit(now);
+  }
+  // The answer holds the value as the rig now has it: the pending copy for a settable key
+  // (the new value when taken), the fixed value for a read-only one.
+  msg::config_value v{};
+  v.key = m.key;
+  v.index = m.index;
+  if (kind == KeyKind::channel || kind == KeyKind::axis || kind == KeyKind::scalar) {
+    if (check_index(kind, m.index) == Reject::ok) v.value = *slot(pending_, m.key, m.index);
+  } else if (kind == KeyKind::read_only && m.index == 0) {
+    v.value = read_only_value(m.key);
+  }
+  v.result = static_cast<std::uint8_t>(result);
+  send(proto::encode(v));
+}
+
+std::int32_t Core::read_only_value(std::uint8_t key) const {
+  switch (static_cast<ConfigKey>(key)) {
+    case ConfigKey::tick_us: return static_cast<std::int32_t>(tick_us_);
+    case ConfigKey::rig_id: return static_cast<std::int32_t>(rig_id_);
+    case ConfigKey::limits_crc32:
+      return limits_valid_ ? static_cast<std::int32_t>(limits_crc32(active_)) : 0;
+    default: return 0;
+  }
+}
+
+void Core::on_config_get(const Frame& f, std::uint32_t now) {
+  msg::config_get m{};
+  if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
+  const KeyKind kind = kind_of(m.key);
+  msg::config_value v{};
+  v.key = m.key;
+  v.index = m.index;
+  v.value = 0;
+  Reject result = check_index(kind, m.index);
+  if (result == Reject::ok) {
+    if (kind == KeyKind::read_only) {
+      v.value = read_only_value(m.key);
+      if (static_cast<ConfigKey>(m.key) == ConfigKey::limits_crc32 && !limits_valid_) {
+        result = Reject::no_limits;
+      }
+    } else {
+      v.value = *slot(active_, m.key, m.index);
+    }
+  }
+  v.result = static_cast<std::uint8_t>(result);
+  send(proto::encode(v));
+}
+
+void Core::on_table_begin(const Frame& f, std::uint32_t now) {
+  msg::table_begin m{};
+  if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
+  // A begin always opens an upload (aborting one in progress); a refused one only records
+  // why, answered once by table_ack at table_end, and leaves the current table alone.
+  upload_ = Upload{};
+  upload_.active = true;
+  upload_.table_id = m.table_id;
+  upload_.channels = m.channels;
+  upload_.samples = m.samples;
+  upload_.tick_us = m.tick_us;
+  if (state_ == State::fault) {
+    upload_.error = Reject::faulted;
+  } else if (state_ != State::idle && state_ != State::armed) {
+    upload_.error = Reject::wrong_state;
+  } else if (!limits_valid_) {
+    upload_.error = Reject::no_limits;
+  } else if (m.samples < 2 || m.samples > kMaxTableSamples || m.channels < 1 ||
+             m.channels > kChannels) {
+    upload_.error = Reject::out_of_range;
+  } else if (m.tick_us % tick_us_ != 0) {
+    upload_.error = Reject::inconsistent;
+  } else {
+    table_valid_ = false;  // the buffer is about to be overwritten
+  }
+}
+
+void Core::on_table_data(const Frame& f, std::uint32_t now) {
+  msg::table_data m{};
+  if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
+  if (!upload_.active) return reject_frame(f, Reject::wrong_state, now);
+  if (upload_.error != Reject::ok) return;
+  if (state_ != State::idle && state_ != State::armed) {
+    upload_.error = state_ == State::fault ? Reject::faulted : Reject::wrong_state;
+    return;
+  }
+  if (m.index != upload_.next || upload_.next >= upload_.samples) {
+    upload_.error = Reject::incomplete_table;
+    return;
+  }
+  table_[m.index][0] = m.pulse0_us;
+  table_[m.index][1] = m.pulse1_us;
+  table_[m.index][2] = m.pulse2_us;
+  ++upload_.next;
+}
+
+void Core::on_table_end(const Frame& f, std::uint32_t now) {
+  msg::table_end m{};
+  if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
+  msg::table_ack ack{};
+  ack.channel = kNone;
+  if (!upload_.active) {
+    ack.result = static_cast<std::uint8_t>(Reject::incomplete_table);
+    send(proto::encode(ack));
+    return;
+  }
+  const Upload u = upload_;
+  upload_ = Upload{};
+  ack.table_id = u.table_id;
+  TableVerdict v;
+  v.result = u.error;
+  if (v.result == Reject::ok && state_ != State::idle && state_ != State::armed) {
+    v.result = state_ == State::fault ? Reject::faulted : Reject::wrong_state;
+  }
+  if (v.result == Reject::incomplete_table ||
+      (v.result == Reject::ok && (m.samples != u.samples || u.next != u.samples))) {
+    v.result = Reject::incomplete_table;
+    v.index = u.next;
+  }
+  if (v.result == Reject::ok && table_crc32(table_, u.samples, u.channels) != m.crc32) {
+    v.result = Reject::crc_mismatch;
+  }
+  if (v.result == Reject::ok) v = check_table(table_, u.samples, u.channels, u.tick_us, active_);
+  if (v.result == Reject::ok) {
+    table_valid_ = true;
+    table_samples_ = u.samples;
+    table_channels_ = u.channels;
+    table_tick_us_ = u.tick_us;
+  }
+  ack.result = static_cast<std::uint8_t>(v.result);
+  ack.channel = v.channel;
+  ack.index = v.index;
+  ack.detail = v.detail;
+  send(proto::encode(ack));
+}
+
+// ---------------------------------------------------------------------------------------------
+// step
+
+void Core::step(std::uint32_t now) {
+  const std::uint32_t elapsed = stepped_ ? since(now, last_step_us_) : 0u;
+  stepped_ = true;
+  last_step_us_ = now;
+  uptime_us_ += elapsed;
+  // A late tick never buys a bigger jump than one nominal tick's worth of slew.
+  const std::uint32_t dt = elapsed < tick_us_ ? elapsed : tick_us_;
+
+  // 1. e-stop input, 2. load cell (over-force), 3. heartbeat and load-cell liveness.
+  if (hal_.estop_input != nullptr) estop_pressed_ = hal_.estop_input(hal_.ctx);
+  if (estop_pressed_) latch_fault(FaultCode::estop_input, kNone, 1, now);
+  sample_loadcell(now);
+  supervise(now);
+  // 4. motion: player or jogs, 5. the output safety layer, 6. streams and status.
+  if (state_ == State::running) advance_player(elapsed, now);
+  if (state_ == State::armed) advance_jogs(dt, now);
+  drive_outputs(dt);
+  stream(elapsed);
+}
+
+void Core::sample_loadcell(std::uint32_t now) {
+  std::int32_t counts[kAxes] = {};
+  if (hal_.read_loadcell == nullptr || !hal_.read_loadcell(hal_.ctx, counts)) return;
+  lc_alive_ = true;
+  last_sample_us_ = now;
+  std::int64_t mN[kAxes] = {};
+  for (int a = 0; a < kAxes; ++a) {
+    const std::int64_t net = clamp64(std::int64_t{counts[a]} - active_.offset_counts[a] -
+                                         tare_counts_[a],
+                                     -2147483647LL, 2147483647LL);
+    mN[a] = net * active_.gain_uN_per_count[a] / 1000;
+    force_mN_[a] = sat32(mN[a]);
+  }
+  if (tare_target_ > 0) {
+    for (int a = 0; a < kAxes; ++a) tare_sum_[a] += std::int64_t{counts[a]} - active_.offset_counts[a];
+    if (++tare_count_ >= tare_target_) {
+      for (int a = 0; a < kAxes; ++a) tare_counts_[a] = sat32(div_round(tare_sum_[a], tare_count_));
+      tared_ = true;
+      send_event(EventCode::tared, 0, tare_count_, now);
+      tare_target_ = 0;
+      tare_count_ = 0;
+    }
+  }
+  if (state_ == State::armed || state_ == State::running) {
+    for (int a = 0; a < kAxes; ++a) {
+      if (abs64(mN[a]) > active_.force_limit_mN[a]) {
+        latch_fault(FaultCode::over_force, static_cast<std::uint8_t>(a), sat32(mN[a]), now);
+        break;
+      }
+    }
+  }
+}
+
+void Core::supervise(std::uint32_t now) {
+  const std::uint32_t hb_age = since(now, last_hb_us_);
+  const std::uint32_t lc_age = since(now, last_sample_us_);
+  // Liveness is kept as flags updated every tick, so that a silence longer than the clock's
+  // wrap can never look fresh again.
+  if (hb_alive_ && !heartbeat_alive(now)) hb_alive_ = false;
+  if (lc_alive_ && !loadcell_alive(now)) lc_alive_ = false;
+  if (state_ != State::armed && state_ != State::running) return;
+  if (!hb_alive_) {
+    latch_fault(FaultCode::watchdog, kNone, sat32(hb_age / 1000u), now);
+  } else if (!lc_alive_) {
+    latch_fault(FaultCode::stale_loadcell, kNone, sat32(lc_age), now);
+  }
+}
+
+void Core::advance_player(std::uint32_t elapsed, std::uint32_t now) {
+  Player& p = player_;
+  const std::uint32_t n = table_samples_;
+  if (p.starting) {
+    p.starting = false;
+    p.k = 0;
+    p.acc_us = 0;
+  } else {
+    p.acc_us += elapsed;
+    const std::uint32_t adv = p.acc_us / table_tick_us_;
+    p.acc_us %= table_tick_us_;
+    p.k = adv >= p.end - p.k ? p.end : p.k + adv;
+  }
+  if (p.stop_pending && p.k < p.end) {
+    // Ramp out from the amplitude playing now.
+    std::int64_t a_q16 = 65536;
+    if (p.k >= p.ramp_out_begin && p.k < p.end) {
+      const std::int64_t m = p.end - p.ramp_out_begin;
+      const std::int64_t j = p.k - p.ramp_out_begin;
+      a_q16 = p.ramp_out_a0_q16 * (m - 1 - j) / m;
+    } else if (p.k < p.ramp_in_end) {
+      a_q16 = std::int64_t{p.k} * 65536 / p.ramp_in_end;
+    }
+    p.ramp_out_a0_q16 = a_q16;
+    p.ramp_out_begin = p.k;
+    p.end = p.k + std::uint32_t{p.stop_cycles} * n;
+  }
+  p.stop_pending = false;
+  Phase ph = Phase::steady;
+  if (p.k >= p.end) {
+    ph = Phase::done;
+  } else if (p.k >= p.ramp_out_begin) {
+    ph = Phase::ramp_out;
+  } else if (p.k < p.ramp_in_end) {
+    ph = Phase::ramp_in;
+  }
+  if (ph != p.phase) {
+    p.phase = ph;
+    send_event(EventCode::phase, static_cast<std::uint8_t>(ph), 0, now);
+  }
+  if (ph == Phase::done) {
+    cancel_motion();
+    for (int c = 0; c < kChannels; ++c) hold_ps_[c] = rest_ps(active_.channel[c]);
+    set_state(State::armed, now);
+    return;
+  }
+  player_targets();
+}
+
+void Core::player_targets() {
+  Player& p = player_;
+  // Amplitude a = num / den around rest: pulse = rest + a * (sample - rest), truncated
+  // toward rest.
+  std::int64_t num = 1;
+  std::int64_t den = 1;
+  if (p.phase == Phase::ramp_out) {
+    const std::int64_t m = p.end - p.ramp_out_begin;
+    num = p.ramp_out_a0_q16 * (m - 1 - (p.k - p.ramp_out_begin));
+    den = 65536 * m;
+  } else if (p.phase == Phase::ramp_in) {
+    num = p.k;
+    den = p.ramp_in_end;
+  }
+  const std::uint32_t index = p.k % table_samples_;
+  for (int c = 0; c < kChannels; ++c) {
+    const std::int32_t rest = active_.channel[c].rest_pulse_us;
+    const std::int32_t sample = c < table_channels_ ? std::int32_t{table_[index][c]} : rest;
+    p.target_us[c] = rest + static_cast<std::int32_t>(std::int64_t{sample - rest} * num / den);
+  }
+}
+
+void Core::advance_jogs(std::uint32_t dt, std::uint32_t now) {
+  for (int c = 0; c < kChannels; ++c) {
+    if (!jog_active_[c]) continue;
+    const std::int64_t stride = jog_speed_us_per_s_[c] * dt;
+    const std::int64_t delta = jog_target_ps_[c] - hold_ps_[c];
+    if (abs64(delta) <= stride) {
+      hold_ps_[c] = jog_target_ps_[c];
+      jog_active_[c] = false;
+      send_event(EventCode::jog_done, static_cast<std::uint8_t>(c), 0, now);
+    } else {
+      hold_ps_[c] += delta > 0 ? stride : -stride;
+    }
+  }
+}
+
+// The last word on every pulse: whatever asked for it, a driven channel stays inside
+// [min, max] and moves at most max_speed * dt per tick.
+void Core::drive_outputs(std::uint32_t dt) {
+  for (int c = 0; c < kChannels; ++c) {
+    const ChannelLimits& l = active_.channel[c];
+    bool drive = limits_valid_;
+    std::int64_t target = rest_ps(l);
+    switch (state_) {
+      case State::idle: drive = false; break;
+      case State::armed: target = hold_ps_[c]; break;
+      case State::running: target = std::int64_t{player_.target_us[c]} * kPsPerUs; break;
+      case State::fault:
+        // park: slew to rest, then stop pulsing; cut: no pulse at all.
+        if (action_ == Action::cut || !pulsing_[c] || out_ps_[c] == rest_ps(l)) drive = false;
+        break;
+    }
+    if (!drive) {
+      pulsing_[c] = false;
+      out_ps_[c] = 0;
+    } else {
+      const std::int64_t lo = std::int64_t{l.min_pulse_us} * kPsPerUs;
+      const std::int64_t hi = std::int64_t{l.max_pulse_us} * kPsPerUs;
+      target = clamp64(target, lo, hi);
+      if (!pulsing_[c]) {
+        // First pulse after silence: the rest pulse (the servo's position is unknown).
+        out_ps_[c] = clamp64(rest_ps(l), lo, hi);
+        pulsing_[c] = true;
+      } else {
+        const std::int64_t budget = std::int64_t{l.max_speed_us_per_s} * dt;
+        out_ps_[c] = clamp64(out_ps_[c] + clamp64(target - out_ps_[c], -budget, budget), lo, hi);
+      }
+    }
+    out_us_[c] = drive ? ps_to_us(out_ps_[c]) : kNoPulse;
+    if (hal_.set_pulse_us != nullptr) hal_.set_pulse_us(hal_.ctx, c, out_us_[c]);
+  }
+}
+
+void Core::stream(std::uint32_t elapsed) {
+  status_acc_us_ += elapsed;
+  if (status_acc_us_ >= kStatusPeriodUs) {
+    status_acc_us_ = status_acc_us_ - kStatusPeriodUs >= kStatusPeriodUs
+                         ? 0
+                         : status_acc_us_ - kStatusPeriodUs;
+    send_status();
+  }
+  if (!limits_valid_ || sample_period_us_ == 0) return;
+  stream_acc_us_ += elapsed;
+  if (stream_acc_us_ < sample_period_us_) return;
+  // Missed periods are dropped, not sent in a burst.
+  stream_acc_us_ = (stream_acc_us_ - sample_period_us_) % sample_period_us_;
+  msg::loadcell lc{};
+  lc.seq = seq_;
+  lc.force_x_mN = sat16(force_mN_[0]);
+  lc.force_y_mN = sat16(force_mN_[1]);
+  lc.force_z_mN = sat16(force_mN_[2]);
+  send(proto::encode(lc));
+  msg::servo sv{};
+  sv.seq = seq_;
+  sv.pulse0_us = out_us_[0];
+  sv.pulse1_us = out_us_[1];
+  sv.pulse2_us = out_us_[2];
+  send(proto::encode(sv));
+  if (seq_ % 10 == 0) {
+    msg::loadcell_time lt{};
+    lt.seq = seq_;
+    lt.t_us = last_sample_us_;
+    send(proto::encode(lt));
+  }
+  ++seq_;
+}
+
+}  // namespace orni::fw

@@ -1,0 +1,235 @@
+// The rig firmware core: command handler, safety supervisor, waveform player and load-cell
+// sampler, with the board behind a Hal (see hal.hpp). The application pushes received frames in
+// with ingest() and calls step() once per control tick; everything the core does to the world
+// goes through the Hal. No globals, no heap, no exceptions, no RTTI, no floating point.
+//
+// States, transitions, fault actions and the order of checks are in docs/firmware.md.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+#include "firmware/hal.hpp"
+#include "protocols/rig.hpp"
+
+namespace orni::fw {
+
+using proto::FaultCode;
+using proto::Frame;
+using proto::Reject;
+using proto::State;
+
+inline constexpr int kChannels = proto::kChannels;
+inline constexpr int kAxes = proto::kAxes;
+inline constexpr std::uint16_t kMaxTableSamples = 512;   // per channel, one period
+inline constexpr std::uint32_t kStatusPeriodUs = 100000; // status frame every 100 ms
+inline constexpr std::uint16_t kNoPulse = 0;             // set_pulse_us(ch, 0): servo limp
+inline constexpr std::uint8_t kNone = 255;               // "no channel / axis" in frames
+
+// One servo channel's limits (config keys 1..4).
+struct ChannelLimits {
+  std::int32_t min_pulse_us = 0;
+  std::int32_t max_pulse_us = 0;
+  std::int32_t rest_pulse_us = 0;
+  std::int32_t max_speed_us_per_s = 0; // slew limit
+  friend bool operator==(const ChannelLimits&, const ChannelLimits&) = default;
+};
+
+// The settable configuration. All zero at start-up: every key must be set before the first
+// commit succeeds.
+struct Config {
+  ChannelLimits channel[kChannels] = {};
+  std::int32_t gain_uN_per_count[kAxes] = {};
+  std::int32_t offset_counts[kAxes] = {};
+  std::int32_t force_limit_mN[kAxes] = {};
+  std::int32_t watchdog_timeout_ms = 0;
+  std::int32_t sample_rate_hz = 0;
+};
+
+// Whole-set check of a configuration for a firmware tick (what commit does): ok or inconsistent.
+Reject validate_config(const Config& config, std::uint32_t tick_us);
+
+// CRC-32 (zlib) of the channel limits: for channel 0, 1, 2 in turn, min, max, rest and
+// max_speed, each as a 32-bit little-endian integer (48 bytes).
+std::uint32_t limits_crc32(const Config& config);
+
+// The verdict on a waveform table.
+struct TableVerdict {
+  Reject result = Reject::ok;
+  std::uint8_t channel = kNone;
+  std::uint16_t index = 0;
+  std::uint8_t detail = 0; // slew_exceeded: 1 when the offending step is the wrap last -> first
+};
+
+// Checks table samples (sample-major, kChannels pulses per sample, the first `channels` used)
+// against the channel limits: every sample inside [min, max], every step between consecutive
+// samples and the wrap from the last to the first within max_speed * tick_us.
+TableVerdict check_table(const std::uint16_t (*samples)[kChannels], std::uint16_t count,
+                         std::uint8_t channels, std::uint32_t tick_us, const Config& config);
+
+// CRC-32 of table samples as the host computes it: little-endian u16 pulses, sample-major,
+// only the first `channels` channels of each sample.
+std::uint32_t table_crc32(const std::uint16_t (*samples)[kChannels], std::uint16_t count,
+                          std::uint8_t channels);
+
+// Player phase, as in the event frame's arg.
+enum class Phase : std::uint8_t { ramp_in = 0, steady = 1, ramp_out = 2, done = 3 };
+
+class Core {
+ public:
+  Core(const Hal& hal, const Identity& identity);
+
+  // One received frame, at the time it was received.
+  void ingest(const Frame& frame, std::uint32_t now_us);
+  // One control tick. now_us wraps at 2^32; only differences are used.
+  void step(std::uint32_t now_us);
+
+  State state() const { return state_; }
+  FaultCode fault_code() const { return fault_code_; }
+  bool limits_valid() const { return limits_valid_; }
+  bool table_valid() const { return table_valid_; }
+  bool tared() const { return tared_; }
+  const Config& active_config() const { return active_; }
+  const Config& pending_config() const { return pending_; }
+  std::int32_t tare_counts(int axis) const { return tare_counts_[axis]; }
+  std::int32_t force_mN(int axis) const { return force_mN_[axis]; }
+  std::uint16_t output_pulse_us(int channel) const { return out_us_[channel]; }
+  std::uint16_t rx_frames() const { return rx_frames_; }
+  std::uint16_t rx_errors() const { return rx_errors_; }
+  std::uint16_t loadcell_seq() const { return seq_; }
+  Phase phase() const { return player_.phase; }
+  std::uint32_t tick_us() const { return tick_us_; }
+
+ private:
+  enum class Action : std::uint8_t { none, park, cut };
+
+  struct Player {
+    bool starting = false;
+    bool stop_pending = false;
+    std::uint8_t stop_cycles = 0;
+    Phase phase = Phase::done;
+    std::uint32_t k = 0;             // samples played since the start
+    std::uint32_t acc_us = 0;        // time into the current sample
+    std::uint32_t ramp_in_end = 0;   // k where ramp-in ends
+    std::uint32_t ramp_out_begin = 0;
+    std::uint32_t end = 0;           // k where the run is over
+    std::int64_t ramp_out_a0_q16 = 0; // amplitude at the start of ramp-out, 65536 = 1
+    std::int32_t target_us[kChannels] = {};
+  };
+
+  struct Upload {
+    bool active = false;
+    Reject error = Reject::ok;
+    std::uint8_t table_id = 0;
+    std::uint8_t channels = 0;
+    std::uint16_t samples = 0;
+    std::uint16_t next = 0;
+    std::uint16_t tick_us = 0;
+  };
+
+  // ingest handlers
+  void on_estop(const Frame& f, std::uint32_t now);
+  void on_heartbeat(const Frame& f, std::uint32_t now);
+  void on_control(const Frame& f, std::uint32_t now);
+  void on_run(const Frame& f, std::uint32_t now);
+  void on_stop(const Frame& f, std::uint32_t now);
+  void on_tare(const Frame& f, std::uint32_t now);
+  void on_jog(const Frame& f, std::uint32_t now);
+  void on_config_set(const Frame& f, std::uint32_t now);
+  void on_config_get(const Frame& f, std::uint32_t now);
+  void on_table_begin(const Frame& f, std::uint32_t now);
+  void on_table_data(const Frame& f, std::uint32_t now);
+  void on_table_end(const Frame& f, std::uint32_t now);
+
+  Reject commit(std::uint32_t now);
+  std::int32_t read_only_value(std::uint8_t key) const;
+  bool heartbeat_alive(std::uint32_t now) const;
+  bool loadcell_alive(std::uint32_t now) const;
+  bool fault_cause_gone(std::uint32_t now) const;
+  bool any_pulsing() const;
+
+  // step stages
+  void sample_loadcell(std::uint32_t now);
+  void supervise(std::uint32_t now);
+  void advance_player(std::uint32_t elapsed_us, std::uint32_t now);
+  void advance_jogs(std::uint32_t dt_us, std::uint32_t now);
+  void drive_outputs(std::uint32_t dt_us);
+  void stream(std::uint32_t elapsed_us);
+
+  void player_targets();
+  void latch_fault(FaultCode code, std::uint8_t channel, std::int32_t value, std::uint32_t now);
+  void set_state(State s, std::uint32_t now);
+  void cancel_motion();
+  void cut_outputs();
+  void reject_frame(const Frame& f, Reject why, std::uint32_t now);
+  void send_event(proto::EventCode code, std::uint8_t arg, std::uint16_t value,
+                  std::uint32_t now);
+  void send_status();
+  void send(const Frame& f);
+  std::uint32_t clock_ms(std::uint32_t now) const;
+
+  Hal hal_;
+  std::uint32_t rig_id_;
+  std::uint32_t tick_us_;
+
+  State state_ = State::idle;
+  FaultCode fault_code_ = FaultCode::none;
+  Action action_ = Action::none;
+
+  Config active_;
+  Config pending_;
+  bool limits_valid_ = false;
+  std::uint32_t sample_period_us_ = 0;
+
+  // time
+  bool stepped_ = false;
+  std::uint32_t last_step_us_ = 0;
+  std::uint64_t uptime_us_ = 0;
+
+  // host heartbeat
+  bool hb_alive_ = false;
+  bool hb_version_ok_ = false;
+  std::uint32_t last_hb_us_ = 0;
+
+  // e-stop input as last read
+  bool estop_pressed_ = false;
+
+  // load cell
+  bool lc_alive_ = false;
+  std::uint32_t last_sample_us_ = 0;
+  std::int32_t force_mN_[kAxes] = {};
+  std::int32_t tare_counts_[kAxes] = {};
+  bool tared_ = false;
+  std::uint16_t tare_target_ = 0;
+  std::uint16_t tare_count_ = 0;
+  std::int64_t tare_sum_[kAxes] = {};
+  std::uint16_t seq_ = 0;
+  std::uint32_t stream_acc_us_ = 0;
+  std::uint32_t status_acc_us_ = 0;
+
+  // waveform table (one buffer: an accepted table_begin discards the previous table)
+  std::uint16_t table_[kMaxTableSamples][kChannels] = {};
+  bool table_valid_ = false;
+  std::uint16_t table_samples_ = 0;
+  std::uint8_t table_channels_ = 0;
+  std::uint16_t table_tick_us_ = 0;
+  Upload upload_;
+  Player player_;
+
+  // motion
+  std::int64_t hold_ps_[kChannels] = {};       // armed: where each channel is held
+  bool jog_active_[kChannels] = {};
+  std::int64_t jog_target_ps_[kChannels] = {};
+  std::int64_t jog_speed_us_per_s_[kChannels] = {};
+
+  // output safety layer: positions in picoseconds of pulse width (1 us = 1e6 ps), so that
+  // max_speed_us_per_s * dt_us is exactly the allowed change
+  bool pulsing_[kChannels] = {};
+  std::int64_t out_ps_[kChannels] = {};
+  std::uint16_t out_us_[kChannels] = {};
+
+  std::uint16_t rx_frames_ = 0;
+  std::uint16_t rx_errors_ = 0;
+};
+
+}  // namespace orni::fw

@@ -1,0 +1,37 @@
+// The firmware core's view of the board: a small table of functions plus a context pointer
+// (libcanard style). No clock here: time comes in through Core::step(now_us) and
+// Core::ingest(frame, now_us). A null function pointer is a no-op (set_pulse_us, transmit) or
+// "nothing there" (read_loadcell: no sample; estop_input: not pressed).
+//
+// Freestanding: no heap, no exceptions, no RTTI; builds for the host and for the MCU.
+#pragma once
+
+#include <cstdint>
+
+#include "protocols/rig.hpp"
+
+namespace orni::fw {
+
+struct Hal {
+  void* ctx = nullptr;
+  // Servo output of one channel (0..2). pulse_us 0 means "no pulse": the output is held low
+  // and a hobby servo goes limp. Called for every channel on every step(), and from ingest()
+  // when an e-stop message cuts the outputs at once.
+  void (*set_pulse_us)(void* ctx, int channel, std::uint16_t pulse_us) = nullptr;
+  // Raw ADC counts of the three load-cell axes (x, y, z). Returns false when no new sample
+  // was taken since the last call (counts are then left untouched).
+  bool (*read_loadcell)(void* ctx, std::int32_t counts[3]) = nullptr;
+  // Queue one frame for the host. Must not call back into the core.
+  void (*transmit)(void* ctx, const proto::Frame& frame) = nullptr;
+  // The hardware e-stop input; true while pressed. Read every step(), and in ingest() by
+  // arm and clear.
+  bool (*estop_input)(void* ctx) = nullptr;
+};
+
+// What this rig is; fixed at construction.
+struct Identity {
+  std::uint32_t rig_id = 0;     // reported as config key rig_id
+  std::uint32_t tick_us = 1000; // the control tick: step() is called this often (1..65535)
+};
+
+}  // namespace orni::fw
