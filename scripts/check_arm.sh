@@ -29,3 +29,6 @@ if [ -n "$undef" ]; then
   echo "arm: unexpected external symbols: $undef" >&2
   exit 1
 fi
+
+# The MCU image itself: link, vector-table check, flash/RAM against the 64 KiB / 16 KiB budget.
+scripts/build_mcu.sh
