@@ -27,6 +27,7 @@ pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
 
 add_subdirectory(protocols)
 add_subdirectory(firmware)
+add_subdirectory(drivers)
 add_subdirectory(evolve)
 add_subdirectory(sim)
 add_subdirectory(apps)

@@ -12,6 +12,7 @@ packages=(
   libgtest-dev libgmock-dev  # tests
   libbenchmark-dev    # bench/
   libsqlite3-dev      # run journal
+  libboost-dev        # Boost.Asio serial ports in drivers/
   libcairo2-dev       # figures (SVG and PNG)
   sqlite3             # inspecting journals by hand
   librapidcheck-dev   # property tests of the firmware core

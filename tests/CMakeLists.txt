@@ -2,6 +2,7 @@
 include(GoogleTest)
 add_subdirectory(protocols)
 add_subdirectory(firmware)
+add_subdirectory(drivers)
 add_subdirectory(evolve)
 add_subdirectory(sim)
 add_subdirectory(apps)
