@@ -82,7 +82,7 @@ int run_evolve(const EvolveArgs& a) {
   rs.ga = p.evolution.ga;
   rs.generations = p.evolution.generations;
   rs.seed = journal->seed();
-  rs.batch_size = a.batch > 0 ? a.batch : 4 * evaluator.threads();
+  rs.batch_size = a.batch > 0 ? a.batch : 8 * evaluator.threads();
 
   std::fprintf(stderr, "orni: %s %s: %d generations of %d, seed %llu, %s\n",
                a.resume.empty() ? "evolving" : "resuming", journal->path().c_str(),

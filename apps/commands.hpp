@@ -26,7 +26,7 @@ struct EvolveArgs {
   int threads = 0;      // 0: all cores
   std::string out;      // default runs/<preset>-s<seed>
   std::string resume;   // a run.db to continue
-  int batch = 0;        // 0: 4 per thread
+  int batch = 0;        // 0: 8 per thread
 };
 int run_evolve(const EvolveArgs& a);
 int run_report(const std::string& journal, const std::string& out);

@@ -169,7 +169,7 @@ int main(int argc, char** argv) {
   evolve->add_option("--out", ea.out, "output directory (default runs/PRESET-sSEED)");
   evolve->add_option("--resume", ea.resume, "continue the run in this journal (run.db)");
   evolve->add_option("--set", ea.overrides, "override a setting, key=value (repeatable)");
-  evolve->add_option("--batch", ea.batch, "genomes per journal transaction (default 4/thread)")
+  evolve->add_option("--batch", ea.batch, "genomes per journal transaction (default 8/thread)")
       ->check(CLI::Range(1, 1000000));
 
   std::string report_db, report_out;
