@@ -6,18 +6,16 @@
 #include <stdexcept>
 
 #include "drivers/links_impl.hpp"
-#include "drivers/rx_queue.hpp"
-#include "drivers/serial_port.hpp"
+#include "drivers/port_link.hpp"
 #include "protocols/framing.hpp"
 
 namespace orni::drivers::detail {
 namespace {
 
-class SerialLink final : public Link {
+class SerialLink final : public PortLink {
  public:
   SerialLink(const std::string& path, std::uint32_t baud)
-      : rx_(kRxQueueCapacity), name_("serial:" + path + "@" + std::to_string(baud)),
-        port_(name_, path, baud) {
+      : PortLink("serial:" + path + "@" + std::to_string(baud), path, baud) {
     port_.start([this](const std::uint8_t* p, std::size_t n) { on_bytes(p, n); },
                 [this] { rx_.close(); });
     // A lone delimiter first: ends whatever partial packet the rig's decoder may hold from
@@ -27,32 +25,12 @@ class SerialLink final : public Link {
     std::lock_guard lock(mu_);  // the reader thread is already running
     stats_.bytes_sent += 1;
   }
-  ~SerialLink() override = default;  // port_, the last member, goes first: joins the reader
+  ~SerialLink() override { stop_reader(); }
 
   bool send(const proto::Frame& f) override {
     std::uint8_t pkt[proto::kMaxPacket];
-    const std::size_t n = proto::encode_packet(f, pkt, sizeof pkt);
-    if (n == 0 || !port_.write(pkt, n)) {
-      std::lock_guard lock(mu_);
-      ++stats_.send_failures;
-      return false;
-    }
-    std::lock_guard lock(mu_);
-    ++stats_.frames_sent;
-    stats_.bytes_sent += n;
-    return true;
+    return send_encoded(pkt, proto::encode_packet(f, pkt, sizeof pkt));
   }
-
-  std::optional<proto::Frame> receive(std::chrono::microseconds timeout) override {
-    return rx_.pop(port_.up() ? timeout : std::chrono::microseconds{0});
-  }
-
-  LinkStats stats() const override {
-    std::lock_guard lock(mu_);
-    return stats_;
-  }
-  std::string describe() const override { return name_; }
-  bool up() const override { return port_.up(); }
 
  private:
   // Reader thread. Stats are counted before a frame becomes visible to receive(), so a
@@ -71,14 +49,7 @@ class SerialLink final : public Link {
     }
   }
 
-  // Everything the reader thread touches is declared before port_, so it outlives the reader
-  // thread, which port_'s destructor joins.
-  mutable std::mutex mu_;
-  LinkStats stats_{};
   proto::PacketDecoder decoder_{};  // reader thread only
-  RxQueue rx_;
-  std::string name_;
-  SerialPort port_;
 };
 
 }  // namespace

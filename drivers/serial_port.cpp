@@ -59,10 +59,14 @@ SerialPort::SerialPort(const std::string& label, const std::string& path, std::u
 }
 
 SerialPort::~SerialPort() {
-  impl_->io.stop();
-  if (impl_->reader.joinable()) impl_->reader.join();
+  stop();
   boost::system::error_code ec;
   impl_->port.close(ec);
+}
+
+void SerialPort::stop() {
+  impl_->io.stop();
+  if (impl_->reader.joinable()) impl_->reader.join();
 }
 
 void SerialPort::start(OnBytes on_bytes, OnDown on_down) {

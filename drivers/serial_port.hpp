@@ -27,6 +27,8 @@ class SerialPort {
 
   // Starts the reader thread. Call once.
   void start(OnBytes on_bytes, OnDown on_down);
+  // Stops and joins the reader thread (idempotent); no callback runs after it returns.
+  void stop();
   // Writes all n bytes; blocks while the OS output buffer is full. false (and the port is
   // marked down) on a write error.
   bool write(const std::uint8_t* data, std::size_t n);

@@ -12,8 +12,7 @@
 #include <stdexcept>
 
 #include "drivers/links_impl.hpp"
-#include "drivers/rx_queue.hpp"
-#include "drivers/serial_port.hpp"
+#include "drivers/port_link.hpp"
 #include "drivers/slcan_codec.hpp"
 
 namespace orni::drivers::detail {
@@ -22,11 +21,10 @@ namespace {
 constexpr auto kReplyTimeout = std::chrono::milliseconds(500);
 constexpr std::uint32_t kCanBitrate = 1000000;
 
-class SlcanLink final : public Link {
+class SlcanLink final : public PortLink {
  public:
   SlcanLink(const std::string& path, std::uint32_t baud)
-      : rx_(kRxQueueCapacity), name_("slcan:" + path + "@" + std::to_string(baud)),
-        port_(name_, path, baud) {
+      : PortLink("slcan:" + path + "@" + std::to_string(baud), path, baud) {
     port_.start([this](const std::uint8_t* p, std::size_t n) { on_bytes(p, n); },
                 [this] {
                   rx_.close();
@@ -37,32 +35,13 @@ class SlcanLink final : public Link {
     command(bitrate, true);
     command("O\r", true);
   }
-  ~SlcanLink() override = default;
+  ~SlcanLink() override { stop_reader(); }
 
   bool send(const proto::Frame& f) override {
     char line[kSlcanMaxLine];
     const std::size_t n = slcan_format(f, line, sizeof line);
-    if (n == 0 || !port_.write(reinterpret_cast<const std::uint8_t*>(line), n)) {
-      std::lock_guard lock(mu_);
-      ++stats_.send_failures;
-      return false;
-    }
-    std::lock_guard lock(mu_);
-    ++stats_.frames_sent;
-    stats_.bytes_sent += n;
-    return true;
+    return send_encoded(reinterpret_cast<const std::uint8_t*>(line), n);
   }
-
-  std::optional<proto::Frame> receive(std::chrono::microseconds timeout) override {
-    return rx_.pop(port_.up() ? timeout : std::chrono::microseconds{0});
-  }
-
-  LinkStats stats() const override {
-    std::lock_guard lock(mu_);
-    return stats_;
-  }
-  std::string describe() const override { return name_; }
-  bool up() const override { return port_.up(); }
 
  private:
   // Sends one command and waits for the adapter's reply.
@@ -133,15 +112,10 @@ class SlcanLink final : public Link {
     if (replied) reply_cv_.notify_all();
   }
 
-  mutable std::mutex mu_;  // stats_ and the line state
   std::condition_variable reply_cv_;
-  LinkStats stats_{};
-  char line_[kSlcanMaxLine + 8] = {};
+  char line_[kSlcanMaxLine + 8] = {};  // line state: reader thread, under mu_
   std::size_t len_ = 0;
   bool overlong_ = false;
-  RxQueue rx_;
-  std::string name_;
-  SerialPort port_;  // last: its destructor joins the reader thread first
 };
 
 }  // namespace
