@@ -19,6 +19,9 @@ packages=(
   python3-canmatrix   # cross-check of rig.dbc (runs under Debian's /usr/bin/python3)
   clang               # libFuzzer targets (scripts/fuzz.sh)
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib  # the rig's MCU
+  python3-can         # interop peer: python-can's slcan client and candump log reader
+  qemu-system-arm     # the MCU image booted on an emulated STM32F405 (netduinoplus2)
+  qemu-system-x86 busybox-static cpio  # a small VM with vcan0 for the SocketCAN tests
 )
 
 missing=()
