@@ -887,6 +887,20 @@ void Core::stream(std::uint32_t elapsed) {
   sv.pulse1_us = out_us_[1];
   sv.pulse2_us = out_us_[2];
   send(proto::encode(sv));
+  if (hal_.read_servo_us != nullptr && seq_ % 10 == 5) {
+    // Feedback at a tenth of the sample rate, interleaved with loadcell_time: enough to watch a
+    // jog (calibration moves at tens of us per ms), and it keeps the bus load of the stream low.
+    msg::servo_measured sm{};
+    sm.seq = seq_;
+    std::uint16_t p[kChannels] = {};
+    for (int ch = 0; ch < kChannels; ++ch) {
+      if (!hal_.read_servo_us(hal_.ctx, ch, &p[ch])) p[ch] = 0;
+    }
+    sm.pulse0_us = p[0];
+    sm.pulse1_us = p[1];
+    sm.pulse2_us = p[2];
+    send(proto::encode(sm));
+  }
   if (seq_ % 10 == 0) {
     msg::loadcell_time lt{};
     lt.seq = seq_;

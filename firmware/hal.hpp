@@ -26,6 +26,10 @@ struct Hal {
   // The hardware e-stop input; true while pressed. Read every step(), and in ingest() by
   // arm and clear.
   bool (*estop_input)(void* ctx) = nullptr;
+  // Measured position of one servo channel (0..2) as a pulse width, where the rig has position
+  // feedback (a servo's potentiometer tapped to an ADC). Returns false for a channel without
+  // feedback. Null: no channel has any, and no servo_measured frame is ever sent.
+  bool (*read_servo_us)(void* ctx, int channel, std::uint16_t* pulse_us) = nullptr;
 };
 
 // What this rig is; fixed at construction.

@@ -39,6 +39,9 @@ struct FakeHal {
   std::deque<Counts> queue;       // samples to hand out, one per read
   std::optional<Counts> steady;   // then this one on every read, if set
   bool estop = false;
+  // Position feedback: when set before the core is built, read_servo_us reports these pulses
+  // (a 0 entry: that channel has no feedback).
+  std::optional<std::array<std::uint16_t, 3>> feedback;
 
   Hal hal() {
     Hal h;
@@ -72,6 +75,14 @@ struct FakeHal {
       self->frames.push_back({self->now, f});
     };
     h.estop_input = [](void* ctx) { return static_cast<FakeHal*>(ctx)->estop; };
+    if (feedback) {
+      h.read_servo_us = [](void* ctx, int ch, std::uint16_t* p) {
+        const auto v = (*static_cast<FakeHal*>(ctx)->feedback)[static_cast<std::size_t>(ch)];
+        if (v == 0) return false;
+        *p = v;
+        return true;
+      };
+    }
     return h;
   }
 };
@@ -98,8 +109,9 @@ inline Config standard_config() {
 
 class Rig {
  public:
-  explicit Rig(Identity id = {42, 1000}, std::uint32_t start_us = 0)
-      : fake_(), core_(make(fake_), id), tick_(id.tick_us) {
+  explicit Rig(Identity id = {42, 1000}, std::uint32_t start_us = 0,
+               std::optional<std::array<std::uint16_t, 3>> feedback = std::nullopt)
+      : fake_(with_feedback(feedback)), core_(make(fake_), id), tick_(id.tick_us) {
     fake_.core = &core_;
     fake_.now = start_us;
   }
@@ -280,6 +292,11 @@ class Rig {
 
  private:
   static Hal make(FakeHal& f) { return f.hal(); }
+  static FakeHal with_feedback(std::optional<std::array<std::uint16_t, 3>> fb) {
+    FakeHal f;
+    f.feedback = fb;
+    return f;
+  }
   FakeHal fake_;
   Core core_;
   std::uint32_t tick_;

@@ -121,6 +121,36 @@ TEST(FirmwareLoadcell, StreamsAtTheSampleRateWithSequenceNumbers) {
   EXPECT_EQ(lt[1].t_us, times[10]);
 }
 
+TEST(FirmwareLoadcell, MeasuredPositionsEveryTenthSampleWhereTheBoardHasFeedback) {
+  // Channel 1 has no feedback: 0 in its field.
+  Rig rig({42, 1000}, 0, std::array<std::uint16_t, 3>{1510, 0, 1490});
+  Config c = standard_config();
+  c.sample_rate_hz = 100;
+  rig.ready(c);
+  const std::size_t m = rig.mark();
+  rig.tick(250);
+  const auto sm = rig.sent<msg::servo_measured>(m);
+  ASSERT_EQ(sm.size(), 2u);  // seq 5 and 15 of 0..24
+  EXPECT_EQ(sm[0].seq, 5);
+  EXPECT_EQ(sm[1].seq, 15);
+  EXPECT_EQ(sm[0].pulse0_us, 1510);
+  EXPECT_EQ(sm[0].pulse1_us, 0);
+  EXPECT_EQ(sm[0].pulse2_us, 1490);
+  rig.fake().feedback = std::array<std::uint16_t, 3>{1600, 1700, 1800};
+  rig.tick(100);
+  const auto later = rig.last<msg::servo_measured>();
+  ASSERT_TRUE(later);
+  EXPECT_EQ(later->seq, 25);
+  EXPECT_EQ(later->pulse1_us, 1700);
+}
+
+TEST(FirmwareLoadcell, NoMeasuredFramesWithoutFeedback) {
+  Rig rig;
+  rig.ready();
+  rig.tick(100);
+  EXPECT_TRUE(rig.sent<msg::servo_measured>().empty());
+}
+
 TEST(FirmwareLoadcell, ServoFramesCarryTheCommandedPulses) {
   Rig rig;
   armed(rig);
