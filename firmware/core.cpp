@@ -837,8 +837,17 @@ void Core::drive_outputs(std::uint32_t dt) {
       case State::armed: target = hold_ps_[c]; break;
       case State::running: target = std::int64_t{player_.target_us[c]} * kPsPerUs; break;
       case State::fault:
-        // park: slew to rest, then stop pulsing; cut: no pulse at all.
-        if (action_ == Action::cut || !pulsing_[c] || out_ps_[c] == rest_ps(l)) drive = false;
+        // park: slew to rest, hold it for kParkHoldUs (the servo lags its pulse), then stop
+        // pulsing; cut: no pulse at all.
+        if (action_ == Action::cut || !pulsing_[c]) {
+          drive = false;
+        } else if (out_ps_[c] != rest_ps(l)) {
+          park_held_us_[c] = 0;
+        } else if (park_held_us_[c] >= kParkHoldUs) {
+          drive = false;
+        } else {
+          park_held_us_[c] += dt;
+        }
         break;
     }
     if (!drive) {

@@ -25,6 +25,9 @@ inline constexpr std::uint16_t kMaxTableSamples = 512;   // per channel, one per
 inline constexpr std::uint32_t kStatusPeriodUs = 100000; // status frame every 100 ms
 inline constexpr std::uint16_t kNoPulse = 0;             // set_pulse_us(ch, 0): servo limp
 inline constexpr std::uint8_t kNone = 255;               // "no channel / axis" in frames
+// Park holds the rest pulse this long before the pulses stop: a servo lags its pulse by its
+// position loop (a few ms) and its speed, and must be at rest, not on the way, when it goes limp.
+inline constexpr std::uint32_t kParkHoldUs = 250000;
 
 // One servo channel's limits (config keys 1..4).
 struct ChannelLimits {
@@ -225,6 +228,7 @@ class Core {
   // output safety layer: positions in picoseconds of pulse width (1 us = 1e6 ps), so that
   // max_speed_us_per_s * dt_us is exactly the allowed change
   bool pulsing_[kChannels] = {};
+  std::uint32_t park_held_us_[kChannels] = {};  // park: time the rest pulse has been held
   std::int64_t out_ps_[kChannels] = {};
   std::uint16_t out_us_[kChannels] = {};
 

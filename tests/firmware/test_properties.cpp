@@ -401,14 +401,16 @@ RC_GTEST_PROP(FirmwareProperties, WatchdogParksWithinTheTimeoutWhenHeartbeatsSto
   const State end = s.rig().core().state();
   RC_ASSERT(end == State::idle || end == State::fault);
   // And a parked rig goes quiet once at rest: at most 2000 us of travel, here at no less than
-  // 2000 us/s, so within a second.
+  // 2000 us/s, so within a second, plus the hold at rest.
   bool fast = true;
   for (const ChannelLimits& l : s.rig().core().active_config().channel) {
     fast = fast && l.max_speed_us_per_s >= 2000;
   }
   if (fast) {
     const std::uint32_t t_end = s.rig().now();
-    while (s.rig().now() - t_end < 1000000u + s.rig().tick_us()) s.step(s.rig().tick_us());
+    while (s.rig().now() - t_end < 1000000u + kParkHoldUs + s.rig().tick_us()) {
+      s.step(s.rig().tick_us());
+    }
     RC_ASSERT(s.rig().core().state() == State::idle || s.rig().core().state() == State::fault);
     for (std::uint16_t p : s.rig().fake().last) RC_ASSERT(p == kNoPulse);
   }

@@ -11,6 +11,13 @@ using V = std::vector<std::uint16_t>;
 
 const Table kTable = {{1600, 1370, 1500}, {1700, 1390, 1700}, {1600, 1410, 1900}, {1500, 1400, 1700}};
 
+// `held` ticks of the rest pulse, then `off` ticks without pulses.
+V rest_then_off(std::uint16_t rest, int held, int off) {
+  V v(static_cast<std::size_t>(held), rest);
+  v.insert(v.end(), static_cast<std::size_t>(off), std::uint16_t{0});
+  return v;
+}
+
 TEST(FirmwareSafety, WatchdogTripsWithinTimeoutPlusOneTick) {
   Rig rig;
   armed(rig);            // heartbeat at t = 0
@@ -26,10 +33,11 @@ TEST(FirmwareSafety, WatchdogTripsWithinTimeoutPlusOneTick) {
   EXPECT_EQ(f[0].state, 1);
   EXPECT_EQ(f[0].channel, kNone);
   EXPECT_EQ(f[0].value, 201);
-  // Parked at rest already: no more pulses.
+  // Parked at rest already: the rest pulse is held for kParkHoldUs, then no more pulses.
   const std::size_t p = rig.pulse_mark();
-  rig.tick();
-  EXPECT_EQ(rig.pulses(0, p), (V{0}));
+  rig.tick(kParkHoldUs / 1000 + 1);
+  const V seen = rig.pulses(0, p);
+  EXPECT_EQ(seen, rest_then_off(1500, kParkHoldUs / 1000 - 1, 2));
 }
 
 // Ticks until the state is no longer `s`; returns the pulse mark before the last tick (the
@@ -58,12 +66,17 @@ TEST(FirmwareSafety, WatchdogWhileRunningRampsToRestAtTheSlewLimitThenStops) {
   const std::size_t q = tick_while(rig, State::running);
   EXPECT_EQ(rig.core().fault_code(), FaultCode::watchdog);
   EXPECT_EQ(rig.now() - last_hb, 201000u);  // the first tick past the 200 ms timeout
-  rig.tick(10);
+  rig.tick(kParkHoldUs / 1000 + 10);
   // The last sample played was k = 202 (index 2: 1600, 1410, 1900). From there every
-  // channel moves only toward rest at its slew limit, then goes quiet.
-  EXPECT_EQ(rig.pulses(0, q), (V{1500, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0}));
-  EXPECT_EQ(rig.pulses(1, q), (V{1400, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0}));
-  EXPECT_EQ(rig.pulses(2, q), (V{1700, 1500, 0, 0, 0, 0, 0, 0, 0, 0, 0}));
+  // channel moves only toward rest at its slew limit, holds rest for kParkHoldUs, then goes
+  // quiet.
+  const int hold = kParkHoldUs / 1000;
+  EXPECT_EQ(rig.pulses(0, q), rest_then_off(1500, hold + 1, 10));
+  EXPECT_EQ(rig.pulses(1, q), rest_then_off(1400, hold + 1, 10));
+  V ch2{1700};
+  const V rest2 = rest_then_off(1500, hold + 1, 9);
+  ch2.insert(ch2.end(), rest2.begin(), rest2.end());
+  EXPECT_EQ(rig.pulses(2, q), ch2);
 }
 
 TEST(FirmwareSafety, WatchdogParksFromFarAway) {
@@ -78,8 +91,11 @@ TEST(FirmwareSafety, WatchdogParksFromFarAway) {
   ASSERT_EQ(rig.fake().last[0], 2000);
   const std::size_t q = tick_while(rig, State::armed);
   ASSERT_EQ(rig.core().fault_code(), FaultCode::watchdog);
-  rig.tick(7);
-  EXPECT_EQ(rig.pulses(0, q), (V{1900, 1800, 1700, 1600, 1500, 0, 0, 0}));
+  rig.tick(kParkHoldUs / 1000 + 7);
+  V want{1900, 1800, 1700, 1600};
+  const V rest = rest_then_off(1500, kParkHoldUs / 1000 + 1, 3);
+  want.insert(want.end(), rest.begin(), rest.end());
+  EXPECT_EQ(rig.pulses(0, q), want);
 }
 
 TEST(FirmwareSafety, ClearingAWatchdogFaultNeedsHeartbeats) {
