@@ -2,7 +2,12 @@
 add_executable(bench_sim bench_sim.cpp)
 target_link_libraries(bench_sim PRIVATE orni_sim benchmark::benchmark orni_warnings)
 
-# The rig protocol and the firmware core (uses the firmware tests' fake HAL).
+# The rig protocol: codec and framing throughput, CAN bus load.
 add_executable(bench_protocol bench_protocol.cpp)
-target_link_libraries(bench_protocol PRIVATE orni_firmware benchmark::benchmark orni_warnings)
+target_link_libraries(bench_protocol PRIVATE orni_protocols benchmark::benchmark orni_warnings)
 target_link_libraries(bench_protocol PRIVATE benchmark::benchmark_main)
+
+# The firmware core's real-time cost: step() worst cases on a non-recording HAL, table_end.
+add_executable(bench_firmware bench_firmware.cpp)
+target_link_libraries(bench_firmware PRIVATE orni_firmware benchmark::benchmark orni_warnings)
+target_link_libraries(bench_firmware PRIVATE benchmark::benchmark_main)

@@ -1,24 +1,18 @@
-// Speed of the rig protocol and the firmware core (issue 4): codec and framing throughput, the
-// firmware's step() while playing and streaming, and the CAN bus load of the 1 kHz stream with
-// real frame lengths (bit stuffing computed on the actual bits, CRC-15 included).
+// Speed of the rig protocol (issue 4): codec and framing throughput, and the CAN bus load of the
+// 1 kHz stream with real frame lengths (bit stuffing computed on the actual bits, CRC-15
+// included). The firmware core's step() is in bench_firmware.cpp.
 #include <benchmark/benchmark.h>
 
-#include <algorithm>
-#include <ctime>
-#include <cmath>
 #include <cstdint>
 #include <vector>
 
 #include "protocols/codec.hpp"
 #include "protocols/framing.hpp"
-#include "tests/firmware/harness.hpp"
 
 namespace {
 
 namespace proto = orni::proto;
 namespace msg = orni::proto::msg;
-using orni::fw::test::Rig;
-using orni::fw::test::Table;
 
 msg::loadcell sample_loadcell(int i) {
   msg::loadcell m;
@@ -56,52 +50,6 @@ void BM_SerialFraming(benchmark::State& state) {
   state.SetBytesProcessed(bytes);
 }
 BENCHMARK(BM_SerialFraming);
-
-// The core armed and playing a 200-sample table for ever, load cell streaming at 1 kHz, a
-// heartbeat every 50 ticks. Reports the mean and the worst step seen.
-void BM_FirmwareStepRunning(benchmark::State& state) {
-  Rig rig;
-  rig.ready();
-  rig.arm();
-  Table table;
-  for (int k = 0; k < 200; ++k) {
-    const double a = std::sin(2 * M_PI * k / 200.0);
-    table.push_back({static_cast<std::uint16_t>(1500 + 300 * a),
-                     static_cast<std::uint16_t>(1400 + 200 * a),
-                     static_cast<std::uint16_t>(1500 + 400 * a)});
-  }
-  if (rig.upload(table).result != 0) state.SkipWithError("table refused");
-  msg::run r;
-  r.cycles = 65535;
-  r.ramp_in_cycles = 1;
-  rig.send(r);
-  // Per-step time by the thread's CPU clock, so time the scheduler gives to other processes on
-  // a shared machine does not count as the firmware's.
-  auto cpu_ns = [] {
-    timespec ts;
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-    return static_cast<double>(ts.tv_sec) * 1e9 + static_cast<double>(ts.tv_nsec);
-  };
-  std::vector<double> samples;
-  samples.reserve(static_cast<std::size_t>(state.max_iterations));
-  std::int64_t n = 0;
-  for (auto _ : state) {
-    if (n % 50 == 0) rig.heartbeat();
-    if (n % 4096 == 0) {  // keep the fake's records from growing without bound
-      rig.fake().pulses.clear();
-      rig.fake().frames.clear();
-    }
-    const double t0 = cpu_ns();
-    rig.tick();
-    samples.push_back(cpu_ns() - t0);
-    ++n;
-  }
-  if (rig.core().state() != orni::fw::State::running) state.SkipWithError("not running");
-  std::sort(samples.begin(), samples.end());
-  state.counters["p99_9_step_us"] = samples[samples.size() * 999 / 1000] / 1000.0;
-  state.counters["worst_step_us"] = samples.back() / 1000.0;
-}
-BENCHMARK(BM_FirmwareStepRunning)->Iterations(200000);
 
 // Bits on the wire of one standard CAN data frame, exactly: SOF, 11-bit id, RTR, IDE, r0, DLC,
 // data and CRC-15 are bit-stuffed (a complement bit after five equal bits); then CRC delimiter,
