@@ -30,6 +30,7 @@ add_subdirectory(firmware)
 add_subdirectory(drivers)
 add_subdirectory(evolve)
 add_subdirectory(sim)
+add_subdirectory(rig)
 add_subdirectory(apps)
 add_subdirectory(tools)
 

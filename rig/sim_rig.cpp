@@ -1,0 +1,472 @@
+#include "rig/sim_rig.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+#include <thread>
+
+#include "sim/ode.hpp"
+
+namespace orni::rig {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// ---- settings: one table serves set, list and doc, so they cannot drift ----------------------
+
+struct Setting {
+  std::string key;
+  std::string doc;
+  std::function<std::string(const SimRigConfig&)> get;
+  std::function<void(SimRigConfig&, const std::string&)> set;
+};
+
+double parse_double(const std::string& key, const std::string& v) {
+  std::size_t used = 0;
+  double d = 0;
+  try {
+    d = std::stod(v, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != v.size() || v.empty() || !std::isfinite(d)) {
+    throw std::invalid_argument(key + ": '" + v + "' is not a number");
+  }
+  return d;
+}
+
+std::string fmt(double d) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.9g", d);
+  return buf;
+}
+
+std::vector<Setting> make_settings() {
+  std::vector<Setting> s;
+  auto num = [&s](std::string key, std::string doc, auto field, double lo, double hi) {
+    s.push_back({key, doc,
+                 [field](const SimRigConfig& c) { return fmt(static_cast<double>(field(c))); },
+                 [key, field, lo, hi](SimRigConfig& c, const std::string& v) {
+                   const double d = parse_double(key, v);
+                   if (d < lo || d > hi) {
+                     throw std::invalid_argument(key + ": " + v + " is outside [" + fmt(lo) +
+                                                 ", " + fmt(hi) + "]");
+                   }
+                   using T = std::remove_reference_t<decltype(field(c))>;
+                   if constexpr (std::is_integral_v<T>) {
+                     if (d != std::floor(d)) {
+                       throw std::invalid_argument(key + ": " + v + " is not a whole number");
+                     }
+                   }
+                   field(c) = static_cast<T>(d);
+                 }});
+  };
+  for (int ch = 0; ch < 3; ++ch) {
+    const std::string p = "servo" + std::to_string(ch) + ".";
+    const auto i = static_cast<std::size_t>(ch);
+    num(p + "zero_us", "pulse at the model's rest position, us",
+        [i](auto& c) -> auto& { return c.servo[i].zero_us; }, 500, 2500);
+    num(p + "unit_per_us", "plant channel unit (rad or m) per us of pulse",
+        [i](auto& c) -> auto& { return c.servo[i].unit_per_us; }, 1e-9, 1);
+    num(p + "max_speed_us_per_s", "the servo's own top speed, us of pulse per s",
+        [i](auto& c) -> auto& { return c.servo[i].max_speed_us_per_s; }, 1, 1e6);
+    num(p + "tau_s", "position loop time constant, s",
+        [i](auto& c) -> auto& { return c.servo[i].tau_s; }, 1e-4, 1);
+    num(p + "stop_lo_us", "hidden lower mechanical end stop, us",
+        [i](auto& c) -> auto& { return c.servo[i].stop_lo_us; }, 500, 2500);
+    num(p + "stop_hi_us", "hidden upper mechanical end stop, us",
+        [i](auto& c) -> auto& { return c.servo[i].stop_hi_us; }, 500, 2500);
+    num(p + "stop_stiffness_N_per_us", "stand force per us of commanded overtravel at a stop, N",
+        [i](auto& c) -> auto& { return c.servo[i].stop_stiffness_N_per_us; }, 0, 100);
+    num(p + "stall_force_N", "largest stand force of the servo pressing a stop, N",
+        [i](auto& c) -> auto& { return c.servo[i].stall_force_N; }, 0, 30);
+    num(p + "contact_axis", "stand axis a stop contact pushes along (0 x, 1 y, 2 z)",
+        [i](auto& c) -> auto& { return c.servo[i].contact_axis; }, 0, 2);
+    num(p + "feedback", "1: the servo reports its measured position, 0: it does not",
+        [i](auto& c) -> auto& { return c.servo[i].feedback; }, 0, 1);
+  }
+  const char* axes[] = {"x", "y", "z"};
+  for (std::size_t a = 0; a < 3; ++a) {
+    num(std::string("loadcell.counts_per_N_") + axes[a], "true gain of the axis, counts per N",
+        [a](auto& c) -> auto& { return c.loadcell.counts_per_N[a]; }, -1e7, 1e7);
+    num(std::string("loadcell.offset_counts_") + axes[a], "zero offset of the axis, counts",
+        [a](auto& c) -> auto& { return c.loadcell.offset_counts[a]; }, -4e6, 4e6);
+  }
+  num("loadcell.noise_counts", "Gaussian noise, standard deviation, counts",
+      [](auto& c) -> auto& { return c.loadcell.noise_counts; }, 0, 1e6);
+  num("loadcell.rate_hz", "ADC conversions per second",
+      [](auto& c) -> auto& { return c.loadcell.rate_hz; }, 1, 100000);
+  num("faults.drop_every", "drop every nth frame each way (0 none)",
+      [](auto& c) -> auto& { return c.faults.drop_every; }, 0, 1e9);
+  num("faults.stuck_loadcell_at_s", "load cell repeats its counts from then on (-1 never)",
+      [](auto& c) -> auto& { return c.faults.stuck_loadcell_at_s; }, -1, 1e9);
+  num("faults.dead_loadcell_at_s", "load cell stops sampling from then on (-1 never)",
+      [](auto& c) -> auto& { return c.faults.dead_loadcell_at_s; }, -1, 1e9);
+  num("faults.cut_link_at_s", "the link is cut then (-1 never)",
+      [](auto& c) -> auto& { return c.faults.cut_link_at_s; }, -1, 1e9);
+  num("faults.estop_at_s", "the e-stop input is pressed then (-1 never)",
+      [](auto& c) -> auto& { return c.faults.estop_at_s; }, -1, 1e9);
+  num("rig.id", "rig identity reported as config key rig_id",
+      [](auto& c) -> auto& { return c.identity.rig_id; }, 0, 4294967295.0);
+  num("rig.tick_us", "firmware control tick, us",
+      [](auto& c) -> auto& { return c.identity.tick_us; }, 100, 65535);
+  num("rig.plant_dt_s", "plant time step, s (a tick is split into whole steps)",
+      [](auto& c) -> auto& { return c.plant_dt_s; }, 1e-5, 0.01);
+  num("rig.seed", "seed of the load-cell noise",
+      [](auto& c) -> auto& { return c.seed; }, 0, 1.8e19);
+  return s;
+}
+
+const std::vector<Setting>& settings_table() {
+  static const std::vector<Setting> table = make_settings();
+  return table;
+}
+
+}  // namespace
+
+SimRigConfig default_sim_rig(const std::string& preset_name) {
+  const sim::Preset p = sim::preset(preset_name);  // throws for an unknown name
+  SimRigConfig c;
+  c.preset = preset_name;
+  const bool direct = p.model.actuation == sim::Actuation::direct;
+  // direct: 0.1 deg per us, stops +-400 us (+-40 deg) around rest; cable: 60 um per us, so the
+  // model's +-30 mm range is +-500 us, stops at +-25 mm.
+  const double unit = direct ? 0.1 * kPi / 180.0 : 60e-6;
+  const double stop = direct ? 400 : 417;
+  const int axes[3] = {2, 0, 1};  // flap pushes up/down, sweep fore/aft, pitch sideways
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    c.servo[ch].unit_per_us = unit;
+    c.servo[ch].stop_lo_us = c.servo[ch].zero_us - stop;
+    c.servo[ch].stop_hi_us = c.servo[ch].zero_us + stop;
+    c.servo[ch].contact_axis = axes[ch];
+  }
+  return c;
+}
+
+void set_sim_rig(SimRigConfig& c, std::string_view assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string_view::npos || eq == 0) {
+    throw std::invalid_argument("rig setting '" + std::string(assignment) +
+                                "' is not key=value");
+  }
+  const std::string key(assignment.substr(0, eq));
+  const std::string value(assignment.substr(eq + 1));
+  for (const Setting& s : settings_table()) {
+    if (s.key == key) {
+      s.set(c, value);
+      return;
+    }
+  }
+  throw std::invalid_argument("unknown rig setting '" + key + "' (see orni rig-sim --list)");
+}
+
+std::vector<std::pair<std::string, std::string>> sim_rig_settings(const SimRigConfig& c) {
+  std::vector<std::pair<std::string, std::string>> out;
+  for (const Setting& s : settings_table()) out.emplace_back(s.key, s.get(c));
+  return out;
+}
+
+std::string_view sim_rig_setting_doc(std::string_view key) {
+  for (const Setting& s : settings_table()) {
+    if (s.key == key) return s.doc;
+  }
+  return {};
+}
+
+void randomize_stops(SimRigConfig& c, std::uint64_t seed, double outer_lo_us, double outer_hi_us,
+                     double min_inset_us, double max_inset_us) {
+  std::mt19937_64 g(seed);
+  auto draw = [&] {
+    const double u = static_cast<double>(g() >> 11) * 0x1.0p-53;
+    return min_inset_us + u * (max_inset_us - min_inset_us);
+  };
+  for (ServoSim& s : c.servo) {
+    s.stop_lo_us = std::round(outer_lo_us + draw());
+    s.stop_hi_us = std::round(outer_hi_us - draw());
+  }
+}
+
+// ---- candump log -------------------------------------------------------------------------------
+
+std::string candump_line(const proto::Frame& f, std::int64_t t_us, std::string_view iface) {
+  char buf[96];
+  const auto sec = static_cast<long long>(t_us / 1000000);
+  const auto us = static_cast<long long>(t_us % 1000000);
+  int n = std::snprintf(buf, sizeof buf, "(%lld.%06lld) %.*s %03X#", sec, us,
+                        static_cast<int>(std::min<std::size_t>(iface.size(), 16)), iface.data(),
+                        static_cast<unsigned>(f.id & 0x7FF));
+  for (int i = 0; i < f.dlc && i < 8; ++i) {
+    n += std::snprintf(buf + n, sizeof buf - static_cast<std::size_t>(n), "%02X", f.data[i]);
+  }
+  return std::string(buf, static_cast<std::size_t>(n));
+}
+
+namespace {
+std::int64_t wall_us() {
+  return std::chrono::duration_cast<std::chrono::microseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+}  // namespace
+
+CandumpLog::CandumpLog(const std::string& path, std::string iface)
+    : path_(path), iface_(std::move(iface)) {
+  file_ = std::fopen(path.c_str(), "w");
+  if (file_ == nullptr) {
+    throw std::runtime_error(path + ": cannot create the session log: " + std::strerror(errno));
+  }
+  last_flush_us_ = wall_us();
+}
+
+CandumpLog::~CandumpLog() {
+  if (file_ != nullptr) std::fclose(file_);
+}
+
+void CandumpLog::write(const proto::Frame& f) {
+  const std::int64_t now = wall_us();
+  const std::string line = candump_line(f, now, iface_);
+  std::fputs(line.c_str(), file_);
+  std::fputc('\n', file_);
+  ++lines_;
+  if (now - last_flush_us_ >= 100000) {
+    std::fflush(file_);
+    last_flush_us_ = now;
+  }
+}
+
+void CandumpLog::flush() {
+  std::fflush(file_);
+  last_flush_us_ = wall_us();
+}
+
+// ---- the rig -----------------------------------------------------------------------------------
+
+SimRig::SimRig(SimRigConfig config, drivers::Link& link, CandumpLog* log)
+    : config_(std::move(config)),
+      preset_(sim::preset(config_.preset)),
+      link_(link),
+      log_(log),
+      rng_(config_.seed) {
+  for (const std::string& o : config_.preset_overrides) sim::apply_override(preset_, o);
+  const double tick_s = config_.identity.tick_us * 1e-6;
+  substeps_ = static_cast<int>(std::lround(tick_s / config_.plant_dt_s));
+  if (substeps_ < 1 || std::abs(substeps_ * config_.plant_dt_s - tick_s) > 1e-9) {
+    throw std::invalid_argument("rig.plant_dt_s must divide rig.tick_us into whole steps");
+  }
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    const ServoSim& s = config_.servo[ch];
+    if (!(s.stop_lo_us < s.zero_us && s.zero_us < s.stop_hi_us)) {
+      throw std::invalid_argument("servo" + std::to_string(ch) +
+                                  ": the rest position must lie between the end stops");
+    }
+    if (!(s.unit_per_us > 0)) {
+      throw std::invalid_argument("servo" + std::to_string(ch) + ".unit_per_us must be > 0");
+    }
+  }
+  new_plant();
+  fw::Hal hal;
+  hal.ctx = this;
+  hal.set_pulse_us = &SimRig::hal_set_pulse;
+  hal.read_loadcell = &SimRig::hal_read_loadcell;
+  hal.transmit = &SimRig::hal_transmit;
+  hal.estop_input = &SimRig::hal_estop;
+  hal.read_servo_us = &SimRig::hal_read_servo;
+  core_ = std::make_unique<fw::Core>(hal, config_.identity);
+}
+
+SimRig::~SimRig() {
+  if (log_ != nullptr) log_->flush();
+}
+
+void SimRig::new_plant() {
+  plant_ = std::make_unique<sim::StandPlant>(preset_.model, config_.plant_dt_s,
+                                             config_.stand_height_m);
+}
+
+double SimRig::servo_position_us(int ch) const {
+  const auto i = static_cast<std::size_t>(ch);
+  return config_.servo[i].zero_us +
+         plant_->last().state.actuator_pos[i] / config_.servo[i].unit_per_us;
+}
+
+bool SimRig::drop_now(std::uint64_t& counter) {
+  ++counter;
+  const std::uint32_t n = config_.faults.drop_every;
+  return n != 0 && counter % n == 0;
+}
+
+void SimRig::hal_set_pulse(void* ctx, int ch, std::uint16_t pulse_us) {
+  static_cast<SimRig*>(ctx)->cmd_us_[static_cast<std::size_t>(ch)] = pulse_us;
+}
+
+bool SimRig::hal_read_loadcell(void* ctx, std::int32_t counts[3]) {
+  auto* self = static_cast<SimRig*>(ctx);
+  if (self->adc_dead_ || !self->adc_ready_) return false;
+  self->adc_ready_ = false;
+  if (!self->adc_stuck_) {
+    const LoadCellSim& lc = self->config_.loadcell;
+    for (std::size_t a = 0; a < 3; ++a) {
+      const double v = lc.offset_counts[a] + lc.counts_per_N[a] * self->force_N_[static_cast<int>(a)] +
+                       lc.noise_counts * self->noise_(self->rng_);
+      const double fs = lc.full_scale_counts;
+      self->last_counts_[a] = static_cast<std::int32_t>(std::lround(std::clamp(v, -fs, fs)));
+    }
+  }
+  for (int a = 0; a < 3; ++a) counts[a] = self->last_counts_[static_cast<std::size_t>(a)];
+  return true;
+}
+
+void SimRig::hal_transmit(void* ctx, const proto::Frame& f) {
+  auto* self = static_cast<SimRig*>(ctx);
+  if (self->cut_) return;
+  if (self->drop_now(self->tx_seen_)) {
+    ++self->stats_.dropped_out;
+    return;
+  }
+  if (!self->link_.send(f)) {
+    ++self->stats_.send_failures;
+    return;
+  }
+  ++self->stats_.frames_out;
+  if (self->log_ != nullptr) self->log_->write(f);
+}
+
+bool SimRig::hal_estop(void* ctx) { return static_cast<SimRig*>(ctx)->estop_; }
+
+bool SimRig::hal_read_servo(void* ctx, int ch, std::uint16_t* pulse_us) {
+  auto* self = static_cast<SimRig*>(ctx);
+  if (!self->config_.servo[static_cast<std::size_t>(ch)].feedback) return false;
+  const double p = std::clamp(self->servo_position_us(ch), 1.0, 65535.0);
+  *pulse_us = static_cast<std::uint16_t>(std::lround(p));
+  return true;
+}
+
+void SimRig::ingest(const proto::Frame& f, std::uint64_t at_us) {
+  if (drop_now(rx_seen_)) {
+    ++stats_.dropped_in;
+    return;
+  }
+  if (log_ != nullptr) log_->write(f);
+  ++stats_.frames_in;
+  core_->ingest(f, static_cast<std::uint32_t>(at_us));
+}
+
+void SimRig::pump() {
+  if (cut_) return;
+  while (auto f = link_.receive(std::chrono::microseconds{0})) ingest(*f, t_us_);
+}
+
+void SimRig::cut_link() {
+  if (cut_) return;
+  cut_ = true;
+  if (cutter_) cutter_();
+}
+
+void SimRig::advance_plant() {
+  sim::ChannelValues target{}, max_rate{};
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    const ServoSim& s = config_.servo[ch];
+    const double pos_us = servo_position_us(static_cast<int>(ch));
+    // No pulse: the servo goes limp. The plant has no free-wheeling actuator, so a limp servo
+    // is modelled as one that stops where it is (it does not fall back under the wing's weight).
+    const double want_us = cmd_us_[ch] == fw::kNoPulse ? pos_us : cmd_us_[ch];
+    const double goal_us = std::clamp(want_us, s.stop_lo_us, s.stop_hi_us);
+    target[ch] = (goal_us - s.zero_us) * s.unit_per_us;
+    max_rate[ch] = cmd_us_[ch] == fw::kNoPulse ? 0.0 : s.max_speed_us_per_s * s.unit_per_us;
+  }
+  sim::Vec3 stand = sim::Vec3::Zero();
+  try {
+    for (int k = 0; k < substeps_; ++k) {
+      sim::ChannelValues v{};
+      const sim::ChannelValues& pos = plant_->last().state.actuator_pos;
+      for (std::size_t ch = 0; ch < 3; ++ch) {
+        v[ch] = std::clamp((target[ch] - pos[ch]) / config_.servo[ch].tau_s, -max_rate[ch],
+                           max_rate[ch]);
+      }
+      stand = plant_->step(v).force_stand_N;
+    }
+  } catch (const sim::OdeError&) {
+    ++stats_.plant_resets;
+    new_plant();
+    stand = plant_->last().force_stand_N;
+  }
+  // Stop contacts: a servo commanded past a stop presses against it.
+  sim::Vec3 contact = sim::Vec3::Zero();
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    const ServoSim& s = config_.servo[ch];
+    if (cmd_us_[ch] == fw::kNoPulse) continue;
+    const double pos_us = servo_position_us(static_cast<int>(ch));
+    double push = 0;
+    if (cmd_us_[ch] > s.stop_hi_us && pos_us >= s.stop_hi_us - 2.0) push = cmd_us_[ch] - s.stop_hi_us;
+    if (cmd_us_[ch] < s.stop_lo_us && pos_us <= s.stop_lo_us + 2.0) push = cmd_us_[ch] - s.stop_lo_us;
+    const double f = std::clamp(push * s.stop_stiffness_N_per_us, -s.stall_force_N, s.stall_force_N);
+    contact[s.contact_axis] += f;
+  }
+  force_N_ = stand + external_N_ + contact;
+}
+
+void SimRig::tick() {
+  const std::uint32_t tick_us = config_.identity.tick_us;
+  advance_plant();
+  t_us_ += tick_us;
+  ++stats_.ticks;
+  const double t = time_s();
+  const FaultPlan& fp = config_.faults;
+  if (fp.stuck_loadcell_at_s >= 0 && t >= fp.stuck_loadcell_at_s) adc_stuck_ = true;
+  if (fp.dead_loadcell_at_s >= 0 && t >= fp.dead_loadcell_at_s) adc_dead_ = true;
+  if (fp.estop_at_s >= 0 && t >= fp.estop_at_s) estop_ = true;
+  if (fp.cut_link_at_s >= 0 && t >= fp.cut_link_at_s) cut_link();
+  // The ADC converts at its own rate; the firmware takes the latest conversion when it steps.
+  adc_acc_s_ += tick_us * 1e-6;
+  const double period = 1.0 / config_.loadcell.rate_hz;
+  if (adc_acc_s_ + 1e-12 >= period) {
+    adc_acc_s_ = std::fmod(adc_acc_s_ + 1e-12, period);
+    adc_ready_ = true;
+  }
+  core_->step(static_cast<std::uint32_t>(t_us_));
+}
+
+void SimRig::run(double speed, double duration_s,
+                 const std::function<void(const SimRig&)>& on_tick) {
+  if (!(speed > 0)) throw std::invalid_argument("speed must be > 0");
+  using clock = std::chrono::steady_clock;
+  const auto tick_real = std::chrono::duration<double>(config_.identity.tick_us * 1e-6 / speed);
+  auto start = clock::now();
+  const std::uint64_t t0 = t_us_;
+  const std::uint64_t end_us =
+      duration_s > 0 ? t0 + static_cast<std::uint64_t>(std::llround(duration_s * 1e6)) : 0;
+  for (std::uint64_t k = 1; !stop_.load(); ++k) {
+    const auto deadline = start + std::chrono::duration_cast<clock::duration>(tick_real * static_cast<double>(k));
+    // Frames between ticks are ingested as they come, stamped with the interpolated time.
+    for (;;) {
+      const auto now = clock::now();
+      if (now >= deadline || stop_.load()) break;
+      if (cut_ || !link_.up()) {
+        std::this_thread::sleep_until(deadline);
+        break;
+      }
+      const auto left = std::chrono::duration_cast<std::chrono::microseconds>(deadline - now);
+      auto f = link_.receive(left);
+      if (!f) continue;
+      const double into = std::chrono::duration<double>(clock::now() - (deadline - std::chrono::duration_cast<clock::duration>(tick_real))).count() * speed;
+      const auto off = static_cast<std::uint64_t>(
+          std::clamp(into * 1e6, 0.0, static_cast<double>(config_.identity.tick_us - 1)));
+      ingest(*f, t_us_ + off);
+    }
+    tick();
+    if (on_tick) on_tick(*this);
+    if (end_us != 0 && t_us_ >= end_us) break;
+    // More than a tick late: count it; more than 100 ticks late: give up catching up.
+    const auto late = clock::now() - deadline;
+    if (late > tick_real) ++stats_.late_ticks;
+    if (late > tick_real * 100.0) {
+      start = clock::now() - std::chrono::duration_cast<clock::duration>(tick_real * static_cast<double>(k));
+    }
+  }
+  if (log_ != nullptr) log_->flush();
+}
+
+}  // namespace orni::rig

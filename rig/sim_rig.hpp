@@ -1,0 +1,218 @@
+// The simulated rig: the real firmware core (fw::Core, compiled for the host) against a
+// simulated plant — the ornithopter of a sim preset clamped to the test stand (sim::StandPlant),
+// three simulated hobby servos and a simulated 3-axis load cell — served on any drivers::Link.
+// `orni rig-sim` wraps it; tests drive it tick by tick.
+//
+// Time: the firmware's clock is the simulation's (tick_us per tick, exactly); run() paces ticks
+// against the wall clock at `speed` times real time, and stamps frames that arrive between two
+// ticks with the interpolated simulation time. What is hidden from the host (the true servo
+// stops, speeds and load-cell gain) lives here and nowhere in the firmware.
+//
+// Threading: one thread drives a SimRig (tick, pump, run); request_stop() may be called from any
+// thread or a signal handler.
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <cstdio>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <random>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "drivers/link.hpp"
+#include "firmware/core.hpp"
+#include "sim/presets.hpp"
+#include "sim/stand.hpp"
+
+namespace orni::rig {
+
+// One hobby servo, position-commanded by a pulse width, driving one plant channel (all four
+// wings through mirrored linkages). Its horn is the plant actuator: it follows the command with
+// time constant tau_s at no more than max_speed, with no more than the model's actuator force or
+// torque, and never past its mechanical end stops. Pressing against a stop, it pushes on the
+// stand: stop_stiffness_N_per_us per us of commanded overtravel, up to stall_force_N, along
+// contact_axis (x 0, y 1, z 2; towards + at the upper stop, - at the lower one).
+struct ServoSim {
+  double zero_us = 1500;            // pulse at plant channel position 0 (the model's rest)
+  double unit_per_us = 0;           // plant channel unit (rad or m) per us of pulse
+  double max_speed_us_per_s = 6000; // the servo's own top speed
+  double tau_s = 0.004;             // position loop time constant
+  double stop_lo_us = 1100;         // hidden mechanical end stops
+  double stop_hi_us = 1900;
+  double stop_stiffness_N_per_us = 0.05;
+  double stall_force_N = 4.0;
+  int contact_axis = 2;
+  bool feedback = true;             // a potentiometer tapped to an ADC: measured positions
+};
+
+// A 3-axis strain-gauge load cell with a 24-bit amplifier: counts = offset + gain * F + noise,
+// rounded, clipped to full scale, sampled at rate_hz.
+struct LoadCellSim {
+  std::array<double, 3> counts_per_N = {1000, 1000, 1000};  // true gain, stand axes x, y, z
+  std::array<double, 3> offset_counts = {1200, -800, 3500};
+  double noise_counts = 3;  // Gaussian, standard deviation
+  double rate_hz = 1000;    // ADC conversions per second
+  std::int32_t full_scale_counts = (1 << 23) - 1;
+};
+
+// Faults to inject; times are simulation seconds (negative: never).
+struct FaultPlan {
+  std::uint32_t drop_every = 0;     // drop every nth frame, each direction (0 none, 1 all)
+  double stuck_loadcell_at_s = -1;  // from then on the same counts, sample after sample
+  double dead_loadcell_at_s = -1;   // from then on no samples at all
+  double cut_link_at_s = -1;        // the link is cut for good
+  double estop_at_s = -1;           // the e-stop input is pressed (and stays pressed)
+};
+
+struct SimRigConfig {
+  std::string preset = "direct-sine";  // the ornithopter on the stand (sim presets)
+  std::vector<std::string> preset_overrides;  // `key=value` for the preset
+  double plant_dt_s = 0.0005;          // plant steps per tick: tick_us / plant_dt
+  double stand_height_m = 1.0;
+  fw::Identity identity{1, 1000};
+  std::array<ServoSim, 3> servo;
+  LoadCellSim loadcell;
+  FaultPlan faults;
+  std::uint64_t seed = 1;              // load-cell noise
+};
+
+// The defaults for a preset: servo scaling from its actuation (direct: 0.1 deg per us, stops at
+// +-40 deg; cable: 60 um per us, stops at +-25 mm), servo torque from the model.
+SimRigConfig default_sim_rig(const std::string& preset = "direct-sine");
+
+// `key=value` settings of a SimRigConfig (servoN.*, loadcell.*, faults.*, rig.*); throws
+// std::invalid_argument with a one-line reason. sim_rig_settings lists every key with its
+// current value; sim_rig_setting_doc documents one.
+void set_sim_rig(SimRigConfig& c, std::string_view assignment);
+std::vector<std::pair<std::string, std::string>> sim_rig_settings(const SimRigConfig& c);
+std::string_view sim_rig_setting_doc(std::string_view key);
+
+// Hidden end stops drawn at random: per channel, each stop `inset_us` in [min_inset, max_inset]
+// inside the given outer travel [outer_lo, outer_hi] (a reproducible rig for calibration tests).
+void randomize_stops(SimRigConfig& c, std::uint64_t seed, double outer_lo_us, double outer_hi_us,
+                     double min_inset_us, double max_inset_us);
+
+// A session log in candump format, `(seconds.micros) IFACE ID#DATA`, one line per frame on the
+// wire, both directions (the message id says which way a frame went). python-can reads it with
+// can.CanutilsLogReader. Lines are flushed at least every 100 ms of wall time and on close.
+class CandumpLog {
+ public:
+  // Throws std::runtime_error naming the path if it cannot be created.
+  CandumpLog(const std::string& path, std::string iface);
+  ~CandumpLog();
+  CandumpLog(const CandumpLog&) = delete;
+  CandumpLog& operator=(const CandumpLog&) = delete;
+  void write(const proto::Frame& f);
+  void flush();
+  std::uint64_t lines() const { return lines_; }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+  std::string iface_;
+  std::FILE* file_ = nullptr;
+  std::uint64_t lines_ = 0;
+  std::int64_t last_flush_us_ = 0;
+};
+
+// Formats one candump line (without newline) for a frame at wall time t_us since the epoch.
+std::string candump_line(const proto::Frame& f, std::int64_t t_us, std::string_view iface);
+
+struct SimRigStats {
+  std::uint64_t ticks = 0;
+  std::uint64_t frames_in = 0;     // ingested by the core
+  std::uint64_t frames_out = 0;    // handed to the link
+  std::uint64_t dropped_in = 0;    // injected drops
+  std::uint64_t dropped_out = 0;
+  std::uint64_t send_failures = 0; // link down or refused
+  std::uint64_t late_ticks = 0;    // run(): ticks that started more than a tick late
+  std::uint64_t plant_resets = 0;  // the plant's ODE world failed and was rebuilt
+};
+
+class SimRig {
+ public:
+  // Throws std::invalid_argument for a bad configuration. `link` and `log` (may be null) must
+  // outlive the SimRig.
+  SimRig(SimRigConfig config, drivers::Link& link, CandumpLog* log = nullptr);
+  ~SimRig();
+  SimRig(const SimRig&) = delete;
+  SimRig& operator=(const SimRig&) = delete;
+
+  // Every frame waiting on the link, ingested at the current time.
+  void pump();
+  // One firmware tick: the plant advances one tick under the pulses last commanded, faults
+  // fall due, then the core steps at the new time (reading the load cell and feedback).
+  void tick();
+  // Paced: pump and tick at `speed` times real time until request_stop() or, if
+  // duration_s > 0, that much simulation time. on_tick (optional) runs after every tick.
+  void run(double speed, double duration_s = 0, const std::function<void(const SimRig&)>& on_tick = {});
+  void request_stop() { stop_.store(true); }
+
+  // A cutter for FaultPlan::cut_link_at_s and cut_link() (e.g. PtyEndpoint::cut); without one
+  // a cut only stops this rig from using the link.
+  void set_link_cutter(std::function<void()> cut) { cutter_ = std::move(cut); }
+  void cut_link();
+  void press_estop(bool pressed) { estop_ = pressed; }
+  // A dead weight or a push on the stand, e.g. a calibration mass (stand frame, N, +z up).
+  void set_external_load_N(const sim::Vec3& f) { external_N_ = f; }
+
+  double time_s() const { return static_cast<double>(t_us_) * 1e-6; }
+  std::uint64_t time_us() const { return t_us_; }
+  const fw::Core& core() const { return *core_; }
+  const SimRigConfig& config() const { return config_; }
+  const SimRigStats& stats() const { return stats_; }
+  // The servo horns, as pulse widths (the truth, whatever the feedback reports).
+  double servo_position_us(int ch) const;
+  std::uint16_t commanded_pulse_us(int ch) const { return cmd_us_[static_cast<std::size_t>(ch)]; }
+  // Force on the stand's load cell, N, stand frame: plant + external load + stop contacts.
+  const sim::Vec3& true_force_N() const { return force_N_; }
+  const sim::StandPlant& plant() const { return *plant_; }
+  bool link_cut() const { return cut_; }
+
+ private:
+  static void hal_set_pulse(void* ctx, int ch, std::uint16_t pulse_us);
+  static bool hal_read_loadcell(void* ctx, std::int32_t counts[3]);
+  static void hal_transmit(void* ctx, const proto::Frame& f);
+  static bool hal_estop(void* ctx);
+  static bool hal_read_servo(void* ctx, int ch, std::uint16_t* pulse_us);
+
+  void ingest(const proto::Frame& f, std::uint64_t at_us);
+  void advance_plant();
+  void new_plant();
+  bool drop_now(std::uint64_t& counter);
+
+  SimRigConfig config_;
+  sim::Preset preset_;
+  drivers::Link& link_;
+  CandumpLog* log_;
+  std::unique_ptr<sim::StandPlant> plant_;
+  std::unique_ptr<fw::Core> core_;
+  std::function<void()> cutter_;
+  std::mt19937_64 rng_;
+  std::normal_distribution<double> noise_{0.0, 1.0};
+
+  std::uint64_t t_us_ = 0;
+  std::array<std::uint16_t, 3> cmd_us_ = {0, 0, 0};
+  sim::Vec3 force_N_ = sim::Vec3::Zero();
+  sim::Vec3 external_N_ = sim::Vec3::Zero();
+  bool estop_ = false;
+  bool cut_ = false;
+  double adc_acc_s_ = 0;
+  bool adc_ready_ = false;
+  bool adc_stuck_ = false;
+  bool adc_dead_ = false;
+  std::array<std::int32_t, 3> last_counts_ = {0, 0, 0};
+  std::uint64_t rx_seen_ = 0;
+  std::uint64_t tx_seen_ = 0;
+  int substeps_ = 1;
+  std::atomic<bool> stop_{false};
+  SimRigStats stats_;
+};
+
+}  // namespace orni::rig

@@ -1,0 +1,375 @@
+// The simulated rig: the real firmware core against the stand plant, driven by a host in
+// lockstep over the in-process loopback. Physics checked against hand-computed values (the
+// ornithopter's weight on the load cell), hidden end stops, servo speed, and every injected fault.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numeric>
+
+#include "rig/sim_rig.hpp"
+#include "tests/rig/lockstep_host.hpp"
+
+namespace orni::rig {
+namespace {
+
+namespace msg = proto::msg;
+using test::LockstepHost;
+using test::Table;
+using proto::ConfigKey;
+using proto::FaultCode;
+using proto::State;
+
+SimRigConfig quiet_rig() {
+  SimRigConfig c = default_sim_rig("direct-sine");
+  c.loadcell.noise_counts = 0;
+  return c;
+}
+
+// Configured, heartbeat running, a few ticks for the stream to start.
+void ready(LockstepHost& h) {
+  ASSERT_EQ(h.configure(LockstepHost::config_for(h.rig().config())), proto::Reject::ok);
+  h.tick(20);
+}
+
+double mean_force_z_mN(const LockstepHost& h, std::size_t from) {
+  const auto lc = h.all<msg::loadcell>(from);
+  EXPECT_FALSE(lc.empty());
+  double s = 0;
+  for (const auto& m : lc) s += m.force_z_mN;
+  return s / static_cast<double>(lc.size());
+}
+
+TEST(SimRig, IdleRigSendsStatusTenTimesASecondAndNoStreamBeforeConfiguration) {
+  LockstepHost h(quiet_rig());
+  h.tick(1001);  // the first step starts the clock: 1000 ms of step time
+  const auto st = h.all<msg::status>();
+  EXPECT_EQ(st.size(), 10u);
+  EXPECT_EQ(st.back().state, static_cast<std::uint8_t>(State::idle));
+  EXPECT_TRUE(h.all<msg::loadcell>().empty());
+  EXPECT_EQ(h.rig().time_us(), 1001000u);
+}
+
+TEST(SimRig, LoadCellReadsTheOrnithoptersWeight) {
+  // Body 30 g + four wings of 5 g, at rest on the stand: the cell reads -m g on z, and nothing
+  // on x and y (the default gain is 1 mN per count and the configured offsets are the true ones).
+  LockstepHost h(quiet_rig());
+  ready(h);
+  const std::size_t m = h.mark();
+  h.tick(200);
+  const double weight_mN = -0.050 * 9.81 * 1000;
+  EXPECT_NEAR(mean_force_z_mN(h, m), weight_mN, 2.0);
+  const auto lc = h.all<msg::loadcell>(m);
+  ASSERT_GE(lc.size(), 199u);
+  EXPECT_NEAR(lc.back().force_x_mN, 0, 1);
+  EXPECT_NEAR(lc.back().force_y_mN, 0, 1);
+  // Sequence numbers count up without gaps.
+  for (std::size_t i = 1; i < lc.size(); ++i) {
+    EXPECT_EQ(static_cast<std::uint16_t>(lc[i].seq - lc[i - 1].seq), 1);
+  }
+}
+
+TEST(SimRig, TareZeroesTheWeightAndAnExternalLoadShowsUpInNewtons) {
+  LockstepHost h(quiet_rig());
+  ready(h);
+  msg::tare t;
+  t.samples = 50;
+  h.send(t);
+  h.tick(60);
+  ASSERT_TRUE(h.rig().core().tared());
+  std::size_t m = h.mark();
+  h.tick(50);
+  EXPECT_NEAR(mean_force_z_mN(h, m), 0, 1.0);
+  // 100 g hung on the stand: -981 mN on z.
+  h.rig().set_external_load_N(sim::Vec3(0, 0, -0.100 * 9.81));
+  h.tick(5);
+  m = h.mark();
+  h.tick(50);
+  EXPECT_NEAR(mean_force_z_mN(h, m), -981, 1.0);
+}
+
+TEST(SimRig, NoiseAndQuantisationGiveIntegerCountsAroundTheTruth) {
+  SimRigConfig c = default_sim_rig("direct-sine");
+  c.loadcell.noise_counts = 20;
+  LockstepHost h(c);
+  ready(h);
+  const std::size_t m = h.mark();
+  h.tick(2000);
+  const auto lc = h.all<msg::loadcell>(m);
+  double s = 0, s2 = 0;
+  for (const auto& x : lc) {
+    s += x.force_x_mN;
+    s2 += static_cast<double>(x.force_x_mN) * x.force_x_mN;
+  }
+  const double n = static_cast<double>(lc.size());
+  const double mean = s / n, sd = std::sqrt(s2 / n - mean * mean);
+  EXPECT_NEAR(mean, 0, 2.0);   // 20/sqrt(2000) = 0.45 standard error
+  EXPECT_NEAR(sd, 20, 2.0);
+}
+
+TEST(SimRig, JogMovesTheServoAndFeedbackReportsWhereItIs) {
+  LockstepHost h(quiet_rig());
+  ready(h);
+  h.arm();
+  h.tick(10);
+  ASSERT_EQ(h.rig().core().state(), State::armed);
+  EXPECT_NEAR(h.rig().servo_position_us(0), 1500, 1.0);
+  h.jog(0, 1700, 2000);  // 200 us at 2000 us/s: 0.1 s
+  h.tick(200);
+  EXPECT_NEAR(h.rig().servo_position_us(0), 1700, 2.0);
+  const auto fb = h.last<msg::servo_measured>();
+  ASSERT_TRUE(fb);
+  EXPECT_NEAR(fb->pulse0_us, 1700, 2);
+  EXPECT_NEAR(fb->pulse1_us, 1500, 2);
+}
+
+TEST(SimRig, TheServoNeverBeatsItsOwnTopSpeed) {
+  // Firmware slew allows 5000 us/s, the servo does 3000: it lags the command.
+  SimRigConfig c = quiet_rig();
+  c.servo[1].max_speed_us_per_s = 3000;
+  LockstepHost h(c);
+  ready(h);
+  h.arm();
+  h.tick(5);
+  h.jog(1, 1800, 20000);
+  double prev = h.rig().servo_position_us(1);
+  double fastest = 0;
+  for (int i = 0; i < 200; ++i) {
+    h.tick();
+    const double p = h.rig().servo_position_us(1);
+    fastest = std::max(fastest, (p - prev) / 1e-3);
+    prev = p;
+  }
+  EXPECT_LE(fastest, 3000 * 1.02);
+  EXPECT_GE(fastest, 3000 * 0.9);
+  EXPECT_NEAR(h.rig().servo_position_us(1), 1800, 2.0);
+}
+
+TEST(SimRig, AHiddenStopHoldsTheServoAndPushesOnTheLoadCell) {
+  SimRigConfig c = quiet_rig();
+  c.servo[0].stop_hi_us = 1750;
+  LockstepHost h(c);
+  ready(h);
+  msg::tare t;
+  t.samples = 20;
+  h.send(t);
+  h.tick(30);
+  h.arm();
+  h.tick(5);
+  h.jog(0, 1800, 1000);  // the firmware allows 1800 (max 2000); the mechanism stops at 1750
+  h.tick(400);
+  EXPECT_NEAR(h.rig().servo_position_us(0), 1750, 2.5);
+  EXPECT_EQ(h.rig().commanded_pulse_us(0), 1800);
+  // 50 us of overtravel at 0.05 N/us: 2.5 N up on z (channel 0 pushes along z).
+  const std::size_t m = h.mark();
+  h.tick(20);
+  EXPECT_NEAR(mean_force_z_mN(h, m), 2500, 20);
+  const auto fb = h.last<msg::servo_measured>();
+  ASSERT_TRUE(fb);
+  EXPECT_NEAR(fb->pulse0_us, 1750, 3);  // feedback shows the servo not following
+}
+
+TEST(SimRig, StopContactBeyondTheForceLimitTripsTheFirmware) {
+  SimRigConfig c = quiet_rig();
+  c.servo[0].stop_hi_us = 1600;
+  LockstepHost h(c);
+  fw::Config f = LockstepHost::config_for(c);
+  f.force_limit_mN[2] = 2000;  // the weight (490 mN) plus 1.5 N of contact trips it
+  ASSERT_EQ(h.configure(f), proto::Reject::ok);
+  h.tick(20);
+  h.arm();
+  h.tick(5);
+  h.jog(0, 1700, 1000);
+  h.tick(300);
+  EXPECT_EQ(h.rig().core().state(), State::fault);
+  EXPECT_EQ(h.rig().core().fault_code(), FaultCode::over_force);
+  const auto fault = h.last<msg::fault>();
+  ASSERT_TRUE(fault);
+  EXPECT_EQ(fault->channel, 2);  // axis z
+  EXPECT_GT(fault->value, 2000);
+}
+
+TEST(SimRig, ATablePlaysOnTheServosAndFlappingChangesTheForce) {
+  LockstepHost h(quiet_rig());
+  ready(h);
+  // 200 ms period, +-150 us on flap (+-15 deg): well inside speed (4712 us/s peak < 6000).
+  Table t;
+  for (int k = 0; k < 200; ++k) {
+    const double a = std::sin(2 * M_PI * k / 200.0);
+    t.push_back({static_cast<std::uint16_t>(std::lround(1500 + 150 * a)), 1500, 1500});
+  }
+  ASSERT_EQ(h.upload(t).result, 0);
+  h.arm();
+  h.tick(5);
+  msg::run r;
+  r.cycles = 5;
+  r.ramp_in_cycles = 1;
+  r.ramp_out_cycles = 1;
+  h.send(r);
+  h.tick(300);  // into steady
+  ASSERT_EQ(h.rig().core().state(), State::running);
+  // The servo follows the commanded pulse within the position loop's lag.
+  double worst = 0;
+  for (int i = 0; i < 200; ++i) {
+    h.tick();
+    worst = std::max(worst, std::abs(h.rig().servo_position_us(0) - h.rig().commanded_pulse_us(0)));
+  }
+  EXPECT_LT(worst, 30);  // peak speed 4712 us/s * tau 4 ms = 19 us
+  // The force on z swings with the flapping (drag of the wings), beyond the weight alone.
+  const auto lc = h.all<msg::loadcell>(h.mark() - 400);
+  int lo = 0, hi = -100000;
+  lo = 100000;
+  for (const auto& m : lc) {
+    lo = std::min<int>(lo, m.force_z_mN);
+    hi = std::max<int>(hi, m.force_z_mN);
+  }
+  EXPECT_GT(hi - lo, 20);
+  h.tick(1000);
+  EXPECT_EQ(h.rig().core().state(), State::armed);  // done, holding rest
+  EXPECT_NEAR(h.rig().servo_position_us(0), 1500, 2);
+}
+
+TEST(SimRig, DeadLoadCellTripsStaleWithinTwoPeriods) {
+  SimRigConfig c = quiet_rig();
+  c.faults.dead_loadcell_at_s = 0.5;
+  LockstepHost h(c);
+  ready(h);
+  h.arm();
+  h.tick(600 - static_cast<int>(h.rig().stats().ticks));
+  EXPECT_EQ(h.rig().core().state(), State::fault);
+  EXPECT_EQ(h.rig().core().fault_code(), FaultCode::stale_loadcell);
+}
+
+TEST(SimRig, StuckLoadCellRepeatsTheSameCountsExactly) {
+  SimRigConfig c = default_sim_rig("direct-sine");
+  c.loadcell.noise_counts = 10;
+  c.faults.stuck_loadcell_at_s = 0.2;
+  LockstepHost h(c);
+  ready(h);
+  h.tick(250);
+  const std::size_t m = h.mark();
+  h.tick(100);
+  const auto lc = h.all<msg::loadcell>(m);
+  ASSERT_GE(lc.size(), 99u);
+  for (const auto& x : lc) {
+    EXPECT_EQ(x.force_x_mN, lc.front().force_x_mN);
+    EXPECT_EQ(x.force_z_mN, lc.front().force_z_mN);
+  }
+  // Not a firmware fault: the samples keep coming. Catching it is the host's job.
+  EXPECT_NE(h.rig().core().state(), State::fault);
+}
+
+TEST(SimRig, DroppedFramesAreCountedAndAllDroppedStarvesTheWatchdog) {
+  SimRigConfig c = quiet_rig();
+  c.faults.drop_every = 3;
+  LockstepHost h(c);
+  h.tick(1000);
+  EXPECT_EQ(h.rig().stats().dropped_out, h.rig().stats().frames_out / 2);  // 1 in 3 of all tried
+  EXPECT_GT(h.rig().stats().dropped_in, 0u);
+
+  SimRigConfig all = quiet_rig();
+  all.faults.drop_every = 1;
+  LockstepHost g(all);
+  // Configured directly on the core is impossible: with every frame lost the host cannot even
+  // configure. Nothing ever reaches the core, and the rig stays idle and silent.
+  g.tick(500);
+  EXPECT_EQ(g.rig().stats().frames_in, 0u);
+  EXPECT_TRUE(g.received().empty());
+  EXPECT_EQ(g.rig().core().state(), State::idle);
+}
+
+TEST(SimRig, ACutLinkParksTheServosAndLatchesTheWatchdog) {
+  SimRigConfig c = quiet_rig();
+  c.faults.cut_link_at_s = 0.3;
+  LockstepHost h(c);
+  ready(h);
+  h.arm();
+  h.tick(5);
+  h.jog(2, 1700, 2000);
+  h.tick(150);
+  ASSERT_GT(h.rig().servo_position_us(2), 1650);
+  h.tick(400);  // cut at 0.3 s, watchdog 200 ms later
+  EXPECT_TRUE(h.rig().link_cut());
+  EXPECT_FALSE(h.host_link().up());
+  EXPECT_EQ(h.rig().core().fault_code(), FaultCode::watchdog);
+  // Parked at rest, then the pulses cut.
+  h.tick(1000);
+  EXPECT_NEAR(h.rig().servo_position_us(2), 1500, 1);
+  EXPECT_EQ(h.rig().commanded_pulse_us(2), fw::kNoPulse);
+}
+
+TEST(SimRig, EStopInputCutsThePulsesAtOnce) {
+  SimRigConfig c = quiet_rig();
+  c.faults.estop_at_s = 0.25;
+  LockstepHost h(c);
+  ready(h);
+  h.arm();
+  h.tick(5);
+  h.jog(0, 1650, 2000);
+  h.tick(250 - static_cast<int>(h.rig().stats().ticks) - 1);
+  EXPECT_NE(h.rig().commanded_pulse_us(0), fw::kNoPulse);
+  h.tick(1);
+  EXPECT_EQ(h.rig().core().fault_code(), FaultCode::estop_input);
+  for (int ch = 0; ch < 3; ++ch) EXPECT_EQ(h.rig().commanded_pulse_us(ch), fw::kNoPulse);
+}
+
+TEST(SimRigSettings, EveryKeyRoundTripsAndBadOnesAreNamed) {
+  SimRigConfig c = default_sim_rig("cable-bezier");
+  EXPECT_NEAR(c.servo[0].unit_per_us, 60e-6, 1e-12);
+  set_sim_rig(c, "servo2.stop_hi_us=1888");
+  set_sim_rig(c, "loadcell.counts_per_N_y=-1234.5");
+  set_sim_rig(c, "faults.drop_every=7");
+  EXPECT_EQ(c.servo[2].stop_hi_us, 1888);
+  EXPECT_EQ(c.loadcell.counts_per_N[1], -1234.5);
+  EXPECT_EQ(c.faults.drop_every, 7u);
+  for (const auto& [k, v] : sim_rig_settings(c)) {
+    SimRigConfig d = default_sim_rig("cable-bezier");
+    set_sim_rig(d, k + "=" + v);
+    EXPECT_FALSE(sim_rig_setting_doc(k).empty()) << k;
+  }
+  auto msg_of = [&](const std::string& a) {
+    try {
+      set_sim_rig(c, a);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(msg_of("servo9.zero_us=1500"), "unknown rig setting 'servo9.zero_us' (see orni rig-sim --list)");
+  EXPECT_EQ(msg_of("servo0.zero_us=abc"), "servo0.zero_us: 'abc' is not a number");
+  EXPECT_EQ(msg_of("faults.drop_every=1.5"), "faults.drop_every: 1.5 is not a whole number");
+  EXPECT_EQ(msg_of("servo0.contact_axis=3"), "servo0.contact_axis: 3 is outside [0, 2]");
+  EXPECT_EQ(msg_of("nonsense"), "rig setting 'nonsense' is not key=value");
+}
+
+TEST(SimRigSettings, ARestOutsideTheStopsIsRefused) {
+  SimRigConfig c = quiet_rig();
+  c.servo[1].stop_lo_us = 1600;
+  auto [a, b] = drivers::make_loopback_pair();
+  EXPECT_THROW(SimRig(c, *b), std::invalid_argument);
+}
+
+TEST(SimRigSettings, RandomStopsAreReproducibleAndInsideTheirBand) {
+  SimRigConfig a = quiet_rig(), b = quiet_rig();
+  randomize_stops(a, 7, 1000, 2000, 50, 250);
+  randomize_stops(b, 7, 1000, 2000, 50, 250);
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    EXPECT_EQ(a.servo[ch].stop_lo_us, b.servo[ch].stop_lo_us);
+    EXPECT_GE(a.servo[ch].stop_lo_us, 1050);
+    EXPECT_LE(a.servo[ch].stop_lo_us, 1250);
+    EXPECT_GE(a.servo[ch].stop_hi_us, 1750);
+    EXPECT_LE(a.servo[ch].stop_hi_us, 1950);
+  }
+  EXPECT_NE(a.servo[0].stop_lo_us, a.servo[1].stop_lo_us);
+}
+
+TEST(Candump, GoldenLines) {
+  EXPECT_EQ(candump_line(proto::Frame{0x123, 3, {0x11, 0x22, 0x33}}, 1700000000123456, "orni0"),
+            "(1700000000.123456) orni0 123#112233");
+  EXPECT_EQ(candump_line(proto::Frame{0x010, 0, {}}, 5, "can0"), "(0.000005) can0 010#");
+  EXPECT_EQ(candump_line(proto::Frame{0x7FF, 8, {0, 1, 0xAB, 0xCD, 0xEF, 0x10, 0x20, 0xFF}},
+                         1000000, "x"),
+            "(1.000000) x 7FF#0001ABCDEF1020FF");
+}
+
+}  // namespace
+}  // namespace orni::rig
