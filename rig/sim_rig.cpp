@@ -244,20 +244,28 @@ void CandumpLog::flush() {
 
 // ---- the rig -----------------------------------------------------------------------------------
 
-SimRig::SimRig(SimRigConfig config, drivers::Link& link, CandumpLog* log)
-    : config_(std::move(config)),
-      preset_(sim::preset(config_.preset)),
-      link_(link),
-      log_(log),
-      rng_(config_.seed) {
-  for (const std::string& o : config_.preset_overrides) sim::apply_override(preset_, o);
-  const double tick_s = config_.identity.tick_us * 1e-6;
-  substeps_ = static_cast<int>(std::lround(tick_s / config_.plant_dt_s));
-  if (substeps_ < 1 || std::abs(substeps_ * config_.plant_dt_s - tick_s) > 1e-9) {
+namespace {
+int substeps_of(const SimRigConfig& c) {
+  const double tick_s = c.identity.tick_us * 1e-6;
+  const int n = static_cast<int>(std::lround(tick_s / c.plant_dt_s));
+  if (n < 1 || std::abs(n * c.plant_dt_s - tick_s) > 1e-9) {
     throw std::invalid_argument("rig.plant_dt_s must divide rig.tick_us into whole steps");
   }
+  return n;
+}
+
+sim::Preset preset_of(const SimRigConfig& c) {
+  sim::Preset p = sim::preset(c.preset);
+  for (const std::string& o : c.preset_overrides) sim::apply_override(p, o);
+  return p;
+}
+}  // namespace
+
+void check_sim_rig(const SimRigConfig& c) {
+  preset_of(c);
+  substeps_of(c);
   for (std::size_t ch = 0; ch < 3; ++ch) {
-    const ServoSim& s = config_.servo[ch];
+    const ServoSim& s = c.servo[ch];
     if (!(s.stop_lo_us < s.zero_us && s.zero_us < s.stop_hi_us)) {
       throw std::invalid_argument("servo" + std::to_string(ch) +
                                   ": the rest position must lie between the end stops");
@@ -266,6 +274,14 @@ SimRig::SimRig(SimRigConfig config, drivers::Link& link, CandumpLog* log)
       throw std::invalid_argument("servo" + std::to_string(ch) + ".unit_per_us must be > 0");
     }
   }
+  if (!(c.loadcell.rate_hz > 0)) throw std::invalid_argument("loadcell.rate_hz must be > 0");
+}
+
+SimRig::SimRig(SimRigConfig config, drivers::Link& link, CandumpLog* log)
+    : config_(std::move(config)), link_(link), log_(log), rng_(config_.seed) {
+  check_sim_rig(config_);
+  preset_ = preset_of(config_);
+  substeps_ = substeps_of(config_);
   new_plant();
   fw::Hal hal;
   hal.ctx = this;

@@ -93,6 +93,10 @@ void set_sim_rig(SimRigConfig& c, std::string_view assignment);
 std::vector<std::pair<std::string, std::string>> sim_rig_settings(const SimRigConfig& c);
 std::string_view sim_rig_setting_doc(std::string_view key);
 
+// Throws std::invalid_argument with a one-line reason for a configuration no SimRig can be built
+// from (unknown preset or override, rest outside the stops, a plant step not dividing the tick).
+void check_sim_rig(const SimRigConfig& c);
+
 // Hidden end stops drawn at random: per channel, each stop `inset_us` in [min_inset, max_inset]
 // inside the given outer travel [outer_lo, outer_hi] (a reproducible rig for calibration tests).
 void randomize_stops(SimRigConfig& c, std::uint64_t seed, double outer_lo_us, double outer_hi_us,
