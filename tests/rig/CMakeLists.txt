@@ -1,4 +1,12 @@
 # The simulated rig against the firmware's own protocol, over the in-process loopback.
-add_executable(test_rig test_sim_rig.cpp)
+add_executable(test_rig test_sim_rig.cpp test_session.cpp)
 target_link_libraries(test_rig PRIVATE orni_rig orni_warnings GTest::gtest_main)
 gtest_discover_tests(test_rig)
+
+# python-can's slcan client against `orni rig-sim --link slcan-pty`, every frame through canmatrix
+# and rig.dbc; then the session's candump log through python-can's reader (Debian's python3).
+add_test(NAME python_can_slcan_interop
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_can_interop.py
+          --orni $<TARGET_FILE:orni> --dbc ${PROJECT_SOURCE_DIR}/protocols/rig.dbc
+          --workdir ${CMAKE_CURRENT_BINARY_DIR}/python_can_interop)
+set_tests_properties(python_can_slcan_interop PROPERTIES TIMEOUT 120)

@@ -1,0 +1,672 @@
+#include "rig/session.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "protocols/rig.hpp"
+
+namespace orni::rig {
+
+namespace {
+using Clock = std::chrono::steady_clock;
+using proto::ConfigKey;
+using proto::EventCode;
+using proto::MessageId;
+using proto::Reject;
+using proto::State;
+
+template <class M>
+bool decode_as(const proto::Frame& f, M& m) {
+  return f.id == static_cast<std::uint16_t>(M::kId) && proto::decode(f, m) == Reject::ok;
+}
+
+std::string key_name(ConfigKey k, std::uint8_t index) {
+  return "config key " + std::to_string(static_cast<int>(k)) + "[" + std::to_string(index) + "]";
+}
+}  // namespace
+
+const char* to_string(State s) {
+  switch (s) {
+    case State::idle: return "idle";
+    case State::armed: return "armed";
+    case State::running: return "running";
+    case State::fault: return "fault";
+  }
+  return "unknown";
+}
+
+const char* to_string(proto::FaultCode f) {
+  switch (f) {
+    case proto::FaultCode::none: return "none";
+    case proto::FaultCode::estop_message: return "estop_message";
+    case proto::FaultCode::estop_input: return "estop_input";
+    case proto::FaultCode::watchdog: return "watchdog";
+    case proto::FaultCode::over_force: return "over_force";
+    case proto::FaultCode::stale_loadcell: return "stale_loadcell";
+    case proto::FaultCode::protocol_version: return "protocol_version";
+    case proto::FaultCode::internal: return "internal";
+  }
+  return "unknown";
+}
+
+Session::Session(std::unique_ptr<drivers::Link> link, SessionOptions options)
+    : link_(std::move(link)), options_(options) {
+  if (!(options_.time_scale > 0)) throw std::invalid_argument("session time_scale must be > 0");
+  receiver_ = std::thread([this] { receive_loop(); });
+  heartbeat_ = std::thread([this] { heartbeat_loop(); });
+}
+
+Session::~Session() {
+  {
+    std::lock_guard lock(mu_);
+    stop_.store(true);
+  }
+  cv_.notify_all();
+  stop_cv_.notify_all();
+  if (heartbeat_.joinable()) heartbeat_.join();
+  if (receiver_.joinable()) receiver_.join();
+}
+
+std::chrono::microseconds Session::host_time(std::chrono::microseconds rig) const {
+  return std::chrono::microseconds(
+      static_cast<std::int64_t>(std::llround(static_cast<double>(rig.count()) / options_.time_scale)));
+}
+
+void Session::send(const proto::Frame& f) {
+  std::lock_guard lock(send_mu_);
+  link_->send(f);
+}
+
+void Session::heartbeat_loop() {
+  const auto period = host_time(options_.heartbeat_period);
+  std::uint8_t counter = 0;
+  auto last = Clock::now();
+  bool first = true;
+  auto next = Clock::now();
+  while (!stop_.load()) {
+    msg::heartbeat h;
+    h.protocol_version = proto::kProtocolVersion;
+    h.counter = counter++;
+    h.host_time_ms = static_cast<std::uint32_t>(
+        std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now().time_since_epoch())
+            .count());
+    send_msg(h);
+    const auto now = Clock::now();
+    {
+      std::lock_guard lock(mu_);
+      ++stats_.heartbeats_sent;
+      if (!first) {
+        stats_.longest_heartbeat_gap = std::max(
+            stats_.longest_heartbeat_gap,
+            std::chrono::duration_cast<std::chrono::microseconds>(now - last));
+      }
+    }
+    first = false;
+    last = now;
+    next += period;
+    std::unique_lock lock(mu_);
+    stop_cv_.wait_until(lock, next, [this] { return stop_.load(); });
+  }
+}
+
+void Session::receive_loop() {
+  while (!stop_.load()) {
+    auto f = link_->receive(std::chrono::milliseconds(20));
+    if (!f) {
+      if (!link_->up()) {
+        cv_.notify_all();
+        std::unique_lock lock(mu_);
+        stop_cv_.wait_for(lock, std::chrono::milliseconds(20), [this] { return stop_.load(); });
+      }
+      continue;
+    }
+    handle(*f);
+  }
+}
+
+void Session::handle(const proto::Frame& f) {
+  std::lock_guard lock(mu_);
+  ++stats_.frames_received;
+  switch (static_cast<MessageId>(f.id)) {
+    case MessageId::status: {
+      msg::status m{};
+      if (!decode_as(f, m)) break;
+      status_.valid = true;
+      status_.state = static_cast<State>(m.state);
+      status_.fault = static_cast<proto::FaultCode>(m.fault_code);
+      status_.flags = m.flags;
+      status_.rx_frames = m.rx_frames;
+      status_.rx_errors = m.rx_errors;
+      status_.at = Clock::now();
+      if (m.protocol_version != proto::kProtocolVersion) status_.valid = false;
+      break;
+    }
+    case MessageId::fault: {
+      msg::fault m{};
+      if (!decode_as(f, m)) break;
+      faults_.push_back({static_cast<proto::FaultCode>(m.code), static_cast<State>(m.state),
+                         m.channel, m.value});
+      status_.state = State::fault;
+      status_.fault = static_cast<proto::FaultCode>(m.code);
+      break;
+    }
+    case MessageId::event: {
+      msg::event m{};
+      if (!decode_as(f, m)) break;
+      const RigEvent e{static_cast<EventCode>(m.code), m.arg, m.value, m.t_ms};
+      events_.push_back(e);
+      if (events_.size() > 4096) events_.pop_front();
+      ++event_no_;
+      recent_events_.push_back(e);
+      recent_event_no_.push_back(event_no_);
+      if (recent_events_.size() > 256) {
+        recent_events_.erase(recent_events_.begin());
+        recent_event_no_.erase(recent_event_no_.begin());
+      }
+      if (e.code == EventCode::state_changed) status_.state = static_cast<State>(e.arg);
+      if (e.code == EventCode::frame_rejected) {
+        rejections_.push_back({event_no_, {e.value, static_cast<Reject>(e.arg)}});
+        if (rejections_.size() > 256) rejections_.erase(rejections_.begin());
+      }
+      break;
+    }
+    case MessageId::config_value: {
+      msg::config_value m{};
+      if (!decode_as(f, m)) break;
+      last_value_ = m;
+      ++value_no_;
+      break;
+    }
+    case MessageId::table_ack: {
+      msg::table_ack m{};
+      if (!decode_as(f, m)) break;
+      last_ack_ = m;
+      ++ack_no_;
+      break;
+    }
+    case MessageId::loadcell: {
+      msg::loadcell m{};
+      if (!decode_as(f, m)) break;
+      RigSample s;
+      s.seq = m.seq;
+      s.force_mN = {m.force_x_mN, m.force_y_mN, m.force_z_mN};
+      ++stats_.samples_received;
+      ++sample_no_;
+      if (capturing_) {
+        if (last_seq_) {
+          const std::uint16_t step = static_cast<std::uint16_t>(m.seq - *last_seq_);
+          if (step > 1) stats_.samples_missed += step - 1u;
+          capture_index_ += step;
+        }
+        s.index = capture_index_;
+        last_seq_ = m.seq;
+        samples_.push_back(s);
+      }
+      latest_ = s;
+      break;
+    }
+    case MessageId::servo: {
+      msg::servo m{};
+      if (!decode_as(f, m)) break;
+      const std::array<std::uint16_t, 3> p = {m.pulse0_us, m.pulse1_us, m.pulse2_us};
+      if (latest_ && latest_->seq == m.seq) latest_->commanded_us = p;
+      if (capturing_ && !samples_.empty() && samples_.back().seq == m.seq) {
+        samples_.back().commanded_us = p;
+      }
+      break;
+    }
+    case MessageId::servo_measured: {
+      msg::servo_measured m{};
+      if (!decode_as(f, m)) break;
+      measured_ = std::array<std::uint16_t, 3>{m.pulse0_us, m.pulse1_us, m.pulse2_us};
+      break;
+    }
+    default:
+      break;
+  }
+  cv_.notify_all();
+}
+
+bool Session::request(const proto::Frame& f, const std::function<bool()>& done,
+                      std::chrono::milliseconds per_try, int attempts) {
+  const auto wait = host_time(per_try);
+  for (int a = 0; a < attempts; ++a) {
+    if (a > 0) {
+      std::lock_guard lock(mu_);
+      ++stats_.retries;
+    }
+    send(f);
+    std::unique_lock lock(mu_);
+    if (cv_.wait_for(lock, wait, [&] { return done() || stop_.load(); })) return done();
+    if (!link_->up()) return false;
+  }
+  return false;
+}
+
+std::optional<Reject> Session::rejection_of(std::uint16_t id, std::uint64_t since) const {
+  for (auto it = rejections_.rbegin(); it != rejections_.rend(); ++it) {
+    if (it->first <= since) break;
+    if (it->second.first == id) return it->second.second;
+  }
+  return std::nullopt;
+}
+
+void Session::refused(const std::string& what, Reject why) {
+  throw SessionError("rig refused " + what + ": " + proto::to_string(why));
+}
+
+void Session::connect(std::chrono::milliseconds timeout) {
+  {
+    std::unique_lock lock(mu_);
+    const bool got = cv_.wait_for(lock, host_time(timeout), [this] {
+      return status_.at != Clock::time_point{} || stop_.load();
+    });
+    if (!got || status_.at == Clock::time_point{}) {
+      throw SessionError("no status from the rig on " + link_->describe() + " within " +
+                         std::to_string(timeout.count()) + " ms");
+    }
+    if (!status_.valid) {
+      throw SessionError("the rig speaks another protocol version (host: " +
+                         std::to_string(proto::kProtocolVersion) + ")");
+    }
+  }
+  rig_id_ = static_cast<std::uint32_t>(get(ConfigKey::rig_id).value);
+  tick_us_ = static_cast<std::uint32_t>(get(ConfigKey::tick_us).value);
+}
+
+msg::config_value Session::set(ConfigKey key, std::uint8_t index, std::int32_t value,
+                               bool commit) {
+  msg::config_set m;
+  m.key = static_cast<std::uint8_t>(key);
+  m.index = index;
+  m.value = value;
+  m.commit = commit ? 1 : 0;
+  std::uint64_t since;
+  {
+    std::lock_guard lock(mu_);
+    since = value_no_;
+  }
+  const auto matches = [&] {
+    return value_no_ > since && last_value_ && last_value_->key == m.key &&
+           last_value_->index == index;
+  };
+  if (!request(proto::encode(m), matches, options_.reply_timeout, options_.attempts)) {
+    throw SessionError("no answer from the rig to setting " + key_name(key, index));
+  }
+  std::lock_guard lock(mu_);
+  const msg::config_value v = *last_value_;
+  if (v.result != 0) refused("setting " + key_name(key, index), static_cast<Reject>(v.result));
+  return v;
+}
+
+msg::config_value Session::get(ConfigKey key, std::uint8_t index) {
+  msg::config_get m;
+  m.key = static_cast<std::uint8_t>(key);
+  m.index = index;
+  std::uint64_t since;
+  {
+    std::lock_guard lock(mu_);
+    since = value_no_;
+  }
+  const auto matches = [&] {
+    return value_no_ > since && last_value_ && last_value_->key == m.key &&
+           last_value_->index == index;
+  };
+  if (!request(proto::encode(m), matches, options_.reply_timeout, options_.attempts)) {
+    throw SessionError("no answer from the rig to reading " + key_name(key, index));
+  }
+  std::lock_guard lock(mu_);
+  const msg::config_value v = *last_value_;
+  if (v.result != 0) refused("reading " + key_name(key, index), static_cast<Reject>(v.result));
+  return v;
+}
+
+void Session::configure(const fw::Config& c) {
+  struct Item {
+    ConfigKey key;
+    std::uint8_t index;
+    std::int32_t value;
+  };
+  std::vector<Item> items;
+  for (std::uint8_t ch = 0; ch < 3; ++ch) {
+    items.push_back({ConfigKey::channel_min_pulse_us, ch, c.channel[ch].min_pulse_us});
+    items.push_back({ConfigKey::channel_max_pulse_us, ch, c.channel[ch].max_pulse_us});
+    items.push_back({ConfigKey::channel_rest_pulse_us, ch, c.channel[ch].rest_pulse_us});
+    items.push_back({ConfigKey::channel_max_speed_us_per_s, ch, c.channel[ch].max_speed_us_per_s});
+  }
+  for (std::uint8_t a = 0; a < 3; ++a) {
+    items.push_back({ConfigKey::loadcell_gain_uN_per_count, a, c.gain_uN_per_count[a]});
+    items.push_back({ConfigKey::loadcell_offset_counts, a, c.offset_counts[a]});
+    items.push_back({ConfigKey::force_limit_mN, a, c.force_limit_mN[a]});
+  }
+  items.push_back({ConfigKey::watchdog_timeout_ms, 0, c.watchdog_timeout_ms});
+  items.push_back({ConfigKey::sample_rate_hz, 0, c.sample_rate_hz});
+  for (std::size_t i = 0; i < items.size(); ++i) {
+    const Item& it = items[i];
+    const auto v = set(it.key, it.index, it.value, i + 1 == items.size());
+    if (v.value != it.value) {
+      throw SessionError("the rig read back " + key_name(it.key, it.index) + " as " +
+                         std::to_string(v.value) + ", not " + std::to_string(it.value));
+    }
+  }
+  // Read the active configuration back: what was committed is what we meant.
+  const fw::Config back = read_config();
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    if (!(back.channel[ch] == c.channel[ch])) {
+      throw SessionError("the rig's active limits of channel " + std::to_string(ch) +
+                         " differ from those sent");
+    }
+  }
+}
+
+fw::Config Session::read_config() {
+  fw::Config c;
+  for (std::uint8_t ch = 0; ch < 3; ++ch) {
+    c.channel[ch].min_pulse_us = get(ConfigKey::channel_min_pulse_us, ch).value;
+    c.channel[ch].max_pulse_us = get(ConfigKey::channel_max_pulse_us, ch).value;
+    c.channel[ch].rest_pulse_us = get(ConfigKey::channel_rest_pulse_us, ch).value;
+    c.channel[ch].max_speed_us_per_s = get(ConfigKey::channel_max_speed_us_per_s, ch).value;
+  }
+  for (std::uint8_t a = 0; a < 3; ++a) {
+    c.gain_uN_per_count[a] = get(ConfigKey::loadcell_gain_uN_per_count, a).value;
+    c.offset_counts[a] = get(ConfigKey::loadcell_offset_counts, a).value;
+    c.force_limit_mN[a] = get(ConfigKey::force_limit_mN, a).value;
+  }
+  c.watchdog_timeout_ms = get(ConfigKey::watchdog_timeout_ms).value;
+  c.sample_rate_hz = get(ConfigKey::sample_rate_hz).value;
+  return c;
+}
+
+void Session::upload(const Table& t, std::uint8_t channels, std::uint8_t table_id) {
+  if (t.size() < 2 || t.size() > fw::kMaxTableSamples) {
+    throw SessionError("a table has 2.." + std::to_string(fw::kMaxTableSamples) +
+                       " samples, not " + std::to_string(t.size()));
+  }
+  const auto crc = fw::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
+                                   static_cast<std::uint16_t>(t.size()), channels);
+  for (int attempt = 0; attempt < options_.attempts; ++attempt) {
+    if (attempt > 0) {
+      std::lock_guard lock(mu_);
+      ++stats_.retries;
+    }
+    std::uint64_t since;
+    {
+      std::lock_guard lock(mu_);
+      since = ack_no_;
+    }
+    msg::table_begin b;
+    b.samples = static_cast<std::uint16_t>(t.size());
+    b.channels = channels;
+    b.tick_us = static_cast<std::uint16_t>(tick_us_ == 0 ? 1000 : tick_us_);
+    b.table_id = table_id;
+    send_msg(b);
+    for (std::size_t k = 0; k < t.size(); ++k) {
+      msg::table_data d;
+      d.index = static_cast<std::uint16_t>(k);
+      d.pulse0_us = t[k][0];
+      d.pulse1_us = t[k][1];
+      d.pulse2_us = t[k][2];
+      send_msg(d);
+    }
+    msg::table_end e;
+    e.samples = static_cast<std::uint16_t>(t.size());
+    e.crc32 = crc;
+    send_msg(e);
+    std::unique_lock lock(mu_);
+    const bool got = cv_.wait_for(lock, host_time(options_.reply_timeout),
+                                  [&] { return ack_no_ > since || stop_.load(); });
+    if (!got || ack_no_ <= since) {
+      if (!link_->up()) break;
+      continue;  // lost frames: upload again from the start
+    }
+    const msg::table_ack a = *last_ack_;
+    if (a.result == 0) return;
+    const auto why = static_cast<Reject>(a.result);
+    if (why == Reject::incomplete_table || why == Reject::crc_mismatch) continue;  // lost frames
+    throw SessionError(std::string("rig refused the table: ") + proto::to_string(why) +
+                       " (channel " + std::to_string(a.channel) + ", sample " +
+                       std::to_string(a.index) + ")");
+  }
+  throw SessionError("no valid table_ack from the rig after " +
+                     std::to_string(options_.attempts) + " uploads");
+}
+
+void Session::control(std::uint8_t op) {
+  msg::control m;
+  m.op = op;
+  m.key = proto::kControlKey;
+  send_msg(m);
+}
+
+void Session::arm() {
+  msg::control m;
+  m.op = 1;
+  m.key = proto::kControlKey;
+  const auto id = static_cast<std::uint16_t>(MessageId::control);
+  for (int attempt = 0;; ++attempt) {
+    std::uint64_t since;
+    {
+      std::lock_guard lock(mu_);
+      since = event_no_;
+    }
+    const bool ok = request(proto::encode(m), [&] {
+      return status_.state == State::armed || rejection_of(id, since).has_value();
+    }, options_.reply_timeout, options_.attempts);
+    std::optional<Reject> why;
+    {
+      std::lock_guard lock(mu_);
+      why = rejection_of(id, since);
+      if (!why && ok) return;
+    }
+    // Not ready: just after a commit the stream may not have started, and the firmware counts
+    // only heartbeats received under a committed configuration (its timeout is part of it).
+    // Wait for a heartbeat period and a few samples, then try again.
+    if (why == Reject::not_ready && attempt + 1 < options_.attempts) {
+      std::unique_lock lock(mu_);
+      stop_cv_.wait_for(lock, host_time(options_.heartbeat_period) + std::chrono::milliseconds(5),
+                        [this] { return stop_.load(); });
+      lock.unlock();
+      if (wait_samples(3, options_.reply_timeout)) continue;
+    }
+    if (why) refused("to arm", *why);
+    throw SessionError("the rig did not arm (state " + std::string(to_string(status().state)) + ")");
+  }
+}
+
+void Session::disarm() {
+  control(2);
+  if (!wait_state(State::idle, options_.reply_timeout * options_.attempts)) {
+    throw SessionError("the rig did not disarm (state " + std::string(to_string(status().state)) + ")");
+  }
+}
+
+void Session::clear_fault() {
+  std::uint64_t since;
+  {
+    std::lock_guard lock(mu_);
+    since = event_no_;
+  }
+  msg::control m;
+  m.op = 3;
+  m.key = proto::kControlKey;
+  const auto id = static_cast<std::uint16_t>(MessageId::control);
+  const bool ok = request(proto::encode(m), [&] {
+    return status_.state == State::idle || rejection_of(id, since).has_value();
+  }, options_.reply_timeout, options_.attempts);
+  std::lock_guard lock(mu_);
+  if (auto why = rejection_of(id, since)) refused("to clear the fault", *why);
+  if (!ok) throw SessionError("the rig did not clear its fault");
+}
+
+std::optional<RigEvent> Session::wait_event(EventCode code, std::chrono::milliseconds timeout) {
+  std::unique_lock lock(mu_);
+  const std::uint64_t since = event_no_;
+  std::optional<RigEvent> found;
+  cv_.wait_for(lock, host_time(timeout), [&] {
+    for (std::size_t i = recent_events_.size(); i-- > 0;) {
+      if (recent_event_no_[i] <= since) break;
+      if (recent_events_[i].code == code) {
+        found = recent_events_[i];
+        return true;
+      }
+    }
+    return stop_.load();
+  });
+  return found;
+}
+
+void Session::tare(std::uint16_t samples) {
+  std::uint64_t since;
+  {
+    std::lock_guard lock(mu_);
+    since = event_no_;
+  }
+  msg::tare m;
+  m.samples = samples;
+  const auto id = static_cast<std::uint16_t>(MessageId::tare);
+  // Twice the averaging time at the configured rate, at least the reply timeout, per try.
+  const auto per_try = std::max(options_.reply_timeout,
+                                std::chrono::milliseconds(2 * samples + 100));
+  const bool ok = request(proto::encode(m), [&] {
+    for (std::size_t i = recent_events_.size(); i-- > 0;) {
+      if (recent_event_no_[i] <= since) break;
+      if (recent_events_[i].code == EventCode::tared) return true;
+    }
+    return rejection_of(id, since).has_value();
+  }, per_try, options_.attempts);
+  std::lock_guard lock(mu_);
+  if (auto why = rejection_of(id, since)) refused("to tare", *why);
+  if (!ok) throw SessionError("the rig did not finish a tare of " + std::to_string(samples) + " samples");
+}
+
+bool Session::jog(std::uint8_t channel, std::uint16_t target_us, std::uint16_t speed_us_per_s,
+                  std::chrono::milliseconds timeout) {
+  std::uint64_t since;
+  {
+    std::lock_guard lock(mu_);
+    since = event_no_;
+  }
+  msg::jog m;
+  m.channel = channel;
+  m.target_pulse_us = target_us;
+  m.speed_us_per_s = speed_us_per_s;
+  const auto id = static_cast<std::uint16_t>(MessageId::jog);
+  send_msg(m);
+  std::unique_lock lock(mu_);
+  bool done = false;
+  cv_.wait_for(lock, host_time(timeout), [&] {
+    for (std::size_t i = recent_events_.size(); i-- > 0;) {
+      if (recent_event_no_[i] <= since) break;
+      if (recent_events_[i].code == EventCode::jog_done && recent_events_[i].arg == channel) {
+        done = true;
+        return true;
+      }
+    }
+    return rejection_of(id, since).has_value() || status_.state == State::fault || stop_.load();
+  });
+  if (auto why = rejection_of(id, since)) refused("the jog", *why);
+  return done;
+}
+
+void Session::run(std::uint16_t cycles, std::uint8_t ramp_in, std::uint8_t ramp_out) {
+  std::uint64_t since;
+  {
+    std::lock_guard lock(mu_);
+    since = event_no_;
+  }
+  msg::run m;
+  m.cycles = cycles;
+  m.ramp_in_cycles = ramp_in;
+  m.ramp_out_cycles = ramp_out;
+  const auto id = static_cast<std::uint16_t>(MessageId::run);
+  send_msg(m);
+  std::unique_lock lock(mu_);
+  const bool ok = cv_.wait_for(lock, host_time(options_.reply_timeout * options_.attempts), [&] {
+    return status_.state == State::running || rejection_of(id, since).has_value() ||
+           stop_.load();
+  });
+  if (auto why = rejection_of(id, since)) refused("to run", *why);
+  if (!ok || status_.state != State::running) {
+    throw SessionError("the rig did not start running (state " + std::string(to_string(status_.state)) + ")");
+  }
+}
+
+void Session::stop(std::uint8_t ramp_out_cycles) {
+  msg::stop m;
+  m.ramp_out_cycles = ramp_out_cycles;
+  send_msg(m);
+}
+
+void Session::estop(std::uint8_t reason) {
+  msg::estop m;
+  m.reason = reason;
+  send_msg(m);
+}
+
+bool Session::wait_state(State s, std::chrono::milliseconds timeout) {
+  std::unique_lock lock(mu_);
+  return cv_.wait_for(lock, host_time(timeout),
+                      [&] { return status_.state == s || stop_.load(); }) &&
+         status_.state == s;
+}
+
+RigStatus Session::status() const {
+  std::lock_guard lock(mu_);
+  return status_;
+}
+
+std::vector<RigFault> Session::take_faults() {
+  std::lock_guard lock(mu_);
+  std::vector<RigFault> out(faults_.begin(), faults_.end());
+  faults_.clear();
+  return out;
+}
+
+std::vector<RigEvent> Session::take_events() {
+  std::lock_guard lock(mu_);
+  std::vector<RigEvent> out(events_.begin(), events_.end());
+  events_.clear();
+  return out;
+}
+
+void Session::capture(bool on) {
+  std::lock_guard lock(mu_);
+  capturing_ = on;
+  if (on) {
+    samples_.clear();
+    last_seq_.reset();
+    capture_index_ = 0;
+  }
+}
+
+std::vector<RigSample> Session::take_samples() {
+  std::lock_guard lock(mu_);
+  std::vector<RigSample> out;
+  out.swap(samples_);
+  return out;
+}
+
+std::optional<RigSample> Session::latest_sample() const {
+  std::lock_guard lock(mu_);
+  return latest_;
+}
+
+std::optional<std::array<std::uint16_t, 3>> Session::measured_us() const {
+  std::lock_guard lock(mu_);
+  return measured_;
+}
+
+bool Session::wait_samples(std::size_t n, std::chrono::milliseconds timeout) {
+  std::unique_lock lock(mu_);
+  const std::uint64_t target = sample_no_ + n;
+  return cv_.wait_for(lock, host_time(timeout),
+                      [&] { return sample_no_ >= target || stop_.load(); }) &&
+         sample_no_ >= target;
+}
+
+SessionStats Session::stats() const {
+  std::lock_guard lock(mu_);
+  return stats_;
+}
+
+}  // namespace orni::rig

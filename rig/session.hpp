@@ -1,0 +1,207 @@
+// The host's session with one rig over any drivers::Link: a receiver thread that sorts what the
+// rig sends (status, faults, events, replies, the load-cell stream), a heartbeat thread, and
+// blocking request/reply calls for the one control thread that uses the session.
+//
+// Requests that are idempotent (config set/get, table upload, arm, tare, jog, run) are retried
+// when their answer does not come within the reply timeout; a refusal by the rig is never
+// retried: it throws SessionError naming the rig's reason (the Reject, e.g. "no_limits").
+//
+// Time: `time_scale` is rig seconds per host second (a simulated rig run faster than real time,
+// `orni rig-sim --speed`). Every timeout and the heartbeat period the session uses are host-time
+// figures divided by it, so the rig sees the same heartbeat rate and the host waits as long in rig
+// time whatever the speed.
+//
+// Threading: one control thread calls the blocking methods; status(), stats(), latest_sample()
+// and link_up() may be called from any thread.
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "drivers/link.hpp"
+#include "firmware/core.hpp"
+#include "protocols/codec.hpp"
+
+namespace orni::rig {
+
+namespace msg = proto::msg;
+
+using Table = std::vector<std::array<std::uint16_t, 3>>;
+
+struct SessionError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct SessionOptions {
+  std::chrono::milliseconds heartbeat_period{50};
+  std::chrono::milliseconds reply_timeout{250};
+  int attempts = 3;         // tries of an idempotent request before giving up
+  double time_scale = 1.0;  // rig seconds per host second
+};
+
+// One streamed load-cell sample with the commanded pulses of the same tick.
+struct RigSample {
+  std::uint32_t index = 0;   // samples since capture started, gaps included (seq unwrapped)
+  std::uint16_t seq = 0;
+  std::array<std::int16_t, 3> force_mN = {0, 0, 0};
+  std::array<std::uint16_t, 3> commanded_us = {0, 0, 0};  // 0: no servo frame for this seq
+};
+
+struct RigStatus {
+  bool valid = false;  // a status frame has been received
+  proto::State state = proto::State::idle;
+  proto::FaultCode fault = proto::FaultCode::none;
+  std::uint8_t flags = 0;
+  std::uint16_t rx_frames = 0;
+  std::uint16_t rx_errors = 0;
+  std::chrono::steady_clock::time_point at{};
+};
+
+struct RigFault {
+  proto::FaultCode code = proto::FaultCode::none;
+  proto::State before = proto::State::idle;
+  std::uint8_t channel = 255;
+  std::int32_t value = 0;
+};
+
+struct RigEvent {
+  proto::EventCode code{};
+  std::uint8_t arg = 0;
+  std::uint16_t value = 0;
+  std::uint32_t t_ms = 0;
+};
+
+struct SessionStats {
+  std::uint64_t heartbeats_sent = 0;
+  std::chrono::microseconds longest_heartbeat_gap{0};  // between two heartbeat sends
+  std::uint64_t frames_received = 0;
+  std::uint64_t samples_received = 0;
+  std::uint64_t samples_missed = 0;  // gaps in the load-cell seq while capturing
+  std::uint64_t retries = 0;
+};
+
+const char* to_string(proto::State s);
+const char* to_string(proto::FaultCode f);
+
+class Session {
+ public:
+  explicit Session(std::unique_ptr<drivers::Link> link, SessionOptions options = {});
+  ~Session();
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
+
+  // Waits for a status frame, checks the rig's protocol version, reads rig_id and tick_us.
+  void connect(std::chrono::milliseconds timeout = std::chrono::milliseconds(2000));
+  std::uint32_t rig_id() const { return rig_id_; }
+  std::uint32_t tick_us() const { return tick_us_; }
+
+  // One configuration value: the read-back. set() throws SessionError when the rig refuses it.
+  msg::config_value set(proto::ConfigKey key, std::uint8_t index, std::int32_t value,
+                        bool commit = false);
+  msg::config_value get(proto::ConfigKey key, std::uint8_t index = 0);
+  // Every key of `c` set, then committed; every value read back and compared.
+  void configure(const fw::Config& c);
+  fw::Config read_config();
+
+  // Uploads a table of `channels` channels at the rig's tick; throws SessionError with the rig's
+  // verdict (reason, channel, index) when it refuses it.
+  void upload(const Table& t, std::uint8_t channels = 3, std::uint8_t table_id = 1);
+
+  void arm();                   // waits for armed; throws with the refusal's reason
+  void disarm();                // waits for idle
+  void clear_fault();           // waits for idle
+  void tare(std::uint16_t samples);  // waits for the tared event
+  // Moves one channel (armed), waits for jog_done or until `timeout`; false on timeout.
+  bool jog(std::uint8_t channel, std::uint16_t target_us, std::uint16_t speed_us_per_s,
+           std::chrono::milliseconds timeout);
+  void run(std::uint16_t cycles, std::uint8_t ramp_in, std::uint8_t ramp_out);  // waits running
+  void stop(std::uint8_t ramp_out_cycles);
+  void estop(std::uint8_t reason);
+  // Waits until the rig reports state `s` (in a status or state_changed event).
+  bool wait_state(proto::State s, std::chrono::milliseconds timeout);
+  // Waits for an event of `code` arriving after this call; nullopt on timeout.
+  std::optional<RigEvent> wait_event(proto::EventCode code, std::chrono::milliseconds timeout);
+
+  RigStatus status() const;
+  // Faults and events since the last take.
+  std::vector<RigFault> take_faults();
+  std::vector<RigEvent> take_events();
+
+  // Stream capture: samples are kept from capture(true) until take_samples().
+  void capture(bool on);
+  std::vector<RigSample> take_samples();
+  std::optional<RigSample> latest_sample() const;
+  std::optional<std::array<std::uint16_t, 3>> measured_us() const;  // latest feedback, 0: none
+  // Waits until `n` samples have arrived since the call (or timeout); false on timeout.
+  bool wait_samples(std::size_t n, std::chrono::milliseconds timeout);
+
+  SessionStats stats() const;
+  bool link_up() const { return link_->up(); }
+  drivers::Link& link() { return *link_; }
+  const SessionOptions& options() const { return options_; }
+  // A host-time duration for a rig-time one (divided by time_scale).
+  std::chrono::microseconds host_time(std::chrono::microseconds rig) const;
+
+ private:
+  void receive_loop();
+  void heartbeat_loop();
+  void handle(const proto::Frame& f);
+  void send(const proto::Frame& f);
+  template <class M>
+  void send_msg(const M& m) {
+    send(proto::encode(m));
+  }
+  // Sends `f` until `done` holds (checked under mu_) or attempts run out.
+  bool request(const proto::Frame& f, const std::function<bool()>& done,
+               std::chrono::milliseconds per_try, int attempts);
+  [[noreturn]] void refused(const std::string& what, proto::Reject why);
+  std::optional<proto::Reject> rejection_of(std::uint16_t id, std::uint64_t since) const;
+  void control(std::uint8_t op);
+
+  std::unique_ptr<drivers::Link> link_;
+  SessionOptions options_;
+  std::uint32_t rig_id_ = 0;
+  std::uint32_t tick_us_ = 0;
+
+  mutable std::mutex mu_;
+  std::condition_variable cv_;       // frames arrived (receiver -> waiting requests)
+  std::condition_variable stop_cv_;  // stop_ set (wakes the heartbeat thread)
+  RigStatus status_;
+  std::deque<RigFault> faults_;
+  std::deque<RigEvent> events_;
+  std::vector<RigEvent> recent_events_;  // every event with its arrival number, for waits
+  std::vector<std::uint64_t> recent_event_no_;
+  std::uint64_t event_no_ = 0;
+  std::vector<std::pair<std::uint64_t, std::pair<std::uint16_t, proto::Reject>>> rejections_;
+  std::optional<msg::config_value> last_value_;
+  std::uint64_t value_no_ = 0;
+  std::optional<msg::table_ack> last_ack_;
+  std::uint64_t ack_no_ = 0;
+  bool capturing_ = false;
+  std::vector<RigSample> samples_;
+  std::optional<RigSample> latest_;
+  std::optional<std::array<std::uint16_t, 3>> measured_;
+  std::optional<std::uint16_t> last_seq_;
+  std::uint32_t capture_index_ = 0;
+  std::uint64_t sample_no_ = 0;
+  SessionStats stats_;
+
+  std::mutex send_mu_;
+  std::atomic<bool> stop_{false};
+  std::thread receiver_;
+  std::thread heartbeat_;
+};
+
+}  // namespace orni::rig
