@@ -30,6 +30,21 @@ struct EvolveArgs {
 };
 int run_evolve(const EvolveArgs& a);
 int run_report(const std::string& journal, const std::string& out);
+
+struct RigSimArgs {
+  std::string link = "pty";          // pty | slcan-pty | any link spec but loopback
+  std::string pty_link;              // a symlink to the pty, stable across restarts
+  std::string preset = "direct-sine";
+  std::vector<std::string> preset_overrides;  // --set
+  std::vector<std::string> rig_settings;      // --rig
+  std::uint64_t stops_seed = 0;      // 0: the configured stops; else random hidden stops
+  double speed = 1.0;                // times real time
+  double duration_s = 0;             // 0: until Ctrl-C
+  std::string log;                   // candump session log; default rig-sim-DATE.log
+  std::string log_iface = "orni0";
+  bool list = false;                 // print every --rig setting and exit
+};
+int run_rig_sim(const RigSimArgs& a);
 int run_replay(const std::string& best_json, const std::string& out);
 
 }  // namespace orni::app

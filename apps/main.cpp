@@ -183,6 +183,26 @@ int main(int argc, char** argv) {
       ->required();
   replay->add_option("--out", replay_out, "output directory (default: beside the file)");
 
+  app::RigSimArgs ra;
+  auto* rigsim = app.add_subcommand(
+      "rig-sim", "serve a simulated rig (real firmware core, simulated stand) on a link");
+  rigsim->add_option("--link", ra.link,
+                     "pty (COBS serial), slcan-pty (an SLCAN adapter), socketcan:IF, "
+                     "serial:PATH@BAUD or slcan:PATH (default pty)");
+  rigsim->add_option("--pty-link", ra.pty_link, "also make this symlink to the pty");
+  rigsim->add_option("--preset", ra.preset, "the ornithopter on the stand (default direct-sine)");
+  rigsim->add_option("--set", ra.preset_overrides, "override a preset setting, key=value");
+  rigsim->add_option("--rig", ra.rig_settings,
+                     "a simulated-rig setting, key=value (servo, load cell, faults; see --list)");
+  rigsim->add_option("--stops-seed", ra.stops_seed, "random hidden end stops from this seed");
+  rigsim->add_option("--speed", ra.speed, "times real time (default 1)")
+      ->check(CLI::Range(0.01, 100.0));
+  rigsim->add_option("--duration", ra.duration_s, "stop after this much rig time, s")
+      ->check(CLI::NonNegativeNumber);
+  rigsim->add_option("--log", ra.log, "candump session log (default rig-sim-DATE.log)");
+  rigsim->add_option("--log-iface", ra.log_iface, "interface name in the log (default orni0)");
+  rigsim->add_flag("--list", ra.list, "print every --rig setting with its value and exit");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -199,6 +219,7 @@ int main(int argc, char** argv) {
     if (*evolve) return app::run_evolve(ea);
     if (*report) return app::run_report(report_db, report_out);
     if (*replay) return app::run_replay(replay_file, replay_out);
+    if (*rigsim) return app::run_rig_sim(ra);
   } catch (const UsageError& e) {
     std::fprintf(stderr, "orni: %s\n", e.what());
     return 2;

@@ -11,3 +11,8 @@ target_link_libraries(bench_protocol PRIVATE benchmark::benchmark_main)
 add_executable(bench_firmware bench_firmware.cpp)
 target_link_libraries(bench_firmware PRIVATE orni_firmware benchmark::benchmark orni_warnings)
 target_link_libraries(bench_firmware PRIVATE benchmark::benchmark_main)
+
+# Host <-> simulated rig round trip over a pty (serial and SLCAN framings).
+add_executable(bench_rig bench_rig.cpp)
+target_link_libraries(bench_rig PRIVATE orni_rig benchmark::benchmark orni_warnings)
+target_link_libraries(bench_rig PRIVATE benchmark::benchmark_main)

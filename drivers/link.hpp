@@ -34,7 +34,11 @@ struct LinkStats {
   std::uint64_t bytes_received = 0;   // bytes read from the wire (serial, slcan)
   std::uint64_t adapter_acks = 0;     // slcan: "\r" / "z\r" / "Z\r" command replies
   std::uint64_t adapter_errors = 0;   // slcan: "\a" (BEL) error replies
+                                      // (rig::PtyEndpoint, the adapter side: replies sent)
   std::uint64_t injected_drops = 0;   // loopback: frames dropped by fault injection
+  // Frames send() accepted (returned true) but could not put on the wire: nobody is reading
+  // and the OS buffer is full, or the channel is closed (rig::PtyEndpoint's SLCAN adapter).
+  std::uint64_t tx_dropped = 0;
 };
 
 class Link {

@@ -131,3 +131,49 @@ TEST_F(Cli, PresetsListAndShow) {
 }
 
 }  // namespace
+
+// ---- orni rig-sim ------------------------------------------------------------------------------
+
+TEST_F(Cli, RigSimRefusesBadSettingsAndLinksWithOneLine) {
+  expect_usage_error("rig-sim --rig servo0.stop_hi_us=abc --duration 0.1",
+                     "servo0.stop_hi_us: 'abc' is not a number");
+  expect_usage_error("rig-sim --rig bogus.key=1 --duration 0.1", "unknown rig setting 'bogus.key'");
+  expect_usage_error("rig-sim --rig servo1.stop_lo_us=1600 --duration 0.1",
+                     "servo1: the rest position must lie between the end stops");
+  expect_usage_error("rig-sim --link loopback --duration 0.1", "in-process only");
+  expect_usage_error("rig-sim --link serial:/dev/null@123 --duration 0.1", "--link: ");
+  expect_usage_error("rig-sim --preset nope --duration 0.1", "unknown preset 'nope'");
+  expect_usage_error("rig-sim --speed 0", "--speed");
+}
+
+TEST_F(Cli, RigSimListsEverySettingWithItsValue) {
+  const Result r = run("rig-sim --list --preset cable-bezier --rig servo2.stop_hi_us=1888");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("servo2.stop_hi_us"), std::string::npos);
+  EXPECT_NE(r.out.find("1888"), std::string::npos);
+  EXPECT_NE(r.out.find("loadcell.noise_counts"), std::string::npos);
+  EXPECT_NE(r.out.find("6e-05"), std::string::npos);  // cable: 60 um per us
+}
+
+TEST_F(Cli, RigSimServesAPtyForItsDurationAndLogsTheSession) {
+  const Result r = run("rig-sim --link pty --duration 0.5 --speed 2 --log " + path("s.log") +
+                       " --pty-link " + path("rig.pty"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("rig-sim: connect with serial:" + path("rig.pty") + "@"), std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("rig-sim: stopped at t=0.500 s"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(path("rig.pty")));  // the symlink is removed at the end
+  // An idle rig sends status every 100 ms of rig time: 4 or 5 lines in 0.5 s.
+  const std::string log = slurp(path("s.log"));
+  const auto lines = std::count(log.begin(), log.end(), '\n');
+  EXPECT_GE(lines, 4);
+  EXPECT_LE(lines, 5);
+  EXPECT_NE(log.find(" orni0 110#00000"), std::string::npos) << log;  // status: idle, no fault
+}
+
+TEST_F(Cli, RigSimCannotCreateItsLogAndSaysSo) {
+  const Result r = run("rig-sim --duration 0.1 --log " + path("no/such/dir/s.log"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("cannot create the session log"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
