@@ -9,4 +9,7 @@ BUILD_DIR=${BUILD_DIR:-build}
 scripts/check_arm.sh
 # Every decoder under libFuzzer with ASan and UBSan, briefly (FUZZ_SECONDS to fuzz longer).
 FUZZ_SECONDS=${FUZZ_SECONDS:-15} scripts/fuzz.sh
+# The kernel of the VM that runs the SocketCAN tests against vcan0 (ctest socketcan_in_vm);
+# downloaded once, then cached.
+scripts/vcan_vm.sh fetch
 ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$(nproc)"

@@ -1,6 +1,7 @@
 # The simulated rig and the host session over the in-process loopback; the rig side of pty links
 # against the host's real drivers (and python-can's slcan client).
-add_executable(test_rig test_sim_rig.cpp test_session.cpp test_pty_endpoint.cpp)
+add_executable(test_rig test_sim_rig.cpp test_session.cpp test_pty_endpoint.cpp
+  test_socketcan_rig.cpp)
 target_link_libraries(test_rig PRIVATE orni_rig orni_warnings GTest::gtest_main)
 target_compile_definitions(test_rig PRIVATE
   ORNI_PYTHON_CAN_PEER="${CMAKE_CURRENT_SOURCE_DIR}/python_can_peer.py")
@@ -13,3 +14,9 @@ add_test(NAME python_can_slcan_interop
           --orni $<TARGET_FILE:orni> --dbc ${PROJECT_SOURCE_DIR}/protocols/rig.dbc
           --workdir ${CMAKE_CURRENT_BINARY_DIR}/python_can_interop)
 set_tests_properties(python_can_slcan_interop PROPERTIES TIMEOUT 120)
+
+# The simulated rig and a session over SocketCAN, in the vcan VM (see tests/drivers).
+add_test(NAME rig_socketcan_in_vm
+  COMMAND ${PROJECT_SOURCE_DIR}/scripts/vcan_vm.sh run -- $<TARGET_FILE:test_rig>
+          --gtest_filter=SocketCanRig.*)
+set_tests_properties(rig_socketcan_in_vm PROPERTIES TIMEOUT 300 LABELS vm)
