@@ -1,6 +1,7 @@
 // Real-time cost of the firmware core on the host (issue 4): the mean and the worst step() in
-// the states that cost most, the ticks at which the rig changes state, and the one ingest() that
-// does real work (table_end of a full table). The target is a worst step of 50 us.
+// the states that cost most, the ticks at which the rig changes state, and the ingest() calls
+// that do real work (a table upload's table_data and table_end, a commit). The target is a worst
+// step of 50 us.
 //
 // The core runs on a HAL that keeps nothing but fixed arrays (BenchHal), so the step's timing is
 // the firmware's and not a recorder's. Each call is timed on its own, by the thread's CPU clock
@@ -449,9 +450,10 @@ BENCHMARK(BM_StepTransition)
     ->Iterations(10000)
     ->UseManualTime();
 
-// ingest() of the table_end that closes a full 512 x 3 upload, armed: the CRC over 3 KiB and
-// every limit and slew check, all passing (the longest path). Not a step(), but it runs in the
-// same loop on the MCU.
+// ingest() of the table_end that closes a full 512 x 3 upload, armed, the table passing (the
+// longest path): the CRC comparison and the wrap step; every other check was done sample by
+// sample in table_data (BM_IngestTableData). Not a step(), but it runs in the same loop on the
+// MCU.
 void BM_IngestTableEnd(benchmark::State& state) {
   TableBuf table;
   make_table(table);
@@ -470,21 +472,77 @@ void BM_IngestTableEnd(benchmark::State& state) {
 }
 BENCHMARK(BM_IngestTableEnd)->Iterations(10000)->UseManualTime();
 
-// ingest() of a committing config_set while a full table is held, armed: the commit re-checks
-// the table against the limits (no CRC).
-void BM_IngestCommit(benchmark::State& state) {
+// ingest() of each table_data of a full 512 x 3 upload, armed: the sample stored and, since the
+// table checks moved out of table_end, its CRC bytes and its limit and slew checks.
+void BM_IngestTableData(benchmark::State& state) {
   TableBuf table;
   make_table(table);
   Bench b;
-  if (!b.armed_with_table(table)) return state.SkipWithError("setup refused");
-  msg::config_set m;
-  m.key = static_cast<std::uint8_t>(proto::ConfigKey::watchdog_timeout_ms);
-  m.value = orni::fw::test::standard_config().watchdog_timeout_ms;
-  m.commit = 1;
-  const proto::Frame commit = proto::encode(m);
+  if (!b.armed()) return state.SkipWithError("setup refused");
+  std::array<proto::Frame, kMaxTableSamples> data;
+  for (std::uint16_t k = 0; k < kMaxTableSamples; ++k) {
+    msg::table_data d;
+    d.index = k;
+    d.pulse0_us = table[k][0];
+    d.pulse1_us = table[k][1];
+    d.pulse2_us = table[k][2];
+    data[k] = proto::encode(d);
+  }
+  msg::table_begin begin;
+  begin.samples = kMaxTableSamples;
+  begin.channels = kChannels;
+  begin.tick_us = kTickUs;
+  begin.table_id = 7;
+  const proto::Frame end = Bench::table_end(table);
   Timings times(static_cast<std::size_t>(state.max_iterations));
+  std::size_t k = 0;
   for (auto _ : state) {
-    times.add(state, b.timed_ingest(commit));
+    if (k == 0) b.send(begin);
+    times.add(state, b.timed_ingest(data[k]));
+    if (++k == kMaxTableSamples) {
+      k = 0;
+      b.ingest(end);
+      if (!b.table_accepted()) return state.SkipWithError("table refused");
+      b.heartbeat();
+      b.tick();
+    }
+  }
+  times.report(state);
+}
+BENCHMARK(BM_IngestTableData)->Iterations(512 * 200)->UseManualTime();
+
+// ingest() of a committing config_set while a full table is held. limits 1: idle, channel 0's
+// slew limit toggled between two values the table fits, so that every commit re-checks the whole
+// table (check_table, no CRC); limits 0: armed, the watchdog timeout set to what it is (same
+// limits: no re-check).
+void BM_IngestCommit(benchmark::State& state) {
+  const bool limits = state.range(0) != 0;
+  TableBuf table;
+  make_table(table);
+  Bench b;
+  if (limits) {
+    if (!b.configure()) return state.SkipWithError("setup refused");
+    b.upload_open(table);
+    b.ingest(Bench::table_end(table));
+    if (!b.table_accepted()) return state.SkipWithError("table refused");
+  } else if (!b.armed_with_table(table)) {
+    return state.SkipWithError("setup refused");
+  }
+  const fw::Config c = orni::fw::test::standard_config();
+  msg::config_set m;
+  m.commit = 1;
+  if (limits) {
+    m.key = static_cast<std::uint8_t>(proto::ConfigKey::channel_max_speed_us_per_s);
+    m.index = 0;
+  } else {
+    m.key = static_cast<std::uint8_t>(proto::ConfigKey::watchdog_timeout_ms);
+    m.value = c.watchdog_timeout_ms;
+  }
+  Timings times(static_cast<std::size_t>(state.max_iterations));
+  std::int64_t n = 0;
+  for (auto _ : state) {
+    if (limits) m.value = c.channel[0].max_speed_us_per_s + static_cast<std::int32_t>(n++ % 2);
+    times.add(state, b.timed_ingest(proto::encode(m)));
     msg::config_value v;
     if (!b.reply(v) || v.result != 0 || !b.core().table_valid()) {
       return state.SkipWithError("commit refused");
@@ -492,7 +550,7 @@ void BM_IngestCommit(benchmark::State& state) {
   }
   times.report(state);
 }
-BENCHMARK(BM_IngestCommit)->Iterations(10000)->UseManualTime();
+BENCHMARK(BM_IngestCommit)->ArgName("limits")->Arg(0)->Arg(1)->Iterations(10000)->UseManualTime();
 
 // For comparison with the figures above: the core on the firmware tests' recording fake HAL
 // (every pulse and frame pushed into a vector), a 200-sample table for ever.

@@ -122,6 +122,17 @@ std::int32_t* slot(Config& c, std::uint8_t key, std::uint8_t index) {
 
 std::int64_t rest_ps(const ChannelLimits& c) { return c.rest_pulse_us * kPsPerUs; }
 
+// The two table checks, shared by check_table and the per-sample checks of an upload.
+bool inside_limits(std::int32_t pulse_us, const ChannelLimits& l) {
+  return pulse_us >= l.min_pulse_us && pulse_us <= l.max_pulse_us;
+}
+// A step between samples within max_speed * tick: |delta_us| * 1e6 <= speed_us_per_s * tick_us.
+bool step_within_slew(std::int32_t from_us, std::int32_t to_us, const ChannelLimits& l,
+                      std::uint32_t tick_us) {
+  const std::int64_t delta = abs64(std::int64_t{to_us} - from_us);
+  return delta * kPsPerUs <= std::int64_t{l.max_speed_us_per_s} * std::int64_t{tick_us};
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -182,9 +193,7 @@ TableVerdict check_table(const std::uint16_t (*samples)[kChannels], std::uint16_
   // Every sample inside its channel's [min, max], in sample order.
   for (std::uint16_t k = 0; k < count; ++k) {
     for (std::uint8_t c = 0; c < channels; ++c) {
-      const ChannelLimits& l = config.channel[c];
-      const std::int32_t s = samples[k][c];
-      if (s < l.min_pulse_us || s > l.max_pulse_us) {
+      if (!inside_limits(samples[k][c], config.channel[c])) {
         v.result = Reject::outside_limits;
         v.channel = c;
         v.index = k;
@@ -192,16 +201,12 @@ TableVerdict check_table(const std::uint16_t (*samples)[kChannels], std::uint16_
       }
     }
   }
-  // Every step (k-1 -> k) and the wrap (last -> 0) within max_speed * tick:
-  // |delta_us| * 1e6 <= speed_us_per_s * tick_us.
+  // Every step (k-1 -> k) and the wrap (last -> 0) within max_speed * tick.
   for (std::uint16_t n = 1; n <= count; ++n) {
     const std::uint16_t k = n == count ? 0 : n;
     const std::uint16_t prev = static_cast<std::uint16_t>(n - 1);
     for (std::uint8_t c = 0; c < channels; ++c) {
-      const std::int64_t delta = abs64(std::int64_t{samples[k][c]} - samples[prev][c]);
-      const std::int64_t budget =
-          std::int64_t{config.channel[c].max_speed_us_per_s} * std::int64_t{tick_us};
-      if (delta * kPsPerUs > budget) {
+      if (!step_within_slew(samples[prev][c], samples[k][c], config.channel[c], tick_us)) {
         v.result = Reject::slew_exceeded;
         v.channel = c;
         v.index = k;
@@ -511,14 +516,26 @@ Reject Core::commit(std::uint32_t now) {
     for (std::int32_t& t : tare_counts_) t = 0;
   }
   const bool rate_changed = pending_.sample_rate_hz != active_.sample_rate_hz;
+  const bool limits_changed = !same_limits(pending_, active_);
   active_ = pending_;
   limits_valid_ = true;
   sample_period_us_ = 1000000u / static_cast<std::uint32_t>(active_.sample_rate_hz);
   if (rate_changed) stream_acc_us_ = 0;
-  if (table_valid_ &&
+  // The whole held table against new limits: up to 512 samples, the one table check left
+  // inside a single ingest. It runs only when the channel limits change, which a commit may do
+  // only disarmed with no servo pulsing (above); a held table was accepted against the limits
+  // active since, so a commit that keeps them (possible while armed) cannot change its verdict.
+  if (table_valid_ && limits_changed &&
       check_table(table_, table_samples_, table_channels_, table_tick_us_, active_).result !=
           Reject::ok) {
     table_valid_ = false;
+  }
+  // An upload in progress is judged against the limits active at its table_end: check the
+  // samples it has so far again under the new ones (the CRC does not depend on them).
+  if (limits_changed && upload_.active && upload_.error == Reject::ok) {
+    upload_.outside = TableVerdict{};
+    upload_.slew = TableVerdict{};
+    for (std::uint16_t k = 0; k < upload_.next; ++k) check_upload_sample(k);
   }
   send_event(EventCode::config_committed, 0, 0, now);
   return Reject::ok;
@@ -625,7 +642,36 @@ void Core::on_table_data(const Frame& f, std::uint32_t now) {
   table_[m.index][0] = m.pulse0_us;
   table_[m.index][1] = m.pulse1_us;
   table_[m.index][2] = m.pulse2_us;
+  std::uint8_t bytes[2 * kChannels];
+  for (std::uint8_t c = 0; c < upload_.channels; ++c) {
+    bytes[2 * c] = static_cast<std::uint8_t>(table_[m.index][c]);
+    bytes[2 * c + 1] = static_cast<std::uint8_t>(table_[m.index][c] >> 8);
+  }
+  upload_.crc = proto::crc32(bytes, static_cast<std::size_t>(2 * upload_.channels), upload_.crc);
+  check_upload_sample(m.index);
   ++upload_.next;
+}
+
+// check_table's checks that sample k of the upload can answer on arrival: inside the limits,
+// and (k > 0) the step from sample k - 1 within the slew limit; the first failure of each kind
+// is kept. Channel order within a sample and sample order across them are check_table's, so
+// the first one kept is the one it would report.
+void Core::check_upload_sample(std::uint16_t k) {
+  Upload& u = upload_;
+  for (std::uint8_t c = 0; c < u.channels; ++c) {
+    const ChannelLimits& l = active_.channel[c];
+    if (u.outside.result == Reject::ok && !inside_limits(table_[k][c], l)) {
+      u.outside.result = Reject::outside_limits;
+      u.outside.channel = c;
+      u.outside.index = k;
+    }
+    if (k > 0 && u.slew.result == Reject::ok &&
+        !step_within_slew(table_[k - 1][c], table_[k][c], l, u.tick_us)) {
+      u.slew.result = Reject::slew_exceeded;
+      u.slew.channel = c;
+      u.slew.index = k;
+    }
+  }
 }
 
 void Core::on_table_end(const Frame& f, std::uint32_t now) {
@@ -651,10 +697,23 @@ void Core::on_table_end(const Frame& f, std::uint32_t now) {
     v.result = Reject::incomplete_table;
     v.index = u.next;
   }
-  if (v.result == Reject::ok && table_crc32(table_, u.samples, u.channels) != m.crc32) {
-    v.result = Reject::crc_mismatch;
+  // The samples were checked as they came (on_table_data); what is left is the decision, in
+  // check_table's order after the CRC, and the one step no sample could check: the wrap.
+  if (v.result == Reject::ok && u.crc != m.crc32) v.result = Reject::crc_mismatch;
+  if (v.result == Reject::ok) v = u.outside;
+  if (v.result == Reject::ok) v = u.slew;
+  if (v.result == Reject::ok) {
+    const std::uint16_t last = static_cast<std::uint16_t>(u.samples - 1);
+    for (std::uint8_t c = 0; c < u.channels; ++c) {
+      if (!step_within_slew(table_[last][c], table_[0][c], active_.channel[c], u.tick_us)) {
+        v.result = Reject::slew_exceeded;
+        v.channel = c;
+        v.index = 0;
+        v.detail = 1;
+        break;
+      }
+    }
   }
-  if (v.result == Reject::ok) v = check_table(table_, u.samples, u.channels, u.tick_us, active_);
   if (v.result == Reject::ok) {
     table_valid_ = true;
     table_samples_ = u.samples;

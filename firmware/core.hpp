@@ -66,7 +66,10 @@ struct TableVerdict {
 
 // Checks table samples (sample-major, kChannels pulses per sample, the first `channels` used)
 // against the channel limits: every sample inside [min, max], every step between consecutive
-// samples and the wrap from the last to the first within max_speed * tick_us.
+// samples and the wrap from the last to the first within max_speed * tick_us. The first failure
+// is the answer: any sample outside its limits before any step, steps in sample order, the wrap
+// last. (The core does the same checks one sample at a time as an upload arrives; this is the
+// whole-table form, used by a commit on the held table and by the host.)
 TableVerdict check_table(const std::uint16_t (*samples)[kChannels], std::uint16_t count,
                          std::uint8_t channels, std::uint32_t tick_us, const Config& config);
 
@@ -120,6 +123,10 @@ class Core {
     std::int32_t target_us[kChannels] = {};
   };
 
+  // An upload in progress. Each table_data sample, arriving in index order, is checked as it
+  // comes (check_table's checks, spread over the upload so that no single ingest does them all):
+  // its bytes go into the running CRC and the first failure of each kind is kept, to be decided
+  // at table_end in the documented order (CRC, then limits, then slew, then the wrap).
   struct Upload {
     bool active = false;
     Reject error = Reject::ok;
@@ -128,6 +135,9 @@ class Core {
     std::uint16_t samples = 0;
     std::uint16_t next = 0;
     std::uint16_t tick_us = 0;
+    std::uint32_t crc = 0;  // CRC-32 of samples 0..next-1 (the table_end.crc32 layout)
+    TableVerdict outside;   // the first sample outside its limits (ok: none so far)
+    TableVerdict slew;      // the first step k-1 -> k over the slew limit (ok: none so far)
   };
 
   // ingest handlers
@@ -145,6 +155,7 @@ class Core {
   void on_table_end(const Frame& f, std::uint32_t now);
 
   Reject commit(std::uint32_t now);
+  void check_upload_sample(std::uint16_t k);
   std::int32_t read_only_value(std::uint8_t key) const;
   bool heartbeat_alive(std::uint32_t now) const;
   bool loadcell_alive(std::uint32_t now) const;

@@ -12,8 +12,8 @@
 // Both are table-driven, one table lookup per byte. The tables are constexpr (computed by the
 // compiler, 512 B and 1 KiB of const data): on the MCU they sit in flash, cost no RAM and no
 // start-up time, and a byte costs a few cycles instead of eight shift-and-xor rounds. That
-// matters for crc32 over a whole waveform table (thousands of bytes, checked while the host
-// waits for table_ack); 1.5 KiB of a 64 KiB flash budget is cheap.
+// matters for crc32 over a whole waveform table (thousands of bytes, chained 2 to 6 at a time as
+// the table_data samples arrive); 1.5 KiB of a 64 KiB flash budget is cheap.
 #pragma once
 
 #include <cstddef>

@@ -81,6 +81,28 @@ void systick_init() {
   reg(systick::CTRL) = systick::CTRL_CLKSOURCE_CPU | systick::CTRL_TICKINT | systick::CTRL_ENABLE;
 }
 
+// ---- DWT cycle counter: the time base of the short bit-bang delays ---------------------------
+
+void cycle_counter_init() {
+  set_bits(dwt::DEMCR, dwt::DEMCR_TRCENA);
+  reg(dwt::CYCCNT) = 0;
+  set_bits(dwt::CTRL, dwt::CTRL_CYCCNTENA);
+}
+
+// Busy-waits at least `cycles` core clock cycles: until CYCCNT has advanced that far. Bounded
+// should the counter not run (a DWT without CYCCNT, or an emulator's that reads 0): then it
+// ends after `cycles` passes of the loop, each of which takes more than one cycle (a load from
+// the PPB, a compare and a branch), so the wait is still at least that long.
+void delay_cycles(std::uint32_t cycles) {
+  const std::uint32_t start = reg(dwt::CYCCNT);
+  for (std::uint32_t i = 0; i < cycles; ++i) {
+    if (reg(dwt::CYCCNT) - start >= cycles) return;
+  }
+}
+
+// Core clock cycles in at least `ns` nanoseconds.
+std::uint32_t cycles_of_ns(std::uint32_t ns) { return (g_ticks_per_us * ns + 999u) / 1000u; }
+
 // ---- GPIO (RM0090 §8) -----------------------------------------------------------------------
 
 void pin_mode(std::uint32_t port, unsigned pin, std::uint32_t mode) {
@@ -291,6 +313,7 @@ extern "C" void CAN1_RX0_IRQHandler() {
 void board_init() {
   clock_init();
   systick_init();
+  cycle_counter_init();
   gpio_init();
   pwm_init();
   if (ORNI_MCU_LINK_SERIAL) usart_init();
@@ -322,10 +345,12 @@ void servo_set_pulse_us(int channel, std::uint16_t pulse_us) {
 }
 
 namespace {
-void hx711_delay() {
-  // >= 0.2 us SCK high/low (HX711 datasheet T3/T4): 40 cycles at 168 MHz.
-  for (int i = 0; i < 40; ++i) nop();
-}
+// HX711 timing (Avia HX711 datasheet, "Serial Interface", timing table): DOUT falling to the
+// first SCK rise T1 >= 0.1 us; SCK high T3 >= 0.2 us and <= 50 us (held high for more than
+// 60 us the HX711 powers down); SCK low T4 >= 0.2 us, no maximum; DOUT valid T2 <= 0.1 us after
+// a rising edge. 0.5 us each way: 2.5 times the minimum, for the edges of a low-speed output.
+constexpr std::uint32_t kSckHighNs = 500;
+constexpr std::uint32_t kSckLowNs = 500;
 }  // namespace
 
 bool loadcell_read(std::int32_t counts[3]) {
@@ -338,20 +363,26 @@ bool loadcell_read(std::int32_t counts[3]) {
   const std::uint32_t idr = reg(kLcPort + gpio::IDR);
   for (unsigned p : kLcDout)
     if ((idr & (1u << p)) != 0) return false;  // DOUT high: conversion not ready
+  const std::uint32_t high = cycles_of_ns(kSckHighNs);
+  const std::uint32_t low = cycles_of_ns(kSckLowNs);
   std::uint32_t raw[3] = {0, 0, 0};
   // 24 data bits MSB first, then one more pulse selecting channel A gain 128 for the next
-  // conversion. SCK must not stay high for 60 us (power-down), so mask interrupts meanwhile.
-  irq_disable();
+  // conversion. Only the high half of each pulse has a maximum (T3), so only it is masked: an
+  // interrupt there could hold SCK high past 60 us. The low half (T1 before the first pulse, T4
+  // between pulses) may stretch, and the serial ISR runs in it: interrupts are off for about
+  // 0.65 us at a time, not for the whole read (25 pulses, some 33 us at 168 MHz plus the
+  // interrupts served).
   for (int bit = 0; bit < 25; ++bit) {
+    delay_cycles(low);
+    irq_disable();
     reg(kLcPort + gpio::BSRR) = 1u << kLcSck;
-    hx711_delay();
+    delay_cycles(high);
     const std::uint32_t in = reg(kLcPort + gpio::IDR);
     reg(kLcPort + gpio::BSRR) = 1u << (kLcSck + 16);
-    hx711_delay();
+    irq_enable();
     if (bit < 24)
       for (unsigned a = 0; a < 3; ++a) raw[a] = (raw[a] << 1) | ((in >> kLcDout[a]) & 1u);
   }
-  irq_enable();
   for (unsigned a = 0; a < 3; ++a) {
     // two's complement 24-bit -> int32
     const std::uint32_t v = (raw[a] ^ 0x800000u) - 0x800000u;

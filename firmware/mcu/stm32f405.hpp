@@ -202,6 +202,15 @@ inline constexpr std::uint32_t VAL = 0xE000E018;
 inline constexpr std::uint32_t CTRL_ENABLE = 1u << 0, CTRL_TICKINT = 1u << 1,
                                CTRL_CLKSOURCE_CPU = 1u << 2;
 }  // namespace systick
+// DWT cycle counter (ARMv7-M ARM §C1.6 DEMCR, §C1.8 DWT): CYCCNT counts core clock cycles
+// once DEMCR.TRCENA powers the DWT and DWT_CTRL.CYCCNTENA starts it; no debugger needed.
+namespace dwt {
+inline constexpr std::uint32_t DEMCR = 0xE000EDFC;  // in the SCS
+inline constexpr std::uint32_t DEMCR_TRCENA = 1u << 24;
+inline constexpr std::uint32_t CTRL = 0xE0001000;
+inline constexpr std::uint32_t CYCCNT = 0xE0001004;
+inline constexpr std::uint32_t CTRL_CYCCNTENA = 1u << 0;
+}  // namespace dwt
 namespace nvic {
 inline constexpr std::uint32_t ISER0 = 0xE000E100;  // PM0214 §4.3.2, one bit per IRQ
 inline constexpr std::uint32_t ICER0 = 0xE000E180;  // §4.3.3

@@ -4,13 +4,19 @@
 //   (2) no two consecutive non-zero pulses of a channel differ by more than
 //       max_speed * elapsed (+1 us rounding),
 //   (3) once heartbeats stop, the first tick past watchdog_timeout leaves the core out of
-//       armed/running, and in fault the outputs only move toward rest.
+//       armed/running, and in fault the outputs only move toward rest;
+// and (4) the verdict of a table upload, checked sample by sample as it arrives, is the one
+// check_table gives for the whole table (after the CRC), whatever the table.
 #include <gtest/gtest.h>
 #include <rapidcheck.h>
 #include <rapidcheck/gtest.h>
 
+#include <algorithm>
 #include <cstdlib>
+#include <memory>
+#include <set>
 #include <string>
+#include <utility>
 
 #include "harness.hpp"
 
@@ -414,6 +420,186 @@ RC_GTEST_PROP(FirmwareProperties, WatchdogParksWithinTheTimeoutWhenHeartbeatsSto
     RC_ASSERT(s.rig().core().state() == State::idle || s.rig().core().state() == State::fault);
     for (std::uint16_t p : s.rig().fake().last) RC_ASSERT(p == kNoPulse);
   }
+}
+
+// A table with faults at random places: a random walk inside the limits and the slew limit at
+// its tick, then a few samples moved outside their channel's limits or a step from a neighbour
+// pushed past the slew limit, at any index (the first and the last ones often, so that the wrap
+// breaks as well; a walk that drifts breaks it too). Channels at or past `channels` hold anything.
+Table draw_faulty_table(const Config& c, std::uint32_t table_tick_us, std::uint8_t channels) {
+  const int n = *gen::weightedOneOf<int>({{4, gen::inRange(2, 12)},
+                                          {2, gen::inRange(12, 200)},
+                                          {1, gen::inRange(200, 513)},
+                                          {1, gen::just(512)}});
+  const auto count = static_cast<std::size_t>(n);
+  Table t(count);
+  auto step_of = [&](int ch) {
+    return static_cast<int>(std::int64_t{c.channel[ch].max_speed_us_per_s} * table_tick_us /
+                            1000000);
+  };
+  for (int ch = 0; ch < 3; ++ch) {
+    const ChannelLimits& l = c.channel[ch];
+    const auto chi = static_cast<std::size_t>(ch);
+    if (ch >= channels) {
+      for (auto& s : t) s[chi] = *gen::arbitrary<std::uint16_t>();
+      continue;
+    }
+    const int step = step_of(ch);
+    int v = *gen::inRange(l.min_pulse_us, l.max_pulse_us + 1);
+    for (auto& s : t) {
+      s[chi] = static_cast<std::uint16_t>(v);
+      if (step > 0) v += *gen::inRange(-step, step + 1);
+      v = std::clamp(v, l.min_pulse_us, l.max_pulse_us);
+    }
+  }
+  const int faults = *gen::inRange(0, 4);
+  for (int f = 0; f < faults; ++f) {
+    const int k = *gen::weightedOneOf<int>(
+        {{1, gen::just(0)}, {1, gen::just(n - 1)}, {3, gen::inRange(0, n)}});
+    const int ch = *gen::inRange(0, int{channels});
+    const ChannelLimits& l = c.channel[ch];
+    const auto chi = static_cast<std::size_t>(ch);
+    int v = 0;
+    switch (*gen::weightedElement<int>({{1, 0}, {1, 1}, {3, 2}})) {
+      case 0:  // just outside the limits
+        v = *gen::element(true, false) ? l.min_pulse_us - *gen::inRange(1, 100)
+                                       : l.max_pulse_us + *gen::inRange(1, 100);
+        break;
+      case 1:  // anything
+        v = *gen::arbitrary<std::uint16_t>();
+        break;
+      default: {  // a step from a neighbour (the wrap's for the ends) just past the slew limit
+        const int from = t[static_cast<std::size_t>(k == 0 ? n - 1 : k - 1)][chi];
+        const int jump = step_of(ch) + *gen::inRange(1, 50);
+        v = std::clamp(from + (*gen::element(true, false) ? jump : -jump), l.min_pulse_us,
+                       l.max_pulse_us);
+        break;
+      }
+    }
+    t[static_cast<std::size_t>(k)][chi] = static_cast<std::uint16_t>(std::clamp(v, 0, 65535));
+  }
+  return t;
+}
+
+const char* verdict_name(const msg::table_ack& ack) {
+  switch (static_cast<Reject>(ack.result)) {
+    case Reject::ok: return "ok";
+    case Reject::crc_mismatch: return "crc_mismatch";
+    case Reject::outside_limits: return "outside_limits";
+    case Reject::slew_exceeded: return ack.detail == 1 ? "slew_exceeded (wrap)" : "slew_exceeded";
+    default: return "other";
+  }
+}
+
+// (4) Uploads of random tables, idle, some with a wrong CRC and some with a new configuration
+// committed halfway through (the samples so far are then judged against the new limits, as the
+// whole table is at table_end): table_ack is check_table's verdict under the limits active at
+// table_end, and the table is taken exactly when that is ok. A last commit keeps the held table
+// exactly when check_table passes it under the new limits.
+RC_GTEST_PROP(FirmwareProperties, UploadVerdictIsCheckTablesWhateverTheTable, ()) {
+  const std::uint32_t tick = draw_tick();
+  Rig rig({7, tick});
+  rig.ready(draw_config(tick));
+  RC_ASSERT(rig.core().limits_valid());
+  std::set<std::string> seen;  // the verdicts of this case, tagged once at the end
+  std::unique_ptr<std::uint16_t[][kChannels]> held;  // the table the rig holds, if any
+  std::uint16_t held_n = 0;
+  std::uint8_t held_channels = 0;
+  std::uint32_t held_tick = 0;
+  const int uploads = *gen::inRange(1, 4);
+  for (int u = 0; u < uploads; ++u) {
+    const auto channels = *gen::inRange<std::uint8_t>(1, 4);
+    const std::uint32_t table_tick = tick * *gen::inRange<std::uint32_t>(1, 4);
+    const Table t = draw_faulty_table(rig.core().active_config(), table_tick, channels);
+    const auto n = static_cast<std::uint16_t>(t.size());
+    const bool bad_crc = *gen::inRange(0, 8) == 0;
+    // Where a new configuration is committed: before sample `commit_at`, or never (> n).
+    const int commit_at =
+        *gen::weightedOneOf<int>({{3, gen::just(n + 1)}, {1, gen::inRange(0, n + 1)}});
+    const Config next = draw_config(tick);
+
+    msg::table_begin b;
+    b.samples = n;
+    b.channels = channels;
+    b.tick_us = static_cast<std::uint16_t>(table_tick);
+    b.table_id = static_cast<std::uint8_t>(u);
+    rig.send(b);
+    for (std::uint16_t k = 0; k <= n; ++k) {
+      if (k == commit_at) RC_ASSERT(rig.configure(next) == Reject::ok);
+      if (k == n) break;
+      msg::table_data d;
+      d.index = k;
+      d.pulse0_us = t[k][0];
+      d.pulse1_us = t[k][1];
+      d.pulse2_us = t[k][2];
+      rig.send(d);
+    }
+    msg::table_end e;
+    e.samples = n;
+    e.crc32 = Rig::crc_of(t, channels) ^ (bad_crc ? 0x00010000u : 0u);
+    const std::size_t mark = rig.mark();
+    rig.send(e);
+    const auto acks = rig.sent<msg::table_ack>(mark);
+    RC_ASSERT(acks.size() == 1u);
+    const msg::table_ack& ack = acks.front();
+
+    auto samples = std::make_unique<std::uint16_t[][kChannels]>(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      for (std::size_t ch = 0; ch < 3; ++ch) samples[k][ch] = t[k][ch];
+    }
+    TableVerdict want;
+    if (bad_crc) {
+      want.result = Reject::crc_mismatch;
+    } else {
+      const Config& active = rig.core().active_config();
+      want = check_table(samples.get(), n, channels, table_tick, active);
+      // The case the order of checks decides: a sample outside its limits after a step
+      // over the slew limit (check_table answers the sample).
+      if (want.result == Reject::outside_limits) {
+        for (std::uint16_t k = 1; k < want.index; ++k) {
+          for (std::uint8_t ch = 0; ch < channels; ++ch) {
+            const std::int64_t d = std::abs(int{samples[k][ch]} - int{samples[k - 1][ch]});
+            if (d * 1000000 > std::int64_t{active.channel[ch].max_speed_us_per_s} * table_tick) {
+              seen.insert("outside_limits after a slew failure");
+            }
+          }
+        }
+      }
+    }
+    seen.insert(verdict_name(ack));
+    if (commit_at <= n) seen.insert("committed mid-upload");
+    RC_ASSERT(ack.table_id == b.table_id);
+    RC_ASSERT(ack.result == static_cast<std::uint8_t>(want.result));
+    RC_ASSERT(ack.channel == want.channel);
+    RC_ASSERT(ack.index == want.index);
+    RC_ASSERT(ack.detail == want.detail);
+    RC_ASSERT(rig.core().table_valid() == (want.result == Reject::ok));
+    if (want.result == Reject::ok) {
+      held = std::move(samples);
+      held_n = n;
+      held_channels = channels;
+      held_tick = table_tick;
+    } else {
+      held.reset();
+    }
+  }
+  // A commit then keeps the held table exactly when it fits the new limits: a new
+  // configuration, or the same limits with another watchdog timeout (no re-check needed).
+  Config next = rig.core().active_config();
+  if (*gen::element(true, false)) {
+    next = draw_config(tick);
+  } else {
+    next.watchdog_timeout_ms = next.watchdog_timeout_ms == 20 ? 21 : 20;
+  }
+  RC_ASSERT(rig.configure(next) == Reject::ok);
+  const bool fits =
+      held != nullptr &&
+      check_table(held.get(), held_n, held_channels, held_tick, next).result == Reject::ok;
+  RC_ASSERT(rig.core().table_valid() == fits);
+  if (held != nullptr) seen.insert(fits ? "held table kept" : "held table dropped");
+  std::string tags;
+  for (const std::string& t : seen) tags += (tags.empty() ? "" : ", ") + t;
+  RC_TAG(tags);
 }
 
 }  // namespace

@@ -91,6 +91,95 @@ TEST(FirmwareTable, WrapFromLastToFirstIsASlewStepToo) {
   EXPECT_EQ(ack.detail, 1);
 }
 
+// The samples are checked as they arrive and the verdict is decided at table_end, in the
+// documented order: CRC, then any sample outside its limits, then steps in order, then the wrap.
+TEST(FirmwareTable, OrderOfChecksHoldsWhateverComesFirstInTheTable) {
+  Rig rig;
+  rig.ready();
+  // Channel 0 allows 100 us per 1 ms: a step over it at sample 1 (150 us), channel 1 (max 1900)
+  // outside at sample 3, and a wrap (1650 -> 1450) over it too.
+  Table t = {{1450, 1400, 1500}, {1600, 1400, 1500}, {1600, 1400, 1500}, {1650, 1950, 1500}};
+  auto ack = rig.upload(t, 3, 1000, 1, Rig::crc_of(t, 3) ^ 1u);
+  EXPECT_EQ(ack.result, res(Reject::crc_mismatch));
+  EXPECT_EQ(ack.channel, kNone);
+  ack = rig.upload(t);
+  EXPECT_EQ(ack.result, res(Reject::outside_limits));
+  EXPECT_EQ(ack.channel, 1);
+  EXPECT_EQ(ack.index, 3);
+  t[3][1] = 1400;
+  ack = rig.upload(t);
+  EXPECT_EQ(ack.result, res(Reject::slew_exceeded));
+  EXPECT_EQ(ack.channel, 0);
+  EXPECT_EQ(ack.index, 1);
+  EXPECT_EQ(ack.detail, 0);
+  t[0][0] = 1520;  // the step 0 -> 1 now 80 us, the wrap 130 us
+  ack = rig.upload(t);
+  EXPECT_EQ(ack.result, res(Reject::slew_exceeded));
+  EXPECT_EQ(ack.channel, 0);
+  EXPECT_EQ(ack.index, 0);
+  EXPECT_EQ(ack.detail, 1);
+  t[3][0] = 1600;
+  EXPECT_EQ(rig.upload(t).result, res(Reject::ok));
+}
+
+// An upload is judged against the limits active at its table_end, also when a commit changes
+// them after some of its samples arrived (and were checked against the old ones).
+TEST(FirmwareTable, CommitDuringAnUploadJudgesItsSamplesByTheNewLimits) {
+  // Inside the standard limits of channel 0 (max 2000, 100 us per 1 ms tick).
+  const Table t = {{1950, 1400, 1500}, {1900, 1400, 1500}, {1900, 1400, 1500}};
+  // Uploads t with `c` committed between samples 1 and 2.
+  auto upload_with_commit = [&](Rig& rig, const Config& c) {
+    msg::table_begin b;
+    b.samples = 3;
+    b.channels = 3;
+    b.tick_us = 1000;
+    rig.send(b);
+    for (std::uint16_t k = 0; k < 3; ++k) {
+      if (k == 2) {
+        EXPECT_EQ(rig.configure(c), Reject::ok);
+      }
+      msg::table_data d;
+      d.index = k;
+      d.pulse0_us = t[k][0];
+      d.pulse1_us = t[k][1];
+      d.pulse2_us = t[k][2];
+      rig.send(d);
+    }
+    msg::table_end e;
+    e.samples = 3;
+    e.crc32 = Rig::crc_of(t, 3);
+    rig.send(e);
+    return *rig.last<msg::table_ack>();
+  };
+  Config narrow = standard_config();
+  narrow.channel[0].max_pulse_us = 1920;  // sample 0 outside
+  Config slow = standard_config();
+  slow.channel[0].max_speed_us_per_s = 10000;  // 10 us per tick: the step 0 -> 1 too fast
+  {
+    Rig rig;
+    rig.ready();
+    const auto ack = upload_with_commit(rig, narrow);
+    EXPECT_EQ(ack.result, res(Reject::outside_limits));
+    EXPECT_EQ(ack.channel, 0);
+    EXPECT_EQ(ack.index, 0);
+  }
+  {
+    Rig rig;
+    rig.ready();
+    const auto ack = upload_with_commit(rig, slow);
+    EXPECT_EQ(ack.result, res(Reject::slew_exceeded));
+    EXPECT_EQ(ack.channel, 0);
+    EXPECT_EQ(ack.index, 1);
+    EXPECT_EQ(ack.detail, 0);
+  }
+  {
+    Rig rig;
+    rig.ready(narrow);
+    EXPECT_EQ(upload_with_commit(rig, standard_config()).result, res(Reject::ok));
+    EXPECT_TRUE(rig.core().table_valid());
+  }
+}
+
 TEST(FirmwareTable, OutOfOrderOrMissingSegments) {
   Rig rig;
   rig.ready();

@@ -151,6 +151,14 @@ TEST(Crc32, IncrementalLikeZlib) {
   c = crc32(t.data() + 100, 555, c);
   c = crc32(t.data() + 655, 345, c);
   EXPECT_EQ(c, ref_crc32(t));
+  // A sample at a time, as the firmware chains a table upload (1..3 pulses of 2 bytes).
+  for (std::size_t piece : {2u, 4u, 6u}) {
+    std::uint32_t chained = 0;
+    for (std::size_t at = 0; at + piece <= 996; at += piece) {
+      chained = crc32(t.data() + at, piece, chained);
+    }
+    EXPECT_EQ(chained, crc32(t.data(), 996)) << "pieces of " << piece;
+  }
 }
 
 }  // namespace
