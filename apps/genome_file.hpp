@@ -2,6 +2,8 @@
 // against). best.json files of `orni evolve` have the same shape.
 #pragma once
 
+#include "evolve/atomic_file.hpp"
+
 #include <string>
 
 #include "evolve/genome.hpp"
@@ -15,6 +17,6 @@ evolve::Genome load_genome(const std::string& path, evolve::PatternKind pattern)
 
 // Writes `text` to `path` through a temporary file and a rename, so an existing file is
 // either left whole or replaced whole. Throws std::runtime_error on failure.
-void write_file_atomically(const std::string& path, const std::string& text);
+using evolve::write_file_atomically;  // evolve/atomic_file.hpp
 
 }  // namespace orni::app

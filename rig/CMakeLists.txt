@@ -1,8 +1,9 @@
 # The host side of the rig: the host session, the simulated rig (firmware core + simulated plant,
 # served on a link) and the rig side of pty links.
 find_package(Threads REQUIRED)
+find_package(tomlplusplus REQUIRED)
 
-add_library(orni_rig sim_rig.cpp session.cpp pty_endpoint.cpp)
+add_library(orni_rig sim_rig.cpp session.cpp pty_endpoint.cpp limits.cpp)
 target_include_directories(orni_rig PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(orni_rig PUBLIC orni_drivers orni_firmware orni_sim orni_protocols
-  Threads::Threads PRIVATE orni_warnings)
+  orni_evolve Threads::Threads PRIVATE tomlplusplus::tomlplusplus orni_warnings)

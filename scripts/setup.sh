@@ -9,6 +9,7 @@ packages=(
   libeigen3-dev       # geometry in the aerodynamics
   nlohmann-json3-dev  # genome and result files
   libcli11-dev        # command-line parsing of `orni`
+  libtomlplusplus-dev # limits files (TOML) of servo calibration
   libgtest-dev libgmock-dev  # tests
   libbenchmark-dev    # bench/
   libsqlite3-dev      # run journal

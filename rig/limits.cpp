@@ -1,0 +1,209 @@
+#include "rig/limits.hpp"
+
+#include <cstdio>
+#include <sstream>
+#include <stdexcept>
+#include <toml++/toml.h>
+
+#include "evolve/atomic_file.hpp"
+#include "protocols/codec.hpp"
+
+namespace orni::rig {
+
+namespace {
+
+[[noreturn]] void bad(const std::string& path, const std::string& what) {
+  throw std::invalid_argument(path + ": " + what);
+}
+
+template <class T>
+T need(const toml::table& t, const std::string& key, const std::string& path,
+       const std::string& where) {
+  const toml::node* n = t.get(key);
+  if (n == nullptr) bad(path, where + "missing key '" + key + "'");
+  if constexpr (std::is_same_v<T, std::string>) {
+    if (auto v = n->value<std::string>()) return *v;
+    bad(path, where + "'" + key + "' is not a string");
+  } else if constexpr (std::is_floating_point_v<T>) {
+    if (auto v = n->value<double>()) return *v;
+    bad(path, where + "'" + key + "' is not a number");
+  } else {
+    auto v = n->value<std::int64_t>();
+    if (!v) bad(path, where + "'" + key + "' is not an integer");
+    if (*v < static_cast<std::int64_t>(std::numeric_limits<T>::min()) ||
+        *v > static_cast<std::int64_t>(std::numeric_limits<T>::max())) {
+      bad(path, where + "'" + key + "' = " + std::to_string(*v) + " is out of range");
+    }
+    return static_cast<T>(*v);
+  }
+}
+
+std::array<std::int32_t, 3> need3(const toml::table& t, const std::string& key,
+                                  const std::string& path) {
+  const toml::array* a = t.get_as<toml::array>(key);
+  if (a == nullptr || a->size() != 3) bad(path, "[loadcell] '" + key + "' must be 3 integers");
+  std::array<std::int32_t, 3> out{};
+  for (std::size_t i = 0; i < 3; ++i) {
+    auto v = (*a)[i].value<std::int64_t>();
+    if (!v || *v < INT32_MIN || *v > INT32_MAX) {
+      bad(path, "[loadcell] '" + key + "' must be 3 32-bit integers");
+    }
+    out[i] = static_cast<std::int32_t>(*v);
+  }
+  return out;
+}
+
+const char* kFoundBy[] = {"force", "feedback", "ceiling"};
+
+void check_found_by(const std::string& v, const std::string& path, const std::string& where) {
+  for (const char* k : kFoundBy) {
+    if (v == k) return;
+  }
+  bad(path, where + "found_by '" + v + "' is not force, feedback or ceiling");
+}
+
+}  // namespace
+
+std::uint32_t Limits::crc32() const {
+  fw::Config c;
+  for (std::size_t ch = 0; ch < 3; ++ch) c.channel[ch] = channel[ch].limits;
+  return fw::limits_crc32(c);
+}
+
+fw::Config Limits::apply_to(fw::Config base) const {
+  for (std::size_t ch = 0; ch < 3; ++ch) base.channel[ch] = channel[ch].limits;
+  if (loadcell) {
+    for (std::size_t a = 0; a < 3; ++a) {
+      base.gain_uN_per_count[a] = loadcell->gain_uN_per_count[a];
+      base.offset_counts[a] = loadcell->offset_counts[a];
+    }
+  }
+  return base;
+}
+
+Limits load_limits(const std::string& path) {
+  toml::table doc;
+  try {
+    doc = toml::parse_file(path);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream msg;
+    msg << "line " << e.source().begin.line << ": " << e.description();
+    bad(path, msg.str());
+  }
+  Limits l;
+  const toml::table* rig = doc.get_as<toml::table>("rig");
+  if (rig == nullptr) bad(path, "missing [rig] table");
+  l.rig_id = need<std::uint32_t>(*rig, "id", path, "[rig] ");
+  l.tick_us = need<std::uint32_t>(*rig, "tick_us", path, "[rig] ");
+  l.calibrated_utc = need<std::string>(*rig, "calibrated_utc", path, "[rig] ");
+  const auto crc = need<std::uint32_t>(*rig, "limits_crc32", path, "[rig] ");
+
+  const toml::array* chans = doc.get_as<toml::array>("channel");
+  if (chans == nullptr || chans->size() != 3) bad(path, "needs exactly 3 [[channel]] tables");
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    const toml::table* t = (*chans)[ch].as_table();
+    const std::string where = "channel " + std::to_string(ch) + ": ";
+    if (t == nullptr) bad(path, where + "not a table");
+    ChannelCalibration& c = l.channel[ch];
+    c.limits.min_pulse_us = need<std::int32_t>(*t, "min_pulse_us", path, where);
+    c.limits.max_pulse_us = need<std::int32_t>(*t, "max_pulse_us", path, where);
+    c.limits.rest_pulse_us = need<std::int32_t>(*t, "rest_pulse_us", path, where);
+    c.limits.max_speed_us_per_s = need<std::int32_t>(*t, "max_speed_us_per_s", path, where);
+    c.margin_us = need<double>(*t, "margin_us", path, where);
+    c.speed_fraction = need<double>(*t, "speed_fraction", path, where);
+    c.min_found_by = need<std::string>(*t, "min_found_by", path, where);
+    c.max_found_by = need<std::string>(*t, "max_found_by", path, where);
+    check_found_by(c.min_found_by, path, where + "min_");
+    check_found_by(c.max_found_by, path, where + "max_");
+    c.end_min_us = need<std::int32_t>(*t, "end_min_us", path, where);
+    c.end_max_us = need<std::int32_t>(*t, "end_max_us", path, where);
+    c.measured_speed_us_per_s = need<double>(*t, "measured_speed_us_per_s", path, where);
+  }
+  if (const toml::table* lc = doc.get_as<toml::table>("loadcell")) {
+    LoadCellCalibration cal;
+    cal.gain_uN_per_count = need3(*lc, "gain_uN_per_count", path);
+    cal.offset_counts = need3(*lc, "offset_counts", path);
+    cal.mass_g = need<double>(*lc, "mass_g", path, "[loadcell] ");
+    l.loadcell = cal;
+  }
+
+  // The limits the firmware would accept: check them as a whole, with a placeholder for
+  // everything else, exactly as a commit will.
+  fw::Config probe;
+  for (std::size_t a = 0; a < 3; ++a) {
+    probe.gain_uN_per_count[a] = 1;
+    probe.force_limit_mN[a] = 1000;
+  }
+  probe.watchdog_timeout_ms = 200;
+  probe.sample_rate_hz = 1;
+  probe = l.apply_to(probe);
+  if (l.tick_us == 0 || l.tick_us > 65535) bad(path, "[rig] tick_us must be 1..65535");
+  if (const proto::Reject r = fw::validate_config(probe, l.tick_us); r != proto::Reject::ok) {
+    bad(path, std::string("the firmware would refuse these limits: ") + proto::to_string(r) +
+                  " (each channel needs 500 <= min < rest < max <= 2500 and a max speed)");
+  }
+  if (crc != l.crc32()) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf,
+                  "limits_crc32 0x%08X does not match the limits (0x%08X): damaged or edited; "
+                  "calibrate again",
+                  crc, l.crc32());
+    bad(path, buf);
+  }
+  return l;
+}
+
+std::string format_limits(const Limits& l) {
+  std::ostringstream o;
+  char crc[16];
+  std::snprintf(crc, sizeof crc, "0x%08X", l.crc32());
+  o << "# Orni servo limits: written by `orni calibrate`; the firmware checks the same CRC.\n";
+  o << "[rig]\n";
+  o << "id = " << l.rig_id << "\n";
+  o << "tick_us = " << l.tick_us << "\n";
+  o << "calibrated_utc = \"" << l.calibrated_utc << "\"\n";
+  o << "limits_crc32 = " << crc << "\n";
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    const ChannelCalibration& c = l.channel[ch];
+    o << "\n[[channel]]  # " << ch << "\n";
+    o << "min_pulse_us = " << c.limits.min_pulse_us << "\n";
+    o << "max_pulse_us = " << c.limits.max_pulse_us << "\n";
+    o << "rest_pulse_us = " << c.limits.rest_pulse_us << "\n";
+    o << "max_speed_us_per_s = " << c.limits.max_speed_us_per_s << "\n";
+    o << "margin_us = " << toml::value<double>(c.margin_us) << "\n";
+    o << "speed_fraction = " << toml::value<double>(c.speed_fraction) << "\n";
+    o << "min_found_by = \"" << c.min_found_by << "\"\n";
+    o << "max_found_by = \"" << c.max_found_by << "\"\n";
+    o << "end_min_us = " << c.end_min_us << "\n";
+    o << "end_max_us = " << c.end_max_us << "\n";
+    o << "measured_speed_us_per_s = " << toml::value<double>(c.measured_speed_us_per_s) << "\n";
+  }
+  if (l.loadcell) {
+    const LoadCellCalibration& c = *l.loadcell;
+    o << "\n[loadcell]\n";
+    o << "gain_uN_per_count = [" << c.gain_uN_per_count[0] << ", " << c.gain_uN_per_count[1]
+      << ", " << c.gain_uN_per_count[2] << "]\n";
+    o << "offset_counts = [" << c.offset_counts[0] << ", " << c.offset_counts[1] << ", "
+      << c.offset_counts[2] << "]\n";
+    o << "mass_g = " << toml::value<double>(c.mass_g) << "\n";
+  }
+  return o.str();
+}
+
+void save_limits(const std::string& path, const Limits& l) {
+  evolve::write_file_atomically(path, format_limits(l));
+}
+
+void check_limits_match(const Limits& l, const std::string& path, std::uint32_t rig_id,
+                        std::uint32_t tick_us) {
+  if (l.rig_id != rig_id) {
+    bad(path, "is for rig " + std::to_string(l.rig_id) + ", but this is rig " +
+                  std::to_string(rig_id));
+  }
+  if (l.tick_us != tick_us) {
+    bad(path, "was calibrated at a " + std::to_string(l.tick_us) + " us tick, this rig ticks at " +
+                  std::to_string(tick_us) + " us");
+  }
+}
+
+}  // namespace orni::rig
