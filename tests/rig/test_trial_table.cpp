@@ -1,0 +1,136 @@
+// Genome -> servo table: positions against the closed-form integral of the sine pattern,
+// the sampling of long periods, and each limits policy against the firmware's own check.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "evolve/pattern.hpp"
+#include "rig/trial_table.hpp"
+
+namespace orni::rig {
+namespace {
+
+using evolve::Genome;
+using evolve::Pattern;
+using evolve::PatternKind;
+
+constexpr double kPi = 3.14159265358979323846;
+const std::array<fw::ChannelLimits, 3> kLimits = {{{1130, 1870, 1500, 4800},
+                                                   {1100, 1900, 1500, 4800},
+                                                   {1200, 1800, 1500, 4800}}};
+
+// unit(g) = (g + 1) / 2: amplitude = amax * unit(g0), phase = pi * g1, f = fmin + unit(g6) (fmax - fmin)
+Pattern sine(double a0, double ph0, double a1, double ph1, double a2, double ph2, double fgene,
+             evolve::PatternRanges r = {}) {
+  r.amplitude_max = 20;
+  r.freq_min_hz = 0.25;
+  r.freq_max_hz = 5;
+  return Pattern::decode(PatternKind::sine, Genome{{a0, ph0, a1, ph1, a2, ph2, fgene}}, r);
+}
+
+TEST(TrialTable, PositionsAreTheIntegratedSineAroundRest) {
+  // Channel 0: A = 20 * unit(-0.9) = 1 rad/s, phase pi/2; f = 0.25 + 0.5 * 4.75 = 2.625 Hz.
+  const Pattern p = sine(-0.9, 0.5, -1, 0, -1, 0, 0.0);
+  const double A = p.amplitude()[0], w = 2 * kPi * p.frequency_hz(), phi = p.phase_rad()[0];
+  EXPECT_NEAR(A, 1.0, 1e-12);
+  EXPECT_NEAR(phi, kPi / 2, 1e-12);
+  const ChannelMap m = default_channel_map("direct-sine");  // 573 us per rad
+  const TableBuild b = build_table(p, m, kLimits, 1000, TablePolicy::refuse);
+  ASSERT_FALSE(b.refused) << b.reason;
+  EXPECT_EQ(b.sample_tick_us, 1000);
+  ASSERT_EQ(b.table.size(), 381u);  // 1 / 2.625 Hz = 380.95 ms
+  EXPECT_NEAR(b.period_s, 0.381, 1e-12);
+  for (std::size_t i = 0; i < b.table.size(); i += 37) {
+    const double t = p.period_s() * static_cast<double>(i) / 381.0;
+    const double x = A / w * (std::cos(phi) - std::cos(w * t + phi));  // rad
+    EXPECT_NEAR(b.table[i][0], 1500 + x * 180 / kPi * 10, 0.5) << i;
+    EXPECT_EQ(b.table[i][1], 1500);  // zero amplitude: rest
+  }
+  EXPECT_EQ(b.table[0][0], 1500);  // a table starts at rest
+}
+
+TEST(TrialTable, LongPeriodsUseSeveralTicksPerSample) {
+  // f = 0.25 Hz: 4 s, more than 512 ticks: 8 ticks per sample, 500 samples.
+  const Pattern p = sine(-0.95, 0, -1, 0, -1, 0, -1.0);
+  const TableBuild b = build_table(p, default_channel_map("direct-sine"), kLimits, 1000,
+                                   TablePolicy::refuse);
+  ASSERT_FALSE(b.refused) << b.reason;
+  EXPECT_EQ(b.sample_tick_us, 8000);
+  EXPECT_EQ(b.table.size(), 500u);
+}
+
+TEST(TrialTable, SignAndServoMapping) {
+  const Pattern p = sine(-0.9, 0.5, -1, 0, -1, 0, 0.0);
+  ChannelMap m = default_channel_map("direct-sine");
+  m.servo = {2, 1, 0};
+  m.sign = {-1, 1, 1};
+  const TableBuild plain = build_table(p, default_channel_map("direct-sine"), kLimits, 1000,
+                                       TablePolicy::refuse);
+  const TableBuild b = build_table(p, m, kLimits, 1000, TablePolicy::refuse);
+  ASSERT_FALSE(b.refused) << b.reason;
+  for (std::size_t i = 0; i < b.table.size(); ++i) {
+    EXPECT_NEAR(b.table[i][2] - 1500, -(plain.table[i][0] - 1500), 1) << i;
+    EXPECT_EQ(b.table[i][0], 1500);
+  }
+}
+
+TEST(TrialTable, RefuseSaysWhereAndWhy) {
+  // A = 20 rad/s at 0.25 Hz: 25 rad of travel.
+  const Pattern p = sine(1, 0, -1, 0, -1, 0, -1.0);
+  const TableBuild b = build_table(p, default_channel_map("direct-sine"), kLimits, 1000,
+                                   TablePolicy::refuse);
+  EXPECT_TRUE(b.refused);
+  EXPECT_TRUE(b.table.empty());
+  EXPECT_NE(b.reason.find("channel 0 sample "), std::string::npos) << b.reason;
+  EXPECT_NE(b.reason.find("is outside 1130..1870 us"), std::string::npos) << b.reason;
+}
+
+TEST(TrialTable, ClampAndScaleGiveTablesTheFirmwareAccepts) {
+  const Pattern p = sine(0.2, 0.3, 0.1, -0.4, -0.5, 0.9, 0.2);  // far too big for a servo
+  const ChannelMap m = default_channel_map("direct-sine");
+  ASSERT_TRUE(build_table(p, m, kLimits, 1000, TablePolicy::refuse).refused);
+
+  const TableBuild c = build_table(p, m, kLimits, 1000, TablePolicy::clamp);
+  ASSERT_FALSE(c.refused) << c.reason;
+  EXPECT_EQ(check_table_against(c.table, kLimits, c.sample_tick_us), "");
+  EXPECT_GT(c.clamped_samples, 0);
+  EXPECT_NE(c.reason.find("clamped "), std::string::npos);
+
+  const TableBuild s = build_table(p, m, kLimits, 1000, TablePolicy::scale);
+  ASSERT_FALSE(s.refused) << s.reason;
+  EXPECT_EQ(check_table_against(s.table, kLimits, s.sample_tick_us), "");
+  EXPECT_GT(s.scale, 0.0);
+  EXPECT_LT(s.scale, 1.0);
+  // Scaled to fit, not shrunk for nothing: some limit is nearly reached (position or slew).
+  double tightest = 1e9;
+  for (std::size_t i = 0; i < s.table.size(); ++i) {
+    for (std::size_t ch = 0; ch < 3; ++ch) {
+      tightest = std::min<double>(tightest, std::min(kLimits[ch].max_pulse_us - s.table[i][ch],
+                                                     s.table[i][ch] - kLimits[ch].min_pulse_us));
+      const int step = std::abs(s.table[i][ch] - s.table[(i + s.table.size() - 1) % s.table.size()][ch]);
+      tightest = std::min<double>(tightest, 4.8 * 1 - step + 0.0);  // 4800 us/s at 1 ms: 4.8 us
+    }
+  }
+  EXPECT_LT(tightest, 3.0);
+}
+
+TEST(TrialTable, ASlewBreakIsNamedWithItsNumbers) {
+  Table t(10, {1500, 1500, 1500});
+  t[4][1] = 1510;  // 10 us in 1 ms against 4.8 allowed
+  EXPECT_EQ(check_table_against(t, kLimits, 1000),
+            "channel 1 sample 4 moves 10 us in 1000 us, over the slew limit (4.8 us at 4800 us/s)");
+  Table w(10, {1500, 1500, 1500});
+  for (std::size_t i = 0; i < 10; ++i) w[i][2] = static_cast<std::uint16_t>(1500 + 4 * i);
+  EXPECT_EQ(check_table_against(w, kLimits, 1000),
+            "channel 2 wrap (last to first sample) moves 36 us in 1000 us, over the slew limit "
+            "(4.8 us at 4800 us/s)");
+}
+
+TEST(TrialTable, PolicyNames) {
+  EXPECT_EQ(table_policy_from_string("clamp"), TablePolicy::clamp);
+  EXPECT_EQ(to_string(TablePolicy::scale), "scale");
+  EXPECT_THROW(table_policy_from_string("squash"), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace orni::rig
