@@ -193,6 +193,9 @@ class Stmt {
   void bind(int i, const char* v) { bind(i, std::string_view(v)); }
   void bind(int i, const std::string& v) { bind(i, std::string_view(v)); }
   void bind_null(int i) { check(sqlite3_bind_null(stmt_, i)); }
+  void bind_blob(int i, const std::string& v) {
+    check(sqlite3_bind_blob64(stmt_, i, v.data(), v.size(), SQLITE_TRANSIENT));
+  }
 
   // True for a row, false when done.
   bool step() {
@@ -216,6 +219,11 @@ class Stmt {
   double real(int col) const { return sqlite3_column_double(stmt_, col); }
   std::string text(int col) const {
     const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(stmt_, col));
+    const int n = sqlite3_column_bytes(stmt_, col);
+    return p != nullptr ? std::string(p, static_cast<std::size_t>(n)) : std::string();
+  }
+  std::string blob(int col) const {
+    const auto* p = static_cast<const char*>(sqlite3_column_blob(stmt_, col));
     const int n = sqlite3_column_bytes(stmt_, col);
     return p != nullptr ? std::string(p, static_cast<std::size_t>(n)) : std::string();
   }
@@ -860,6 +868,83 @@ std::int64_t Journal::evaluations() const {
           "SELECT COUNT(*) FROM individuals WHERE inherited = 0 AND fitness IS NOT NULL",
           "counting evaluations");
   return st.step() ? st.int64(0) : 0;
+}
+
+namespace {
+constexpr const char* kTrialsSchema =
+    "CREATE TABLE IF NOT EXISTS trials("
+    "  id INTEGER PRIMARY KEY,"
+    "  individual INTEGER NOT NULL,"
+    "  attempt INTEGER NOT NULL,"
+    "  outcome TEXT NOT NULL,"
+    "  reason TEXT NOT NULL,"
+    "  started_utc TEXT NOT NULL,"
+    "  duration_s REAL NOT NULL,"
+    "  summary TEXT NOT NULL,"
+    "  table_data BLOB,"
+    "  samples BLOB,"
+    "  UNIQUE(individual, attempt));";
+}  // namespace
+
+void Journal::add_trial(const TrialRecord& t) {
+  sqlite3* db = live(db_, path_);
+  Transaction tx(db, path_, "recording a trial");
+  exec(db, path_, kTrialsSchema, "recording a trial");
+  {
+    Stmt who(db, path_, "SELECT 1 FROM individuals WHERE id = ?", "recording a trial");
+    who.bind(1, t.individual);
+    if (!who.step()) {
+      fail(path_, "cannot record a trial: individual " + std::to_string(t.individual) +
+                      " does not exist");
+    }
+  }
+  Stmt ins(db, path_,
+           "INSERT INTO trials(individual, attempt, outcome, reason, started_utc, duration_s, "
+           "summary, table_data, samples) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+           "recording a trial");
+  ins.bind(1, t.individual);
+  ins.bind(2, t.attempt);
+  ins.bind(3, t.outcome);
+  ins.bind(4, t.reason);
+  ins.bind(5, t.started_utc);
+  ins.bind(6, std::isfinite(t.duration_s) ? t.duration_s : 0.0);
+  ins.bind(7, t.summary_json);
+  ins.bind_blob(8, t.table);
+  ins.bind_blob(9, t.samples);
+  ins.run();
+  tx.commit();
+}
+
+std::vector<TrialRecord> Journal::trials(std::int64_t individual) const {
+  sqlite3* db = live(db_, path_);
+  std::vector<TrialRecord> out;
+  {
+    Stmt has(db, path_, "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'trials'",
+             "reading trials");
+    if (!has.step()) return out;
+  }
+  Stmt q(db, path_,
+         individual < 0
+             ? "SELECT individual, attempt, outcome, reason, started_utc, duration_s, summary, "
+               "table_data, samples FROM trials ORDER BY id"
+             : "SELECT individual, attempt, outcome, reason, started_utc, duration_s, summary, "
+               "table_data, samples FROM trials WHERE individual = ? ORDER BY id",
+         "reading trials");
+  if (individual >= 0) q.bind(1, individual);
+  while (q.step()) {
+    TrialRecord t;
+    t.individual = q.int64(0);
+    t.attempt = q.integer(1);
+    t.outcome = q.text(2);
+    t.reason = q.text(3);
+    t.started_utc = q.text(4);
+    t.duration_s = q.real(5);
+    t.summary_json = q.text(6);
+    t.table = q.blob(7);
+    t.samples = q.blob(8);
+    out.push_back(std::move(t));
+  }
+  return out;
 }
 
 }  // namespace orni::evolve

@@ -34,6 +34,19 @@ struct GenerationSummary {
   double wall_s = 0;  // wall-clock time spent evaluating this generation (cumulative on resume)
 };
 
+// One trial: an evaluation attempt on a rig, with what was uploaded and measured.
+struct TrialRecord {
+  std::int64_t individual = -1;
+  int attempt = 0;           // 1, 2, ... for one individual, across resumes
+  std::string outcome;       // scored, refused, aborted, failed
+  std::string reason;        // one line; empty when scored
+  std::string started_utc;
+  double duration_s = 0;
+  std::string summary_json;  // the evaluator's figures (forces, spread, drops, phases, faults)
+  std::string table;         // binary: the uploaded table
+  std::string samples;       // binary: raw load-cell samples and commanded pulses
+};
+
 class Journal {
  public:
   // Creates a new journal; refuses (JournalError) if the file exists, so nothing is ever
@@ -77,6 +90,14 @@ class Journal {
   std::vector<GenerationSummary> summaries() const;  // complete generations, in order
   std::int64_t next_id() const;  // 1 + the largest id stored (0 when empty)
   std::int64_t evaluations() const;  // results recorded by evaluation (not inherited)
+
+  // ---- trials: evaluation attempts on a rig ---------------------------------------------
+  // Every attempt is written, in its own durable transaction, whatever its outcome; an aborted
+  // one leads to no result and the individual is evaluated again (attempt + 1). The table is
+  // created on first use, so journals made before it existed still open.
+  void add_trial(const TrialRecord& t);
+  // Trials of one individual (or all with individual = -1), in the order written.
+  std::vector<TrialRecord> trials(std::int64_t individual = -1) const;
 
  private:
   Journal(sqlite3* db, std::string path);

@@ -909,3 +909,50 @@ TEST_F(JournalTest, SigkillAtARandomPointLeavesWholeBatches) {
 
 }  // namespace
 }  // namespace orni::evolve
+
+namespace orni::evolve {
+namespace {
+
+TEST_F(JournalTest, TrialsKeepEveryAttemptWithItsBlobs) {
+  const std::string path = file("run.orni");
+  {
+    Journal j = Journal::create(path, {}, 1);
+    EXPECT_TRUE(j.trials().empty());  // no table yet: nothing, no error
+    j.add_generation(plain_generation(0, 0, 2));
+    TrialRecord t;
+    t.individual = 1;
+    t.attempt = 1;
+    t.outcome = "aborted";
+    t.reason = "fault over_force (axis 2, 12000 mN)";
+    t.started_utc = "2026-12-13T23:59:00Z";
+    t.duration_s = 2.5;
+    t.summary_json = "{\"mean_fz_N\": 0.1}";
+    t.table = std::string("\x00\x01\xff\x00", 4);  // binary, with NULs
+    t.samples = std::string(1000, '\0');
+    j.add_trial(t);
+    t.attempt = 2;
+    t.outcome = "scored";
+    t.reason = "";
+    j.add_trial(t);
+    // The same attempt twice is refused: nothing is measured twice by accident.
+    EXPECT_THROW(j.add_trial(t), JournalError);
+    TrialRecord nobody = t;
+    nobody.individual = 99;
+    nobody.attempt = 1;
+    expect_message(journal_error([&] { j.add_trial(nobody); }), path,
+                   "cannot record a trial: individual 99 does not exist");
+  }
+  const Journal r = Journal::open_read_only(path);
+  const auto all = r.trials();
+  ASSERT_EQ(all.size(), 2u);
+  EXPECT_EQ(all[0].outcome, "aborted");
+  EXPECT_EQ(all[0].reason, "fault over_force (axis 2, 12000 mN)");
+  EXPECT_EQ(all[0].table, std::string("\x00\x01\xff\x00", 4));
+  EXPECT_EQ(all[0].samples.size(), 1000u);
+  EXPECT_EQ(all[1].attempt, 2);
+  EXPECT_EQ(r.trials(1).size(), 2u);
+  EXPECT_TRUE(r.trials(0).empty());
+}
+
+}  // namespace
+}  // namespace orni::evolve
