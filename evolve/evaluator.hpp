@@ -2,6 +2,7 @@
 // parallel) or the rig (one trial at a time). Configure once, evaluate batches, close.
 #pragma once
 
+#include <cstdint>
 #include <span>
 #include <string>
 #include <vector>
@@ -24,6 +25,9 @@ class Evaluator {
   virtual std::size_t gene_count() const = 0;
   // Short description for logs ("sim direct-sine, 2 threads").
   virtual std::string describe() const = 0;
+  // Called by the run driver just before evaluate() with the journal ids of the batch's
+  // individuals, in the same order (an evaluator that journals its own attempts needs them).
+  virtual void about_to_evaluate(std::span<const std::int64_t> ids) { (void)ids; }
   // Release what evaluate() needed (threads, a rig session). Idempotent.
   virtual void close() {}
 };

@@ -17,6 +17,8 @@ std::string_view to_string(Origin o) {
       return "crossover";
     case Origin::copy:
       return "copy";
+    case Origin::seeded:
+      return "seeded";
   }
   throw std::invalid_argument("unknown origin value " + std::to_string(static_cast<int>(o)));
 }
@@ -26,8 +28,9 @@ Origin origin_from_string(std::string_view s) {
   if (s == "survivor") return Origin::survivor;
   if (s == "crossover") return Origin::crossover;
   if (s == "copy") return Origin::copy;
+  if (s == "seeded") return Origin::seeded;
   throw std::invalid_argument("unknown origin '" + std::string(s) +
-                              "' (expected random, survivor, crossover or copy)");
+                              "' (expected random, survivor, crossover, copy or seeded)");
 }
 
 // Key, from most to least significant: evaluated and ok; among ok ones a number before a NaN

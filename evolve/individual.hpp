@@ -17,6 +17,7 @@ enum class Origin {
   survivor,   // copied unchanged from the previous generation (top 60 %)
   crossover,  // two-point crossover of two parents, then mutation
   copy,       // a copy of one parent (no crossover this mating), then mutation
+  seeded,     // generation 0, taken from an earlier run (RunSettings::initial_genomes)
 };
 std::string_view to_string(Origin o);
 Origin origin_from_string(std::string_view s);  // throws std::invalid_argument

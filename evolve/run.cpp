@@ -27,8 +27,20 @@ RunStatus run_evolution(Journal& journal, Evaluator& evaluator, const RunSetting
 
   int g = journal.last_generation();
   if (g < 0) {
-    journal.add_generation(initial_population(settings.ga, evaluator.gene_count(), settings.seed,
-                                              journal.next_id()));
+    std::vector<Individual> first =
+        initial_population(settings.ga, evaluator.gene_count(), settings.seed, journal.next_id());
+    // Seeded (re-evolving from an earlier run): the given genomes take the first slots.
+    for (std::size_t i = 0; i < settings.initial_genomes.size() && i < first.size(); ++i) {
+      if (settings.initial_genomes[i].genes.size() != evaluator.gene_count()) {
+        throw std::invalid_argument("seed genome " + std::to_string(i) + " has " +
+                                    std::to_string(settings.initial_genomes[i].genes.size()) +
+                                    " genes, the evaluator needs " +
+                                    std::to_string(evaluator.gene_count()));
+      }
+      first[i].genome = settings.initial_genomes[i];
+      first[i].origin = Origin::seeded;
+    }
+    journal.add_generation(first);
     g = 0;
   }
   for (;;) {
@@ -46,7 +58,12 @@ RunStatus run_evolution(Journal& journal, Evaluator& evaluator, const RunSetting
     for (std::size_t at = 0; at < pending.size();) {
       const std::size_t end = std::min(pending.size(), at + settings.batch_size);
       std::vector<Genome> genomes;
-      for (std::size_t i = at; i < end; ++i) genomes.push_back(pending[i]->genome);
+      std::vector<std::int64_t> ids;
+      for (std::size_t i = at; i < end; ++i) {
+        genomes.push_back(pending[i]->genome);
+        ids.push_back(pending[i]->id);
+      }
+      evaluator.about_to_evaluate(ids);
       const auto t0 = clock::now();
       std::vector<Result> results = evaluator.evaluate(genomes);
       if (results.size() != genomes.size()) {

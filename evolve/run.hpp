@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <vector>
 
 #include "evolve/evaluator.hpp"
 #include "evolve/ga.hpp"
@@ -19,6 +20,9 @@ struct RunSettings {
   int generations = 200;     // generations 0 .. generations-1
   std::uint64_t seed = 1;
   int batch_size = 16;       // genomes per evaluator call and per journal transaction
+  // Generation 0 starts with these (origin seeded), the rest random; used only when the journal
+  // is empty (re-evolving from the best of an earlier run).
+  std::vector<Genome> initial_genomes;
 };
 
 struct Progress {

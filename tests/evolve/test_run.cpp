@@ -22,6 +22,12 @@ namespace fs = std::filesystem;
 // 0.9 "explode". Optionally slow, so a kill can land anywhere.
 class FakeEvaluator : public Evaluator {
  public:
+  std::vector<std::int64_t> ids_seen;  // about_to_evaluate, in order
+  int evaluated_genomes = 0;
+  void about_to_evaluate(std::span<const std::int64_t> ids) override {
+    EXPECT_EQ(static_cast<int>(ids_seen.size()), evaluated_genomes);  // before evaluate()
+    ids_seen.insert(ids_seen.end(), ids.begin(), ids.end());
+  }
   explicit FakeEvaluator(int delay_us = 0) : delay_us_(delay_us) {}
   std::vector<Result> evaluate(std::span<const Genome> batch) override {
     std::vector<Result> out;
@@ -36,6 +42,7 @@ class FakeEvaluator : public Evaluator {
         r.fitness = 0;
       }
       r.metrics = {{"sum", g.genes[0] + g.genes[1]}};
+      ++evaluated_genomes;
       out.push_back(std::move(r));
       ++calls;
     }
@@ -207,6 +214,37 @@ TEST_F(RunTest, OnlyOneWriterAtATime) {
   EXPECT_NO_THROW(Journal::open_read_only(path("lock.db")));  // readers are welcome
   a = Journal::open_read_only(path("lock.db"));                // closes the writer
   EXPECT_NO_THROW(Journal::open(path("lock.db")));
+}
+
+}  // namespace
+}  // namespace orni::evolve
+
+namespace orni::evolve {
+namespace {
+
+TEST_F(RunTest, SeededGenomesTakeTheFirstSlotsAndEvaluatorsLearnTheIds) {
+  Journal j = Journal::create(path("seeded.db"), {{"preset", "fake"}}, 42);
+  FakeEvaluator ev;
+  std::atomic<bool> stop{false};
+  RunSettings s = settings();
+  s.generations = 2;
+  const std::size_t genes = ev.gene_count();
+  s.initial_genomes = {Genome{std::vector<double>(genes, 0.3)}, Genome{std::vector<double>(genes, -0.5)}};
+  run_evolution(j, ev, s, {}, stop);
+  const auto g0 = j.generation(0);
+  EXPECT_EQ(g0[0].origin, Origin::seeded);
+  EXPECT_EQ(g0[0].genome.genes, std::vector<double>(genes, 0.3));
+  EXPECT_EQ(g0[1].origin, Origin::seeded);
+  EXPECT_EQ(g0[2].origin, Origin::random);
+  // Every evaluated individual's id went to the evaluator before its evaluation, in order.
+  ASSERT_EQ(ev.ids_seen.size(), static_cast<std::size_t>(j.evaluations()));
+  EXPECT_EQ(ev.ids_seen.front(), g0[0].id);
+  for (std::size_t i = 1; i < ev.ids_seen.size(); ++i) EXPECT_GT(ev.ids_seen[i], ev.ids_seen[i - 1]);
+  // A seed genome of the wrong length is refused before anything is written.
+  Journal k = Journal::create(path("bad.db"), {{"preset", "fake"}}, 42);
+  s.initial_genomes = {Genome{{0.1}}};
+  EXPECT_THROW(run_evolution(k, ev, s, {}, stop), std::invalid_argument);
+  EXPECT_EQ(k.last_generation(), -1);
 }
 
 }  // namespace
