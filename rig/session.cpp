@@ -153,7 +153,8 @@ void Session::handle(const proto::Frame& f) {
     case MessageId::event: {
       msg::event m{};
       if (!decode_as(f, m)) break;
-      const RigEvent e{static_cast<EventCode>(m.code), m.arg, m.value, m.t_ms};
+      RigEvent e{static_cast<EventCode>(m.code), m.arg, m.value, m.t_ms, -1};
+      if (capturing_ && !samples_.empty()) e.sample_index = samples_.back().index;
       events_.push_back(e);
       if (events_.size() > 4096) events_.pop_front();
       ++event_no_;

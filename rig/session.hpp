@@ -81,6 +81,10 @@ struct RigEvent {
   std::uint8_t arg = 0;
   std::uint16_t value = 0;
   std::uint32_t t_ms = 0;
+  // While capturing: RigSample::index of the last sample received before this event (-1: none
+  // yet). The firmware sends a tick's events before its stream frames, so a phase that starts
+  // at a tick starts with sample sample_index + 1.
+  std::int64_t sample_index = -1;
 };
 
 struct SessionStats {

@@ -7,6 +7,7 @@
 
 #include "rig/session.hpp"
 #include "rig/sim_rig.hpp"
+#include "tests/rig/live_rig.hpp"
 #include "tests/rig/lockstep_host.hpp"
 
 namespace orni::rig {
@@ -15,34 +16,7 @@ namespace {
 using namespace std::chrono_literals;
 using proto::State;
 
-class LiveRig {
- public:
-  explicit LiveRig(SimRigConfig cfg, double speed = 1.0, SessionOptions opt = {}) {
-    auto [h, r] = drivers::make_loopback_pair();
-    rig_end_ = std::move(r);
-    host_end_ = h.get();
-    sim_ = std::make_unique<SimRig>(std::move(cfg), *rig_end_);
-    runner_ = std::thread([this, speed] { sim_->run(speed); });
-    opt.time_scale = speed;
-    session_ = std::make_unique<Session>(std::move(h), opt);
-  }
-  ~LiveRig() {
-    session_.reset();
-    sim_->request_stop();
-    runner_.join();
-  }
-  Session& session() { return *session_; }
-  SimRig& sim() { return *sim_; }
-  void end_session() { session_.reset(); }
-  drivers::LoopbackLink& host_end() { return *host_end_; }
-
- private:
-  std::unique_ptr<drivers::LoopbackLink> rig_end_;
-  drivers::LoopbackLink* host_end_ = nullptr;
-  std::unique_ptr<SimRig> sim_;
-  std::thread runner_;
-  std::unique_ptr<Session> session_;
-};
+using test::LiveRig;
 
 SimRigConfig rig_cfg() {
   SimRigConfig c = default_sim_rig("direct-sine");

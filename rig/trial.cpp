@@ -1,0 +1,337 @@
+#include "rig/trial.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+namespace orni::rig {
+
+namespace {
+
+using namespace std::chrono_literals;
+using Clock = std::chrono::steady_clock;
+using proto::FaultCode;
+using proto::State;
+
+bool pauses(FaultCode f) {
+  switch (f) {
+    case FaultCode::estop_message:
+    case FaultCode::estop_input:
+    case FaultCode::over_force:
+    case FaultCode::protocol_version:
+    case FaultCode::internal:
+      return true;
+    default:
+      return false;  // watchdog, stale load cell: transient, the trial is run again
+  }
+}
+
+std::string fault_text(const RigFault& f) {
+  std::string s = std::string("rig fault ") + to_string(f.code);
+  if (f.code == FaultCode::over_force) {
+    s += " on axis " + std::string(1, "xyz"[f.channel < 3 ? f.channel : 0]) + " (" +
+         std::to_string(f.value) + " mN)";
+  } else if (f.code == FaultCode::watchdog) {
+    s += " (" + std::to_string(f.value) + " ms without a heartbeat)";
+  }
+  return s;
+}
+
+void put16(std::string& s, std::uint16_t v) {
+  s.push_back(static_cast<char>(v & 0xFF));
+  s.push_back(static_cast<char>(v >> 8));
+}
+void put32(std::string& s, std::uint32_t v) {
+  for (int i = 0; i < 4; ++i) s.push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
+}
+std::uint32_t get(const std::string& s, std::size_t at, int bytes) {
+  std::uint32_t v = 0;
+  for (int i = 0; i < bytes; ++i) {
+    v |= std::uint32_t(static_cast<unsigned char>(s[at + static_cast<std::size_t>(i)])) << (8 * i);
+  }
+  return v;
+}
+
+// Aborts the trial: stop what might still play, disarm where possible.
+void make_safe(Session& s) {
+  if (!s.link_up()) return;
+  try {
+    const State st = s.status().state;
+    if (st == State::running) s.stop(0);
+    if (st == State::running || st == State::armed) s.disarm();
+  } catch (const SessionError&) {
+    // The firmware parks on its own when the host goes quiet.
+  }
+}
+
+}  // namespace
+
+std::string_view to_string(TrialOutcome o) {
+  switch (o) {
+    case TrialOutcome::scored: return "scored";
+    case TrialOutcome::refused: return "refused";
+    case TrialOutcome::aborted: return "aborted";
+  }
+  return "?";
+}
+
+TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec& spec,
+                      std::uint32_t sample_rate_hz, const std::array<fw::ChannelLimits, 3>& limits,
+                      bool sleep_cooldown) {
+  TrialResult r;
+  const auto started = Clock::now();
+  auto finish = [&](TrialOutcome o, std::string why) {
+    r.outcome = o;
+    r.reason = std::move(why);
+    r.duration_s = std::chrono::duration<double>(Clock::now() - started).count();
+    return r;
+  };
+  if (table.refused) return finish(TrialOutcome::refused, table.reason);
+  if (!session.link_up()) {
+    r.link_lost = true;
+    return finish(TrialOutcome::aborted, "the link to the rig is down");
+  }
+  const RigStatus st = session.status();
+  if (st.state == State::fault) {
+    r.fault = st.fault;
+    r.pause_run = pauses(st.fault);
+    return finish(TrialOutcome::aborted,
+                  std::string("the rig has a latched fault: ") + to_string(st.fault));
+  }
+  session.take_events();
+  session.take_faults();
+
+  try {
+    // 1. The load cell at rest.
+    session.capture(true);
+    const auto per_sample = std::chrono::milliseconds(1000 / std::max<std::uint32_t>(1, sample_rate_hz) + 1);
+    if (!session.wait_samples(static_cast<std::size_t>(spec.baseline_samples),
+                              per_sample * spec.baseline_samples * 2 + 500ms)) {
+      session.capture(false);
+      r.link_lost = !session.link_up();
+      return finish(TrialOutcome::aborted, "no load-cell samples at rest");
+    }
+    session.capture(false);
+    const std::vector<RigSample> rest = session.take_samples();
+    bool constant = rest.size() >= 20;
+    for (const RigSample& x : rest) {
+      for (int a = 0; a < 3; ++a) {
+        r.baseline_N[static_cast<std::size_t>(a)] += x.force_mN[static_cast<std::size_t>(a)] * 1e-3;
+      }
+      if (x.force_mN != rest.front().force_mN) constant = false;
+    }
+    for (double& b : r.baseline_N) b /= static_cast<double>(rest.size());
+    if (constant) {
+      r.pause_run = true;
+      return finish(TrialOutcome::aborted,
+                    "the load cell is stuck: " + std::to_string(rest.size()) +
+                        " identical samples at rest");
+    }
+    for (int a = 0; a < 3; ++a) {
+      if (std::abs(r.baseline_N[static_cast<std::size_t>(a)]) > spec.tare_drift_limit_N) {
+        char buf[200];
+        std::snprintf(buf, sizeof buf,
+                      "the load cell reads %.3f N on %c at rest, beyond the %.3f N tare bound: "
+                      "a damaged gauge or a loose mount?",
+                      r.baseline_N[static_cast<std::size_t>(a)], "xyz"[a], spec.tare_drift_limit_N);
+        r.pause_run = true;
+        return finish(TrialOutcome::aborted, buf);
+      }
+    }
+
+    // 2-3. Upload, arm, run.
+    session.upload(table.table, 3);
+    session.arm();
+    session.capture(true);
+    const int cycles = spec.settle_cycles + spec.measure_cycles;
+    session.run(static_cast<std::uint16_t>(cycles), static_cast<std::uint8_t>(spec.ramp_in_cycles),
+                static_cast<std::uint8_t>(spec.ramp_out_cycles));
+    const double expected_s =
+        (spec.ramp_in_cycles + cycles + spec.ramp_out_cycles) * table.period_s;
+    const auto timeout = std::chrono::milliseconds(static_cast<long>(expected_s * 1500) + 2000);
+    const bool done = session.wait_state(State::armed, timeout);
+    session.capture(false);
+    r.samples = session.take_samples();
+    r.events = session.take_events();
+    r.faults = session.take_faults();
+    r.samples_lost = 0;
+    for (std::size_t i = 1; i < r.samples.size(); ++i) {
+      r.samples_lost += r.samples[i].index - r.samples[i - 1].index - 1;
+    }
+    if (!r.faults.empty()) {
+      r.fault = r.faults.front().code;
+      r.pause_run = pauses(r.fault);
+      make_safe(session);
+      return finish(TrialOutcome::aborted, fault_text(r.faults.front()));
+    }
+    if (!done) {
+      r.link_lost = !session.link_up();
+      make_safe(session);
+      return finish(TrialOutcome::aborted, r.link_lost ? "the link to the rig was lost mid-trial"
+                                                       : "the trial did not end in time");
+    }
+    session.disarm();
+  } catch (const SessionError& e) {
+    session.capture(false);
+    r.link_lost = !session.link_up();
+    if (r.samples.empty()) r.samples = session.take_samples();
+    make_safe(session);
+    return finish(TrialOutcome::aborted, e.what());
+  }
+
+  // 5. Score the measured cycles.
+  std::int64_t steady = -2;
+  for (const RigEvent& e : r.events) {
+    if (e.code == proto::EventCode::phase && e.arg == 1) {
+      steady = e.sample_index;
+      break;
+    }
+  }
+  if (steady < -1) return finish(TrialOutcome::aborted, "no steady phase seen in the events");
+  const double spc_f = table.period_s * sample_rate_hz;
+  const auto spc = static_cast<std::uint32_t>(std::lround(spc_f));
+  if (spc < 1 || std::abs(spc_f - spc) > 1e-6) {
+    return finish(TrialOutcome::aborted, "the table period is not a whole number of samples");
+  }
+  const auto begin = static_cast<std::uint32_t>(steady + 1) + spec.settle_cycles * spc;
+  const std::uint32_t end = begin + spec.measure_cycles * spc;
+  std::vector<double> cyc_sum(static_cast<std::size_t>(spec.measure_cycles), 0.0);
+  std::vector<int> cyc_n(static_cast<std::size_t>(spec.measure_cycles), 0);
+  std::array<double, 3> sum = {0, 0, 0};
+  double lateral = 0;
+  for (const RigSample& x : r.samples) {
+    if (x.index < begin || x.index >= end) continue;
+    std::array<double, 3> f{};
+    for (std::size_t a = 0; a < 3; ++a) {
+      f[a] = x.force_mN[a] * 1e-3 - r.baseline_N[a];
+      sum[a] += f[a];
+      if (std::abs(f[a]) > std::abs(r.peak_force_N[a])) r.peak_force_N[a] = f[a];
+    }
+    lateral += std::hypot(f[0], f[1]);
+    const std::size_t c = (x.index - begin) / spc;
+    cyc_sum[c] += f[2];
+    ++cyc_n[c];
+    ++r.samples_measured;
+  }
+  const std::size_t want = static_cast<std::size_t>(spec.measure_cycles) * spc;
+  if (r.samples_measured == 0 ||
+      static_cast<double>(want - r.samples_measured) > spec.max_lost_fraction * static_cast<double>(want)) {
+    return finish(TrialOutcome::aborted,
+                  std::to_string(want - r.samples_measured) + " of " + std::to_string(want) +
+                      " measured samples lost");
+  }
+  const double n = static_cast<double>(r.samples_measured);
+  for (std::size_t a = 0; a < 3; ++a) r.mean_force_N[a] = sum[a] / n;
+  r.lateral_N = lateral / n;
+  double m = 0, m2 = 0;
+  for (std::size_t c = 0; c < cyc_sum.size(); ++c) {
+    const double v = cyc_n[c] > 0 ? cyc_sum[c] / cyc_n[c] : 0.0;
+    r.cycle_mean_z_N.push_back(v);
+    m += v;
+    m2 += v * v;
+  }
+  const double k = static_cast<double>(r.cycle_mean_z_N.size());
+  r.spread_z_N = k > 1 ? std::sqrt(std::max(0.0, (m2 - m * m / k) / (k - 1))) : 0.0;
+  r.fitness_N = r.mean_force_N[2] - spec.lateral_penalty * r.lateral_N;
+
+  // 6. Duty and cool-down.
+  double duty = 0;
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    double moved = 0;
+    int steps = 0;
+    for (std::size_t i = 1; i < r.samples.size(); ++i) {
+      if (r.samples[i].commanded_us[ch] == 0 || r.samples[i - 1].commanded_us[ch] == 0) continue;
+      moved += std::abs(int(r.samples[i].commanded_us[ch]) - int(r.samples[i - 1].commanded_us[ch]));
+      ++steps;
+    }
+    const double per_step_max = limits[ch].max_speed_us_per_s / double(std::max<std::uint32_t>(1, sample_rate_hz));
+    if (steps > 0 && per_step_max > 0) duty = std::max(duty, moved / steps / per_step_max);
+  }
+  r.duty = std::min(1.0, duty);
+  r.outcome = TrialOutcome::scored;
+  r.duration_s = std::chrono::duration<double>(Clock::now() - started).count();
+  r.cooldown_s = std::clamp(spec.cooldown_per_duty_s * r.duty * r.duration_s, spec.cooldown_min_s,
+                            spec.cooldown_max_s);
+  if (sleep_cooldown && r.cooldown_s > 0) {
+    std::this_thread::sleep_for(std::chrono::duration<double>(r.cooldown_s / session.options().time_scale));
+  }
+  return r;
+}
+
+std::string encode_table(const Table& t) {
+  std::string s;
+  s.reserve(t.size() * 6);
+  for (const auto& row : t) {
+    for (std::uint16_t v : row) put16(s, v);
+  }
+  return s;
+}
+
+std::string encode_samples(const std::vector<RigSample>& v) {
+  std::string s;
+  s.reserve(v.size() * 18);
+  for (const RigSample& x : v) {
+    put32(s, x.index);
+    put16(s, x.seq);
+    for (std::int16_t f : x.force_mN) put16(s, static_cast<std::uint16_t>(f));
+    for (std::uint16_t c : x.commanded_us) put16(s, c);
+  }
+  return s;
+}
+
+std::vector<RigSample> decode_samples(const std::string& blob) {
+  std::vector<RigSample> out;
+  for (std::size_t at = 0; at + 18 <= blob.size(); at += 18) {
+    RigSample x;
+    x.index = get(blob, at, 4);
+    x.seq = static_cast<std::uint16_t>(get(blob, at + 4, 2));
+    for (std::size_t a = 0; a < 3; ++a) {
+      x.force_mN[a] = static_cast<std::int16_t>(static_cast<std::uint16_t>(get(blob, at + 6 + 2 * a, 2)));
+      x.commanded_us[a] = static_cast<std::uint16_t>(get(blob, at + 12 + 2 * a, 2));
+    }
+    out.push_back(x);
+  }
+  return out;
+}
+
+std::string summary_json(const TrialResult& r, const TableBuild& table) {
+  nlohmann::json j;
+  j["outcome"] = std::string(to_string(r.outcome));
+  j["reason"] = r.reason;
+  j["fitness_N"] = r.fitness_N;
+  j["mean_force_N"] = r.mean_force_N;
+  j["peak_force_N"] = r.peak_force_N;
+  j["baseline_N"] = r.baseline_N;
+  j["cycle_mean_z_N"] = r.cycle_mean_z_N;
+  j["spread_z_N"] = r.spread_z_N;
+  j["lateral_N"] = r.lateral_N;
+  j["samples_lost"] = r.samples_lost;
+  j["samples_measured"] = r.samples_measured;
+  j["duty"] = r.duty;
+  j["cooldown_s"] = r.cooldown_s;
+  j["fault"] = std::string(to_string(r.fault));
+  j["link_lost"] = r.link_lost;
+  j["table"] = {{"samples", table.table.size()},
+                {"sample_tick_us", table.sample_tick_us},
+                {"period_s", table.period_s},
+                {"pattern_period_s", table.pattern_period_s},
+                {"policy_note", table.refused ? "" : table.reason},
+                {"scale", table.scale},
+                {"clamped_samples", table.clamped_samples}};
+  nlohmann::json ev = nlohmann::json::array();
+  for (const RigEvent& e : r.events) {
+    ev.push_back({{"code", static_cast<int>(e.code)}, {"arg", e.arg}, {"value", e.value},
+                  {"t_ms", e.t_ms}, {"sample_index", e.sample_index}});
+  }
+  j["events"] = ev;
+  nlohmann::json fl = nlohmann::json::array();
+  for (const RigFault& f : r.faults) {
+    fl.push_back({{"code", std::string(to_string(f.code))}, {"channel", f.channel}, {"value", f.value}});
+  }
+  j["faults"] = fl;
+  return j.dump();
+}
+
+}  // namespace orni::rig

@@ -1,0 +1,93 @@
+// One trial on the load-cell stand: the candidate's table played for a whole number of flap
+// cycles and scored from the measured force. The trial protocol, in order:
+//
+//   1. the rig must be idle and fault-free; the load cell is read at rest (baseline) and
+//      checked: a stuck cell (exactly constant counts) stops the run, a baseline drifted beyond
+//      `tare_drift_limit_N` from the session's tare stops it (a damaged gauge, a loose mount);
+//   2. upload the table (the host has checked it against the limits; the firmware checks again);
+//   3. arm, run ramp-in + settle + measure cycles + ramp-out, capturing the stream;
+//   4. when the player is done (back to armed), disarm; a fault, a lost link or a timeout on the
+//      way aborts the trial (the firmware has already stopped or parked the servos);
+//   5. score: the cycle-averaged vertical force over the measured cycles, minus the baseline,
+//      with the spread over cycles, the peaks and the samples lost;
+//   6. cool down, longer the harder the servos worked.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "rig/session.hpp"
+#include "rig/trial_table.hpp"
+
+namespace orni::rig {
+
+struct TrialSpec {
+  int ramp_in_cycles = 1;
+  int settle_cycles = 1;    // steady cycles played before the measured ones
+  int measure_cycles = 3;
+  int ramp_out_cycles = 1;
+  int baseline_samples = 100;        // at rest, before the trial
+  double tare_drift_limit_N = 0.25;  // |baseline| beyond this on any axis stops the run
+  double lateral_penalty = 0;        // fitness -= this x mean lateral force magnitude (N)
+  double max_lost_fraction = 0.05;   // more samples lost in the measured window: aborted
+  // Cool-down after a trial: cooldown_per_duty_s x duty x trial seconds, clamped, where duty is
+  // the mean commanded servo speed over the trial as a fraction of the slew limit.
+  double cooldown_per_duty_s = 1.0;
+  double cooldown_min_s = 0.0;
+  double cooldown_max_s = 30.0;
+};
+
+enum class TrialOutcome {
+  scored,   // a fitness
+  refused,  // the table breaks the limits under the refuse policy: never reached the rig
+  aborted,  // interrupted (fault, lost link, timeout, too many samples lost): run it again
+};
+std::string_view to_string(TrialOutcome o);
+
+// Why a run cannot go on (the rig or the stand needs a person): the caller pauses the run.
+struct RigStop : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct TrialResult {
+  TrialOutcome outcome = TrialOutcome::aborted;
+  std::string reason;             // refused / aborted: why (one line)
+  proto::FaultCode fault = proto::FaultCode::none;  // aborted by a rig fault: which
+  bool link_lost = false;
+  bool pause_run = false;         // the run must stop for a person (see run_trial)
+  double fitness_N = 0;           // scored: mean vertical force over the measured cycles
+  std::array<double, 3> baseline_N = {0, 0, 0};
+  std::array<double, 3> mean_force_N = {0, 0, 0};   // baseline removed
+  std::array<double, 3> peak_force_N = {0, 0, 0};   // signed, largest magnitude, baseline removed
+  std::vector<double> cycle_mean_z_N;               // one per measured cycle
+  double spread_z_N = 0;          // standard deviation of the cycle means
+  double lateral_N = 0;           // mean |(x, y)| over the measured cycles
+  std::uint64_t samples_lost = 0;  // seq gaps over the whole trial
+  std::size_t samples_measured = 0;
+  double duty = 0;
+  double cooldown_s = 0;
+  double duration_s = 0;          // wall time of the trial, cool-down excluded
+  std::vector<RigSample> samples; // everything captured
+  std::vector<RigEvent> events;
+  std::vector<RigFault> faults;
+};
+
+// Runs one trial; never throws for what the rig does. `pause_run` in the result says the run
+// cannot go on without a person (stuck load cell, tare drift, an e-stop, an over-force trip, a
+// protocol or internal fault): the evaluator then pauses it. Does not sleep the cool-down when
+// `sleep_cooldown` is false (tests).
+TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec& spec,
+                      std::uint32_t sample_rate_hz, const std::array<fw::ChannelLimits, 3>& limits,
+                      bool sleep_cooldown = true);
+
+// Binary forms for the journal: little-endian; table: u16 pulses sample-major (3 per sample);
+// samples: per sample u32 index, u16 seq, 3 x i16 force mN, 3 x u16 commanded us (18 bytes).
+std::string encode_table(const Table& t);
+std::string encode_samples(const std::vector<RigSample>& s);
+std::vector<RigSample> decode_samples(const std::string& blob);
+// The trial's figures as one JSON object (for the journal's summary column).
+std::string summary_json(const TrialResult& r, const TableBuild& table);
+
+}  // namespace orni::rig

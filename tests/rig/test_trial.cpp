@@ -1,0 +1,173 @@
+// The trial protocol against the simulated rig (real firmware core, real time x4 with the
+// session scaled to match): a scored trial's windows and figures, and every way a trial must not
+// be trusted: refused tables, a stuck load cell, tare drift, over-force, a dead load cell, a cut
+// link.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <thread>
+
+#include "evolve/pattern.hpp"
+#include "rig/trial.hpp"
+#include "tests/rig/live_rig.hpp"
+#include "tests/rig/lockstep_host.hpp"
+
+namespace orni::rig {
+namespace {
+
+using namespace std::chrono_literals;
+using test::LiveRig;
+
+constexpr double kSpeed = 4.0;
+
+std::array<fw::ChannelLimits, 3> limits_of(const fw::Config& c) {
+  return {c.channel[0], c.channel[1], c.channel[2]};
+}
+
+// A 5 Hz flap of +-60 us (6 deg) on channel 0: inside every limit (peak 1885 us/s).
+TableBuild small_flap(const std::array<fw::ChannelLimits, 3>& lim, double amp_us = 60) {
+  TableBuild b;
+  b.sample_tick_us = 1000;
+  for (int k = 0; k < 200; ++k) {
+    const double a = std::sin(2 * M_PI * k / 200.0);
+    b.table.push_back({static_cast<std::uint16_t>(std::lround(1500 + amp_us * a)), 1500, 1500});
+  }
+  b.period_s = 0.2;
+  b.pattern_period_s = 0.2;
+  EXPECT_EQ(check_table_against(b.table, lim, 1000), "");
+  return b;
+}
+
+struct Ready {
+  explicit Ready(SimRigConfig c, fw::Config f) : rig(std::move(c), kSpeed), cfg(f) {
+    rig.session().connect();
+    rig.session().configure(cfg);
+    rig.session().tare(100);
+  }
+  LiveRig rig;
+  fw::Config cfg;
+};
+
+SimRigConfig sim_cfg() { return default_sim_rig("direct-sine"); }  // noise 3 counts
+
+TEST(Trial, AScoredTrialMeasuresWholeCyclesAfterTheSettle) {
+  const SimRigConfig c = sim_cfg();
+  Ready r(c, test::LockstepHost::config_for(c));
+  const auto lim = limits_of(r.cfg);
+  TrialSpec spec;
+  const TrialResult t = run_trial(r.rig.session(), small_flap(lim), spec, 1000, lim, false);
+  ASSERT_EQ(t.outcome, TrialOutcome::scored) << t.reason;
+  EXPECT_EQ(t.samples_measured, 3u * 200u);
+  EXPECT_EQ(t.samples_lost, 0u);
+  EXPECT_EQ(t.cycle_mean_z_N.size(), 3u);
+  EXPECT_NEAR(t.baseline_N[2], 0, 0.02);  // tared at the start
+  EXPECT_TRUE(std::isfinite(t.fitness_N));
+  EXPECT_DOUBLE_EQ(t.fitness_N, t.mean_force_N[2]);  // no lateral penalty by default
+  EXPECT_GE(std::abs(t.peak_force_N[2]), std::abs(t.mean_force_N[2]));
+  // The whole trial was captured: ramp-in + 4 cycles + ramp-out at least.
+  EXPECT_GE(t.samples.size(), 6u * 200u);
+  EXPECT_GT(t.duty, 0.0);
+  EXPECT_LE(t.duty, 1.0);
+  EXPECT_EQ(r.rig.session().status().state, proto::State::idle);
+  // Flapping harder moves more air: the swing of the vertical force grows with the amplitude.
+  const TrialResult big = run_trial(r.rig.session(), small_flap(lim, 150), spec, 1000, lim, false);
+  ASSERT_EQ(big.outcome, TrialOutcome::scored) << big.reason;
+  EXPECT_GT(std::abs(big.peak_force_N[2]), std::abs(t.peak_force_N[2]));
+}
+
+TEST(Trial, ARefusedTableNeverReachesTheRig) {
+  const SimRigConfig c = sim_cfg();
+  Ready r(c, test::LockstepHost::config_for(c));
+  TableBuild b;
+  b.refused = true;
+  b.reason = "channel 0 sample 3 at 2400 us is outside 1000..2000 us";
+  const std::uint64_t before = r.rig.sim().stats().frames_in;
+  const TrialResult t = run_trial(r.rig.session(), b, TrialSpec{}, 1000, limits_of(r.cfg), false);
+  EXPECT_EQ(t.outcome, TrialOutcome::refused);
+  EXPECT_EQ(t.reason, b.reason);
+  // Only heartbeats went to the rig meanwhile: no table frame.
+  EXPECT_LT(r.rig.sim().stats().frames_in - before, 5u);
+  EXPECT_FALSE(r.rig.sim().core().table_valid());
+}
+
+TEST(Trial, AStuckLoadCellPausesTheRun) {
+  SimRigConfig c = sim_cfg();
+  c.faults.stuck_loadcell_at_s = 0.0;
+  Ready r(c, test::LockstepHost::config_for(c));
+  const auto lim = limits_of(r.cfg);
+  const TrialResult t = run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
+  EXPECT_EQ(t.outcome, TrialOutcome::aborted);
+  EXPECT_TRUE(t.pause_run);
+  EXPECT_NE(t.reason.find("the load cell is stuck"), std::string::npos) << t.reason;
+}
+
+TEST(Trial, TareDriftPausesTheRun) {
+  const SimRigConfig c = sim_cfg();
+  Ready r(c, test::LockstepHost::config_for(c));
+  r.rig.sim().set_external_load_N(sim::Vec3(0.5, 0, 0));  // something leans on the stand
+  std::this_thread::sleep_for(50ms);
+  const auto lim = limits_of(r.cfg);
+  const TrialResult t = run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
+  EXPECT_EQ(t.outcome, TrialOutcome::aborted);
+  EXPECT_TRUE(t.pause_run);
+  EXPECT_NE(t.reason.find("on x at rest, beyond the 0.250 N tare bound"), std::string::npos)
+      << t.reason;
+}
+
+TEST(Trial, OverForceAbortsWithTheFaultAndPausesTheRun) {
+  SimRigConfig c = sim_cfg();
+  c.servo[0].stop_hi_us = 1540;  // the flap hits a stop and pushes on z
+  fw::Config f = test::LockstepHost::config_for(c);
+  f.force_limit_mN[2] = 1500;
+  Ready r(c, f);
+  const auto lim = limits_of(r.cfg);
+  const TrialResult t = run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
+  EXPECT_EQ(t.outcome, TrialOutcome::aborted);
+  EXPECT_EQ(t.fault, proto::FaultCode::over_force);
+  EXPECT_TRUE(t.pause_run);
+  EXPECT_NE(t.reason.find("rig fault over_force on axis z"), std::string::npos) << t.reason;
+}
+
+TEST(Trial, ADeadLoadCellAbortsWithoutPausing) {
+  // Dead from 1.5 s of rig time: after the set-up, inside the trial. The firmware trips
+  // stale_loadcell and parks; a transient fault: the trial is run again, the run goes on.
+  SimRigConfig c = sim_cfg();
+  c.faults.dead_loadcell_at_s = 1.5;
+  Ready r(c, test::LockstepHost::config_for(c));
+  const auto lim = limits_of(r.cfg);
+  const TrialResult t = run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
+  EXPECT_EQ(t.outcome, TrialOutcome::aborted);
+  EXPECT_FALSE(t.pause_run);
+  EXPECT_TRUE(t.fault == proto::FaultCode::stale_loadcell ||
+              t.reason.find("no load-cell samples") != std::string::npos)
+      << t.reason;
+}
+
+TEST(Trial, ACutLinkAbortsAndSaysSo) {
+  SimRigConfig c = sim_cfg();
+  c.faults.cut_link_at_s = 0.9;  // set-up takes about 0.3 s of rig time, the trial 1.3 s
+  Ready r(c, test::LockstepHost::config_for(c));
+  const auto lim = limits_of(r.cfg);
+  const TrialResult t = run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
+  EXPECT_EQ(t.outcome, TrialOutcome::aborted);
+  EXPECT_TRUE(t.link_lost) << t.reason;
+}
+
+TEST(TrialBlobs, SamplesRoundTripWithGoldenBytes) {
+  RigSample s;
+  s.index = 0x01020304;
+  s.seq = 0xABCD;
+  s.force_mN = {-2, 300, -32768};
+  s.commanded_us = {1500, 0, 2000};
+  const std::string b = encode_samples({s});
+  EXPECT_EQ(b, std::string("\x04\x03\x02\x01\xCD\xAB\xFE\xFF\x2C\x01\x00\x80\xDC\x05\x00\x00\xD0\x07", 18));
+  const auto back = decode_samples(b);
+  ASSERT_EQ(back.size(), 1u);
+  EXPECT_EQ(back[0].index, s.index);
+  EXPECT_EQ(back[0].force_mN, s.force_mN);
+  EXPECT_EQ(back[0].commanded_us, s.commanded_us);
+  EXPECT_EQ(encode_table({{1500, 1, 65535}}), std::string("\xDC\x05\x01\x00\xFF\xFF", 6));
+}
+
+}  // namespace
+}  // namespace orni::rig
