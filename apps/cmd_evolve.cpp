@@ -1,4 +1,6 @@
+#include <algorithm>
 #include <csignal>
+#include <memory>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -9,6 +11,7 @@
 #include "apps/progress.hpp"
 #include "apps/run_files.hpp"
 #include "evolve/run.hpp"
+#include "rig/rig_evaluator.hpp"
 #include "sim/sim_evaluator.hpp"
 
 namespace orni::app {
@@ -37,10 +40,52 @@ sim::Preset preset_with(const std::string& name, const std::vector<std::string>&
   }
 }
 
+namespace {
+
+// The best genomes of a run's last complete generation, best first (re-evolving from it).
+std::vector<evolve::Genome> best_of(const std::string& path, std::size_t n, const sim::Preset& p) {
+  std::optional<evolve::Journal> j;
+  try {
+    j.emplace(evolve::Journal::open_read_only(path));
+  } catch (const std::exception& e) {
+    throw UsageError(std::string("--seed-from: ") + e.what());
+  }
+  const sim::Preset seeded = preset_from_config(j->config());
+  if (seeded.pattern != p.pattern) {
+    throw UsageError("--seed-from " + path + " evolved " + std::string(evolve::to_string(seeded.pattern)) +
+                     " patterns, this run needs " + std::string(evolve::to_string(p.pattern)));
+  }
+  int g = j->last_generation();
+  while (g >= 0 && !j->generation_complete(g)) --g;
+  if (g < 0) throw UsageError("--seed-from " + path + " has no complete generation");
+  std::vector<evolve::Individual> pop = j->generation(g);
+  std::sort(pop.begin(), pop.end(), evolve::ranks_before);
+  std::vector<evolve::Genome> out;
+  for (const auto& ind : pop) {
+    if (out.size() >= n) break;
+    if (ind.result && ind.result->ok) out.push_back(ind.genome);
+  }
+  return out;
+}
+
+std::string meta_or(const evolve::Journal& j, const std::string& key, const std::string& dflt) {
+  const auto v = j.meta(key);
+  return v ? *v : dflt;
+}
+
+}  // namespace
+
 int run_evolve(const EvolveArgs& a) {
   sim::Preset p;
   std::string dir;
   std::optional<evolve::Journal> journal;
+  if (a.backend != "sim" && a.backend != "rig") {
+    throw UsageError("--backend " + a.backend + " is not sim or rig");
+  }
+  if (a.backend != "rig" && (!a.link.empty() || !a.limits.empty() || !a.seed_from.empty() ||
+                             !a.table_policy.empty() || a.time_scale != 0)) {
+    throw UsageError("--link, --limits, --seed-from, --table-policy and --time-scale need --backend rig");
+  }
   if (!a.resume.empty()) {
     if (!a.overrides.empty() || a.generations || a.population) {
       throw UsageError("--resume continues the journal's own config; drop --set/--generations/"
@@ -77,12 +122,54 @@ int run_evolve(const EvolveArgs& a) {
     }
   }
 
-  sim::SimEvaluator evaluator(p, a.threads);
+  // The backend: the simulator, or the rig (stored in the journal so --resume knows it).
+  const bool rig_backend =
+      a.resume.empty() ? a.backend == "rig" : meta_or(*journal, "backend", "sim") == "rig";
+  std::unique_ptr<evolve::Evaluator> owned;
   evolve::RunSettings rs;
   rs.ga = p.evolution.ga;
   rs.generations = p.evolution.generations;
   rs.seed = journal->seed();
-  rs.batch_size = a.batch > 0 ? a.batch : 8 * evaluator.threads();
+  if (rig_backend) {
+    rig::RigEvaluatorConfig rc;
+    rc.link_spec = !a.link.empty() ? a.link : meta_or(*journal, "rig.link", "");
+    rc.limits_path = !a.limits.empty() ? a.limits : meta_or(*journal, "rig.limits", "");
+    if (rc.link_spec.empty()) throw UsageError("--backend rig needs --link");
+    if (rc.limits_path.empty()) throw UsageError("--backend rig needs --limits (orni calibrate servos)");
+    try {
+      rc.limits = rig::load_limits(rc.limits_path);
+      rc.policy = rig::table_policy_from_string(
+          !a.table_policy.empty() ? a.table_policy : meta_or(*journal, "rig.table_policy", "refuse"));
+      drivers::parse_link_spec(rc.link_spec);
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(e.what());
+    }
+    const double scale = a.time_scale > 0 ? a.time_scale
+                                          : std::stod(meta_or(*journal, "rig.time_scale", "1"));
+    rc.session.time_scale = scale;
+    rc.pattern = p.pattern;
+    rc.ranges = p.ranges;
+    rc.map = rig::default_channel_map(p.model.actuation == sim::Actuation::direct);
+    rc.base = rig::default_trial_base();
+    journal->set_meta("backend", "rig");
+    journal->set_meta("rig.link", rc.link_spec);
+    journal->set_meta("rig.limits", rc.limits_path);
+    journal->set_meta("rig.table_policy", std::string(rig::to_string(rc.policy)));
+    journal->set_meta("rig.time_scale", std::to_string(scale));
+    journal->set_meta("rig.limits_toml", rig::format_limits(rc.limits));
+    if (!a.seed_from.empty() && a.resume.empty()) {
+      rs.initial_genomes = best_of(a.seed_from, static_cast<std::size_t>(rs.ga.population), p);
+      journal->set_meta("rig.seed_from", a.seed_from);
+    }
+    owned = std::make_unique<rig::RigEvaluator>(
+        rc, &*journal, [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
+    rs.batch_size = 1;  // every result journaled the moment its trial ends
+  } else {
+    auto se = std::make_unique<sim::SimEvaluator>(p, a.threads);
+    rs.batch_size = a.batch > 0 ? a.batch : 8 * se->threads();
+    owned = std::move(se);
+  }
+  evolve::Evaluator& evaluator = *owned;
 
   std::fprintf(stderr, "orni: %s %s: %d generations of %d, seed %llu, %s\n",
                a.resume.empty() ? "evolving" : "resuming", journal->path().c_str(),
@@ -92,10 +179,22 @@ int run_evolve(const EvolveArgs& a) {
   ProgressPrinter progress(stderr);
   g_stop.store(false);
   std::signal(SIGINT, on_sigint);
-  const evolve::RunStatus status = evolve::run_evolution(
-      *journal, evaluator, rs, [&](const evolve::Progress& pr) { progress(pr); }, g_stop);
+  evolve::RunStatus status;
+  try {
+    status = evolve::run_evolution(
+        *journal, evaluator, rs, [&](const evolve::Progress& pr) { progress(pr); }, g_stop);
+  } catch (const rig::RigPause& e) {
+    std::signal(SIGINT, SIG_DFL);
+    progress.finish();
+    evaluator.close();
+    journal->set_meta("status", "paused");
+    std::fprintf(stderr, "orni: run paused: %s; the servos are stopped. Check the rig, then: "
+                 "orni evolve --resume %s\n", e.what(), journal->path().c_str());
+    return 3;
+  }
   std::signal(SIGINT, SIG_DFL);
   progress.finish();
+  evaluator.close();
   if (status == evolve::RunStatus::stopped) {
     journal->set_meta("status", "stopped");
     std::fprintf(stderr, "orni: stopped after generation %d's batch in flight; continue with "

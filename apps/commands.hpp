@@ -27,6 +27,13 @@ struct EvolveArgs {
   std::string out;      // default runs/<preset>-s<seed>
   std::string resume;   // a run.db to continue
   int batch = 0;        // 0: 8 per thread
+  // --backend rig: each genome a trial on the load-cell stand (docs/rig.md).
+  std::string backend = "sim";  // sim | rig
+  std::string link;             // rig: drivers link spec
+  std::string limits;           // rig: limits file of `orni calibrate servos`
+  std::string seed_from;        // rig: start from the best of this (simulation) run.db
+  std::string table_policy;     // rig: refuse | clamp | scale (default refuse)
+  double time_scale = 0;        // rig: rig seconds per host second (a faster simulated rig)
 };
 int run_evolve(const EvolveArgs& a);
 int run_report(const std::string& journal, const std::string& out);

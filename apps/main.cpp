@@ -171,6 +171,15 @@ int main(int argc, char** argv) {
   evolve->add_option("--set", ea.overrides, "override a setting, key=value (repeatable)");
   evolve->add_option("--batch", ea.batch, "genomes per journal transaction (default 8/thread)")
       ->check(CLI::Range(1, 1000000));
+  evolve->add_option("--backend", ea.backend, "sim (default) or rig: trials on the load-cell stand");
+  evolve->add_option("--link", ea.link, "rig: the link, e.g. serial:/dev/ttyACM0@1000000");
+  evolve->add_option("--limits", ea.limits, "rig: the limits file of orni calibrate servos");
+  evolve->add_option("--seed-from", ea.seed_from, "rig: start from the best of this run.db");
+  evolve->add_option("--table-policy", ea.table_policy,
+                     "rig: a table beyond the limits: refuse (default), clamp or scale");
+  evolve->add_option("--time-scale", ea.time_scale,
+                     "rig: rig seconds per host second (orni rig-sim --speed)")
+      ->check(CLI::Range(0.01, 100.0));
 
   std::string report_db, report_out;
   auto* report = app.add_subcommand("report", "regenerate a run's files from its journal");

@@ -5,7 +5,6 @@
 #include <stdexcept>
 
 #include "protocols/codec.hpp"
-#include "sim/presets.hpp"
 
 namespace orni::rig {
 
@@ -57,10 +56,9 @@ std::string verdict(const Table& t, const std::array<fw::ChannelLimits, 3>& limi
 
 }  // namespace
 
-ChannelMap default_channel_map(const std::string& preset_name) {
-  const sim::Preset p = sim::preset(preset_name);
+ChannelMap default_channel_map(bool direct_actuation) {
   ChannelMap m;
-  const double unit = p.model.actuation == sim::Actuation::direct ? 0.1 * kPi / 180.0 : 60e-6;
+  const double unit = direct_actuation ? 0.1 * kPi / 180.0 : 60e-6;
   m.us_per_unit = {1.0 / unit, 1.0 / unit, 1.0 / unit};
   return m;
 }

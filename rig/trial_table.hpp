@@ -28,9 +28,9 @@ struct ChannelMap {
   std::array<double, 3> us_per_unit = {0, 0, 0};
 };
 
-// The default map for a preset's actuation, matching the simulated rig's servos (direct: 0.1 deg
-// per µs; cable: 60 µm per µs). A real rig sets its own (`--set map.*`).
-ChannelMap default_channel_map(const std::string& preset);
+// The default map for an actuation, matching the simulated rig's servos (direct, angles: 0.1 deg
+// per µs; cable, lengths: 60 µm per µs). A real rig sets its own.
+ChannelMap default_channel_map(bool direct_actuation);
 
 enum class TablePolicy {
   refuse,  // any sample outside [min, max] or any step over the slew limit: no trial

@@ -20,3 +20,10 @@ add_test(NAME rig_socketcan_in_vm
   COMMAND ${PROJECT_SOURCE_DIR}/scripts/vcan_vm.sh run -- $<TARGET_FILE:test_rig>
           --gtest_filter=SocketCanRig.*)
 set_tests_properties(rig_socketcan_in_vm PROPERTIES TIMEOUT 300 LABELS vm)
+
+# orni evolve --backend rig against orni rig-sim over a pty, both as processes: a run completes,
+# the rig killed and restarted mid-trial, a stuck load cell and an over-force trip.
+add_test(NAME rig_evolve_end_to_end
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/rig_evolve_e2e.py
+          --orni $<TARGET_FILE:orni> --workdir ${CMAKE_CURRENT_BINARY_DIR}/rig_evolve_e2e)
+set_tests_properties(rig_evolve_end_to_end PROPERTIES TIMEOUT 600)

@@ -34,7 +34,7 @@ TEST(TrialTable, PositionsAreTheIntegratedSineAroundRest) {
   const double A = p.amplitude()[0], w = 2 * kPi * p.frequency_hz(), phi = p.phase_rad()[0];
   EXPECT_NEAR(A, 1.0, 1e-12);
   EXPECT_NEAR(phi, kPi / 2, 1e-12);
-  const ChannelMap m = default_channel_map("direct-sine");  // 573 us per rad
+  const ChannelMap m = default_channel_map(true);  // 573 us per rad
   const TableBuild b = build_table(p, m, kLimits, 1000, TablePolicy::refuse);
   ASSERT_FALSE(b.refused) << b.reason;
   EXPECT_EQ(b.sample_tick_us, 1000);
@@ -52,7 +52,7 @@ TEST(TrialTable, PositionsAreTheIntegratedSineAroundRest) {
 TEST(TrialTable, LongPeriodsUseSeveralTicksPerSample) {
   // f = 0.25 Hz: 4 s, more than 512 ticks: 8 ticks per sample, 500 samples.
   const Pattern p = sine(-0.95, 0, -1, 0, -1, 0, -1.0);
-  const TableBuild b = build_table(p, default_channel_map("direct-sine"), kLimits, 1000,
+  const TableBuild b = build_table(p, default_channel_map(true), kLimits, 1000,
                                    TablePolicy::refuse);
   ASSERT_FALSE(b.refused) << b.reason;
   EXPECT_EQ(b.sample_tick_us, 8000);
@@ -61,10 +61,10 @@ TEST(TrialTable, LongPeriodsUseSeveralTicksPerSample) {
 
 TEST(TrialTable, SignAndServoMapping) {
   const Pattern p = sine(-0.9, 0.5, -1, 0, -1, 0, 0.0);
-  ChannelMap m = default_channel_map("direct-sine");
+  ChannelMap m = default_channel_map(true);
   m.servo = {2, 1, 0};
   m.sign = {-1, 1, 1};
-  const TableBuild plain = build_table(p, default_channel_map("direct-sine"), kLimits, 1000,
+  const TableBuild plain = build_table(p, default_channel_map(true), kLimits, 1000,
                                        TablePolicy::refuse);
   const TableBuild b = build_table(p, m, kLimits, 1000, TablePolicy::refuse);
   ASSERT_FALSE(b.refused) << b.reason;
@@ -77,7 +77,7 @@ TEST(TrialTable, SignAndServoMapping) {
 TEST(TrialTable, RefuseSaysWhereAndWhy) {
   // A = 20 rad/s at 0.25 Hz: 25 rad of travel.
   const Pattern p = sine(1, 0, -1, 0, -1, 0, -1.0);
-  const TableBuild b = build_table(p, default_channel_map("direct-sine"), kLimits, 1000,
+  const TableBuild b = build_table(p, default_channel_map(true), kLimits, 1000,
                                    TablePolicy::refuse);
   EXPECT_TRUE(b.refused);
   EXPECT_TRUE(b.table.empty());
@@ -87,7 +87,7 @@ TEST(TrialTable, RefuseSaysWhereAndWhy) {
 
 TEST(TrialTable, ClampAndScaleGiveTablesTheFirmwareAccepts) {
   const Pattern p = sine(0.2, 0.3, 0.1, -0.4, -0.5, 0.9, 0.2);  // far too big for a servo
-  const ChannelMap m = default_channel_map("direct-sine");
+  const ChannelMap m = default_channel_map(true);
   ASSERT_TRUE(build_table(p, m, kLimits, 1000, TablePolicy::refuse).refused);
 
   const TableBuild c = build_table(p, m, kLimits, 1000, TablePolicy::clamp);

@@ -1,0 +1,242 @@
+#include "rig/rig_evaluator.hpp"
+
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "drivers/link.hpp"
+
+namespace orni::rig {
+
+namespace {
+
+std::string utc_now() {
+  char buf[32];
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+std::array<fw::ChannelLimits, 3> channel_limits(const Limits& l) {
+  return {l.channel[0].limits, l.channel[1].limits, l.channel[2].limits};
+}
+
+}  // namespace
+
+fw::Config default_trial_base() {
+  fw::Config c;
+  for (std::size_t a = 0; a < 3; ++a) {
+    c.gain_uN_per_count[a] = 1000;
+    c.force_limit_mN[a] = 20000;
+  }
+  c.watchdog_timeout_ms = 250;
+  c.sample_rate_hz = 1000;
+  return c;
+}
+
+RigEvaluator::RigEvaluator(RigEvaluatorConfig cfg, evolve::Journal* journal,
+                           std::function<void(const std::string&)> log)
+    : cfg_(std::move(cfg)), journal_(journal), log_(std::move(log)) {}
+
+RigEvaluator::~RigEvaluator() { close(); }
+
+void RigEvaluator::close() {
+  if (session_ && session_->link_up()) {
+    try {
+      if (session_->status().state != proto::State::idle &&
+          session_->status().state != proto::State::fault) {
+        session_->disarm();
+      }
+    } catch (const SessionError&) {
+    }
+  }
+  session_.reset();
+}
+
+std::size_t RigEvaluator::gene_count() const { return evolve::gene_count(cfg_.pattern); }
+
+std::string RigEvaluator::describe() const {
+  return "rig " + cfg_.link_spec + " (limits " + cfg_.limits_path + ", table policy " +
+         std::string(to_string(cfg_.policy)) + ")";
+}
+
+void RigEvaluator::about_to_evaluate(std::span<const std::int64_t> ids) {
+  ids_.assign(ids.begin(), ids.end());
+}
+
+void RigEvaluator::ensure_session() {
+  if (session_ && session_->link_up()) return;
+  if (session_) {
+    session_.reset();
+    ++reconnects_;
+    if (log_) log_("rig: the link is down; reconnecting to " + cfg_.link_spec);
+  }
+  std::string last;
+  for (std::size_t attempt = 0; attempt <= cfg_.backoff.size(); ++attempt) {
+    if (attempt > 0) std::this_thread::sleep_for(cfg_.backoff[attempt - 1]);
+    try {
+      auto s = std::make_unique<Session>(drivers::open_link(cfg_.link_spec), cfg_.session);
+      s->connect();
+      try {
+        check_limits_match(cfg_.limits, cfg_.limits_path, s->rig_id(), s->tick_us());
+      } catch (const std::invalid_argument& e) {
+        throw RigPause(e.what());
+      }
+      if (s->status().state == proto::State::fault) s->clear_fault();
+      if (s->status().state != proto::State::idle) s->disarm();
+      s->configure(cfg_.limits.apply_to(cfg_.base));
+      const auto crc = static_cast<std::uint32_t>(s->get(proto::ConfigKey::limits_crc32).value);
+      if (crc != cfg_.limits.crc32()) {
+        throw RigPause("the rig's limits CRC does not match " + cfg_.limits_path +
+                       " after upload: refusing to run");
+      }
+      s->tare(200);
+      session_ = std::move(s);
+      if (log_) {
+        log_("rig: connected to rig " + std::to_string(session_->rig_id()) + " on " +
+             cfg_.link_spec + ", limits " + cfg_.limits_path + " uploaded and checked, tared");
+      }
+      return;
+    } catch (const SessionError& e) {
+      last = e.what();
+    } catch (const std::runtime_error& e) {
+      if (dynamic_cast<const RigPause*>(&e) != nullptr) throw;
+      last = e.what();
+    }
+  }
+  throw RigPause("cannot reach the rig on " + cfg_.link_spec + ": " + last);
+}
+
+void RigEvaluator::record(std::int64_t id, const TrialResult& t, const TableBuild& b) {
+  ++trials_run_;
+  if (log_) {
+    char buf[256];
+    if (t.outcome == TrialOutcome::scored) {
+      std::snprintf(buf, sizeof buf,
+                    "rig: individual %lld: %.4f N (spread %.4f N over %zu cycles, %llu samples lost)",
+                    static_cast<long long>(id), t.fitness_N, t.spread_z_N,
+                    t.cycle_mean_z_N.size(), static_cast<unsigned long long>(t.samples_lost));
+    } else {
+      std::snprintf(buf, sizeof buf, "rig: individual %lld: %s: %s", static_cast<long long>(id),
+                    std::string(to_string(t.outcome)).c_str(), t.reason.c_str());
+    }
+    log_(buf);
+  }
+  if (journal_ == nullptr) return;
+  evolve::TrialRecord r;
+  r.individual = id;
+  r.attempt = static_cast<int>(journal_->trials(id).size()) + 1;
+  r.outcome = std::string(to_string(t.outcome));
+  r.reason = t.reason;
+  r.started_utc = utc_now();
+  r.duration_s = t.duration_s;
+  r.summary_json = summary_json(t, b);
+  r.table = encode_table(b.table);
+  r.samples = encode_samples(t.samples);
+  journal_->add_trial(r);
+}
+
+evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t id) {
+  evolve::Result res;
+  evolve::Pattern pattern;
+  try {
+    pattern = evolve::Pattern::decode(cfg_.pattern, g, cfg_.ranges);
+  } catch (const std::invalid_argument& e) {
+    res.ok = false;
+    res.outcome = "invalid";
+    res.reason = e.what();
+    return res;
+  }
+  const std::uint32_t tick = session_ ? session_->tick_us() : cfg_.limits.tick_us;
+  const TableBuild b = build_table(pattern, cfg_.map, channel_limits(cfg_.limits), tick, cfg_.policy);
+  if (b.refused) {
+    TrialResult t;
+    t.outcome = TrialOutcome::refused;
+    t.reason = b.reason;
+    record(id, t, b);
+    res.ok = false;
+    res.outcome = "refused";
+    res.reason = "table refused: " + b.reason;
+    return res;
+  }
+  std::vector<evolve::TrialRecord> prior;
+  if (journal_ != nullptr) prior = journal_->trials(id);
+  // Killed after a trial was journaled as scored but before its result was: use that
+  // measurement rather than measure the genome twice.
+  if (!prior.empty() && prior.back().outcome == "scored") {
+    const auto j = nlohmann::json::parse(prior.back().summary_json, nullptr, false);
+    if (j.is_object() && j.contains("fitness_N") && j["fitness_N"].is_number()) {
+      res.fitness = j["fitness_N"].get<double>();
+      res.outcome = "scored";
+      res.metrics = {{"lift_N", j["mean_force_N"][2].get<double>()},
+                     {"from_journaled_trial", static_cast<double>(prior.back().attempt)}};
+      if (log_) log_("rig: individual " + std::to_string(id) + ": scored by its journaled trial");
+      return res;
+    }
+  }
+  for (int transient = 0;;) {
+    ensure_session();
+    // A transient fault left latched by an earlier attempt (watchdog, stale load cell) is
+    // cleared before the next one; the others pause the run inside run_trial.
+    if (const RigStatus st = session_->status(); st.state == proto::State::fault &&
+        (st.fault == proto::FaultCode::watchdog || st.fault == proto::FaultCode::stale_loadcell)) {
+      try {
+        session_->clear_fault();
+        if (log_) log_(std::string("rig: cleared the latched ") + to_string(st.fault) + " fault");
+      } catch (const SessionError& e) {
+        if (log_) log_(std::string("rig: cannot clear the fault yet: ") + e.what());
+      }
+    }
+    const TrialResult t = run_trial(*session_, b, cfg_.trial, static_cast<std::uint32_t>(cfg_.base.sample_rate_hz),
+                                    channel_limits(cfg_.limits), cfg_.sleep_cooldown);
+    record(id, t, b);
+    if (t.outcome == TrialOutcome::scored) {
+      res.fitness = t.fitness_N;
+      res.outcome = "scored";
+      res.metrics = {{"lift_N", t.mean_force_N[2]},
+                     {"mean_fx_N", t.mean_force_N[0]},
+                     {"mean_fy_N", t.mean_force_N[1]},
+                     {"peak_fz_N", t.peak_force_N[2]},
+                     {"spread_fz_N", t.spread_z_N},
+                     {"lateral_N", t.lateral_N},
+                     {"samples_lost", static_cast<double>(t.samples_lost)},
+                     {"duty", t.duty},
+                     {"table_scale", b.scale},
+                     {"table_clamped_samples", static_cast<double>(b.clamped_samples)},
+                     {"table_period_s", b.period_s}};
+      return res;
+    }
+    if (t.pause_run) {
+      if (t.fault == proto::FaultCode::over_force) {
+        for (const auto& p : prior) {
+          if (p.outcome == "aborted" && p.reason.rfind("rig fault over_force", 0) == 0) {
+            res.ok = false;
+            res.outcome = "failed";
+            res.reason = "over-force again on the same genome: " + t.reason;
+            return res;
+          }
+        }
+      }
+      throw RigPause(t.reason);
+    }
+    // A lost link: ensure_session() reconnects (with back-off) before the next attempt.
+    if (++transient >= cfg_.attempts) {
+      throw RigPause("the trial of individual " + std::to_string(id) + " was aborted " +
+                     std::to_string(transient) + " times, last: " + t.reason);
+    }
+    if (log_) log_("rig: running individual " + std::to_string(id) + " again");
+  }
+}
+
+std::vector<evolve::Result> RigEvaluator::evaluate(std::span<const evolve::Genome> batch) {
+  std::vector<evolve::Result> out;
+  for (std::size_t i = 0; i < batch.size(); ++i) {
+    const std::int64_t id = i < ids_.size() ? ids_[i] : local_id_++;
+    out.push_back(evaluate_one(batch[i], id));
+  }
+  ids_.clear();
+  return out;
+}
+
+}  // namespace orni::rig

@@ -1,0 +1,95 @@
+// The rig as an evolve::Evaluator: one trial at a time on the load-cell stand, each attempt
+// journaled (evolve::Journal::add_trial) before its result is returned to the run driver.
+//
+//   - the session is opened on first use and after a lost link, with back-off; each time the
+//     rig's identity and tick are checked against the limits file, the limits (and load-cell
+//     calibration) are uploaded and the rig's own limits CRC compared with the file's, and the
+//     load cell is tared;
+//   - a trial aborted by something transient (a lost link, a watchdog or stale-load-cell trip,
+//     a timeout, lost samples) is run again, up to `attempts` times in one evaluation;
+//   - a trial that needs a person (stuck load cell, tare drift, e-stop, over-force) pauses the
+//     run: RigPause is thrown, the run driver stops, `orni evolve --resume` continues with that
+//     very individual. If the same genome then trips the same fault again, it is scored as
+//     failed with the reason instead ("a fault that repeats on the same genome");
+//   - a table refused by the limits policy is a failed result (ok = false) without a trial.
+#pragma once
+
+#include <chrono>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "evolve/evaluator.hpp"
+#include "evolve/journal.hpp"
+#include "evolve/pattern.hpp"
+#include "rig/limits.hpp"
+#include "rig/session.hpp"
+#include "rig/trial.hpp"
+#include "rig/trial_table.hpp"
+
+namespace orni::rig {
+
+struct RigPause : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct RigEvaluatorConfig {
+  std::string link_spec;                 // drivers::open_link
+  evolve::PatternKind pattern = evolve::PatternKind::sine;
+  evolve::PatternRanges ranges;
+  ChannelMap map;
+  TablePolicy policy = TablePolicy::refuse;
+  TrialSpec trial;
+  Limits limits;
+  std::string limits_path;               // for messages
+  fw::Config base;                       // force limits, watchdog, sample rate (limits on top)
+  SessionOptions session;
+  int attempts = 3;                      // transient aborts per evaluation before pausing
+  std::vector<std::chrono::milliseconds> backoff = {std::chrono::milliseconds(200),
+                                                    std::chrono::milliseconds(500),
+                                                    std::chrono::milliseconds(1000),
+                                                    std::chrono::milliseconds(2000),
+                                                    std::chrono::milliseconds(4000)};
+  bool sleep_cooldown = true;
+};
+
+// Sensible base configuration for trials: force limits 20 N per axis, 250 ms watchdog (five
+// heartbeat periods), 1 kHz.
+fw::Config default_trial_base();
+
+class RigEvaluator : public evolve::Evaluator {
+ public:
+  // `journal` (may be null in tests) receives every trial; `log` gets one line per trial and
+  // per reconnect.
+  RigEvaluator(RigEvaluatorConfig cfg, evolve::Journal* journal,
+               std::function<void(const std::string&)> log = {});
+  ~RigEvaluator() override;
+
+  void about_to_evaluate(std::span<const std::int64_t> ids) override;
+  std::vector<evolve::Result> evaluate(std::span<const evolve::Genome> batch) override;
+  bool deterministic() const override { return false; }
+  std::size_t gene_count() const override;
+  std::string describe() const override;
+  void close() override;
+
+  std::uint64_t trials_run() const { return trials_run_; }
+  std::uint64_t reconnects() const { return reconnects_; }
+  Session* session() { return session_.get(); }
+
+ private:
+  evolve::Result evaluate_one(const evolve::Genome& g, std::int64_t id);
+  void ensure_session();
+  void record(std::int64_t id, const TrialResult& t, const TableBuild& b);
+
+  RigEvaluatorConfig cfg_;
+  evolve::Journal* journal_;
+  std::function<void(const std::string&)> log_;
+  std::unique_ptr<Session> session_;
+  std::vector<std::int64_t> ids_;
+  std::uint64_t trials_run_ = 0;
+  std::uint64_t reconnects_ = 0;
+  std::int64_t local_id_ = 0;  // ids when the run driver gives none (tests)
+};
+
+}  // namespace orni::rig
