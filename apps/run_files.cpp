@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
@@ -11,6 +12,7 @@
 #include "apps/genome_file.hpp"
 #include "apps/trace_csv.hpp"
 #include "sim/evaluate.hpp"
+#include "sim/stand.hpp"
 
 namespace orni::app {
 namespace {
@@ -240,6 +242,93 @@ std::vector<std::string> write_replay(const sim::Preset& p, const evolve::Genome
   return files;
 }
 
+namespace {
+
+// A genome whose pattern is `f` times the original's (velocities scale linearly with the
+// amplitude genes: sine A = amax (g + 1) / 2, Bezier q = vmax g), for tables the scale policy
+// shrank.
+evolve::Genome scaled_genome(evolve::PatternKind kind, evolve::Genome g, double f) {
+  if (kind == evolve::PatternKind::sine) {
+    for (std::size_t c = 0; c < 3 && 2 * c < g.genes.size(); ++c) {
+      g.genes[2 * c] = f * (g.genes[2 * c] + 1) - 1;
+    }
+  } else {
+    for (std::size_t i = 0; i < 30 && i < g.genes.size(); ++i) g.genes[i] *= f;
+  }
+  return g;
+}
+
+}  // namespace
+
+std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const sim::Preset& p,
+                                           const std::string& dir) {
+  std::string csv =
+      "individual,generation,attempt,measured_N,spread_N,predicted_N,policy_note\n";
+  Series points, diagonal;
+  points.label = "genome (one scored trial)";
+  points.style = Series::Style::points;
+  diagonal.label = "prediction = measurement";
+  double lo = INFINITY, hi = -INFINITY;
+  std::map<std::int64_t, evolve::Individual> by_id;
+  for (int g = 0; g <= journal.last_generation(); ++g) {
+    for (auto& ind : journal.generation(g)) by_id[ind.id] = ind;
+  }
+  const double weight_N = p.model.total_mass_kg() * p.model.gravity_mps2;
+  for (const auto& t : journal.trials()) {
+    if (t.outcome != "scored") continue;
+    const auto it = by_id.find(t.individual);
+    if (it == by_id.end()) continue;
+    const auto j = nlohmann::json::parse(t.summary_json, nullptr, false);
+    if (!j.is_object()) continue;
+    const double measured = j.value("fitness_N", NAN);
+    const double spread = j.value("spread_z_N", NAN);
+    double scale = 1.0;
+    std::string note;
+    if (j.contains("table") && j["table"].is_object()) {
+      scale = j["table"].value("scale", 1.0);
+      note = j["table"].value("policy_note", "");
+    }
+    // The simulator's stand, the same pattern (scaled as the table was), the same whole
+    // cycles: ramp-in, settle and measured cycles as the trial protocol plays them.
+    double predicted = NAN;
+    try {
+      const evolve::Genome g = scaled_genome(p.pattern, it->second.genome, scale);
+      const evolve::Pattern pattern = evolve::Pattern::decode(p.pattern, g, p.ranges);
+      const double period = pattern.period_s();
+      const sim::StandTrial st = sim::run_on_stand(p.model, p.flight, pattern, 5 * period, 2 * period);
+      if (st.outcome == sim::Outcome::completed) predicted = st.mean_force_stand_N.z() + weight_N;
+    } catch (const std::exception&) {
+    }
+    char row[512];
+    std::string quoted = note;
+    for (auto& c : quoted) {
+      if (c == '"') c = '\'';
+    }
+    std::snprintf(row, sizeof row, "%lld,%d,%d,%.9g,%.9g,%.9g,\"%s\"\n",
+                  static_cast<long long>(t.individual), it->second.generation, t.attempt, measured,
+                  spread, predicted, quoted.c_str());
+    csv += row;
+    if (std::isfinite(measured) && std::isfinite(predicted)) {
+      points.x.push_back(predicted);
+      points.y.push_back(measured);
+      lo = std::min({lo, predicted, measured});
+      hi = std::max({hi, predicted, measured});
+    }
+  }
+  write_file_atomically(dir + "/reality_gap.csv", csv);
+  Figure f;
+  f.title = "Reality gap: measured on the stand against simulated (" + p.name + ")";
+  f.x_label = "predicted mean vertical force, simulated stand (N)";
+  f.y_label = "measured mean vertical force (N)";
+  if (std::isfinite(lo) && hi > lo) {
+    diagonal.x = {lo, hi};
+    diagonal.y = {lo, hi};
+  }
+  f.series = {points, diagonal};
+  write_figure(f, dir + "/reality_gap");
+  return {dir + "/reality_gap.csv", dir + "/reality_gap.svg"};
+}
+
 std::vector<std::string> write_run_outputs(const evolve::Journal& journal,
                                            const std::string& dir) {
   fs::create_directories(dir);
@@ -256,15 +345,17 @@ std::vector<std::string> write_run_outputs(const evolve::Journal& journal,
   write_file_atomically(dir + "/generations.csv", csv);
   files.push_back(dir + "/generations.csv");
 
+  const bool rig_run = journal.meta("backend").value_or("sim") == "rig";
   // Every individual against its generation (paper Fig. 2 / 5).
   Figure f;
-  f.title = "Fitness of every individual (" + p.name + ")";
+  f.title = "Fitness of every individual (" + p.name + (rig_run ? ", on the stand)" : ")");
   f.x_label = "generation";
-  f.y_label = "fitness: height gained (m)";
+  f.y_label = rig_run ? "fitness: mean vertical force on the stand (N)"
+                      : "fitness: height gained (m)";
   Series flew, failed, best;
   flew.label = "individual";
   flew.style = Series::Style::points;
-  failed.label = "exploded (fitness 0)";
+  failed.label = rig_run ? "failed or refused" : "exploded (fitness 0)";
   failed.style = Series::Style::points;
   best.label = "best of generation";
   for (int g = 0; g <= journal.last_generation(); ++g) {
@@ -284,6 +375,10 @@ std::vector<std::string> write_run_outputs(const evolve::Journal& journal,
   f.series = {flew, failed, best};
   write_figure(f, dir + "/fitness");
   files.push_back(dir + "/fitness.svg");
+
+  if (rig_run) {
+    for (auto& file : write_reality_gap(journal, p, dir)) files.push_back(file);
+  }
 
   evolve::Individual champion;
   if (best_individual(journal, champion)) {

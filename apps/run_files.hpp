@@ -27,6 +27,12 @@ bool best_individual(const evolve::Journal& journal, evolve::Individual& out);
 // best.json text for an individual flown with `p`.
 std::string best_json(const sim::Preset& p, const evolve::Individual& ind);
 
+// A rig run's reality gap: for every scored trial, the force measured on the stand beside the
+// force the simulator predicts on its simulated stand for the same pattern (scaled as the table
+// was), as reality_gap.csv and a scatter figure reality_gap.{svg,png}. Returns the files.
+std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const sim::Preset& p,
+                                           const std::string& dir);
+
 // Writes every output of a run into `dir` (created if missing). Returns the files written.
 std::vector<std::string> write_run_outputs(const evolve::Journal& journal, const std::string& dir);
 

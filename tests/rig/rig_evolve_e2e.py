@@ -176,6 +176,17 @@ def main():
     bad = table_pulses_within_limits(rig.log) + table_pulses_within_limits(rig2.log)
     if bad:
         fail(f"table_data frames beyond the limits reached the rig: {bad[:5]}")
+    # The reality gap: one row per scored trial, measured beside predicted, and its figure.
+    with open(os.path.join(out, "reality_gap.csv")) as f:
+        rows = f.read().strip().splitlines()[1:]
+    if len(rows) != outcomes.get("scored", 0):
+        fail(f"reality_gap.csv has {len(rows)} rows for {outcomes.get('scored', 0)} scored trials")
+    for row in rows:
+        measured, predicted = float(row.split(",")[3]), float(row.split(",")[5])
+        if not (abs(measured) < 5 and abs(predicted) < 5):
+            fail(f"reality gap row out of any plausible range: {row}")
+    if not os.path.exists(os.path.join(out, "reality_gap.png")):
+        fail("no reality_gap.png")
     print(f"kill/restart: trials {outcomes}; {len(aborted_ids)} aborted and run again; "
           f"no table beyond the limits on the wire")
 
