@@ -83,8 +83,10 @@ int run_evolve(const EvolveArgs& a) {
     throw UsageError("--backend " + a.backend + " is not sim or rig");
   }
   if (a.backend != "rig" && (!a.link.empty() || !a.limits.empty() || !a.seed_from.empty() ||
-                             !a.table_policy.empty() || a.time_scale != 0)) {
-    throw UsageError("--link, --limits, --seed-from, --table-policy and --time-scale need --backend rig");
+                             !a.table_policy.empty() || a.time_scale != 0 || a.repeats != 0 ||
+                             a.measure_cycles != 0)) {
+    throw UsageError("--link, --limits, --seed-from, --table-policy, --time-scale, --repeats and "
+                     "--measure-cycles need --backend rig");
   }
   if (!a.resume.empty()) {
     if (!a.overrides.empty() || a.generations || a.population) {
@@ -151,6 +153,12 @@ int run_evolve(const EvolveArgs& a) {
     rc.ranges = p.ranges;
     rc.map = rig::default_channel_map(p.model.actuation == sim::Actuation::direct);
     rc.base = rig::default_trial_base();
+    rc.repeats = a.repeats > 0 ? a.repeats : std::stoi(meta_or(*journal, "rig.repeats", "1"));
+    rc.trial.measure_cycles = a.measure_cycles > 0
+                                  ? a.measure_cycles
+                                  : std::stoi(meta_or(*journal, "rig.measure_cycles", "3"));
+    journal->set_meta("rig.repeats", std::to_string(rc.repeats));
+    journal->set_meta("rig.measure_cycles", std::to_string(rc.trial.measure_cycles));
     journal->set_meta("backend", "rig");
     journal->set_meta("rig.link", rc.link_spec);
     journal->set_meta("rig.limits", rc.limits_path);

@@ -34,6 +34,8 @@ struct EvolveArgs {
   std::string seed_from;        // rig: start from the best of this (simulation) run.db
   std::string table_policy;     // rig: refuse | clamp | scale (default refuse)
   double time_scale = 0;        // rig: rig seconds per host second (a faster simulated rig)
+  int repeats = 0;              // rig: scored trials per genome (default 1)
+  int measure_cycles = 0;       // rig: measured flap cycles per trial (default 3)
 };
 int run_evolve(const EvolveArgs& a);
 int run_report(const std::string& journal, const std::string& out);

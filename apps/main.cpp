@@ -180,6 +180,11 @@ int main(int argc, char** argv) {
   evolve->add_option("--time-scale", ea.time_scale,
                      "rig: rig seconds per host second (orni rig-sim --speed)")
       ->check(CLI::Range(0.01, 100.0));
+  evolve->add_option("--repeats", ea.repeats, "rig: trials per genome, fitness their mean (default 1)")
+      ->check(CLI::Range(1, 100));
+  evolve->add_option("--measure-cycles", ea.measure_cycles,
+                     "rig: flap cycles measured per trial (default 3)")
+      ->check(CLI::Range(1, 250));
 
   std::string report_db, report_out;
   auto* report = app.add_subcommand("report", "regenerate a run's files from its journal");

@@ -1,5 +1,6 @@
 #include "rig/rig_evaluator.hpp"
 
+#include <cmath>
 #include <nlohmann/json.hpp>
 #include <thread>
 
@@ -162,18 +163,42 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
   }
   std::vector<evolve::TrialRecord> prior;
   if (journal_ != nullptr) prior = journal_->trials(id);
-  // Killed after a trial was journaled as scored but before its result was: use that
-  // measurement rather than measure the genome twice.
-  if (!prior.empty() && prior.back().outcome == "scored") {
-    const auto j = nlohmann::json::parse(prior.back().summary_json, nullptr, false);
+  // Scored trials already journaled for this individual (killed after a trial was journaled
+  // but before its result was) count: nothing is measured twice.
+  std::vector<nlohmann::json> scored;
+  for (const auto& p : prior) {
+    if (p.outcome != "scored") continue;
+    auto j = nlohmann::json::parse(p.summary_json, nullptr, false);
     if (j.is_object() && j.contains("fitness_N") && j["fitness_N"].is_number()) {
-      res.fitness = j["fitness_N"].get<double>();
-      res.outcome = "scored";
-      res.metrics = {{"lift_N", j["mean_force_N"][2].get<double>()},
-                     {"from_journaled_trial", static_cast<double>(prior.back().attempt)}};
-      if (log_) log_("rig: individual " + std::to_string(id) + ": scored by its journaled trial");
-      return res;
+      scored.push_back(std::move(j));
     }
+  }
+  auto result_of = [&] {
+    double fit = 0, lift = 0, spread = 0, lost = 0;
+    for (const auto& j : scored) {
+      fit += j["fitness_N"].get<double>();
+      lift += j["mean_force_N"][2].get<double>();
+      spread += j.value("spread_z_N", 0.0);
+      lost += j.value("samples_lost", 0.0);
+    }
+    const double n = static_cast<double>(scored.size());
+    double between = 0;
+    for (const auto& j : scored) between += std::pow(j["fitness_N"].get<double>() - fit / n, 2);
+    res.fitness = fit / n;
+    res.outcome = "scored";
+    res.metrics = {{"lift_N", lift / n},
+                   {"spread_fz_N", spread / n},
+                   {"repeat_sd_N", n > 1 ? std::sqrt(between / (n - 1)) : 0.0},
+                   {"trials", n},
+                   {"samples_lost", lost},
+                   {"table_scale", b.scale},
+                   {"table_clamped_samples", static_cast<double>(b.clamped_samples)},
+                   {"table_period_s", b.period_s}};
+    return res;
+  };
+  if (static_cast<int>(scored.size()) >= cfg_.repeats) {
+    if (log_) log_("rig: individual " + std::to_string(id) + ": scored by its journaled trials");
+    return result_of();
   }
   for (int transient = 0;;) {
     ensure_session();
@@ -192,20 +217,10 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
                                     channel_limits(cfg_.limits), cfg_.sleep_cooldown);
     record(id, t, b);
     if (t.outcome == TrialOutcome::scored) {
-      res.fitness = t.fitness_N;
-      res.outcome = "scored";
-      res.metrics = {{"lift_N", t.mean_force_N[2]},
-                     {"mean_fx_N", t.mean_force_N[0]},
-                     {"mean_fy_N", t.mean_force_N[1]},
-                     {"peak_fz_N", t.peak_force_N[2]},
-                     {"spread_fz_N", t.spread_z_N},
-                     {"lateral_N", t.lateral_N},
-                     {"samples_lost", static_cast<double>(t.samples_lost)},
-                     {"duty", t.duty},
-                     {"table_scale", b.scale},
-                     {"table_clamped_samples", static_cast<double>(b.clamped_samples)},
-                     {"table_period_s", b.period_s}};
-      return res;
+      scored.push_back(nlohmann::json::parse(summary_json(t, b)));
+      if (static_cast<int>(scored.size()) >= cfg_.repeats) return result_of();
+      transient = 0;
+      continue;
     }
     if (t.pause_run) {
       if (t.fault == proto::FaultCode::over_force) {

@@ -46,6 +46,7 @@ struct RigEvaluatorConfig {
   fw::Config base;                       // force limits, watchdog, sample rate (limits on top)
   SessionOptions session;
   int attempts = 3;                      // transient aborts per evaluation before pausing
+  int repeats = 1;                       // scored trials per genome; the fitness is their mean
   std::vector<std::chrono::milliseconds> backoff = {std::chrono::milliseconds(200),
                                                     std::chrono::milliseconds(500),
                                                     std::chrono::milliseconds(1000),

@@ -1,0 +1,131 @@
+// The rig evaluator in-process: the simulated rig on a real pty in a thread, a journal on disk.
+// Repeats averaged, every trial journaled before its result, refusals without a trial, and a
+// limits file for another rig refused before anything moves.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "evolve/ga.hpp"
+#include "rig/pty_endpoint.hpp"
+#include "rig/rig_evaluator.hpp"
+#include "rig/sim_rig.hpp"
+
+namespace orni::rig {
+namespace {
+
+namespace fs = std::filesystem;
+constexpr double kSpeed = 4.0;
+
+class RigEvaluatorTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("orni_rigeval_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    endpoint_ = PtyEndpoint::open(PtyFraming::cobs);
+    sim_ = std::make_unique<SimRig>(default_sim_rig("direct-sine"), *endpoint_);
+    runner_ = std::thread([this] { sim_->run(kSpeed); });
+  }
+  void TearDown() override {
+    sim_->request_stop();
+    runner_.join();
+    fs::remove_all(dir_);
+  }
+  RigEvaluatorConfig config(std::uint32_t rig_id = 1) {
+    RigEvaluatorConfig c;
+    c.link_spec = endpoint_->host_spec();
+    c.pattern = evolve::PatternKind::sine;
+    c.ranges.amplitude_max = 3;
+    c.ranges.freq_min_hz = 4;
+    c.ranges.freq_max_hz = 5;
+    c.map = default_channel_map(true);
+    c.limits.rig_id = rig_id;
+    c.limits.tick_us = 1000;
+    c.limits.calibrated_utc = "2026-12-14T00:00:00Z";
+    for (auto& ch : c.limits.channel) ch.limits = {1150, 1850, 1500, 4800};
+    c.limits_path = "test-limits.toml";
+    c.base = default_trial_base();
+    c.session.time_scale = kSpeed;
+    c.sleep_cooldown = false;
+    return c;
+  }
+  evolve::Journal journal_with(int n) {
+    evolve::Journal j = evolve::Journal::create((dir_ / "run.db").string(), {}, 1);
+    evolve::GaConfig ga;
+    ga.population = n;
+    j.add_generation(evolve::initial_population(ga, 7, 1, 0));
+    return j;
+  }
+  fs::path dir_;
+  std::unique_ptr<PtyEndpoint> endpoint_;
+  std::unique_ptr<SimRig> sim_;
+  std::thread runner_;
+};
+
+TEST_F(RigEvaluatorTest, RepeatsAreAveragedAndEveryTrialIsJournaled) {
+  evolve::Journal j = journal_with(10);
+  RigEvaluatorConfig c = config();
+  c.repeats = 2;
+  RigEvaluator ev(c, &j);
+  const evolve::Genome g{{-0.5, 0.2, -0.8, -0.3, -1, 0, 0.0}};
+  const std::int64_t ids[] = {0};
+  ev.about_to_evaluate(ids);
+  const auto r = ev.evaluate(std::span<const evolve::Genome>(&g, 1));
+  ASSERT_EQ(r.size(), 1u);
+  ASSERT_TRUE(r[0].ok) << r[0].reason;
+  const auto trials = j.trials(0);
+  ASSERT_EQ(trials.size(), 2u);
+  EXPECT_EQ(trials[0].attempt, 1);
+  EXPECT_EQ(trials[1].attempt, 2);
+  double sum = 0;
+  for (const auto& t : trials) {
+    EXPECT_EQ(t.outcome, "scored");
+    EXPECT_FALSE(t.table.empty());
+    EXPECT_GT(t.samples.size(), 18u * 1000u);  // raw samples of the whole trial
+    sum += nlohmann::json::parse(t.summary_json)["fitness_N"].get<double>();
+  }
+  EXPECT_NEAR(r[0].fitness, sum / 2, 1e-12);
+  // Evaluated again (a resume after the results were lost): the journaled trials are used,
+  // nothing is measured twice.
+  ev.about_to_evaluate(ids);
+  const auto again = ev.evaluate(std::span<const evolve::Genome>(&g, 1));
+  EXPECT_EQ(j.trials(0).size(), 2u);
+  EXPECT_NEAR(again[0].fitness, r[0].fitness, 1e-12);
+}
+
+TEST_F(RigEvaluatorTest, ARefusedTableIsAFailedResultWithoutATrial) {
+  evolve::Journal j = journal_with(10);
+  RigEvaluatorConfig c = config();
+  c.ranges.amplitude_max = 40;  // far beyond the servos
+  c.ranges.freq_min_hz = 0.5;
+  c.ranges.freq_max_hz = 1;
+  RigEvaluator ev(c, &j);
+  const evolve::Genome g{{1, 0, 1, 0, 1, 0, -1}};
+  const std::int64_t ids[] = {1};
+  ev.about_to_evaluate(ids);
+  const auto r = ev.evaluate(std::span<const evolve::Genome>(&g, 1));
+  EXPECT_FALSE(r[0].ok);
+  EXPECT_EQ(r[0].outcome, "refused");
+  EXPECT_NE(r[0].reason.find("is outside 1150..1850 us"), std::string::npos) << r[0].reason;
+  ASSERT_EQ(j.trials(1).size(), 1u);
+  EXPECT_EQ(j.trials(1)[0].outcome, "refused");
+  EXPECT_EQ(ev.session(), nullptr);  // the rig was not even contacted
+}
+
+TEST_F(RigEvaluatorTest, LimitsForAnotherRigPauseBeforeAnythingMoves) {
+  RigEvaluator ev(config(9), nullptr);
+  const evolve::Genome g{{-0.5, 0.2, -0.8, -0.3, -1, 0, 0.0}};
+  try {
+    ev.evaluate(std::span<const evolve::Genome>(&g, 1));
+    FAIL() << "ran with another rig's limits";
+  } catch (const RigPause& e) {
+    EXPECT_STREQ(e.what(), "test-limits.toml: is for rig 9, but this is rig 1");
+  }
+  EXPECT_FALSE(sim_->core().limits_valid());
+}
+
+}  // namespace
+}  // namespace orni::rig
