@@ -16,3 +16,8 @@ target_link_libraries(bench_firmware PRIVATE benchmark::benchmark_main)
 add_executable(bench_rig bench_rig.cpp)
 target_link_libraries(bench_rig PRIVATE orni_rig benchmark::benchmark orni_warnings)
 target_link_libraries(bench_rig PRIVATE benchmark::benchmark_main)
+
+# Host overhead per rig trial and the longest heartbeat gap under load.
+add_executable(bench_trial bench_trial.cpp)
+target_link_libraries(bench_trial PRIVATE orni_rig benchmark::benchmark orni_warnings)
+target_link_libraries(bench_trial PRIVATE benchmark::benchmark_main)
