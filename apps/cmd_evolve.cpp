@@ -88,6 +88,18 @@ int run_evolve(const EvolveArgs& a) {
     throw UsageError("--link, --limits, --seed-from, --table-policy, --time-scale, --repeats and "
                      "--measure-cycles need --backend rig");
   }
+  // A new rig run's settings are checked before its journal exists: a bad flag leaves nothing.
+  if (a.resume.empty() && a.backend == "rig") {
+    if (a.link.empty()) throw UsageError("--backend rig needs --link");
+    if (a.limits.empty()) throw UsageError("--backend rig needs --limits (orni calibrate servos)");
+    try {
+      drivers::parse_link_spec(a.link);
+      rig::load_limits(a.limits);
+      if (!a.table_policy.empty()) rig::table_policy_from_string(a.table_policy);
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(e.what());
+    }
+  }
   if (!a.resume.empty()) {
     if (!a.overrides.empty() || a.generations || a.population) {
       throw UsageError("--resume continues the journal's own config; drop --set/--generations/"

@@ -177,3 +177,19 @@ TEST_F(Cli, RigSimCannotCreateItsLogAndSaysSo) {
   EXPECT_NE(r.err.find("cannot create the session log"), std::string::npos) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
 }
+
+// ---- orni evolve --backend rig: refusals before anything is written ---------------------------
+
+TEST_F(Cli, RigBackendFlagsAreCheckedBeforeAnythingIsWritten) {
+  const std::string out = " --out " + path("run");
+  expect_usage_error("evolve --backend rig --limits x.toml" + out, "--backend rig needs --link");
+  expect_usage_error("evolve --backend rig --link loopback" + out, "--backend rig needs --limits");
+  expect_usage_error("evolve --link serial:/dev/null@115200" + out, "need --backend rig");
+  expect_usage_error("evolve --backend lab" + out, "--backend lab is not sim or rig");
+  expect_usage_error("evolve --backend rig --link loopback --limits " + path("none.toml") + out,
+                     path("none.toml") + ": ");
+  write("bad.toml", "[rig]\nid = 1\n");
+  expect_usage_error("evolve --backend rig --link loopback --limits " + path("bad.toml") + out,
+                     path("bad.toml") + ": [rig] missing key 'tick_us'");
+  EXPECT_FALSE(fs::exists(path("run/run.db")));
+}
