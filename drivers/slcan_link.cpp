@@ -18,7 +18,9 @@
 namespace orni::drivers::detail {
 namespace {
 
-constexpr auto kReplyTimeout = std::chrono::milliseconds(500);
+// A real adapter answers in milliseconds; the margin is for a backlog of bus traffic queued ahead
+// of the reply (a pty holds about 20 KiB) on a loaded host.
+constexpr auto kReplyTimeout = std::chrono::milliseconds(2000);
 constexpr std::uint32_t kCanBitrate = 1000000;
 
 class SlcanLink final : public PortLink {

@@ -8,7 +8,7 @@ What it checks, in order:
      frames: state idle, our protocol version.
   2. It sends a heartbeat and the whole configuration (config_set ... commit), each answered by a
      config_value read-back with result 0 (ok) and the value sent.
-  3. The load-cell stream starts; its force on z is the ornithopter's weight (-0.050 kg * 9.81:
+  3. The load-cell stream starts (100 Hz); its force on z is the ornithopter's weight (-0.050 kg * 9.81:
      -490 mN, the simulated cell's true offsets and gain being the configured ones).
   4. SIGINT stops rig-sim with exit 0; the candump log loads with can.CanutilsLogReader, every
      frame decodes with canmatrix, and the log holds our heartbeat and config frames and the
@@ -129,7 +129,9 @@ def main():
             config += [(1, ch, 1000), (2, ch, 2000), (3, ch, 1500), (4, ch, 5000)]
         for ax, offset in enumerate((1200, -800, 3500)):
             config += [(10, ax, 1000), (11, ax, offset), (12, ax, 20000)]
-        config += [(20, 0, 500), (21, 0, 1000)]
+        # 100 Hz: python-can 4.1's slcan reader takes one byte per read() call, too slow for the
+        # 1 kHz stream on a loaded machine; interop, not throughput, is what is tested here.
+        config += [(20, 0, 500), (21, 0, 100)]
         for i, (key, index, value) in enumerate(config):
             commit = 1 if i == len(config) - 1 else 0
             bus.send(dbc.encode("config_set", key=key, index=index, value=value, commit=commit))
@@ -143,9 +145,9 @@ def main():
 
         # 3. The stream: the weight on z.
         forces = []
-        deadline = time.monotonic() + 3.0
+        deadline = time.monotonic() + 6.0
         last_hb = time.monotonic()
-        while len(forces) < 300 and time.monotonic() < deadline:
+        while len(forces) < 150 and time.monotonic() < deadline:
             if time.monotonic() - last_hb > 0.05:
                 heartbeat()
                 last_hb = time.monotonic()
@@ -155,8 +157,8 @@ def main():
             name, values = dbc.decode(msg)
             if name == "loadcell":
                 forces.append(values["force_z_mN"])
-        if len(forces) < 300:
-            fail(f"only {len(forces)} loadcell frames in 3 s (1 kHz configured)")
+        if len(forces) < 150:
+            fail(f"only {len(forces)} loadcell frames in 6 s (100 Hz configured)")
         mean = sum(forces) / len(forces)
         if abs(mean - (-490.5)) > 15:
             fail(f"mean force_z {mean:.1f} mN, want the weight -490.5 mN")
