@@ -1,21 +1,30 @@
-// `orni rig-sim`: the simulated rig served on a link until Ctrl-C.
+// `orni rig-sim`: the simulated rig served on a link until Ctrl-C; with `--firmware qemu`, the
+// real MCU image booted in QEMU and bridged to that link.
+#include <atomic>
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <ctime>
 #include <memory>
 #include <string>
+#include <thread>
 
 #include "apps/commands.hpp"
 #include "drivers/link.hpp"
+#include "protocols/codec.hpp"
+#include "rig/link_bridge.hpp"
 #include "rig/pty_endpoint.hpp"
+#include "rig/qemu_board.hpp"
 #include "rig/sim_rig.hpp"
 
 namespace orni::app {
 namespace {
 
 rig::SimRig* g_rig = nullptr;
+std::atomic<bool> g_stop{false};
 
 extern "C" void on_stop_signal(int) {
+  g_stop.store(true);
   if (g_rig != nullptr) g_rig->request_stop();
 }
 
@@ -52,9 +61,123 @@ std::string default_log_path() {
   return buf;
 }
 
+// The rig's end of the link: a pty (COBS or an emulated SLCAN adapter) or a host driver link.
+// `connect` gets what a host connects with; `pty` the endpoint when it is one.
+std::unique_ptr<drivers::Link> open_rig_end(const RigSimArgs& a, rig::PtyEndpoint*& pty,
+                                            std::string& connect) {
+  pty = nullptr;
+  if (a.link == "pty" || a.link == "slcan-pty") {
+    auto ep = rig::PtyEndpoint::open(
+        a.link == "pty" ? rig::PtyFraming::cobs : rig::PtyFraming::slcan, a.pty_link);
+    pty = ep.get();
+    connect = ep->host_spec();
+    return ep;
+  }
+  if (a.link == "loopback") {
+    throw UsageError("--link loopback is in-process only (tests); use pty, slcan-pty, "
+                     "socketcan:IF, serial:PATH@BAUD or slcan:PATH");
+  }
+  try {
+    drivers::parse_link_spec(a.link);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(std::string("--link: ") + e.what());
+  }
+  connect = a.link;
+  return drivers::open_link(a.link);  // runtime_error: exit 1 with its one line
+}
+
+// --firmware qemu: the MCU image in QEMU's STM32F405, its USART1 bridged frame by frame to the
+// served link. State changes and faults are printed from the status and fault frames it sends.
+int run_rig_sim_qemu(const RigSimArgs& a) {
+  if (a.list || a.preset != "direct-sine" || !a.preset_overrides.empty() ||
+      !a.rig_settings.empty() || a.stops_seed != 0 || a.speed != 1.0) {
+    throw UsageError("--firmware qemu runs the MCU image on its own: --preset, --set, --rig, "
+                     "--stops-seed, --speed and --list belong to the simulated stand");
+  }
+  rig::PtyEndpoint* pty = nullptr;
+  std::string connect;
+  std::unique_ptr<drivers::Link> link = open_rig_end(a, pty, connect);
+
+  rig::QemuBoardOptions opt;
+  opt.image = a.image;
+  rig::QemuBoard board(opt);  // runtime_error: exit 1 with its one line
+  std::unique_ptr<drivers::Link> usart = board.take_link();
+
+  const std::string log_path = a.log.empty() ? default_log_path() : a.log;
+  rig::CandumpLog log(log_path, a.log_iface);
+  std::printf("rig-sim: MCU image %s in qemu-system-arm -M netduinoplus2 (pid %d), ready %.2f s "
+              "after launch\n",
+              board.image().c_str(), static_cast<int>(board.pid()),
+              static_cast<double>(board.boot_time().count()) * 1e-6);
+  std::printf("rig-sim: session log %s\n", log_path.c_str());
+  std::printf("rig-sim: connect with %s\n", connect.c_str());
+  std::fflush(stdout);
+
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto t_s = [t0] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  proto::State last_state = proto::State::idle;
+  proto::FaultCode last_fault = proto::FaultCode::none;
+  using Dir = rig::LinkBridge::Direction;
+  rig::LinkBridge bridge(*usart, *link, &log, [&](Dir d, const proto::Frame& f) {
+    if (d != Dir::rig_to_host) return;
+    proto::msg::status st{};
+    if (f.id != static_cast<std::uint16_t>(proto::msg::status::kId) ||
+        proto::decode(f, st) != proto::Reject::ok) {
+      return;
+    }
+    const auto s = static_cast<proto::State>(st.state);
+    const auto fc = static_cast<proto::FaultCode>(st.fault_code);
+    if (fc != proto::FaultCode::none && fc != last_fault) {
+      std::printf("rig-sim: t=%.3f s fault %s\n", t_s(), fault_name(fc));
+    }
+    if (s != last_state) {
+      std::printf("rig-sim: t=%.3f s %s -> %s\n", t_s(), state_name(last_state), state_name(s));
+    }
+    std::fflush(stdout);
+    last_state = s;
+    last_fault = fc;
+  });
+
+  g_stop.store(false);
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGTERM, on_stop_signal);
+  int status = 0;
+  while (!g_stop.load()) {
+    if (a.duration_s > 0 && t_s() >= a.duration_s) break;
+    if (!board.running() || !usart->up()) {
+      std::fprintf(stderr, "orni: rig-sim: QEMU %s\n", board.exit_description().c_str());
+      status = 1;
+      break;
+    }
+    if (bridge.done()) {
+      std::printf("rig-sim: t=%.3f s the served link went down\n", t_s());
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  bridge.stop();
+  board.stop();
+  log.flush();
+  std::printf("rig-sim: stopped after %.3f s: %llu frames to the host, %llu to the board, %llu "
+              "decode errors on the served link, %llu from the board; %llu lines logged\n",
+              t_s(), static_cast<unsigned long long>(bridge.forwarded(Dir::rig_to_host)),
+              static_cast<unsigned long long>(bridge.forwarded(Dir::host_to_rig)),
+              static_cast<unsigned long long>(link->stats().decode_errors),
+              static_cast<unsigned long long>(usart->stats().decode_errors),
+              static_cast<unsigned long long>(log.lines()));
+  return status;
+}
+
 }  // namespace
 
 int run_rig_sim(const RigSimArgs& a) {
+  if (a.firmware == "qemu") return run_rig_sim_qemu(a);
+  if (a.firmware != "core") throw UsageError("--firmware: core or qemu, not '" + a.firmware + "'");
+  if (!a.image.empty()) throw UsageError("--image is for --firmware qemu");
   rig::SimRigConfig cfg;
   try {
     cfg = rig::default_sim_rig(a.preset);
@@ -77,27 +200,9 @@ int run_rig_sim(const RigSimArgs& a) {
   }
 
   // The rig's end of the link.
-  std::unique_ptr<drivers::Link> link;
   rig::PtyEndpoint* pty = nullptr;
   std::string connect;
-  if (a.link == "pty" || a.link == "slcan-pty") {
-    auto ep = rig::PtyEndpoint::open(
-        a.link == "pty" ? rig::PtyFraming::cobs : rig::PtyFraming::slcan, a.pty_link);
-    pty = ep.get();
-    connect = ep->host_spec();
-    link = std::move(ep);
-  } else if (a.link == "loopback") {
-    throw UsageError("--link loopback is in-process only (tests); use pty, slcan-pty, "
-                     "socketcan:IF, serial:PATH@BAUD or slcan:PATH");
-  } else {
-    try {
-      drivers::parse_link_spec(a.link);
-    } catch (const std::invalid_argument& e) {
-      throw UsageError(std::string("--link: ") + e.what());
-    }
-    link = drivers::open_link(a.link);  // runtime_error: exit 1 with its one line
-    connect = a.link;
-  }
+  std::unique_ptr<drivers::Link> link = open_rig_end(a, pty, connect);
 
   const std::string log_path = a.log.empty() ? default_log_path() : a.log;
   rig::CandumpLog log(log_path, a.log_iface);

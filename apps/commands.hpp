@@ -52,6 +52,8 @@ struct RigSimArgs {
   std::string log;                   // candump session log; default rig-sim-DATE.log
   std::string log_iface = "orni0";
   bool list = false;                 // print every --rig setting and exit
+  std::string firmware = "core";     // core: fw::Core on the simulated stand; qemu: the MCU image
+  std::string image;                 // --firmware qemu: the image; default QemuBoard's
 };
 int run_rig_sim(const RigSimArgs& a);
 int run_replay(const std::string& best_json, const std::string& out);

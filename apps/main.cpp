@@ -216,6 +216,12 @@ int main(int argc, char** argv) {
   rigsim->add_option("--log", ra.log, "candump session log (default rig-sim-DATE.log)");
   rigsim->add_option("--log-iface", ra.log_iface, "interface name in the log (default orni0)");
   rigsim->add_flag("--list", ra.list, "print every --rig setting with its value and exit");
+  rigsim->add_option("--firmware", ra.firmware,
+                     "core: the firmware core on the simulated stand (default); qemu: the real "
+                     "MCU image in QEMU's emulated STM32F405")
+      ->check(CLI::IsMember({"core", "qemu"}));
+  rigsim->add_option("--image", ra.image,
+                     "--firmware qemu: the MCU image (default: the build's, or $ORNI_MCU_IMAGE)");
 
   try {
     app.parse(argc, argv);

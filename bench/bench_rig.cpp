@@ -4,16 +4,25 @@
 // waits for the config_value, through the same drivers:: links `orni` uses. The stream the rig
 // sends meanwhile (load cell and servo frames at 1 kHz, status at 10 Hz) shares the link, as on a
 // real session. Reports p50, p99 and max in microseconds.
+//
+// The MCU image in QEMU (rig::QemuBoard; skipped without an image): boot to the ready frame, the
+// same round trip over the emulated USART1 with the stream at 100 Hz (what the conformance
+// tests configure), and a full 512 x 3 table upload (host -> board throughput).
 #include <benchmark/benchmark.h>
 
+#include <sys/stat.h>
+
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <thread>
 #include <vector>
 
 #include "drivers/link.hpp"
+#include "firmware/core.hpp"
 #include "protocols/codec.hpp"
 #include "rig/pty_endpoint.hpp"
+#include "rig/qemu_board.hpp"
 #include "rig/sim_rig.hpp"
 
 namespace {
@@ -34,8 +43,8 @@ bool await_value(drivers::Link& host, std::uint8_t key, std::chrono::millisecond
   return false;
 }
 
-void configure_stream(drivers::Link& host) {
-  // The whole configuration, so the rig streams load-cell and servo frames at 1 kHz.
+void configure_stream(drivers::Link& host, std::int32_t rate_hz = 1000) {
+  // The whole configuration, so the rig streams load-cell and servo frames at rate_hz.
   using K = proto::ConfigKey;
   struct Set { K key; std::uint8_t index; std::int32_t value; };
   std::vector<Set> sets;
@@ -51,7 +60,7 @@ void configure_stream(drivers::Link& host) {
     sets.push_back({K::force_limit_mN, a, 30000});
   }
   sets.push_back({K::watchdog_timeout_ms, 0, 5000});
-  sets.push_back({K::sample_rate_hz, 0, 1000});
+  sets.push_back({K::sample_rate_hz, 0, rate_hz});
   for (std::size_t i = 0; i < sets.size(); ++i) {
     msg::config_set s;
     s.key = static_cast<std::uint8_t>(sets[i].key);
@@ -61,6 +70,17 @@ void configure_stream(drivers::Link& host) {
     host.send(proto::encode(s));
     await_value(host, s.key, std::chrono::milliseconds(500));
   }
+}
+
+struct Percentiles {
+  double p50 = 0, p99 = 0, max = 0;
+};
+Percentiles percentiles(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  auto pct = [&](double p) {
+    return v[std::min(v.size() - 1, static_cast<std::size_t>(p * static_cast<double>(v.size())))];
+  };
+  return {pct(0.5), pct(0.99), v.back()};
 }
 
 void round_trip(benchmark::State& state, rig::PtyFraming framing) {
@@ -117,5 +137,107 @@ void BM_PtyRoundTripSerial(benchmark::State& state) { round_trip(state, rig::Pty
 void BM_PtyRoundTripSlcan(benchmark::State& state) { round_trip(state, rig::PtyFraming::slcan); }
 BENCHMARK(BM_PtyRoundTripSerial)->Iterations(3000)->UseRealTime()->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_PtyRoundTripSlcan)->Iterations(3000)->UseRealTime()->Unit(benchmark::kMicrosecond);
+
+bool have_image(benchmark::State& state) {
+  struct stat st{};
+  const std::string image = rig::QemuBoard::default_image();
+  if (::stat(image.c_str(), &st) == 0) return true;
+  state.SkipWithError(("no MCU image at " + image).c_str());
+  return false;
+}
+
+// Launch of qemu-system-arm to the firmware's ready status frame on USART1.
+void BM_QemuBoot(benchmark::State& state) {
+  if (!have_image(state)) return;
+  std::vector<double> connect_ms, ready_ms;
+  for (auto _ : state) {
+    rig::QemuBoard board;
+    connect_ms.push_back(static_cast<double>(board.connect_time().count()) * 1e-3);
+    ready_ms.push_back(static_cast<double>(board.boot_time().count()) * 1e-3);
+  }
+  const Percentiles c = percentiles(connect_ms), r = percentiles(ready_ms);
+  state.counters["connect_p50_ms"] = c.p50;
+  state.counters["ready_p50_ms"] = r.p50;
+  state.counters["ready_max_ms"] = r.max;
+}
+BENCHMARK(BM_QemuBoot)->Iterations(10)->UseRealTime()->Unit(benchmark::kMillisecond);
+
+// config_get -> config_value over the emulated USART1, the stream at 100 Hz.
+void BM_QemuRoundTrip(benchmark::State& state) {
+  if (!have_image(state)) return;
+  rig::QemuBoard board;
+  auto host = board.take_link();
+  configure_stream(*host, 100);
+  std::vector<double> us;
+  std::uint64_t lost = 0;
+  msg::config_get get;
+  get.key = static_cast<std::uint8_t>(proto::ConfigKey::rig_id);
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    host->send(proto::encode(get));
+    const bool ok = await_value(*host, get.key, std::chrono::milliseconds(500));
+    const auto t1 = std::chrono::steady_clock::now();
+    if (!ok) {
+      ++lost;
+      continue;
+    }
+    us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+  }
+  if (us.empty()) {
+    state.SkipWithError("no round trip completed");
+    return;
+  }
+  const Percentiles p = percentiles(us);
+  state.counters["p50_us"] = p.p50;
+  state.counters["p99_us"] = p.p99;
+  state.counters["max_us"] = p.max;
+  state.counters["lost"] = static_cast<double>(lost);
+}
+BENCHMARK(BM_QemuRoundTrip)->Iterations(1000)->UseRealTime()->Unit(benchmark::kMicrosecond);
+
+// A full table (512 samples x 3 channels, 514 frames, ~7.7 kB) to its table_ack: host -> board
+// throughput of the emulated USART.
+void BM_QemuTableUpload(benchmark::State& state) {
+  if (!have_image(state)) return;
+  rig::QemuBoard board;
+  auto host = board.take_link();
+  configure_stream(*host, 100);
+  std::vector<std::array<std::uint16_t, 3>> t(fw::kMaxTableSamples, {1500, 1500, 1500});
+  const auto crc = fw::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
+                                   fw::kMaxTableSamples, 3);
+  std::size_t bytes = 0;
+  std::uint64_t failed = 0;
+  for (auto _ : state) {
+    const std::uint64_t sent0 = host->stats().bytes_sent;
+    msg::table_begin b{};
+    b.samples = fw::kMaxTableSamples;
+    b.channels = 3;
+    b.tick_us = 1000;
+    host->send(proto::encode(b));
+    for (std::uint16_t k = 0; k < fw::kMaxTableSamples; ++k) {
+      host->send(proto::encode(msg::table_data{k, t[k][0], t[k][1], t[k][2]}));
+    }
+    host->send(proto::encode(msg::table_end{crc, fw::kMaxTableSamples}));
+    bool acked = false;
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    while (!acked && std::chrono::steady_clock::now() < deadline) {
+      auto f = host->receive(std::chrono::milliseconds(5));
+      msg::table_ack a{};
+      if (f && f->id == static_cast<std::uint16_t>(proto::MessageId::table_ack) &&
+          proto::decode(*f, a) == proto::Reject::ok) {
+        acked = true;
+        failed += a.result != 0;
+      }
+    }
+    failed += !acked;
+    bytes = static_cast<std::size_t>(host->stats().bytes_sent - sent0);
+  }
+  state.counters["bytes"] = static_cast<double>(bytes);
+  state.counters["bytes_per_s"] =
+      benchmark::Counter(static_cast<double>(bytes) * static_cast<double>(state.iterations()),
+                         benchmark::Counter::kIsRate);
+  state.counters["failed"] = static_cast<double>(failed);
+}
+BENCHMARK(BM_QemuTableUpload)->Iterations(5)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 }  // namespace

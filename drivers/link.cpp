@@ -9,6 +9,8 @@ namespace orni::drivers {
 
 Link::~Link() = default;
 
+bool Link::send_bytes(const std::uint8_t*, std::size_t) { return false; }
+
 namespace {
 
 constexpr std::uint32_t kBauds[] = {1200,   1800,   2400,    4800,    9600,    19200,
@@ -57,6 +59,40 @@ void parse_path_baud(const std::string& spec, std::string_view rest, bool baud_r
   }
 }
 
+constexpr const char* kExpected =
+    "expected loopback, serial:PATH@BAUD, slcan:PATH[@BAUD], socketcan:IF, tcp:HOST:PORT or "
+    "unix:PATH";
+
+// "HOST:PORT", "[V6ADDR]:PORT".
+void parse_host_port(const std::string& spec, std::string_view rest, LinkSpec& out) {
+  const auto colon = rest.rfind(':');
+  if (colon == std::string_view::npos) bad(spec, "missing port (tcp:HOST:PORT)");
+  std::string_view host = rest.substr(0, colon);
+  const std::string_view port = rest.substr(colon + 1);
+  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+  } else if (host.find(':') != std::string_view::npos) {
+    bad(spec, "an IPv6 address goes in brackets (tcp:[::1]:PORT)");
+  }
+  if (host.empty()) bad(spec, "missing host (tcp:HOST:PORT, e.g. tcp:127.0.0.1:5555)");
+  for (char c : host) {
+    if (c <= ' ' || c == '/' || c == '@' || c == '[' || c == ']') {
+      bad(spec, "bad host '" + std::string(host) + "'");
+    }
+  }
+  if (port.empty()) bad(spec, "missing port (tcp:HOST:PORT)");
+  std::uint32_t v = 0;
+  for (char c : port) {
+    if (c < '0' || c > '9' || v > 65535) {
+      bad(spec, "bad port '" + std::string(port) + "' (1..65535)");
+    }
+    v = v * 10 + static_cast<std::uint32_t>(c - '0');
+  }
+  if (v == 0 || v > 65535) bad(spec, "bad port '" + std::string(port) + "' (1..65535)");
+  out.path = std::string(host);
+  out.port = static_cast<std::uint16_t>(v);
+}
+
 }  // namespace
 
 const std::uint32_t* accepted_baud_rates(std::size_t& count) {
@@ -74,7 +110,7 @@ bool is_accepted_baud(std::uint32_t baud) {
 LinkSpec parse_link_spec(const std::string& spec) {
   LinkSpec out;
   const std::string_view s(spec);
-  if (s.empty()) bad(spec, "empty link spec; expected loopback, serial:PATH@BAUD, slcan:PATH[@BAUD] or socketcan:IF");
+  if (s.empty()) bad(spec, std::string("empty link spec; ") + kExpected);
   if (s == "loopback") {
     out.kind = LinkSpec::Kind::loopback;
     return out;
@@ -99,11 +135,19 @@ LinkSpec parse_link_spec(const std::string& spec) {
       }
     }
     out.path = std::string(rest);
+  } else if (scheme == "tcp") {
+    out.kind = LinkSpec::Kind::tcp;
+    parse_host_port(spec, rest, out);
+  } else if (scheme == "unix") {
+    out.kind = LinkSpec::Kind::unix_socket;
+    if (rest.empty()) bad(spec, "missing socket path (e.g. unix:/tmp/rig.sock)");
+    // sockaddr_un.sun_path holds 108 bytes including the NUL.
+    if (rest.size() > 107) bad(spec, "socket path longer than 107 characters");
+    out.path = std::string(rest);
   } else if (scheme == "loopback") {
     bad(spec, "loopback takes no arguments");
   } else {
-    bad(spec, "unknown scheme '" + std::string(scheme) +
-                  "'; expected loopback, serial:PATH@BAUD, slcan:PATH[@BAUD] or socketcan:IF");
+    bad(spec, "unknown scheme '" + std::string(scheme) + "'; " + kExpected);
   }
   return out;
 }
@@ -115,6 +159,8 @@ std::unique_ptr<Link> open_link(const std::string& spec) {
     case LinkSpec::Kind::serial: return detail::open_serial(ls.path, ls.baud);
     case LinkSpec::Kind::slcan: return detail::open_slcan(ls.path, ls.baud);
     case LinkSpec::Kind::socketcan: return detail::open_socketcan(ls.path);
+    case LinkSpec::Kind::tcp: return detail::open_tcp(ls.path, ls.port);
+    case LinkSpec::Kind::unix_socket: return detail::open_unix(ls.path);
   }
   throw std::invalid_argument("link '" + spec + "': unknown kind");
 }

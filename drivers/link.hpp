@@ -1,5 +1,7 @@
-// Host links to the rig: one Link interface over serial (COBS framing), SLCAN (Lawicel ASCII
-// over a serial port), SocketCAN (raw CAN socket) and an in-process loopback.
+// Host links to the rig: one Link interface over serial (COBS framing), a TCP or Unix-domain
+// stream socket (the same COBS framing: e.g. the emulated board's USART, which QEMU binds to a
+// socket), SLCAN (Lawicel ASCII over a serial port), SocketCAN (raw CAN socket) and an
+// in-process loopback.
 //
 // Threading: every Link is safe for one sender thread (send) and one receiver thread (receive)
 // at a time, concurrently; stats(), describe() and up() may be called from any thread.
@@ -55,14 +57,28 @@ class Link {
   virtual std::string describe() const = 0;
   // false once the link has failed (write error, EOF, cut); it does not come back up.
   virtual bool up() const = 0;
+  // Writes raw bytes to the wire as they are, bypassing the framing (counted in bytes_sent,
+  // not frames_sent): for tests and tools that must put malformed input on the wire (e.g.
+  // garbage COBS packets). Same thread rule as send(). Links over a byte stream (serial, tcp,
+  // unix, slcan) implement it; the others (loopback, socketcan) have no bytes and return false,
+  // as does a link that is down.
+  virtual bool send_bytes(const std::uint8_t* bytes, std::size_t n);
 };
 
 // Opens a link from a spec:
 //   loopback                 in-process; what is sent comes back to receive()
 //   serial:PATH@BAUD         COBS packets (protocols/framing.hpp), raw 8N1 at BAUD
+//   tcp:HOST:PORT            COBS packets on a TCP connection (client; TCP_NODELAY); an IPv6
+//                            HOST in brackets, tcp:[::1]:5555
+//   unix:PATH                COBS packets on a Unix-domain stream socket (client)
 //   slcan:PATH[@BAUD]        Lawicel SLCAN at 1 Mbit/s CAN; BAUD is the serial rate
 //                            (default 115200; irrelevant for USB CDC adapters)
 //   socketcan:IFNAME         raw CAN socket on IFNAME (e.g. can0, vcan0)
+// Socket links connect once, at open (no retry: a server that is not listening yet is a
+// runtime_error, e.g. "Connection refused"); the peer closing the connection takes the link
+// down, like EOF on a serial port. Bytes the peer sent before the connection are the peer's
+// business: QEMU's `-chardev socket,server=on,wait=on` holds the emulated board until a client
+// connects, so nothing it sends is lost (see rig/qemu_board.hpp).
 // Throws std::invalid_argument (malformed spec) or std::runtime_error (open failed).
 std::unique_ptr<Link> open_link(const std::string& spec);
 
@@ -72,10 +88,13 @@ bool is_accepted_baud(std::uint32_t baud);
 
 // A parsed link spec (exposed for tests and for --help texts).
 struct LinkSpec {
-  enum class Kind { loopback, serial, slcan, socketcan };
+  enum class Kind { loopback, serial, slcan, socketcan, tcp, unix_socket };
   Kind kind = Kind::loopback;
-  std::string path;         // device path (serial, slcan) or interface name (socketcan)
+  std::string path;         // device path (serial, slcan), interface name (socketcan), host
+                            // name or address (tcp; an IPv6 address without brackets), socket
+                            // path (unix_socket)
   std::uint32_t baud = 0;   // serial, slcan
+  std::uint16_t port = 0;   // tcp
 };
 // Throws std::invalid_argument with a one-line message naming what is wrong.
 LinkSpec parse_link_spec(const std::string& spec);

@@ -10,6 +10,8 @@
 namespace orni::drivers::detail {
 
 std::unique_ptr<Link> open_serial(const std::string& path, std::uint32_t baud);
+std::unique_ptr<Link> open_tcp(const std::string& host, std::uint16_t port);
+std::unique_ptr<Link> open_unix(const std::string& path);
 std::unique_ptr<Link> open_slcan(const std::string& path, std::uint32_t baud);
 std::unique_ptr<Link> open_socketcan(const std::string& ifname);
 

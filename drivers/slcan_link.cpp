@@ -13,6 +13,7 @@
 
 #include "drivers/links_impl.hpp"
 #include "drivers/port_link.hpp"
+#include "drivers/serial_port.hpp"
 #include "drivers/slcan_codec.hpp"
 
 namespace orni::drivers::detail {
@@ -23,15 +24,20 @@ namespace {
 constexpr auto kReplyTimeout = std::chrono::milliseconds(2000);
 constexpr std::uint32_t kCanBitrate = 1000000;
 
+std::string name_of(const std::string& path, std::uint32_t baud) {
+  return "slcan:" + path + "@" + std::to_string(baud);
+}
+
 class SlcanLink final : public PortLink {
  public:
   SlcanLink(const std::string& path, std::uint32_t baud)
-      : PortLink("slcan:" + path + "@" + std::to_string(baud), path, baud) {
-    port_.start([this](const std::uint8_t* p, std::size_t n) { on_bytes(p, n); },
-                [this] {
-                  rx_.close();
-                  reply_cv_.notify_all();
-                });
+      : PortLink(name_of(path, baud),
+                 std::make_unique<SerialPort>(name_of(path, baud), path, baud)) {
+    port_->start([this](const std::uint8_t* p, std::size_t n) { on_bytes(p, n); },
+                 [this] {
+                   rx_.close();
+                   reply_cv_.notify_all();
+                 });
     const std::string bitrate = "S" + std::to_string(slcan_bitrate_code(kCanBitrate)) + "\r";
     command("C\r", false);
     command(bitrate, true);
@@ -53,15 +59,15 @@ class SlcanLink final : public PortLink {
     const std::uint64_t errors_before = stats_.adapter_errors;
     lock.unlock();
     const std::string shown = cmd.substr(0, cmd.size() - 1);
-    if (!port_.write(reinterpret_cast<const std::uint8_t*>(cmd.data()), cmd.size())) {
+    if (!port_->write(reinterpret_cast<const std::uint8_t*>(cmd.data()), cmd.size())) {
       throw std::runtime_error(name_ + ": write of command " + shown + " failed");
     }
     lock.lock();
     stats_.bytes_sent += cmd.size();
     const bool replied = reply_cv_.wait_for(lock, kReplyTimeout, [&] {
-      return stats_.adapter_acks + stats_.adapter_errors != before || !port_.up();
+      return stats_.adapter_acks + stats_.adapter_errors != before || !port_->up();
     });
-    if (!port_.up()) throw std::runtime_error(name_ + ": adapter went away during open");
+    if (!port_->up()) throw std::runtime_error(name_ + ": adapter went away during open");
     if (!replied) {
       throw std::runtime_error(name_ + ": no reply from the adapter to " + shown + " within " +
                                std::to_string(kReplyTimeout.count()) + " ms");

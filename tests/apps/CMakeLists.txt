@@ -3,6 +3,9 @@ target_link_libraries(test_cli PRIVATE orni_app_support nlohmann_json::nlohmann_
   GTest::gtest_main)
 target_compile_definitions(test_cli PRIVATE ORNI_BINARY="$<TARGET_FILE:orni>")
 add_dependencies(test_cli orni)
+if(TARGET orni_mcu_image)
+  add_dependencies(test_cli orni_mcu_image)  # orni rig-sim --firmware qemu boots it
+endif()
 gtest_discover_tests(test_cli)
 
 add_executable(test_cli_evolve test_cli_evolve.cpp)

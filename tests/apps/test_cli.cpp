@@ -3,12 +3,18 @@
 #include <sys/wait.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <thread>
+
+#include "drivers/link.hpp"
+#include "protocols/codec.hpp"
+#include "rig/qemu_board.hpp"
 
 namespace {
 
@@ -192,4 +198,70 @@ TEST_F(Cli, RigBackendFlagsAreCheckedBeforeAnythingIsWritten) {
   expect_usage_error("evolve --backend rig --link loopback --limits " + path("bad.toml") + out,
                      path("bad.toml") + ": [rig] missing key 'tick_us'");
   EXPECT_FALSE(fs::exists(path("run/run.db")));
+}
+
+// ---- orni rig-sim --firmware qemu --------------------------------------------------------------
+
+TEST_F(Cli, RigSimFirmwareQemuRefusesWhatBelongsToTheSimulatedStand) {
+  expect_usage_error("rig-sim --firmware qemu --rig servo0.tau_s=0.01 --duration 0.1",
+                     "belong to the simulated stand");
+  expect_usage_error("rig-sim --firmware qemu --speed 2 --duration 0.1",
+                     "belong to the simulated stand");
+  expect_usage_error("rig-sim --image x.elf --duration 0.1", "--image is for --firmware qemu");
+  expect_usage_error("rig-sim --firmware fpga --duration 0.1", "--firmware");
+  const Result r = run("rig-sim --firmware qemu --image " + path("none.elf") + " --duration 0.1");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("no MCU image at " + path("none.elf")), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
+TEST_F(Cli, RigSimServesTheMcuImageInQemuOnAPty) {
+  const std::string image = orni::rig::QemuBoard::default_image();
+  if (!fs::exists(image)) {
+    const char* req = std::getenv("ORNI_REQUIRE_QEMU");
+    if (req != nullptr && std::string(req) == "1") FAIL() << "no MCU image at " << image;
+    GTEST_SKIP() << "no MCU image at " << image;
+  }
+  Result r{};
+  std::thread orni([&] {
+    r = run("rig-sim --firmware qemu --duration 3 --log " + path("q.log") + " --pty-link " +
+            path("board.pty"));
+  });
+  // The served pty: a host gets the board's answers through the bridge.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (!fs::exists(path("board.pty")) && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  std::int32_t rig_id = 0;
+  if (fs::exists(path("board.pty"))) {
+    auto link = orni::drivers::open_link("serial:" + path("board.pty") + "@1000000");
+    orni::proto::msg::config_get g{};
+    g.key = static_cast<std::uint8_t>(orni::proto::ConfigKey::rig_id);
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+    while (rig_id == 0 && std::chrono::steady_clock::now() < until) {
+      link->send(orni::proto::encode(g));
+      for (int i = 0; i < 20 && rig_id == 0; ++i) {
+        auto f = link->receive(std::chrono::milliseconds(10));
+        orni::proto::msg::config_value v{};
+        if (f && f->id == 0x220 && orni::proto::decode(*f, v) == orni::proto::Reject::ok) {
+          rig_id = v.value;
+        }
+      }
+    }
+  }
+  orni.join();
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(static_cast<std::uint32_t>(rig_id), 0x0F405001u) << "the board's rig_id via the pty";
+  EXPECT_NE(r.out.find("rig-sim: MCU image " + image), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("rig-sim: connect with serial:" + path("board.pty") + "@1000000"),
+            std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("rig-sim: stopped after"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(path("board.pty")));
+  // Both directions logged: the board's status (idle, no fault) and its config_value, the
+  // host's config_get.
+  const std::string log = slurp(path("q.log"));
+  EXPECT_NE(log.find(" orni0 110#00000"), std::string::npos) << log;
+  EXPECT_NE(log.find(" orni0 210#1F00"), std::string::npos) << log;
+  EXPECT_NE(log.find(" orni0 220#1F00"), std::string::npos) << log;
 }

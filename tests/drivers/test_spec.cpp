@@ -44,6 +44,23 @@ TEST(LinkSpec, ParsesEachGoodForm) {
   EXPECT_EQ(s.path, "can0");
   s = parse_link_spec("socketcan:vcan0");
   EXPECT_EQ(s.path, "vcan0");
+
+  s = parse_link_spec("tcp:127.0.0.1:5555");
+  EXPECT_EQ(s.kind, LinkSpec::Kind::tcp);
+  EXPECT_EQ(s.path, "127.0.0.1");
+  EXPECT_EQ(s.port, 5555);
+  s = parse_link_spec("tcp:rig-board.local:65535");
+  EXPECT_EQ(s.path, "rig-board.local");
+  EXPECT_EQ(s.port, 65535);
+  s = parse_link_spec("tcp:[::1]:1");
+  EXPECT_EQ(s.path, "::1");
+  EXPECT_EQ(s.port, 1);
+
+  s = parse_link_spec("unix:/tmp/orni-qemu-x/usart1.sock");
+  EXPECT_EQ(s.kind, LinkSpec::Kind::unix_socket);
+  EXPECT_EQ(s.path, "/tmp/orni-qemu-x/usart1.sock");
+  s = parse_link_spec("unix:rel@1:x");  // a path is anything
+  EXPECT_EQ(s.path, "rel@1:x");
 }
 
 TEST(LinkSpec, EveryAcceptedBaudParses) {
@@ -62,12 +79,24 @@ TEST(LinkSpec, EveryAcceptedBaudParses) {
 
 TEST(LinkSpec, EachBadFormThrowsAOneLineReason) {
   struct Case {
-    const char* spec;
+    std::string spec;
     const char* says;
   };
   const Case cases[] = {
       {"", "empty link spec"},
-      {"tcp:host:1", "unknown scheme 'tcp'"},
+      {"udp:host:1", "unknown scheme 'udp'"},
+      {"tcp:", "missing port"},
+      {"tcp:host", "missing port"},
+      {"tcp::5555", "missing host"},
+      {"tcp:host:", "missing port"},
+      {"tcp:host:0", "bad port '0'"},
+      {"tcp:host:65536", "bad port '65536'"},
+      {"tcp:host:99999999999", "bad port"},
+      {"tcp:host:http", "bad port 'http'"},
+      {"tcp:::1:5555", "in brackets"},
+      {"tcp:a b:5555", "bad host"},
+      {"unix:", "missing socket path"},
+      {"unix:/" + std::string(107, 'x'), "longer than 107"},
       {"Serial:/dev/x@115200", "unknown scheme 'Serial'"},
       {"/dev/ttyACM0", "unknown scheme"},
       {"loopback:x", "loopback takes no arguments"},

@@ -2,11 +2,22 @@
 # against the host's real drivers (and python-can's slcan client).
 add_executable(test_rig test_sim_rig.cpp test_session.cpp test_pty_endpoint.cpp
   test_socketcan_rig.cpp test_limits.cpp test_trial_table.cpp test_trial.cpp
-  test_rig_evaluator.cpp)
+  test_rig_evaluator.cpp test_link_bridge.cpp)
 target_link_libraries(test_rig PRIVATE orni_rig orni_warnings GTest::gtest_main)
 target_compile_definitions(test_rig PRIVATE
   ORNI_PYTHON_CAN_PEER="${CMAKE_CURRENT_SOURCE_DIR}/python_can_peer.py")
 gtest_discover_tests(test_rig)
+
+# Protocol conformance, one suite for two targets: the simulated rig on a pty and the real MCU
+# image booted in QEMU (rig::QemuBoard). The image is the orni_mcu_image target's when the ARM
+# toolchain is there (built first); ORNI_MCU_IMAGE overrides it. Without it the QEMU cases skip,
+# unless ORNI_REQUIRE_QEMU=1 (scripts/test.sh), which fails them.
+add_executable(test_conformance test_conformance.cpp)
+target_link_libraries(test_conformance PRIVATE orni_rig orni_warnings GTest::gtest_main)
+if(TARGET orni_mcu_image)
+  add_dependencies(test_conformance orni_mcu_image)
+endif()
+gtest_discover_tests(test_conformance PROPERTIES TIMEOUT 120)
 
 # python-can's slcan client against `orni rig-sim --link slcan-pty`, every frame through canmatrix
 # and rig.dbc; then the session's candump log through python-can's reader (Debian's python3).
