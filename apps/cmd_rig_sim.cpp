@@ -5,6 +5,7 @@
 #include <csignal>
 #include <cstdio>
 #include <ctime>
+#include <filesystem>
 #include <memory>
 #include <string>
 #include <thread>
@@ -187,6 +188,14 @@ int run_rig_sim(const RigSimArgs& a) {
       // Hidden stops 50..250 us inside the standard 1000..2000 us servo travel.
       rig::randomize_stops(cfg, a.stops_seed, 1000, 2000, 50, 250);
     }
+    cfg.flash_file = a.flash;
+    if (!a.flash.empty()) {
+      const std::filesystem::path f(a.flash);
+      const std::filesystem::path dir = f.has_parent_path() ? f.parent_path() : ".";
+      if (!std::filesystem::is_directory(dir)) {
+        throw std::invalid_argument("--flash: " + dir.string() + " is not a directory");
+      }
+    }
     rig::check_sim_rig(cfg);
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
@@ -212,6 +221,13 @@ int run_rig_sim(const RigSimArgs& a) {
   std::printf("rig-sim: rig %u, %s on the stand, tick %u us, %.3gx real time\n",
               cfg.identity.rig_id, cfg.preset.c_str(), cfg.identity.tick_us, a.speed);
   std::printf("rig-sim: session log %s\n", log_path.c_str());
+  if (!a.flash.empty()) {
+    const fw::StoredConfig sc = sim.core().stored_config();
+    std::printf("rig-sim: flash %s: %s\n", a.flash.c_str(),
+                sc == fw::StoredConfig::loaded    ? "stored configuration loaded"
+                : sc == fw::StoredConfig::invalid ? "invalid image ignored, unconfigured"
+                                                  : "nothing stored, unconfigured");
+  }
   std::printf("rig-sim: connect with %s\n", connect.c_str());
   std::fflush(stdout);
 

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "rig/calibrate.hpp"
 #include "sim/presets.hpp"
 
 namespace orni::app {
@@ -54,8 +55,37 @@ struct RigSimArgs {
   bool list = false;                 // print every --rig setting and exit
   std::string firmware = "core";     // core: fw::Core on the simulated stand; qemu: the MCU image
   std::string image;                 // --firmware qemu: the image; default QemuBoard's
+  std::string flash;                 // the firmware's configuration storage as a file
 };
 int run_rig_sim(const RigSimArgs& a);
+
+// `orni calibrate servos`, `orni calibrate loadcell`, `orni limits upload` (cmd_calibrate.cpp).
+struct CalibrateServosArgs {
+  std::string link;
+  std::string out;
+  std::string range;   // MIN:MAX; empty: the plan's
+  std::string rest;    // US or A,B,C; empty: the plan's
+  double speed_us_per_s = 0;  // for channels without feedback
+  double time_scale = 1.0;
+  bool dry_run = false;
+  rig::CalibrationPlan plan;
+};
+int run_calibrate_servos(CalibrateServosArgs a);
+
+struct CalibrateLoadcellArgs {
+  std::string link;
+  std::string limits;  // optional: commit with these limits, add [loadcell] to the file
+  double time_scale = 1.0;
+  rig::LoadcellPlan plan;
+};
+int run_calibrate_loadcell(const CalibrateLoadcellArgs& a);
+
+struct LimitsUploadArgs {
+  std::string link;
+  std::string limits;
+  double time_scale = 1.0;
+};
+int run_limits_upload(const LimitsUploadArgs& a);
 int run_replay(const std::string& best_json, const std::string& out);
 
 }  // namespace orni::app

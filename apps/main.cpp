@@ -222,6 +222,84 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"core", "qemu"}));
   rigsim->add_option("--image", ra.image,
                      "--firmware qemu: the MCU image (default: the build's, or $ORNI_MCU_IMAGE)");
+  rigsim->add_option("--flash", ra.flash,
+                     "keep the firmware's committed configuration in this file (the board's "
+                     "flash), so a restarted rig-sim keeps its calibration");
+
+  app::CalibrateServosArgs cs;
+  app::CalibrateLoadcellArgs cl;
+  app::LimitsUploadArgs lu;
+  auto* calibrate = app.add_subcommand("calibrate", "calibrate a rig: servo limits, load cell");
+  calibrate->require_subcommand(1);
+  auto* cal_servos = calibrate->add_subcommand(
+      "servos", "find each servo channel's safe travel and speed; write a limits file");
+  {
+    rig::CalibrationPlan& p = cs.plan;
+    cal_servos->add_option("--link", cs.link, "the rig (serial:PATH@BAUD, slcan:PATH, socketcan:IF)");
+    cal_servos->add_option("--out", cs.out, "the limits file to write (replaced whole, on success only)");
+    cal_servos->add_option("--range", cs.range, "absolute range MIN:MAX in us (default 1000:2000)");
+    cal_servos->add_option("--rest", cs.rest, "rest pulse, US or US0,US1,US2 (default mid-range)");
+    cal_servos->add_option("--step", p.step_us, "jog step outward, us (default 5)");
+    cal_servos->add_option("--jog-speed", p.jog_speed_us_per_s, "speed of a step, us/s (default 250)");
+    cal_servos->add_option("--move-speed", p.move_speed_us_per_s,
+                           "back to rest and within found travel, us/s (default 1000)");
+    cal_servos->add_option("--settle-ms", p.settle_ms, "settling after a step, ms (default 20)");
+    cal_servos->add_option("--average-ms", p.average_ms, "averaging at a step, ms (default 10)");
+    cal_servos->add_option("--force-threshold", p.force_threshold_N,
+                           "end of travel: force above the baseline, N (default 0.1)");
+    cal_servos->add_option("--follow-tolerance", p.follow_tolerance_us,
+                           "end of travel: measured off the commanded by, us (default 15)");
+    cal_servos->add_option("--margin", p.margin_us, "backed off from the end of travel, us (default 30)");
+    cal_servos->add_option("--speed-fraction", p.speed_fraction,
+                           "slew limit as a fraction of the measured speed (default 0.8)");
+    cal_servos->add_option("--speed", cs.speed_us_per_s,
+                           "speed of servos without position feedback, us/s (their datasheet)");
+    cal_servos->add_option("--ceiling-force", p.ceiling_force_N, "force ceiling, N (default 1)");
+    cal_servos->add_option("--ceiling-speed", p.ceiling_speed_us_per_s,
+                           "speed ceiling, us/s (default 10000)");
+    cal_servos->add_option("--ceiling-travel", p.ceiling_travel_us,
+                           "travel ceiling from rest, us (default 500)");
+    cal_servos->add_option("--search-trip", p.search_trip_force_N,
+                           "the firmware's force trip while searching, N (default 5)");
+    cal_servos->add_option("--step-trip", p.step_trip_force_N,
+                           "the firmware's force trip in the step responses, N (default 20)");
+    cal_servos->add_option("--sample-timeout-ms", p.sample_timeout_ms,
+                           "no load-cell sample this long aborts, ms (default 250)");
+    cal_servos->add_option("--jog-timeout-slack-ms", p.timeout_slack_ms,
+                           "a jog late by this much aborts, ms (default 500)");
+    cal_servos->add_option("--watchdog-ms", p.watchdog_timeout_ms,
+                           "heartbeat watchdog of a rig without configuration, ms (default 200)");
+    cal_servos->add_option("--gain", p.nominal_gain_uN_per_count,
+                           "load-cell gain of a rig without configuration, uN per count (default 1000)");
+    cal_servos->add_option("--time-scale", cs.time_scale,
+                           "rig seconds per second: a simulated rig run with --speed X (default 1)")
+        ->check(CLI::Range(0.01, 100.0));
+    cal_servos->add_flag("--dry-run", cs.dry_run, "print the plan and move nothing");
+  }
+  auto* cal_loadcell = calibrate->add_subcommand(
+      "loadcell", "tare, then a known mass on each axis: gains and zero into the rig");
+  cal_loadcell->add_option("--link", cl.link, "the rig (serial:PATH@BAUD, slcan:PATH, socketcan:IF)");
+  cal_loadcell->add_option("--mass-g", cl.plan.mass_g, "the calibration mass, g")->required();
+  cal_loadcell->add_option("--limits", cl.limits,
+                           "a limits file of this rig: committed with the gains if the rig has no "
+                           "configuration, and the calibration written into it");
+  cal_loadcell->add_option("--settle-ms", cl.plan.settle_ms, "settling after each step, ms (default 1000)");
+  cal_loadcell->add_option("--average-ms", cl.plan.average_ms, "averaging, ms (default 500)");
+  cal_loadcell->add_option("--zero-tolerance", cl.plan.zero_tolerance,
+                           "zero after removal, fraction of the mass's reading (default 0.02)");
+  cal_loadcell->add_option("--sample-timeout-ms", cl.plan.sample_timeout_ms,
+                           "no load-cell sample this long aborts, ms (default 250)");
+  cal_loadcell->add_option("--time-scale", cl.time_scale,
+                           "rig seconds per second: a simulated rig run with --speed X (default 1)")
+      ->check(CLI::Range(0.01, 100.0));
+  auto* limits = app.add_subcommand("limits", "limits files and the rig");
+  limits->require_subcommand(1);
+  auto* limits_upload = limits->add_subcommand(
+      "upload", "commit a limits file to its rig and check the rig's limits_crc32");
+  limits_upload->add_option("--link", lu.link, "the rig")->required();
+  limits_upload->add_option("--limits", lu.limits, "the limits file")->required();
+  limits_upload->add_option("--time-scale", lu.time_scale, "rig seconds per second (default 1)")
+      ->check(CLI::Range(0.01, 100.0));
 
   try {
     app.parse(argc, argv);
@@ -240,6 +318,9 @@ int main(int argc, char** argv) {
     if (*report) return app::run_report(report_db, report_out);
     if (*replay) return app::run_replay(replay_file, replay_out);
     if (*rigsim) return app::run_rig_sim(ra);
+    if (*cal_servos) return app::run_calibrate_servos(cs);
+    if (*cal_loadcell) return app::run_calibrate_loadcell(cl);
+    if (*limits_upload) return app::run_limits_upload(lu);
   } catch (const UsageError& e) {
     std::fprintf(stderr, "orni: %s\n", e.what());
     return 2;

@@ -53,6 +53,31 @@ void put_le32(std::uint8_t* p, std::uint32_t v) {
   p[3] = static_cast<std::uint8_t>(v >> 24);
 }
 
+std::uint32_t get_le32(const std::uint8_t* p) {
+  return std::uint32_t{p[0]} | std::uint32_t{p[1]} << 8 | std::uint32_t{p[2]} << 16 |
+         std::uint32_t{p[3]} << 24;
+}
+
+constexpr std::uint32_t kImageMagic = 0x434E524Fu;  // "ORNC" as little-endian bytes
+constexpr std::uint16_t kImageVersion = 1;
+constexpr std::size_t kImageCrcAt = kConfigImageBytes - 4;
+
+// The 23 values of a Config in image order (see kConfigImageBytes).
+template <class C, class F>
+void for_each_value(C& c, F f) {
+  for (auto& ch : c.channel) {
+    f(ch.min_pulse_us);
+    f(ch.max_pulse_us);
+    f(ch.rest_pulse_us);
+    f(ch.max_speed_us_per_s);
+  }
+  for (auto& v : c.gain_uN_per_count) f(v);
+  for (auto& v : c.offset_counts) f(v);
+  for (auto& v : c.force_limit_mN) f(v);
+  f(c.watchdog_timeout_ms);
+  f(c.sample_rate_hz);
+}
+
 bool channel_ok(const ChannelLimits& c) {
   return 500 <= c.min_pulse_us && c.min_pulse_us < c.rest_pulse_us &&
          c.rest_pulse_us < c.max_pulse_us && c.max_pulse_us <= 2500 && c.max_speed_us_per_s > 0;
@@ -169,6 +194,44 @@ std::uint32_t limits_crc32(const Config& config) {
   return proto::crc32(bytes, sizeof bytes);
 }
 
+void encode_config_image(const Config& config, const Identity& identity,
+                         std::uint8_t (&image)[kConfigImageBytes]) {
+  put_le32(image + 0, kImageMagic);
+  image[4] = static_cast<std::uint8_t>(kImageVersion);
+  image[5] = static_cast<std::uint8_t>(kImageVersion >> 8);
+  image[6] = static_cast<std::uint8_t>(kConfigImageBytes);
+  image[7] = static_cast<std::uint8_t>(kConfigImageBytes >> 8);
+  put_le32(image + 8, identity.rig_id);
+  put_le32(image + 12, identity.tick_us);
+  std::uint8_t* p = image + 16;
+  for_each_value(config, [&p](const std::int32_t& v) {
+    put_le32(p, static_cast<std::uint32_t>(v));
+    p += 4;
+  });
+  put_le32(image + kImageCrcAt, proto::crc32(image, kImageCrcAt));
+}
+
+bool decode_config_image(const std::uint8_t* image, std::size_t size, const Identity& identity,
+                         Config& config) {
+  if (image == nullptr || size < kConfigImageBytes) return false;
+  if (get_le32(image) != kImageMagic) return false;
+  if ((image[4] | image[5] << 8) != kImageVersion) return false;
+  if (static_cast<std::size_t>(image[6] | image[7] << 8) != kConfigImageBytes) return false;
+  if (get_le32(image + kImageCrcAt) != proto::crc32(image, kImageCrcAt)) return false;
+  if (get_le32(image + 8) != identity.rig_id || get_le32(image + 12) != identity.tick_us) {
+    return false;
+  }
+  Config c;
+  const std::uint8_t* p = image + 16;
+  for_each_value(c, [&p](std::int32_t& v) {
+    v = static_cast<std::int32_t>(get_le32(p));
+    p += 4;
+  });
+  if (validate_config(c, identity.tick_us) != Reject::ok) return false;
+  config = c;
+  return true;
+}
+
 std::uint32_t table_crc32(const std::uint16_t (*samples)[kChannels], std::uint16_t count,
                           std::uint8_t channels) {
   std::uint32_t crc = 0;
@@ -230,6 +293,27 @@ Core::Core(const Hal& hal, const Identity& identity)
     state_ = State::fault;
     fault_code_ = FaultCode::internal;
     action_ = Action::cut;
+    return;
+  }
+  // A configuration kept across a power cycle: used as if committed (the rig can arm after a
+  // reset without the host uploading it again, given heartbeats and a live load cell). An
+  // image that fails any check is ignored: the rig starts unconfigured.
+  if (hal_.load_config != nullptr) {
+    std::uint8_t image[kConfigImageBytes] = {};
+    if (hal_.load_config(hal_.ctx, image, sizeof image)) {
+      Config c;
+      if (decode_config_image(image, sizeof image, identity, c)) {
+        active_ = c;
+        pending_ = c;
+        limits_valid_ = true;
+        sample_period_us_ = 1000000u / static_cast<std::uint32_t>(active_.sample_rate_hz);
+        stored_config_ = StoredConfig::loaded;
+        stored_crc_known_ = true;
+        stored_crc_ = get_le32(image + kImageCrcAt);
+      } else {
+        stored_config_ = StoredConfig::invalid;
+      }
+    }
   }
 }
 
@@ -537,6 +621,8 @@ Reject Core::commit(std::uint32_t now) {
     upload_.slew = TableVerdict{};
     for (std::uint16_t k = 0; k < upload_.next; ++k) check_upload_sample(k);
   }
+  // Kept across power cycles: stored by step() once nothing is driven (see store_config).
+  if (hal_.store_config != nullptr) store_pending_ = true;
   send_event(EventCode::config_committed, 0, 0, now);
   return Reject::ok;
 }
@@ -747,7 +833,28 @@ void Core::step(std::uint32_t now) {
   if (state_ == State::running) advance_player(elapsed, now);
   if (state_ == State::armed) advance_jogs(dt, now);
   drive_outputs(dt);
+  // Persistence, before the streams: a committed configuration is stored only while nothing
+  // is driven, since programming flash can stall the MCU (a sector erase for up to seconds).
+  if (store_pending_ && (state_ == State::idle || state_ == State::fault) && !any_pulsing()) {
+    store_config();
+  }
   stream(elapsed);
+}
+
+void Core::store_config() {
+  store_pending_ = false;
+  std::uint8_t image[kConfigImageBytes];
+  encode_config_image(active_, Identity{rig_id_, tick_us_}, image);
+  const std::uint32_t crc = get_le32(image + kImageCrcAt);
+  // The same image again (a host uploading the same limits each session) costs no flash wear.
+  if (stored_crc_known_ && crc == stored_crc_) return;
+  if (hal_.store_config(hal_.ctx, image, sizeof image)) {
+    stored_crc_known_ = true;
+    stored_crc_ = crc;
+  } else {
+    ++store_failures_;
+    stored_crc_known_ = false;
+  }
 }
 
 void Core::sample_loadcell(std::uint32_t now) {

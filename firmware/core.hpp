@@ -56,6 +56,25 @@ Reject validate_config(const Config& config, std::uint32_t tick_us);
 // max_speed, each as a 32-bit little-endian integer (48 bytes).
 std::uint32_t limits_crc32(const Config& config);
 
+// The stored configuration (Hal::load_config / store_config), 112 bytes, little-endian:
+//   0 magic "ORNC", 4 u16 format version (1), 6 u16 length (112), 8 u32 rig_id, 12 u32 tick_us,
+//   16 23 x i32: per channel min, max, rest, max_speed (channel 0, 1, 2), gain x3, offset x3,
+//   force_limit x3, watchdog_timeout_ms, sample_rate_hz; 108 u32 CRC-32 (zlib) of bytes 0..107.
+inline constexpr std::size_t kConfigImageBytes = 112;
+void encode_config_image(const Config& config, const Identity& identity,
+                         std::uint8_t (&image)[kConfigImageBytes]);
+// True (and `config` set) only for an intact image of this rig and tick whose configuration
+// validate_config accepts.
+bool decode_config_image(const std::uint8_t* image, std::size_t size, const Identity& identity,
+                         Config& config);
+
+// What the Core found in storage at construction.
+enum class StoredConfig : std::uint8_t {
+  none,     // no storage, or nothing stored
+  loaded,   // a valid image: it is the active configuration
+  invalid,  // an image that failed its checks (CRC, magic, rig, tick, values): ignored
+};
+
 // The verdict on a waveform table.
 struct TableVerdict {
   Reject result = Reject::ok;
@@ -105,6 +124,9 @@ class Core {
   std::uint16_t loadcell_seq() const { return seq_; }
   Phase phase() const { return player_.phase; }
   std::uint32_t tick_us() const { return tick_us_; }
+  StoredConfig stored_config() const { return stored_config_; }
+  bool store_pending() const { return store_pending_; }
+  std::uint32_t store_failures() const { return store_failures_; }
 
  private:
   enum class Action : std::uint8_t { none, park, cut };
@@ -168,6 +190,7 @@ class Core {
   void advance_player(std::uint32_t elapsed_us, std::uint32_t now);
   void advance_jogs(std::uint32_t dt_us, std::uint32_t now);
   void drive_outputs(std::uint32_t dt_us);
+  void store_config();
   void stream(std::uint32_t elapsed_us);
 
   void player_targets();
@@ -194,6 +217,13 @@ class Core {
   Config pending_;
   bool limits_valid_ = false;
   std::uint32_t sample_period_us_ = 0;
+
+  // persistence: the active configuration is stored after a commit, once the rig is idle
+  StoredConfig stored_config_ = StoredConfig::none;
+  bool store_pending_ = false;
+  bool stored_crc_known_ = false;
+  std::uint32_t stored_crc_ = 0;  // CRC field of the image last stored or loaded
+  std::uint32_t store_failures_ = 0;
 
   // time
   bool stepped_ = false;

@@ -6,6 +6,7 @@
 // Freestanding: no heap, no exceptions, no RTTI; builds for the host and for the MCU.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 
 #include "protocols/rig.hpp"
@@ -30,6 +31,16 @@ struct Hal {
   // feedback (a servo's potentiometer tapped to an ADC). Returns false for a channel without
   // feedback. Null: no channel has any, and no servo_measured frame is ever sent.
   bool (*read_servo_us)(void* ctx, int channel, std::uint16_t* pulse_us) = nullptr;
+  // Persistent storage of the committed configuration (flash on the MCU, a file for the
+  // simulated rig), as one opaque image of `size` bytes (kConfigImageBytes, core.hpp) that
+  // carries its own CRC-32. Both null: no storage, every start is unconfigured.
+  // load_config: called once, from the Core constructor; copies the image last stored into
+  // `image` and returns true, or returns false when nothing is stored.
+  bool (*load_config)(void* ctx, std::uint8_t* image, std::size_t size) = nullptr;
+  // store_config: called from step() after a successful commit, only while the rig is idle
+  // (or faulted) with no servo pulsing, because programming flash may stall the MCU; returns
+  // false when the image could not be stored (counted: Core::store_failures()).
+  bool (*store_config)(void* ctx, const std::uint8_t* image, std::size_t size) = nullptr;
 };
 
 // What this rig is; fixed at construction.

@@ -1,5 +1,6 @@
 #include "rig/limits.hpp"
 
+#include <charconv>
 #include <cstdio>
 #include <sstream>
 #include <stdexcept>
@@ -54,6 +55,15 @@ std::array<std::int32_t, 3> need3(const toml::table& t, const std::string& key,
 }
 
 const char* kFoundBy[] = {"force", "feedback", "ceiling"};
+
+// The shortest text that reads back as the same double, as a TOML float ("0.8", "30.0").
+std::string toml_float(double v) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  std::string s(buf, r.ptr);
+  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
+  return s;
+}
 
 void check_found_by(const std::string& v, const std::string& path, const std::string& where) {
   for (const char* k : kFoundBy) {
@@ -170,13 +180,13 @@ std::string format_limits(const Limits& l) {
     o << "max_pulse_us = " << c.limits.max_pulse_us << "\n";
     o << "rest_pulse_us = " << c.limits.rest_pulse_us << "\n";
     o << "max_speed_us_per_s = " << c.limits.max_speed_us_per_s << "\n";
-    o << "margin_us = " << toml::value<double>(c.margin_us) << "\n";
-    o << "speed_fraction = " << toml::value<double>(c.speed_fraction) << "\n";
+    o << "margin_us = " << toml_float(c.margin_us) << "\n";
+    o << "speed_fraction = " << toml_float(c.speed_fraction) << "\n";
     o << "min_found_by = \"" << c.min_found_by << "\"\n";
     o << "max_found_by = \"" << c.max_found_by << "\"\n";
     o << "end_min_us = " << c.end_min_us << "\n";
     o << "end_max_us = " << c.end_max_us << "\n";
-    o << "measured_speed_us_per_s = " << toml::value<double>(c.measured_speed_us_per_s) << "\n";
+    o << "measured_speed_us_per_s = " << toml_float(c.measured_speed_us_per_s) << "\n";
   }
   if (l.loadcell) {
     const LoadCellCalibration& c = *l.loadcell;
@@ -185,7 +195,7 @@ std::string format_limits(const Limits& l) {
       << ", " << c.gain_uN_per_count[2] << "]\n";
     o << "offset_counts = [" << c.offset_counts[0] << ", " << c.offset_counts[1] << ", "
       << c.offset_counts[2] << "]\n";
-    o << "mass_g = " << toml::value<double>(c.mass_g) << "\n";
+    o << "mass_g = " << toml_float(c.mass_g) << "\n";
   }
   return o.str();
 }

@@ -220,6 +220,9 @@ void Session::handle(const proto::Frame& f) {
       msg::servo_measured m{};
       if (!decode_as(f, m)) break;
       measured_ = std::array<std::uint16_t, 3>{m.pulse0_us, m.pulse1_us, m.pulse2_us};
+      if (capturing_ && !samples_.empty() && samples_.back().seq == m.seq) {
+        samples_.back().measured_us = *measured_;
+      }
       break;
     }
     default:
@@ -563,7 +566,8 @@ bool Session::jog(std::uint8_t channel, std::uint16_t target_us, std::uint16_t s
         return true;
       }
     }
-    return rejection_of(id, since).has_value() || status_.state == State::fault || stop_.load();
+    return rejection_of(id, since).has_value() || status_.state == State::fault ||
+           !link_->up() || stop_.load();
   });
   if (auto why = rejection_of(id, since)) refused("the jog", *why);
   return done;
@@ -644,6 +648,12 @@ std::vector<RigSample> Session::take_samples() {
   std::lock_guard lock(mu_);
   std::vector<RigSample> out;
   out.swap(samples_);
+  // While capturing, the newest sample may still get its servo / servo_measured frames (they
+  // follow its loadcell frame): it stays until the next sample's frame has come.
+  if (capturing_ && !out.empty()) {
+    samples_.push_back(out.back());
+    out.pop_back();
+  }
   return out;
 }
 
@@ -660,8 +670,9 @@ std::optional<std::array<std::uint16_t, 3>> Session::measured_us() const {
 bool Session::wait_samples(std::size_t n, std::chrono::milliseconds timeout) {
   std::unique_lock lock(mu_);
   const std::uint64_t target = sample_no_ + n;
-  return cv_.wait_for(lock, host_time(timeout),
-                      [&] { return sample_no_ >= target || stop_.load(); }) &&
+  return cv_.wait_for(lock, host_time(timeout), [&] {
+           return sample_no_ >= target || !link_->up() || stop_.load();
+         }) &&
          sample_no_ >= target;
 }
 

@@ -57,6 +57,9 @@ struct RigSample {
   std::uint16_t seq = 0;
   std::array<std::int16_t, 3> force_mN = {0, 0, 0};
   std::array<std::uint16_t, 3> commanded_us = {0, 0, 0};  // 0: no servo frame for this seq
+  // Measured positions (servo_measured, every 10th seq): 0 for a channel without feedback and
+  // for the samples that carry none.
+  std::array<std::uint16_t, 3> measured_us = {0, 0, 0};
 };
 
 struct RigStatus {
@@ -127,7 +130,8 @@ class Session {
   void disarm();                // waits for idle
   void clear_fault();           // waits for idle
   void tare(std::uint16_t samples);  // waits for the tared event
-  // Moves one channel (armed), waits for jog_done or until `timeout`; false on timeout.
+  // Moves one channel (armed), waits for jog_done or until `timeout`; false on timeout, a
+  // fault or a lost link.
   bool jog(std::uint8_t channel, std::uint16_t target_us, std::uint16_t speed_us_per_s,
            std::chrono::milliseconds timeout);
   void run(std::uint16_t cycles, std::uint8_t ramp_in, std::uint8_t ramp_out);  // waits running
@@ -143,12 +147,15 @@ class Session {
   std::vector<RigFault> take_faults();
   std::vector<RigEvent> take_events();
 
-  // Stream capture: samples are kept from capture(true) until take_samples().
+  // Stream capture: samples are kept from capture(true) until take_samples(). While capturing,
+  // take_samples() returns every sample but the newest, which may still get its servo and
+  // servo_measured frames; after capture(false) it returns them all.
   void capture(bool on);
   std::vector<RigSample> take_samples();
   std::optional<RigSample> latest_sample() const;
   std::optional<std::array<std::uint16_t, 3>> measured_us() const;  // latest feedback, 0: none
-  // Waits until `n` samples have arrived since the call (or timeout); false on timeout.
+  // Waits until `n` samples have arrived since the call (or timeout); false on timeout or a
+  // lost link.
   bool wait_samples(std::size_t n, std::chrono::milliseconds timeout);
 
   SessionStats stats() const;

@@ -4,9 +4,12 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <fstream>
+#include <iterator>
 #include <stdexcept>
 #include <thread>
 
+#include "evolve/atomic_file.hpp"
 #include "sim/ode.hpp"
 
 namespace orni::rig {
@@ -290,6 +293,10 @@ SimRig::SimRig(SimRigConfig config, drivers::Link& link, CandumpLog* log)
   hal.transmit = &SimRig::hal_transmit;
   hal.estop_input = &SimRig::hal_estop;
   hal.read_servo_us = &SimRig::hal_read_servo;
+  if (!config_.flash_file.empty()) {
+    hal.load_config = &SimRig::hal_load_config;
+    hal.store_config = &SimRig::hal_store_config;
+  }
   core_ = std::make_unique<fw::Core>(hal, config_.identity);
 }
 
@@ -357,6 +364,30 @@ bool SimRig::hal_read_servo(void* ctx, int ch, std::uint16_t* pulse_us) {
   if (!self->config_.servo[static_cast<std::size_t>(ch)].feedback) return false;
   const double p = std::clamp(self->servo_position_us(ch), 1.0, 65535.0);
   *pulse_us = static_cast<std::uint16_t>(std::lround(p));
+  return true;
+}
+
+bool SimRig::hal_load_config(void* ctx, std::uint8_t* image, std::size_t size) {
+  auto* self = static_cast<SimRig*>(ctx);
+  std::ifstream in(self->config_.flash_file, std::ios::binary);
+  if (!in) return false;  // nothing stored yet
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (bytes.empty()) return false;
+  // Like erased flash, whatever the file does not hold reads as 0xFF.
+  for (std::size_t i = 0; i < size; ++i) {
+    image[i] = i < bytes.size() ? static_cast<std::uint8_t>(bytes[i]) : std::uint8_t{0xFF};
+  }
+  return true;
+}
+
+bool SimRig::hal_store_config(void* ctx, const std::uint8_t* image, std::size_t size) {
+  auto* self = static_cast<SimRig*>(ctx);
+  try {
+    evolve::write_file_atomically(self->config_.flash_file,
+                                  std::string(reinterpret_cast<const char*>(image), size));
+  } catch (const std::exception&) {
+    return false;  // counted by the core (store_failures)
+  }
   return true;
 }
 

@@ -80,6 +80,9 @@ struct SimRigConfig {
   LoadCellSim loadcell;
   FaultPlan faults;
   std::uint64_t seed = 1;              // load-cell noise
+  // The firmware's configuration storage (the board's flash sector) as a file: empty, none.
+  // A rig restarted on the same file starts with the configuration last committed.
+  std::string flash_file;
 };
 
 // The defaults for a preset: servo scaling from its actuation (direct: 0.1 deg per us, stops at
@@ -185,6 +188,8 @@ class SimRig {
   static void hal_transmit(void* ctx, const proto::Frame& f);
   static bool hal_estop(void* ctx);
   static bool hal_read_servo(void* ctx, int ch, std::uint16_t* pulse_us);
+  static bool hal_load_config(void* ctx, std::uint8_t* image, std::size_t size);
+  static bool hal_store_config(void* ctx, const std::uint8_t* image, std::size_t size);
 
   void ingest(const proto::Frame& f, std::uint64_t at_us);
   void advance_plant();

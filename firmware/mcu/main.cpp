@@ -10,6 +10,7 @@
 
 #include "firmware/core.hpp"
 #include "firmware/mcu/board.hpp"
+#include "firmware/mcu/flash_store.hpp"
 #include "firmware/mcu/stm32f405.hpp"
 #include "protocols/codec.hpp"
 #include "protocols/framing.hpp"
@@ -35,6 +36,12 @@ void hal_transmit(void*, const proto::Frame& frame) {
   if (ORNI_MCU_LINK_CAN) mcu::can_send(frame);
 }
 bool hal_estop_input(void*) { return mcu::estop_pressed(); }
+bool hal_load_config(void*, std::uint8_t* image, std::size_t size) {
+  return mcu::flash_store_load(image, size);
+}
+bool hal_store_config(void*, const std::uint8_t* image, std::size_t size) {
+  return mcu::flash_store_save(image, size);
+}
 
 void send_ready() {
   proto::msg::status s{};
@@ -55,7 +62,8 @@ void send_ready() {
 int main() {
   mcu::board_init();
 
-  const Hal hal{nullptr, hal_set_pulse_us, hal_read_loadcell, hal_transmit, hal_estop_input};
+  const Hal hal{nullptr,         hal_set_pulse_us, hal_read_loadcell, hal_transmit,
+                hal_estop_input, nullptr,          hal_load_config,   hal_store_config};
   // Function-local statics: in .bss, constructed here (no guard code with
   // -fno-threadsafe-statics; trivially destructible, so no atexit).
   static Core core(hal, Identity{ORNI_RIG_ID, 1000});

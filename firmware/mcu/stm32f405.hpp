@@ -85,6 +85,18 @@ inline constexpr std::uint32_t ACR_LATENCY_5WS = 5u << 0;  // 150..168 MHz at 2.
 inline constexpr std::uint32_t ACR_PRFTEN = 1u << 8;
 inline constexpr std::uint32_t ACR_ICEN = 1u << 9;
 inline constexpr std::uint32_t ACR_DCEN = 1u << 10;
+inline constexpr std::uint32_t ACR_DCRST = 1u << 12;
+// Programming and erase (RM0090 §3.6, registers §3.9.2..3.9.7)
+inline constexpr std::uint32_t KEYR = 0x40023C04;
+inline constexpr std::uint32_t SR = 0x40023C0C;
+inline constexpr std::uint32_t CR = 0x40023C10;
+inline constexpr std::uint32_t KEY1 = 0x45670123, KEY2 = 0xCDEF89AB;  // §3.5.2 unlocking
+inline constexpr std::uint32_t SR_EOP = 1u << 0, SR_OPERR = 1u << 1, SR_WRPERR = 1u << 4,
+                               SR_PGAERR = 1u << 5, SR_PGPERR = 1u << 6, SR_PGSERR = 1u << 7,
+                               SR_BSY = 1u << 16;
+inline constexpr std::uint32_t CR_PG = 1u << 0, CR_SER = 1u << 1, CR_SNB_Pos = 3,
+                               CR_SNB_Msk = 0xFu << 3, CR_PSIZE_Msk = 3u << 8,
+                               CR_PSIZE_X32 = 2u << 8, CR_STRT = 1u << 16, CR_LOCK = 1u << 31;
 }  // namespace flash
 
 // ---- GPIO (RM0090 §8.4; port bases §2.3 table 10, stride 0x400) ------------------------------

@@ -1,6 +1,8 @@
 // The `orni` command as a user meets it: exit codes, one-line errors, files left behind.
 #include <gtest/gtest.h>
+#include <signal.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -15,6 +17,9 @@
 #include "drivers/link.hpp"
 #include "protocols/codec.hpp"
 #include "rig/qemu_board.hpp"
+
+#include "rig/limits.hpp"
+#include "rig/sim_rig.hpp"
 
 namespace {
 
@@ -264,4 +269,160 @@ TEST_F(Cli, RigSimServesTheMcuImageInQemuOnAPty) {
   EXPECT_NE(log.find(" orni0 110#00000"), std::string::npos) << log;
   EXPECT_NE(log.find(" orni0 210#1F00"), std::string::npos) << log;
   EXPECT_NE(log.find(" orni0 220#1F00"), std::string::npos) << log;
+}
+
+// ---- orni calibrate, orni limits --------------------------------------------------------------
+
+namespace {
+
+// `orni rig-sim` on a pty in the background, at 4x real time, until the test ends (stopped by
+// its pid).
+class RigSimProcess {
+ public:
+  RigSimProcess(const fs::path& dir, const std::string& args) : pty_((dir / "rig.pty").string()) {
+    const std::string cmd = "exec " + std::string(ORNI_BINARY) + " rig-sim --link pty --speed 4" +
+                            " --pty-link " + pty_ + " --log " + (dir / "s.log").string() + " " +
+                            args + " >" + (dir / "rigsim.out").string() + " 2>&1 </dev/null";
+    pid_ = fork();
+    if (pid_ == 0) {
+      execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    for (int i = 0; i < 1000 && !fs::is_symlink(pty_); ++i) usleep(10000);
+    EXPECT_TRUE(fs::is_symlink(pty_)) << "rig-sim did not come up";
+  }
+  ~RigSimProcess() { stop(); }
+  void stop() {
+    if (pid_ > 0) {
+      kill(pid_, SIGTERM);
+      waitpid(pid_, nullptr, 0);
+      pid_ = -1;
+    }
+  }
+  std::string link() const { return "serial:" + pty_ + "@1000000"; }
+
+ private:
+  std::string pty_;
+  pid_t pid_ = -1;
+};
+
+// Timeouts that survive a loaded machine (the rig-sim's time then runs behind the host's), and
+// the session at the rig-sim's speed.
+const std::string kSim = " --time-scale 4 --sample-timeout-ms 20000 --jog-timeout-slack-ms 20000"
+                         " --watchdog-ms 5000";
+
+}  // namespace
+
+TEST_F(Cli, CalibrateDryRunPrintsThePlanAndMovesNothing) {
+  const Result r = run("calibrate servos --dry-run --range 1100:1900 --step 4 --margin 25");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("plan: absolute range 1100..1900 us; rest 1500, 1500, 1500 us"),
+            std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("steps of 4 us at 250 us/s"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("backed off 25 us"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("s per channel"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("plan: dry run: nothing was moved"), std::string::npos) << r.out;
+}
+
+TEST_F(Cli, CalibrateRefusesBadOptionsWithOneLine) {
+  expect_usage_error("calibrate", "subcommand");
+  expect_usage_error("calibrate servos --dry-run --range 2000:1000", "absolute range 2000..1000");
+  expect_usage_error("calibrate servos --dry-run --range abc", "--range: 'abc' is not MIN:MAX");
+  expect_usage_error("calibrate servos --dry-run --range 1000:x", "--range: 'x' is not a pulse");
+  expect_usage_error("calibrate servos --dry-run --rest 1400,1500", "--rest");
+  expect_usage_error("calibrate servos --dry-run --rest 2100", "rest of channel 0 (2100 us)");
+  expect_usage_error("calibrate servos --dry-run --margin 1", "the margin (1 us)");
+  expect_usage_error("calibrate servos --link serial:/dev/null@1000000", "--out is required");
+  expect_usage_error("calibrate servos --out " + path("l.toml"), "--link is required");
+  expect_usage_error("calibrate servos --link loopback --out " + path("l.toml"), "no rig behind it");
+  expect_usage_error("calibrate servos --link serial:/x@123 --out " + path("l.toml"), "--link: ");
+  expect_usage_error("calibrate servos --link serial:/x@1000000 --out " + path("no/dir/l.toml"),
+                     "is not a directory");
+  expect_usage_error("calibrate loadcell --link serial:/x@1000000", "--mass-g");
+  expect_usage_error("limits upload --link serial:/x@1000000 --limits " + path("missing.toml"),
+                     "missing.toml");
+  EXPECT_FALSE(fs::exists(path("l.toml")));
+}
+
+TEST_F(Cli, CalibrateServosOnARigSimWritesALimitsFileThatTheRigKeeps) {
+  // The rig-sim's hidden stops, as --stops-seed 3 draws them.
+  orni::rig::SimRigConfig truth = orni::rig::default_sim_rig("direct-sine");
+  orni::rig::randomize_stops(truth, 3, 1000, 2000, 50, 250);
+  const std::string flash = path("flash.bin");
+  {
+    RigSimProcess sim(dir_, "--stops-seed 3 --rig rig.id=9 --flash " + flash);
+    const Result r = run("calibrate servos --link " + sim.link() + " --out " + path("l.toml") + kSim);
+    ASSERT_EQ(r.status, 0) << r.err << r.out;
+    for (const char* s : {"calibrate: rig 9, tick 1000 us", "calibrate: channel 0 up: end of travel at ",
+                          "calibrate: channel 2 down: end of travel at ", "calibrate: channel 1 speed: ",
+                          "calibrate: the rig enforces them", "calibrate: wrote "}) {
+      EXPECT_NE(r.out.find(s), std::string::npos) << s << "\n" << r.out;
+    }
+    const orni::rig::Limits l = orni::rig::load_limits(path("l.toml"));
+    EXPECT_EQ(l.rig_id, 9u);
+    for (std::size_t ch = 0; ch < 3; ++ch) {
+      EXPECT_GE(l.channel[ch].limits.min_pulse_us, truth.servo[ch].stop_lo_us);
+      EXPECT_LE(l.channel[ch].limits.max_pulse_us, truth.servo[ch].stop_hi_us);
+      EXPECT_LT(l.channel[ch].limits.max_speed_us_per_s, truth.servo[ch].max_speed_us_per_s);
+    }
+    // Uploading it again is accepted and read back; the same limits for another rig are not.
+    Result u = run("limits upload --link " + sim.link() + " --limits " + path("l.toml") +
+                   " --time-scale 4");
+    ASSERT_EQ(u.status, 0) << u.err;
+    EXPECT_NE(u.out.find("limits: rig 9 enforces "), std::string::npos) << u.out;
+    std::string other = slurp(path("l.toml"));
+    other.replace(other.find("id = 9"), 6, "id = 8");
+    write("other.toml", other);
+    expect_usage_error("limits upload --link " + sim.link() + " --limits " + path("other.toml") +
+                           " --time-scale 4",
+                       "other.toml: is for rig 8, but this is rig 9");
+  }
+  // Restarted on the same flash file, the rig starts with the calibrated limits.
+  RigSimProcess again(dir_, "--stops-seed 3 --rig rig.id=9 --flash " + flash);
+  usleep(200000);
+  EXPECT_NE(slurp(path("rigsim.out")).find("stored configuration loaded"), std::string::npos)
+      << slurp(path("rigsim.out"));
+}
+
+TEST_F(Cli, AFailedCalibrationLeavesTheOutputFileAsItWas) {
+  write("l.toml", "precious\n");
+  RigSimProcess sim(dir_, "--stops-seed 2 --rig faults.stuck_loadcell_at_s=4");
+  const Result r = run("calibrate servos --link " + sim.link() + " --out " + path("l.toml") + kSim);
+  EXPECT_EQ(r.status, 1) << r.out;
+  EXPECT_NE(r.err.find("orni: calibration aborted: the load cell is stuck"), std::string::npos)
+      << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_EQ(slurp(path("l.toml")), "precious\n");
+  for (const auto& e : fs::directory_iterator(dir_)) {
+    EXPECT_EQ(e.path().filename().string().find("l.toml."), std::string::npos) << e.path();
+  }
+}
+
+TEST_F(Cli, CalibrateLoadcellNeedsAConfigurationAndAnOperator) {
+  RigSimProcess sim(dir_, "--stops-seed 2");
+  Result r = run("calibrate loadcell --mass-g 200 --link " + sim.link() + " --time-scale 4");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("no committed configuration"), std::string::npos) << r.err;
+  // With a limits file to commit, it asks for the mass; stdin is closed: nobody is there.
+  write("l.toml",
+        "[rig]\nid = 1\ntick_us = 1000\ncalibrated_utc = \"x\"\nlimits_crc32 = 0\n"
+        "[[channel]]\nmin_pulse_us = 1200\nmax_pulse_us = 1800\nrest_pulse_us = 1500\n"
+        "max_speed_us_per_s = 4000\nmargin_us = 30\nspeed_fraction = 0.8\nmin_found_by = \"force\"\n"
+        "max_found_by = \"force\"\nend_min_us = 0\nend_max_us = 0\nmeasured_speed_us_per_s = 5000\n");
+  std::string text = slurp(path("l.toml"));
+  const std::string ch = text.substr(text.find("[[channel]]"));
+  text += ch + ch;
+  orni::rig::Limits l;
+  for (auto& c : l.channel) c.limits = {1200, 1800, 1500, 4000};
+  char crc[16];
+  std::snprintf(crc, sizeof crc, "0x%08X", l.crc32());
+  text.replace(text.find("limits_crc32 = 0"), 16, std::string("limits_crc32 = ") + crc);
+  write("l.toml", text);
+  r = run("calibrate loadcell --mass-g 200 --limits " + path("l.toml") + " --link " + sim.link() +
+          " --time-scale 4 --sample-timeout-ms 20000");
+  EXPECT_EQ(r.status, 1) << r.out;
+  EXPECT_NE(r.out.find("calibrate: hang 200 g on +x"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("no operator: the input ended before the mass was placed on +x"),
+            std::string::npos) << r.err;
+  EXPECT_EQ(slurp(path("l.toml")), text);  // not rewritten
 }

@@ -42,6 +42,11 @@ struct FakeHal {
   // Position feedback: when set before the core is built, read_servo_us reports these pulses
   // (a 0 entry: that channel has no feedback).
   std::optional<std::array<std::uint16_t, 3>> feedback;
+  // Configuration storage: when set before the core is built, load_config hands out this image
+  // (empty: nothing stored) and store_config replaces it; stores counts the writes.
+  std::optional<std::vector<std::uint8_t>> storage;
+  int stores = 0;
+  bool store_fails = false;
 
   Hal hal() {
     Hal h;
@@ -83,6 +88,21 @@ struct FakeHal {
         return true;
       };
     }
+    if (storage) {
+      h.load_config = [](void* ctx, std::uint8_t* image, std::size_t size) {
+        const auto& s = *static_cast<FakeHal*>(ctx)->storage;
+        if (s.empty()) return false;
+        for (std::size_t i = 0; i < size; ++i) image[i] = i < s.size() ? s[i] : 0xFF;
+        return true;
+      };
+      h.store_config = [](void* ctx, const std::uint8_t* image, std::size_t size) {
+        auto* self = static_cast<FakeHal*>(ctx);
+        ++self->stores;
+        if (self->store_fails) return false;
+        self->storage->assign(image, image + size);
+        return true;
+      };
+    }
     return h;
   }
 };
@@ -110,8 +130,9 @@ inline Config standard_config() {
 class Rig {
  public:
   explicit Rig(Identity id = {42, 1000}, std::uint32_t start_us = 0,
-               std::optional<std::array<std::uint16_t, 3>> feedback = std::nullopt)
-      : fake_(with_feedback(feedback)), core_(make(fake_), id), tick_(id.tick_us) {
+               std::optional<std::array<std::uint16_t, 3>> feedback = std::nullopt,
+               std::optional<std::vector<std::uint8_t>> storage = std::nullopt)
+      : fake_(make_fake(feedback, std::move(storage))), core_(make(fake_), id), tick_(id.tick_us) {
     fake_.core = &core_;
     fake_.now = start_us;
   }
@@ -292,9 +313,11 @@ class Rig {
 
  private:
   static Hal make(FakeHal& f) { return f.hal(); }
-  static FakeHal with_feedback(std::optional<std::array<std::uint16_t, 3>> fb) {
+  static FakeHal make_fake(std::optional<std::array<std::uint16_t, 3>> fb,
+                           std::optional<std::vector<std::uint8_t>> storage) {
     FakeHal f;
     f.feedback = fb;
+    f.storage = std::move(storage);
     return f;
   }
   FakeHal fake_;

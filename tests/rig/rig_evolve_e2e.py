@@ -150,7 +150,7 @@ def main():
     out = os.path.join(wd, "run")
     ev = subprocess.Popen(evolve_args(orni, wd, out), stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT, text=True)
-    rig.wait_for(r"armed -> running", 60, count=3)  # the third trial is playing now
+    rig.wait_for(r"-> running", 60, count=3)  # the third trial is playing now
     rig.kill()
     time.sleep(0.3)
     rig2 = RigSim(orni, wd, "second")

@@ -1,0 +1,129 @@
+// Calibration of a rig through a Session: the servo channels' safe travel and speed (the limits
+// file, rig/limits.hpp) and the load cell's gain and zero per axis. Both run on the real rig
+// and on the simulated one alike; the algorithm, every default and what aborts are in
+// docs/rig.md, "Calibration".
+//
+// Servos, per channel in turn, each direction from rest: jog outward in small steps, and after
+// each step (settled) compare the load cell with the baseline taken at rest and, where the
+// channel reports its position, the measured position with the commanded one. The end of travel
+// is where the force rises past the threshold ("force") or the horn stops following
+// ("feedback"); the limit is that end backed off by the margin. Reaching the plan's outer bound
+// (the absolute range, or the travel ceiling) without an end gives a "ceiling" limit at that
+// bound. Then a step response across the found travel measures the speed each channel really
+// reaches; its slew limit is set to a fraction of it. Anomalies abort at once: the servos are
+// jogged back to rest when the link is alive, the rig is disarmed, and CalibrationError says why
+// in one line.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "rig/limits.hpp"
+#include "rig/session.hpp"
+
+namespace orni::rig {
+
+struct CalibrationError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// Every number of a servo calibration. Times are rig time; sample counts follow from them at
+// the rig's load-cell stream rate.
+struct CalibrationPlan {
+  // travel
+  std::int32_t range_min_us = 1000;  // the absolute range: nothing outside is ever commanded
+  std::int32_t range_max_us = 2000;
+  std::array<std::int32_t, 3> rest_us = {1500, 1500, 1500};
+  std::int32_t step_us = 5;              // one jog step outward
+  std::int32_t jog_speed_us_per_s = 250; // speed of a step outward
+  std::int32_t move_speed_us_per_s = 1000;  // back to rest and within found travel; also the
+                                            // firmware's slew limit while searching
+  double settle_ms = 20;   // after a step, before averaging
+  double average_ms = 10;  // samples averaged at each step (and for the baseline)
+  // end of travel
+  double force_threshold_N = 0.1;         // |force - baseline at rest| above this: an end
+  std::int32_t follow_tolerance_us = 15;  // |measured - commanded| above this: an end
+  // the result
+  std::int32_t margin_us = 30;     // limit = end of travel backed off by this
+  double speed_fraction = 0.8;     // slew limit = this x the speed measured
+  double speed_span_fraction = 0.8;  // the step response spans this part of the found travel
+  // speed of a channel without position feedback (us/s, from its datasheet); 0: refuse it
+  std::array<double, 3> given_speed_us_per_s = {0, 0, 0};
+  // hard ceilings during calibration
+  double ceiling_force_N = 1.0;  // a settled reading this far from the baseline: abort
+  // The firmware's over-force trip (any axis, from the tare at rest) while searching and during
+  // the step responses: above the stand force of the wings' own motion, which the host's
+  // ceiling leaves out by reading only settled samples (the simulated flap channel loads the
+  // stand with ~1 N at 250 us/s, ~3 N at 1000 us/s, +-11 N at 6000 us/s).
+  double search_trip_force_N = 5.0;
+  double step_trip_force_N = 20.0;
+  std::int32_t ceiling_speed_us_per_s = 10000; // the fastest any servo is driven (step response)
+  std::int32_t ceiling_travel_us = 500;        // the farthest from rest a search goes
+  // anomalies
+  double stuck_window_ms = 200;    // identical load-cell readings this long: stuck
+  double sample_timeout_ms = 250;  // no sample this long: missing
+  double timeout_slack_ms = 500;   // a jog not done this long after it should be: stuck
+  // for a rig that has no committed configuration yet
+  std::int32_t nominal_gain_uN_per_count = 1000;  // load-cell gain until it is calibrated
+  std::int32_t sample_rate_hz = 1000;
+  std::int32_t watchdog_timeout_ms = 200;
+  double trial_force_limit_N = 20.0;  // the force limit committed with the found limits
+};
+
+// Throws std::invalid_argument with one line naming the first number that does not fit.
+void check_plan(const CalibrationPlan& p);
+// What `orni calibrate servos --dry-run` prints: the plan, step by step, with its numbers and
+// the longest it can take. Moves nothing.
+std::vector<std::string> describe_plan(const CalibrationPlan& p);
+
+using Progress = std::function<void(const std::string& line)>;
+
+// Calibrates the three servo channels of a connected, idle, fault-free rig and leaves it idle
+// with the found limits committed (and so stored by its firmware). Throws CalibrationError.
+Limits calibrate_servos(Session& s, const CalibrationPlan& p, const Progress& progress = {});
+
+// Load-cell calibration: the mass's weight along +x, +y, then -z (hanging), one at a time.
+inline constexpr std::array<int, 3> kLoadSign = {+1, +1, -1};
+enum class LoadStep { place, remove };
+// Asks the operator to place or remove the mass on one axis (sign: the direction it pulls the
+// stand) and returns when done; throwing aborts the calibration.
+using Operator = std::function<void(int axis, int sign, LoadStep step, double mass_g)>;
+
+struct LoadcellPlan {
+  double mass_g = 200;
+  double settle_ms = 1000;        // after the operator is done, before averaging (a hung mass swings)
+  double average_ms = 500;
+  double zero_tolerance = 0.02;   // the zero after removal, as a fraction of the mass's reading
+  double min_response_counts = 50;  // a reading smaller than this: the mass was not placed
+  std::int32_t probe_gain_uN_per_count = 1000;  // while measuring: the stream reads counts
+  double gravity_mps2 = 9.80665;  // standard gravity (local g differs by up to 0.3 %)
+  double stuck_window_ms = 200;
+  double sample_timeout_ms = 250;
+  // The configuration committed with the gains when the rig has none (e.g. a limits file's).
+  std::optional<fw::Config> base;
+};
+
+// Tare, then the mass on each axis: counts per newton and the zero (counts at rest, the
+// ornithopter mounted) per axis, committed into the rig's configuration. Throws
+// CalibrationError (and restores the rig's previous configuration when it can).
+LoadCellCalibration calibrate_loadcell(Session& s, const LoadcellPlan& p, const Operator& op,
+                                       const Progress& progress = {});
+
+// Commits a limits file's limits (over the rig's configuration, or the plan's defaults when it
+// has none) and checks that the rig then reports the file's limits_crc32. Throws
+// std::invalid_argument when the file is for another rig or tick (check_limits_match),
+// CalibrationError when the rig refuses it or reports another CRC.
+void upload_limits(Session& s, const Limits& l, const std::string& path,
+                   const CalibrationPlan& defaults = {});
+
+// The host's check of a trial table against a limits file, as the firmware will check it:
+// nullopt when it fits, else the reason, e.g. "outside-limits (channel 1, sample 5)".
+std::optional<std::string> table_violation(const Limits& l, const Table& t,
+                                           std::uint8_t channels = 3);
+
+}  // namespace orni::rig
