@@ -476,6 +476,10 @@ void SimRig::tick() {
   core_->step(static_cast<std::uint32_t>(t_us_));
 }
 
+namespace {
+constexpr int kMaxFramesPerLateTick = 64;
+}  // namespace
+
 void SimRig::run(double speed, double duration_s,
                  const std::function<void(const SimRig&)>& on_tick) {
   if (!(speed > 0)) throw std::invalid_argument("speed must be > 0");
@@ -502,6 +506,13 @@ void SimRig::run(double speed, double duration_s,
       const auto off = static_cast<std::uint64_t>(
           std::clamp(into * 1e6, 0.0, static_cast<double>(config_.identity.tick_us - 1)));
       ingest(*f, t_us_ + off);
+    }
+    // Behind real time the window above is empty: still take what has arrived (bounded), as
+    // the MCU's receive interrupt would, so a slow host CPU never starves the rig of heartbeats.
+    for (int n = 0; n < kMaxFramesPerLateTick && !stop_.load() && !cut_ && link_.up(); ++n) {
+      auto f = link_.receive(std::chrono::microseconds(0));
+      if (!f) break;
+      ingest(*f, t_us_ + config_.identity.tick_us - 1);
     }
     tick();
     if (on_tick) on_tick(*this);

@@ -297,6 +297,31 @@ TEST(SimRig, ACutLinkParksTheServosAndLatchesTheWatchdog) {
   EXPECT_EQ(h.rig().commanded_pulse_us(2), fw::kNoPulse);
 }
 
+TEST(SimRig, ARigBehindRealTimeStillTakesItsFramesEveryTick) {
+  // run() at a speed no CPU can follow: every tick is late, so the wait for frames between
+  // ticks never opens. Heartbeats sent while it runs must still reach the core (as the MCU's
+  // receive interrupt would take them), or a slow host would trip the watchdog.
+  LockstepHost h(quiet_rig());
+  ready(h);
+  h.arm();
+  const std::uint64_t in_before = h.rig().stats().frames_in;
+  int sent = 0;
+  h.rig().run(1e6, 1.0, [&](const SimRig& r) {
+    if (r.stats().ticks % 20 == 0) {  // straight onto the wire: no pump() as send() does
+      msg::heartbeat hb;
+      hb.protocol_version = proto::kProtocolVersion;
+      hb.counter = static_cast<std::uint8_t>(sent);
+      hb.host_time_ms = static_cast<std::uint32_t>(r.time_us() / 1000);
+      h.host_link().send(proto::encode(hb));
+      ++sent;
+    }
+  });
+  EXPECT_GT(h.rig().stats().late_ticks, 900u);
+  // Every one but the heartbeat sent after the last tick, which is still on the wire.
+  EXPECT_EQ(h.rig().stats().frames_in - in_before, static_cast<std::uint64_t>(sent - 1));
+  EXPECT_EQ(h.rig().core().state(), State::armed);  // 1 s of rig time, no watchdog fault
+}
+
 TEST(SimRig, EStopInputCutsThePulsesAtOnce) {
   SimRigConfig c = quiet_rig();
   c.faults.estop_at_s = 0.25;
