@@ -342,7 +342,8 @@ void Core::send_status() {
   s.fault_code = static_cast<std::uint8_t>(fault_code_);
   s.protocol_version = proto::kProtocolVersion;
   s.flags = static_cast<std::uint8_t>((limits_valid_ ? 1u : 0u) | (table_valid_ ? 2u : 0u) |
-                                      (tared_ ? 4u : 0u) | (estop_pressed_ ? 8u : 0u));
+                                      (tared_ ? 4u : 0u) | (estop_pressed_ ? 8u : 0u) |
+                                      (tare_target_ > 0 ? 16u : 0u));
   s.rx_frames = rx_frames_;
   s.rx_errors = rx_errors_;
   send(proto::encode(s));
@@ -565,6 +566,8 @@ void Core::on_tare(const Frame& f, std::uint32_t now) {
   msg::tare m{};
   if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
   if (state_ == State::running) return reject_frame(f, Reject::wrong_state, now);
+  // The same tare again while it averages is the host's retry: carry on, do not restart.
+  if (tare_target_ > 0 && tare_target_ == m.samples) return;
   tare_target_ = m.samples;
   tare_count_ = 0;
   for (std::int64_t& s : tare_sum_) s = 0;

@@ -521,9 +521,11 @@ std::optional<RigEvent> Session::wait_event(EventCode code, std::chrono::millise
 
 void Session::tare(std::uint16_t samples) {
   std::uint64_t since;
+  std::uint64_t retries_before;
   {
     std::lock_guard lock(mu_);
     since = event_no_;
+    retries_before = stats_.retries;
   }
   msg::tare m;
   m.samples = samples;
@@ -538,9 +540,21 @@ void Session::tare(std::uint16_t samples) {
     }
     return rejection_of(id, since).has_value();
   }, per_try, options_.attempts);
-  std::lock_guard lock(mu_);
+  std::unique_lock lock(mu_);
   if (auto why = rejection_of(id, since)) refused("to tare", *why);
   if (!ok) throw SessionError("the rig did not finish a tare of " + std::to_string(samples) + " samples");
+  if (stats_.retries == retries_before) return;
+  // A retry may have crossed the first try's tared event and started the averaging again:
+  // return only once a status sent after the retry reached the rig says no tare is running
+  // (a status period after now; the firmware carries on a repeated tare, never restarts it).
+  const auto after = Clock::now() + host_time(std::chrono::milliseconds(150));
+  const bool settled = cv_.wait_until(lock, after + host_time(per_try * options_.attempts), [&] {
+    return stop_.load() ||
+           (status_.at >= after && (status_.flags & kStatusTaring) == 0);
+  });
+  if (!settled || stop_.load()) {
+    throw SessionError("the rig did not finish a repeated tare of " + std::to_string(samples) + " samples");
+  }
 }
 
 bool Session::jog(std::uint8_t channel, std::uint16_t target_us, std::uint16_t speed_us_per_s,

@@ -62,6 +62,10 @@ struct RigSample {
   std::array<std::uint16_t, 3> measured_us = {0, 0, 0};
 };
 
+// RigStatus::flags bits (the status message's flags field).
+inline constexpr std::uint8_t kStatusLimitsValid = 1, kStatusTableValid = 2, kStatusTared = 4,
+                              kStatusEStop = 8, kStatusTaring = 16;
+
 struct RigStatus {
   bool valid = false;  // a status frame has been received
   proto::State state = proto::State::idle;

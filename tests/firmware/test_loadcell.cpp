@@ -75,6 +75,58 @@ TEST(FirmwareLoadcell, TareAveragesTheNextSamples) {
   EXPECT_EQ(rig.core().force_mN(2), -5);
 }
 
+TEST(FirmwareLoadcell, ARepeatedTareCarriesOnAndADifferentOneRestarts) {
+  // The host resends a tare whose reply it did not see in time: the same tare again while it
+  // averages is that retry and must not restart (a restart could finish after the host has
+  // moved on, shifting the zero under its next measurement).
+  Rig rig;
+  rig.ready();
+  rig.loadcell_off();
+  msg::tare t;
+  t.samples = 4;
+  const std::size_t m = rig.mark();
+  rig.send(t);
+  rig.fake().queue = {{110, -200, 0}, {120, -200, 0}, {130, -200, 0}, {140, -200, 0},
+                      {150, -200, 0}, {160, -200, 0}};
+  rig.tick(2);
+  rig.send(t);  // the retry
+  rig.tick(2);
+  ASSERT_TRUE(rig.core().tared());
+  EXPECT_EQ(rig.core().tare_counts(0), 25);  // 10, 20, 30, 40: not 30, 40, 50, 60
+  EXPECT_EQ(rig.events(proto::EventCode::tared, m).size(), 1u);
+  // A tare of another length is a new request: it starts over.
+  rig.fake().queue = {{110, -200, 0}, {120, -200, 0}, {200, -200, 0}, {300, -200, 0}};
+  t.samples = 3;
+  rig.send(t);
+  rig.tick(1);  // 10
+  rig.send(t);  // same length: carries on
+  rig.tick(1);  // 20
+  msg::tare u;
+  u.samples = 2;
+  rig.send(u);  // another length: restarts on the next two
+  rig.tick(2);  // 100, 200
+  EXPECT_EQ(rig.core().tare_counts(0), 150);
+  EXPECT_EQ(rig.events(proto::EventCode::tared, m).size(), 2u);
+}
+
+TEST(FirmwareLoadcell, TheStatusSaysWhileATareIsAveraging) {
+  Rig rig;
+  rig.ready();
+  rig.loadcell_on({100, -200, 0});
+  msg::tare t;
+  t.samples = 300;
+  rig.send(t);
+  rig.tick(150);
+  auto st = rig.last<msg::status>();
+  ASSERT_TRUE(st);
+  EXPECT_EQ(st->flags & 16, 16);
+  EXPECT_EQ(st->flags & 4, 0);
+  rig.tick(300);
+  st = rig.last<msg::status>();
+  EXPECT_EQ(st->flags & 16, 0);
+  EXPECT_EQ(st->flags & 4, 4);
+}
+
 TEST(FirmwareLoadcell, HalfCountsRoundAwayFromZero) {
   Rig rig;
   rig.ready();

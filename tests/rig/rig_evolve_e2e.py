@@ -19,6 +19,7 @@ own time.
 """
 import argparse
 import os
+import queue
 import re
 import shutil
 import signal
@@ -26,6 +27,7 @@ import sqlite3
 import struct
 import subprocess
 import sys
+import threading
 import time
 import zlib
 
@@ -60,21 +62,36 @@ class RigSim:
              "--log", self.log, *extra],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
         self.lines = []
+        # A reader thread: wait_for keeps its deadline even when the rig-sim prints nothing.
+        self.queue = queue.Queue()
+        threading.Thread(target=self._read, daemon=True).start()
         self.wait_for(r"rig-sim: connect with ", 10)
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.queue.put(line)
+        self.queue.put(None)
 
     def wait_for(self, pattern, timeout, count=1):
         deadline = time.monotonic() + timeout
         seen = 0
-        while time.monotonic() < deadline:
-            line = self.proc.stdout.readline()
-            if not line:
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            try:
+                line = self.queue.get(timeout=left)
+            except queue.Empty:
+                break
+            if line is None:
                 break
             self.lines.append(line.rstrip())
             if re.search(pattern, line):
                 seen += 1
                 if seen >= count:
                     return
-        fail(f"rig-sim never printed {pattern!r} x{count}: " + " | ".join(self.lines[-10:]))
+        fail(f"rig-sim never printed {pattern!r} x{count} in {timeout} s: "
+             + " | ".join(self.lines[-10:]))
 
     def kill(self):
         self.proc.send_signal(signal.SIGKILL)
