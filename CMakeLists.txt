@@ -11,6 +11,9 @@ endif()
 option(ORNI_WERROR "Treat warnings as errors" OFF)
 option(ORNI_BUILD_TESTS "Build tests" ON)
 option(ORNI_BUILD_BENCH "Build benchmarks" ON)
+# `orni evolve --mpi` (cluster/). Without it the single-machine build is complete; --mpi then
+# says this orni was built without MPI.
+option(ORNI_MPI "Build the MPI evaluator (OpenMPI: libopenmpi-dev, openmpi-bin)" ON)
 
 # Every target of the project gets the same warnings; CI turns them into errors.
 add_library(orni_warnings INTERFACE)
@@ -24,12 +27,19 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(SQLite3 REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
+if(ORNI_MPI)
+  set(MPI_CXX_SKIP_MPICXX ON)  # the C API only; the MPI-2 C++ bindings are deprecated
+  find_package(MPI REQUIRED COMPONENTS CXX)
+endif()
 
 add_subdirectory(protocols)
 add_subdirectory(firmware)
 add_subdirectory(drivers)
 add_subdirectory(evolve)
 add_subdirectory(sim)
+if(ORNI_MPI)
+  add_subdirectory(cluster)
+endif()
 add_subdirectory(rig)
 add_subdirectory(apps)
 add_subdirectory(tools)

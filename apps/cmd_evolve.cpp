@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.hpp"
+#include "apps/evolve_run.hpp"
 #include "apps/genome_file.hpp"
 #include "apps/progress.hpp"
 #include "apps/run_files.hpp"
@@ -75,10 +76,9 @@ std::string meta_or(const evolve::Journal& j, const std::string& key, const std:
 
 }  // namespace
 
-int run_evolve(const EvolveArgs& a) {
-  sim::Preset p;
-  std::string dir;
-  std::optional<evolve::Journal> journal;
+PreparedRun prepare_run(const EvolveArgs& a) {
+  PreparedRun run;
+  sim::Preset& p = run.preset;
   if (a.backend != "sim" && a.backend != "rig") {
     throw UsageError("--backend " + a.backend + " is not sim or rig");
   }
@@ -106,13 +106,18 @@ int run_evolve(const EvolveArgs& a) {
                        "--population");
     }
     try {
-      journal.emplace(evolve::Journal::open(a.resume));
-      p = preset_from_config(journal->config());
+      run.journal.emplace(evolve::Journal::open(a.resume));
+      p = preset_from_config(run.journal->config());
     } catch (const std::exception& e) {
       throw UsageError(e.what());
     }
-    dir = fs::path(a.resume).parent_path().string();
-    if (dir.empty()) dir = ".";
+    run.resuming = true;
+    run.rig = meta_or(*run.journal, "backend", "sim") == "rig";
+    if (a.mpi && run.rig) {
+      throw UsageError(a.resume + " is a rig run (one stand): resume it without --mpi");
+    }
+    run.dir = fs::path(a.resume).parent_path().string();
+    if (run.dir.empty()) run.dir = ".";
   } else {
     p = preset_with(a.preset, a.overrides);
     if (a.generations) p.evolution.generations = a.generations;
@@ -122,112 +127,144 @@ int run_evolve(const EvolveArgs& a) {
     } catch (const std::invalid_argument& e) {
       throw UsageError(e.what());
     }
-    dir = a.out.empty() ? "runs/" + p.name + "-s" + std::to_string(a.seed) : a.out;
-    const std::string db = dir + "/run.db";
+    run.rig = a.backend == "rig";
+    run.dir = a.out.empty() ? "runs/" + p.name + "-s" + std::to_string(a.seed) : a.out;
+    const std::string db = run.dir + "/run.db";
     if (fs::exists(db)) {
       throw UsageError(db + " exists: continue it with --resume " + db +
                        ", or choose another --out");
     }
-    fs::create_directories(dir);
+    fs::create_directories(run.dir);
     try {
-      journal.emplace(evolve::Journal::create(db, config_pairs(p), a.seed));
+      run.journal.emplace(evolve::Journal::create(db, config_pairs(p), a.seed));
     } catch (const evolve::JournalError& e) {
       throw UsageError(e.what());
     }
   }
+  return run;
+}
 
-  // The backend: the simulator, or the rig (stored in the journal so --resume knows it).
-  const bool rig_backend =
-      a.resume.empty() ? a.backend == "rig" : meta_or(*journal, "backend", "sim") == "rig";
-  std::unique_ptr<evolve::Evaluator> owned;
+namespace {
+
+// The rig backend's evaluator, its settings from the flags or (resuming) the journal, stored
+// in the journal so that --resume knows them.
+std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, PreparedRun& run) {
+  evolve::Journal& journal = *run.journal;
+  const sim::Preset& p = run.preset;
+  rig::RigEvaluatorConfig rc;
+  rc.link_spec = !a.link.empty() ? a.link : meta_or(journal, "rig.link", "");
+  rc.limits_path = !a.limits.empty() ? a.limits : meta_or(journal, "rig.limits", "");
+  if (rc.link_spec.empty()) throw UsageError("--backend rig needs --link");
+  if (rc.limits_path.empty()) throw UsageError("--backend rig needs --limits (orni calibrate servos)");
+  try {
+    rc.limits = rig::load_limits(rc.limits_path);
+    rc.policy = rig::table_policy_from_string(
+        !a.table_policy.empty() ? a.table_policy : meta_or(journal, "rig.table_policy", "refuse"));
+    drivers::parse_link_spec(rc.link_spec);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+  const double scale = a.time_scale > 0 ? a.time_scale
+                                        : std::stod(meta_or(journal, "rig.time_scale", "1"));
+  rc.session.time_scale = scale;
+  rc.pattern = p.pattern;
+  rc.ranges = p.ranges;
+  rc.map = rig::default_channel_map(p.model.actuation == sim::Actuation::direct);
+  rc.base = rig::default_trial_base();
+  rc.repeats = a.repeats > 0 ? a.repeats : std::stoi(meta_or(journal, "rig.repeats", "1"));
+  rc.trial.measure_cycles = a.measure_cycles > 0
+                                ? a.measure_cycles
+                                : std::stoi(meta_or(journal, "rig.measure_cycles", "3"));
+  journal.set_meta("rig.repeats", std::to_string(rc.repeats));
+  journal.set_meta("rig.measure_cycles", std::to_string(rc.trial.measure_cycles));
+  journal.set_meta("backend", "rig");
+  journal.set_meta("rig.link", rc.link_spec);
+  journal.set_meta("rig.limits", rc.limits_path);
+  journal.set_meta("rig.table_policy", std::string(rig::to_string(rc.policy)));
+  journal.set_meta("rig.time_scale", std::to_string(scale));
+  journal.set_meta("rig.limits_toml", rig::format_limits(rc.limits));
+  if (!a.seed_from.empty() && !run.resuming) {
+    run.initial_genomes =
+        best_of(a.seed_from, static_cast<std::size_t>(p.evolution.ga.population), p);
+    journal.set_meta("rig.seed_from", a.seed_from);
+  }
+  return std::make_unique<rig::RigEvaluator>(
+      rc, &journal, [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
+}
+
+}  // namespace
+
+int drive_run(PreparedRun& run, evolve::Evaluator& evaluator, int batch) {
+  evolve::Journal& journal = *run.journal;
+  const sim::Preset& p = run.preset;
   evolve::RunSettings rs;
   rs.ga = p.evolution.ga;
   rs.generations = p.evolution.generations;
-  rs.seed = journal->seed();
-  if (rig_backend) {
-    rig::RigEvaluatorConfig rc;
-    rc.link_spec = !a.link.empty() ? a.link : meta_or(*journal, "rig.link", "");
-    rc.limits_path = !a.limits.empty() ? a.limits : meta_or(*journal, "rig.limits", "");
-    if (rc.link_spec.empty()) throw UsageError("--backend rig needs --link");
-    if (rc.limits_path.empty()) throw UsageError("--backend rig needs --limits (orni calibrate servos)");
-    try {
-      rc.limits = rig::load_limits(rc.limits_path);
-      rc.policy = rig::table_policy_from_string(
-          !a.table_policy.empty() ? a.table_policy : meta_or(*journal, "rig.table_policy", "refuse"));
-      drivers::parse_link_spec(rc.link_spec);
-    } catch (const std::invalid_argument& e) {
-      throw UsageError(e.what());
-    }
-    const double scale = a.time_scale > 0 ? a.time_scale
-                                          : std::stod(meta_or(*journal, "rig.time_scale", "1"));
-    rc.session.time_scale = scale;
-    rc.pattern = p.pattern;
-    rc.ranges = p.ranges;
-    rc.map = rig::default_channel_map(p.model.actuation == sim::Actuation::direct);
-    rc.base = rig::default_trial_base();
-    rc.repeats = a.repeats > 0 ? a.repeats : std::stoi(meta_or(*journal, "rig.repeats", "1"));
-    rc.trial.measure_cycles = a.measure_cycles > 0
-                                  ? a.measure_cycles
-                                  : std::stoi(meta_or(*journal, "rig.measure_cycles", "3"));
-    journal->set_meta("rig.repeats", std::to_string(rc.repeats));
-    journal->set_meta("rig.measure_cycles", std::to_string(rc.trial.measure_cycles));
-    journal->set_meta("backend", "rig");
-    journal->set_meta("rig.link", rc.link_spec);
-    journal->set_meta("rig.limits", rc.limits_path);
-    journal->set_meta("rig.table_policy", std::string(rig::to_string(rc.policy)));
-    journal->set_meta("rig.time_scale", std::to_string(scale));
-    journal->set_meta("rig.limits_toml", rig::format_limits(rc.limits));
-    if (!a.seed_from.empty() && a.resume.empty()) {
-      rs.initial_genomes = best_of(a.seed_from, static_cast<std::size_t>(rs.ga.population), p);
-      journal->set_meta("rig.seed_from", a.seed_from);
-    }
-    owned = std::make_unique<rig::RigEvaluator>(
-        rc, &*journal, [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
-    rs.batch_size = 1;  // every result journaled the moment its trial ends
-  } else {
-    auto se = std::make_unique<sim::SimEvaluator>(p, a.threads);
-    rs.batch_size = a.batch > 0 ? a.batch : 8 * se->threads();
-    owned = std::move(se);
-  }
-  evolve::Evaluator& evaluator = *owned;
+  rs.seed = journal.seed();
+  rs.batch_size = batch;
+  rs.initial_genomes = run.initial_genomes;
 
   std::fprintf(stderr, "orni: %s %s: %d generations of %d, seed %llu, %s\n",
-               a.resume.empty() ? "evolving" : "resuming", journal->path().c_str(),
-               rs.generations, rs.ga.population, static_cast<unsigned long long>(rs.seed),
+               run.resuming ? "resuming" : "evolving", journal.path().c_str(), rs.generations,
+               rs.ga.population, static_cast<unsigned long long>(rs.seed),
                evaluator.describe().c_str());
-  journal->set_meta("status", "running");
+  journal.set_meta("status", "running");
   ProgressPrinter progress(stderr);
   g_stop.store(false);
   std::signal(SIGINT, on_sigint);
   evolve::RunStatus status;
   try {
     status = evolve::run_evolution(
-        *journal, evaluator, rs, [&](const evolve::Progress& pr) { progress(pr); }, g_stop);
+        journal, evaluator, rs, [&](const evolve::Progress& pr) { progress(pr); }, g_stop);
   } catch (const rig::RigPause& e) {
     std::signal(SIGINT, SIG_DFL);
     progress.finish();
     evaluator.close();
-    journal->set_meta("status", "paused");
+    journal.set_meta("status", "paused");
     std::fprintf(stderr, "orni: run paused: %s; the servos are stopped. Check the rig, then: "
-                 "orni evolve --resume %s\n", e.what(), journal->path().c_str());
+                 "orni evolve --resume %s\n", e.what(), journal.path().c_str());
     return 3;
+  } catch (...) {
+    std::signal(SIGINT, SIG_DFL);
+    progress.finish();
+    throw;
   }
   std::signal(SIGINT, SIG_DFL);
   progress.finish();
-  evaluator.close();
   if (status == evolve::RunStatus::stopped) {
-    journal->set_meta("status", "stopped");
+    journal.set_meta("status", "stopped");
     std::fprintf(stderr, "orni: stopped after generation %d's batch in flight; continue with "
-                 "orni evolve --resume %s\n", journal->last_generation() + 1,
-                 journal->path().c_str());
+                 "orni evolve --resume %s\n", journal.last_generation() + 1,
+                 journal.path().c_str());
     return 130;
   }
-  journal->set_meta("status", "finished");
-  const auto files = write_run_outputs(*journal, dir);
+  evaluator.close();
+  journal.set_meta("status", "finished");
+  const auto files = write_run_outputs(journal, run.dir);
   std::printf("run finished: %lld evaluations in %s\n",
-              static_cast<long long>(journal->evaluations()), journal->path().c_str());
+              static_cast<long long>(journal.evaluations()), journal.path().c_str());
   for (const auto& f : files) std::printf("  %s\n", f.c_str());
   return 0;
+}
+
+int run_evolve(const EvolveArgs& a) {
+  if (a.mpi && a.backend == "rig") {
+    throw UsageError("--mpi spreads simulations over processes; a rig run has one stand: drop --mpi");
+  }
+  if (a.mpi) return run_evolve_mpi(a);
+  PreparedRun run = prepare_run(a);
+  std::unique_ptr<evolve::Evaluator> evaluator;
+  int batch = 1;  // rig: every result journaled the moment its trial ends
+  if (run.rig) {
+    evaluator = make_rig_evaluator(a, run);
+  } else {
+    auto se = std::make_unique<sim::SimEvaluator>(run.preset, a.threads);
+    batch = a.batch > 0 ? a.batch : 8 * se->threads();
+    evaluator = std::move(se);
+  }
+  const int code = drive_run(run, *evaluator, batch);
+  evaluator->close();  // stopped by Ctrl-C too: the rig session disarms and lets go
+  return code;
 }
 
 int run_report(const std::string& path, const std::string& out) {

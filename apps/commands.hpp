@@ -27,7 +27,7 @@ struct EvolveArgs {
   int threads = 0;      // 0: all cores
   std::string out;      // default runs/<preset>-s<seed>
   std::string resume;   // a run.db to continue
-  int batch = 0;        // 0: 8 per thread
+  int batch = 0;        // 0: 8 per thread (threaded), 2 per worker thread (MPI)
   // --backend rig: each genome a trial on the load-cell stand (docs/rig.md).
   std::string backend = "sim";  // sim | rig
   std::string link;             // rig: drivers link spec
@@ -37,8 +37,11 @@ struct EvolveArgs {
   double time_scale = 0;        // rig: rig seconds per host second (a faster simulated rig)
   int repeats = 0;              // rig: scored trials per genome (default 1)
   int measure_cycles = 0;       // rig: measured flap cycles per trial (default 3)
+  bool mpi = false;     // rank 0 runs the GA and the journal, the other MPI ranks evaluate
+  double mpi_timeout_s = 60;  // a busy worker silent this long is dead
 };
-int run_evolve(const EvolveArgs& a);
+int run_evolve(const EvolveArgs& a);  // with a.mpi: run_evolve_mpi
+int run_evolve_mpi(const EvolveArgs& a);  // apps/evolve_mpi.cpp (or its stub without MPI)
 int run_report(const std::string& journal, const std::string& out);
 
 struct RigSimArgs {

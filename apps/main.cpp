@@ -1,6 +1,7 @@
 // The `orni` command.
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -134,6 +135,16 @@ int run_presets(const std::string& name, const std::vector<std::string>& overrid
   return 0;
 }
 
+// True in a process that mpirun started as rank 1 or more (its environment says so before MPI
+// is initialised).
+bool secondary_mpi_rank() {
+  for (const char* v : {"OMPI_COMM_WORLD_RANK", "PMIX_RANK", "PMI_RANK"}) {
+    const char* r = std::getenv(v);
+    if (r != nullptr) return std::string(r) != "0";
+  }
+  return false;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -164,12 +175,15 @@ int main(int argc, char** argv) {
   evolve->add_option("--population", ea.population, "individuals (default: the preset's)")
       ->check(CLI::Range(2, 1000000));
   evolve->add_option("--seed", ea.seed, "random seed (default 1)");
-  evolve->add_option("--threads", ea.threads, "worker threads (default: all cores)")
+  evolve->add_option("--threads", ea.threads,
+                     "evaluation threads (default: all cores); with --mpi, per worker rank")
       ->check(CLI::Range(0, 4096));
   evolve->add_option("--out", ea.out, "output directory (default runs/PRESET-sSEED)");
   evolve->add_option("--resume", ea.resume, "continue the run in this journal (run.db)");
   evolve->add_option("--set", ea.overrides, "override a setting, key=value (repeatable)");
-  evolve->add_option("--batch", ea.batch, "genomes per journal transaction (default 8/thread)")
+  evolve->add_option("--batch", ea.batch,
+                     "genomes per batch and journal transaction (default 8/thread; with --mpi "
+                     "2 per worker thread)")
       ->check(CLI::Range(1, 1000000));
   evolve->add_option("--backend", ea.backend, "sim (default) or rig: trials on the load-cell stand");
   evolve->add_option("--link", ea.link, "rig: the link, e.g. serial:/dev/ttyACM0@1000000");
@@ -185,6 +199,14 @@ int main(int argc, char** argv) {
   evolve->add_option("--measure-cycles", ea.measure_cycles,
                      "rig: flap cycles measured per trial (default 3)")
       ->check(CLI::Range(1, 250));
+  auto* mpi_flag = evolve->add_flag(
+      "--mpi", ea.mpi,
+      "evaluate on MPI worker processes: mpirun -np N orni evolve --mpi ... (rank 0 runs the GA "
+      "and the journal; --threads is per worker)");
+  evolve->add_option("--mpi-timeout", ea.mpi_timeout_s,
+                     "seconds of silence after which a busy MPI worker counts as dead (default 60)")
+      ->check(CLI::Range(0.1, 86400.0))
+      ->needs(mpi_flag);
 
   std::string report_db, report_out;
   auto* report = app.add_subcommand("report", "regenerate a run's files from its journal");
@@ -308,7 +330,8 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForAllHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    std::fprintf(stderr, "orni: %s\n", e.what());
+    // Under mpirun every rank parses the same line: one copy of the error is enough.
+    if (!secondary_mpi_rank()) std::fprintf(stderr, "orni: %s\n", e.what());
     return 2;
   }
   try {

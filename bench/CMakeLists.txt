@@ -21,3 +21,7 @@ target_link_libraries(bench_rig PRIVATE benchmark::benchmark_main)
 add_executable(bench_trial bench_trial.cpp)
 target_link_libraries(bench_trial PRIVATE orni_rig benchmark::benchmark orni_warnings)
 target_link_libraries(bench_trial PRIVATE benchmark::benchmark_main)
+# How cost grows with simulated time, blade-element strips and population: tables, CSV and
+# figures (drawn by apps/figures, cairo). See docs/performance.md, "Cost growth".
+add_executable(cost_growth cost_growth.cpp)
+target_link_libraries(cost_growth PRIVATE orni_app_support orni_warnings)

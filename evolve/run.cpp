@@ -1,6 +1,7 @@
 #include "evolve/run.hpp"
 
 #include <chrono>
+#include <cmath>
 #include <stdexcept>
 #include <string>
 
@@ -55,34 +56,60 @@ RunStatus run_evolution(Journal& journal, Evaluator& evaluator, const RunSetting
       if (!ind.result) pending.push_back(&ind);
     }
     p.generation = g;
-    for (std::size_t at = 0; at < pending.size();) {
-      const std::size_t end = std::min(pending.size(), at + settings.batch_size);
-      std::vector<Genome> genomes;
-      std::vector<std::int64_t> ids;
-      for (std::size_t i = at; i < end; ++i) {
-        genomes.push_back(pending[i]->genome);
-        ids.push_back(pending[i]->id);
+    std::vector<Genome> genomes;
+    genomes.reserve(pending.size());
+    std::vector<std::int64_t> ids;
+    ids.reserve(pending.size());
+    for (const Individual* ind : pending) {
+      genomes.push_back(ind->genome);
+      ids.push_back(ind->id);
+    }
+    evaluator.about_to_evaluate(ids);
+    // Each report is journaled as it comes; an evaluator working on several batches at once may
+    // report them out of order, so which ones arrived is tracked, and each counts once.
+    const std::size_t batch = static_cast<std::size_t>(settings.batch_size);
+    std::vector<bool> reported((pending.size() + batch - 1) / batch, false);
+    std::size_t reported_genomes = 0;
+    bool stopping = false;
+    auto mark = clock::now();
+    evaluator.evaluate_batches(genomes, batch, [&](std::size_t first,
+                                                   std::vector<Result>&& results) {
+      const std::size_t end = first + results.size();
+      if (first % batch != 0 || results.empty() || end > pending.size() ||
+          (end % batch != 0 && end != pending.size())) {
+        throw std::runtime_error("evaluator reported " + std::to_string(results.size()) +
+                                 " results from genome " + std::to_string(first) + " of " +
+                                 std::to_string(pending.size()) + ", not whole batches");
       }
-      evaluator.about_to_evaluate(ids);
-      const auto t0 = clock::now();
-      std::vector<Result> results = evaluator.evaluate(genomes);
-      if (results.size() != genomes.size()) {
-        throw std::runtime_error("evaluator returned " + std::to_string(results.size()) +
-                                 " results for " + std::to_string(genomes.size()) + " genomes");
+      for (std::size_t b = first / batch; b * batch < end; ++b) {
+        if (reported[b]) {
+          throw std::runtime_error("evaluator reported batch " + std::to_string(b) + " twice");
+        }
+        reported[b] = true;
       }
       std::vector<std::pair<std::int64_t, Result>> rows;
-      for (std::size_t i = at; i < end; ++i) rows.emplace_back(pending[i]->id, std::move(results[i - at]));
-      journal.record_results(rows, std::chrono::duration<double>(clock::now() - t0).count());
-      p.done += static_cast<std::int64_t>(end - at);
-      at = end;
+      rows.reserve(results.size());
+      for (std::size_t i = first; i < end; ++i) {
+        rows.emplace_back(pending[i]->id, std::move(results[i - first]));
+      }
+      journal.record_results(rows, std::chrono::duration<double>(clock::now() - mark).count());
+      mark = clock::now();
+      reported_genomes += rows.size();
+      p.done += static_cast<std::int64_t>(rows.size());
       p.elapsed_s = elapsed();
       p.rate_per_s = p.elapsed_s > 0 ? static_cast<double>(p.done) / p.elapsed_s : 0;
-      p.remaining = static_cast<std::int64_t>(pending.size() - at) +
+      p.remaining = static_cast<std::int64_t>(pending.size() - reported_genomes) +
                     per_generation * (settings.generations - 1 - g);
       p.eta_s = p.rate_per_s > 0 ? static_cast<double>(p.remaining) / p.rate_per_s : 0;
       p.generation_finished = false;
       if (report) report(p);
-      if (stop.load() && at < pending.size()) return RunStatus::stopped;
+      if (stop.load() && reported_genomes < pending.size()) stopping = true;
+      return !stopping;
+    });
+    if (reported_genomes < pending.size()) {
+      if (stopping) return RunStatus::stopped;
+      throw std::runtime_error("evaluator returned " + std::to_string(reported_genomes) +
+                               " results for " + std::to_string(pending.size()) + " genomes");
     }
     if (!journal.generation_complete(g)) journal.complete_generation(g);
     p.generation_finished = true;

@@ -64,6 +64,7 @@ std::string RigEvaluator::describe() const {
 
 void RigEvaluator::about_to_evaluate(std::span<const std::int64_t> ids) {
   ids_.assign(ids.begin(), ids.end());
+  next_id_ = 0;
 }
 
 void RigEvaluator::ensure_session() {
@@ -247,10 +248,11 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
 std::vector<evolve::Result> RigEvaluator::evaluate(std::span<const evolve::Genome> batch) {
   std::vector<evolve::Result> out;
   for (std::size_t i = 0; i < batch.size(); ++i) {
-    const std::int64_t id = i < ids_.size() ? ids_[i] : local_id_++;
+    // The ids given for this generation, batch after batch; beyond them (a caller that gave
+    // none) ids of this session's own.
+    const std::int64_t id = next_id_ < ids_.size() ? ids_[next_id_++] : local_id_++;
     out.push_back(evaluate_one(batch[i], id));
   }
-  ids_.clear();
   return out;
 }
 

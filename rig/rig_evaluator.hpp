@@ -87,7 +87,8 @@ class RigEvaluator : public evolve::Evaluator {
   evolve::Journal* journal_;
   std::function<void(const std::string&)> log_;
   std::unique_ptr<Session> session_;
-  std::vector<std::int64_t> ids_;
+  std::vector<std::int64_t> ids_;  // about_to_evaluate's, used up in order by evaluate()
+  std::size_t next_id_ = 0;
   std::uint64_t trials_run_ = 0;
   std::uint64_t reconnects_ = 0;
   std::int64_t local_id_ = 0;  // ids when the run driver gives none (tests)

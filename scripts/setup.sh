@@ -15,6 +15,7 @@ packages=(
   libsqlite3-dev      # run journal
   libboost-dev        # Boost.Asio serial ports in drivers/
   libcairo2-dev       # figures (SVG and PNG)
+  libopenmpi-dev openmpi-bin  # `orni evolve --mpi` across processes and machines (cluster/)
   sqlite3             # inspecting journals by hand
   librapidcheck-dev   # property tests of the firmware core
   python3-canmatrix   # cross-check of rig.dbc (runs under Debian's /usr/bin/python3)

@@ -18,3 +18,14 @@ gtest_discover_tests(test_cli_evolve PROPERTIES TIMEOUT 300)
 add_executable(test_figures test_figures.cpp)
 target_link_libraries(test_figures PRIVATE orni_app_support orni_warnings GTest::gtest_main)
 gtest_discover_tests(test_figures)
+
+# `orni evolve --mpi` under mpirun -np 3, against the threaded run. Label `mpi`.
+if(ORNI_MPI)
+  add_executable(test_cli_mpi test_cli_mpi.cpp)
+  target_link_libraries(test_cli_mpi PRIVATE SQLite::SQLite3 nlohmann_json::nlohmann_json
+    orni_warnings GTest::gtest_main)
+  target_compile_definitions(test_cli_mpi PRIVATE ORNI_BINARY="$<TARGET_FILE:orni>"
+    ORNI_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+  add_dependencies(test_cli_mpi orni)
+  gtest_discover_tests(test_cli_mpi PROPERTIES LABELS mpi TIMEOUT 300)
+endif()

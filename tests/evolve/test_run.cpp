@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <filesystem>
@@ -22,11 +23,13 @@ namespace fs = std::filesystem;
 // 0.9 "explode". Optionally slow, so a kill can land anywhere.
 class FakeEvaluator : public Evaluator {
  public:
-  std::vector<std::int64_t> ids_seen;  // about_to_evaluate, in order
+  // The id each evaluated genome carried (from about_to_evaluate, used up in order); -1 for
+  // a genome evaluated with no id announced.
+  std::vector<std::int64_t> ids_seen;
   int evaluated_genomes = 0;
   void about_to_evaluate(std::span<const std::int64_t> ids) override {
-    EXPECT_EQ(static_cast<int>(ids_seen.size()), evaluated_genomes);  // before evaluate()
-    ids_seen.insert(ids_seen.end(), ids.begin(), ids.end());
+    announced_.assign(ids.begin(), ids.end());  // a stopped generation's rest is dropped
+    next_ = 0;
   }
   explicit FakeEvaluator(int delay_us = 0) : delay_us_(delay_us) {}
   std::vector<Result> evaluate(std::span<const Genome> batch) override {
@@ -43,6 +46,7 @@ class FakeEvaluator : public Evaluator {
       }
       r.metrics = {{"sum", g.genes[0] + g.genes[1]}};
       ++evaluated_genomes;
+      ids_seen.push_back(next_ < announced_.size() ? announced_[next_++] : -1);
       out.push_back(std::move(r));
       ++calls;
     }
@@ -55,6 +59,8 @@ class FakeEvaluator : public Evaluator {
 
  private:
   int delay_us_;
+  std::vector<std::int64_t> announced_;
+  std::size_t next_ = 0;
 };
 
 RunSettings settings() {
@@ -197,6 +203,84 @@ TEST_F(RunTest, KilledAtRandomMomentsResumesToExactlyTheUninterruptedPopulation)
   EXPECT_EQ(j.evaluations(), reference_evaluations);
 }
 
+// Works on every batch "at once", then reports them as `order` says: several consecutive
+// batches in one call, out of order, or wrongly (a partial batch, one twice, one missing).
+class ConcurrentEvaluator : public FakeEvaluator {
+ public:
+  enum class Order { reversed_pairs, partial, twice, missing };
+  explicit ConcurrentEvaluator(Order o) : order_(o) {}
+  void evaluate_batches(std::span<const Genome> genomes, std::size_t batch,
+                        const BatchesDone& done) override {
+    const std::vector<Result> all = evaluate(genomes);
+    auto range = [&](std::size_t from, std::size_t to) {
+      to = std::min(to, all.size());
+      return done(from, std::vector<Result>(all.begin() + static_cast<std::ptrdiff_t>(from),
+                                            all.begin() + static_cast<std::ptrdiff_t>(to)));
+    };
+    const std::size_t nb = (genomes.size() + batch - 1) / batch;
+    switch (order_) {
+      case Order::reversed_pairs:  // batches (n-2, n-1), then (n-4, n-3), ...; batch 0 alone
+        for (std::size_t b = nb; b > 0;) {
+          const std::size_t first = b >= 2 ? b - 2 : 0;
+          if (!range(first * batch, b * batch)) return;
+          b = first;
+        }
+        return;
+      case Order::partial:
+        range(0, batch - 1);
+        return;
+      case Order::twice:
+        range(0, batch);
+        range(0, batch);
+        return;
+      case Order::missing:
+        if (nb > 1) range(batch, genomes.size());
+        return;
+    }
+  }
+
+ private:
+  Order order_;
+};
+
+TEST_F(RunTest, AnEvaluatorMayReportBatchesTogetherAndOutOfOrder) {
+  std::vector<Individual> reference;
+  {
+    Journal j = Journal::create(path("ref.db"), {{"preset", "fake"}}, 42);
+    FakeEvaluator ev;
+    std::atomic<bool> stop{false};
+    run_evolution(j, ev, settings(), nullptr, stop);
+    reference = j.generation(11);
+  }
+  Journal j = Journal::create(path("c.db"), {{"preset", "fake"}}, 42);
+  ConcurrentEvaluator ev(ConcurrentEvaluator::Order::reversed_pairs);
+  std::atomic<bool> stop{false};
+  std::int64_t last_done = 0;
+  ASSERT_EQ(run_evolution(
+                j, ev, settings(),
+                [&](const Progress& p) {
+                  if (p.generation_finished) return;
+                  EXPECT_GT(p.done, last_done);
+                  last_done = p.done;
+                },
+                stop),
+            RunStatus::finished);
+  EXPECT_TRUE(same_population(j.generation(11), reference));
+  EXPECT_EQ(j.evaluations(), 20 + 11 * 8);
+}
+
+TEST_F(RunTest, PartialDuplicateOrMissingReportsAreRefused) {
+  using O = ConcurrentEvaluator::Order;
+  for (O o : {O::partial, O::twice, O::missing}) {
+    const std::string db = path(("bad" + std::to_string(static_cast<int>(o)) + ".db").c_str());
+    Journal j = Journal::create(db, {{"preset", "fake"}}, 42);
+    ConcurrentEvaluator ev(o);
+    std::atomic<bool> stop{false};
+    EXPECT_THROW(run_evolution(j, ev, settings(), nullptr, stop), std::runtime_error)
+        << static_cast<int>(o);
+  }
+}
+
 }  // namespace
 }  // namespace orni::evolve
 
@@ -239,6 +323,7 @@ TEST_F(RunTest, SeededGenomesTakeTheFirstSlotsAndEvaluatorsLearnTheIds) {
   // Every evaluated individual's id went to the evaluator before its evaluation, in order.
   ASSERT_EQ(ev.ids_seen.size(), static_cast<std::size_t>(j.evaluations()));
   EXPECT_EQ(ev.ids_seen.front(), g0[0].id);
+  EXPECT_EQ(std::count(ev.ids_seen.begin(), ev.ids_seen.end(), -1), 0);
   for (std::size_t i = 1; i < ev.ids_seen.size(); ++i) EXPECT_GT(ev.ids_seen[i], ev.ids_seen[i - 1]);
   // A seed genome of the wrong length is refused before anything is written.
   Journal k = Journal::create(path("bad.db"), {{"preset", "fake"}}, 42);
