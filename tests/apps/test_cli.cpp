@@ -389,7 +389,11 @@ TEST_F(Cli, AFailedCalibrationLeavesTheOutputFileAsItWas) {
   RigSimProcess sim(dir_, "--stops-seed 2 --rig faults.stuck_loadcell_at_s=4");
   const Result r = run("calibrate servos --link " + sim.link() + " --out " + path("l.toml") + kSim);
   EXPECT_EQ(r.status, 1) << r.out;
-  EXPECT_NE(r.err.find("orni: calibration aborted: the load cell is stuck"), std::string::npos)
+  // A reading stuck while a servo presses on a stop can be above the force ceiling, which then
+  // aborts first (as in test_calibrate): either way the calibration stops and writes nothing.
+  EXPECT_TRUE(r.err.find("orni: calibration aborted: the load cell is stuck") != std::string::npos ||
+              (r.err.find("orni: calibration aborted: ") != std::string::npos &&
+               r.err.find("above the ceiling") != std::string::npos))
       << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   EXPECT_EQ(slurp(path("l.toml")), "precious\n");
