@@ -3,6 +3,7 @@
 // upload, capture of the stream, retries over a lossy link, the heartbeat keeping the rig armed.
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <thread>
 
 #include "rig/session.hpp"
@@ -134,6 +135,64 @@ TEST(Session, RetriesGetThroughALossyLink) {
   r.session().configure(good_config(r.sim().config()));
   EXPECT_TRUE(r.sim().core().limits_valid());
   EXPECT_GT(r.session().stats().retries, 0u);
+}
+
+TEST(Session, ARetriedTareReturnsOnlyOnceNoTareIsRunning) {
+  // A scripted rig: it takes its time over the first tare, so the session sends it again; the
+  // first tare's event then crosses the retry, which (an older firmware) starts averaging
+  // anew. The session must not return on that event while the status still says "taring":
+  // the zero would shift under the next measurement.
+  auto [host, rig] = drivers::make_loopback_pair();
+  SessionOptions o;
+  o.reply_timeout = 100ms;
+  Session s(std::move(host), o);
+  std::atomic<bool> done{false};
+  std::atomic<int> tares{0};
+  using Clock = std::chrono::steady_clock;
+  Clock::time_point cleared{};
+  std::thread script([&, link = rig.get()] {
+    bool taring = false;
+    auto next_status = Clock::now();
+    auto clear_at = Clock::time_point::max();
+    while (!done.load()) {
+      if (auto f = link->receive(std::chrono::milliseconds(2))) {
+        if (f->id == static_cast<std::uint16_t>(proto::MessageId::tare) && ++tares == 2) {
+          msg::event e{};
+          e.code = static_cast<std::uint8_t>(proto::EventCode::tared);
+          e.value = 10;
+          link->send(proto::encode(e));  // the first try's: it crosses the retry
+          clear_at = Clock::now() + 300ms;  // the retry's averaging
+        }
+        if (tares.load() >= 1) taring = true;
+      }
+      const auto now = Clock::now();
+      if (now >= clear_at) {
+        msg::event e{};
+        e.code = static_cast<std::uint8_t>(proto::EventCode::tared);
+        e.value = 10;
+        taring = false;
+        cleared = now;
+        link->send(proto::encode(e));
+        clear_at = Clock::time_point::max();
+      }
+      if (now >= next_status) {
+        msg::status st{};
+        st.protocol_version = proto::kProtocolVersion;
+        st.flags = static_cast<std::uint8_t>(taring ? kStatusTaring : kStatusTared);
+        link->send(proto::encode(st));
+        next_status = now + 20ms;
+      }
+    }
+  });
+  s.tare(10);
+  const auto returned = Clock::now();
+  done = true;
+  script.join();
+  EXPECT_EQ(tares.load(), 2);
+  EXPECT_GE(s.stats().retries, 1u);
+  ASSERT_NE(cleared, Clock::time_point{}) << "returned before the rig finished the retried tare";
+  EXPECT_GE(returned, cleared);
+  EXPECT_EQ(s.status().flags & kStatusTaring, 0);
 }
 
 TEST(Session, TheHeartbeatKeepsTheRigArmedAndItsAbsenceTripsTheWatchdog) {
