@@ -865,14 +865,8 @@ void Core::sample_loadcell(std::uint32_t now) {
   if (hal_.read_loadcell == nullptr || !hal_.read_loadcell(hal_.ctx, counts)) return;
   lc_alive_ = true;
   last_sample_us_ = now;
-  std::int64_t mN[kAxes] = {};
-  for (int a = 0; a < kAxes; ++a) {
-    const std::int64_t net = clamp64(std::int64_t{counts[a]} - active_.offset_counts[a] -
-                                         tare_counts_[a],
-                                     -2147483647LL, 2147483647LL);
-    mN[a] = net * active_.gain_uN_per_count[a] / 1000;
-    force_mN_[a] = sat32(mN[a]);
-  }
+  // The tare first: the sample that completes it is reported with the new zero, like every
+  // sample after it (its stream frame goes out after the tared event).
   if (tare_target_ > 0) {
     for (int a = 0; a < kAxes; ++a) tare_sum_[a] += std::int64_t{counts[a]} - active_.offset_counts[a];
     if (++tare_count_ >= tare_target_) {
@@ -882,6 +876,14 @@ void Core::sample_loadcell(std::uint32_t now) {
       tare_target_ = 0;
       tare_count_ = 0;
     }
+  }
+  std::int64_t mN[kAxes] = {};
+  for (int a = 0; a < kAxes; ++a) {
+    const std::int64_t net = clamp64(std::int64_t{counts[a]} - active_.offset_counts[a] -
+                                         tare_counts_[a],
+                                     -2147483647LL, 2147483647LL);
+    mN[a] = net * active_.gain_uN_per_count[a] / 1000;
+    force_mN_[a] = sat32(mN[a]);
   }
   if (state_ == State::armed || state_ == State::running) {
     for (int a = 0; a < kAxes; ++a) {

@@ -62,6 +62,13 @@ TEST(FirmwareLoadcell, TareAveragesTheNextSamples) {
   const auto ev = rig.events(proto::EventCode::tared, m);
   ASSERT_EQ(ev.size(), 1u);
   EXPECT_EQ(ev[0].value, 4);
+  // The sample that completed the tare goes out after the event, so it already reads against
+  // the new zero: (41, 11, -2) - (25, 10, -2) counts at gains 1, 2, -0.5 mN per count.
+  const auto lc = rig.last<msg::loadcell>();
+  ASSERT_TRUE(lc);
+  EXPECT_EQ(lc->force_x_mN, 16);
+  EXPECT_EQ(lc->force_y_mN, 2);
+  EXPECT_EQ(lc->force_z_mN, 0);
   // Now zero force reads zero; 10 counts above reads the gain.
   rig.loadcell_on({125, -190, -2});
   rig.tick();
