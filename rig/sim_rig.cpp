@@ -492,6 +492,7 @@ void SimRig::run(double speed, double duration_s,
   for (std::uint64_t k = 1; !stop_.load(); ++k) {
     const auto deadline = start + std::chrono::duration_cast<clock::duration>(tick_real * static_cast<double>(k));
     // Frames between ticks are ingested as they come, stamped with the interpolated time.
+    const bool behind = clock::now() >= deadline;
     for (;;) {
       const auto now = clock::now();
       if (now >= deadline || stop_.load()) break;
@@ -509,7 +510,8 @@ void SimRig::run(double speed, double duration_s,
     }
     // Behind real time the window above is empty: still take what has arrived (bounded), as
     // the MCU's receive interrupt would, so a slow host CPU never starves the rig of heartbeats.
-    for (int n = 0; n < kMaxFramesPerLateTick && !stop_.load() && !cut_ && link_.up(); ++n) {
+    // On time, the window took them: no extra poll on the tick.
+    for (int n = 0; behind && n < kMaxFramesPerLateTick && !stop_.load() && !cut_ && link_.up(); ++n) {
       auto f = link_.receive(std::chrono::microseconds(0));
       if (!f) break;
       ingest(*f, t_us_ + config_.identity.tick_us - 1);

@@ -12,6 +12,7 @@ add_executable(test_cli_evolve test_cli_evolve.cpp)
 target_link_libraries(test_cli_evolve PRIVATE nlohmann_json::nlohmann_json orni_warnings
   GTest::gtest_main)
 target_compile_definitions(test_cli_evolve PRIVATE ORNI_BINARY="$<TARGET_FILE:orni>")
+target_include_directories(test_cli_evolve PRIVATE ${PROJECT_SOURCE_DIR})
 add_dependencies(test_cli_evolve orni)
 gtest_discover_tests(test_cli_evolve PROPERTIES TIMEOUT 300)
 
@@ -26,6 +27,7 @@ if(ORNI_MPI)
     orni_warnings GTest::gtest_main)
   target_compile_definitions(test_cli_mpi PRIVATE ORNI_BINARY="$<TARGET_FILE:orni>"
     ORNI_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+  target_include_directories(test_cli_mpi PRIVATE ${PROJECT_SOURCE_DIR})
   add_dependencies(test_cli_mpi orni)
   gtest_discover_tests(test_cli_mpi PROPERTIES LABELS mpi TIMEOUT 300)
 endif()

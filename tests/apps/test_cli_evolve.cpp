@@ -14,30 +14,21 @@
 #include <thread>
 #include <vector>
 
+#include "tests/apps/run_helpers.hpp"
+
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using orni::test::slurp;
+using orni::test::without_wall_time;
 
-// generations.csv without its last column (wall time, the one thing allowed to differ).
-std::string without_wall_time(const std::string& csv) {
-  std::string out;
-  std::istringstream in(csv);
-  for (std::string line; std::getline(in, line);) out += line.substr(0, line.rfind(',')) + "\n";
-  return out;
-}
-
-// Small and quick, but a real run: 10 individuals, 5 generations, 0.4 s flights.
-const std::vector<std::string> kSmall = {"--preset",     "direct-sine",  "--population",
-                                         "10",           "--generations", "5",
-                                         "--seed",       "3",            "--set",
-                                         "flight.duration_s=0.4", "--threads", "2"};
+// The small run, with two threads.
+const std::vector<std::string> kSmall = [] {
+  auto v = orni::test::kSmallRun;
+  v.insert(v.end(), {"--threads", "2"});
+  return v;
+}();
 
 class EvolveCli : public ::testing::Test {
  protected:

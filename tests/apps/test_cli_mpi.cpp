@@ -17,26 +17,16 @@
 #include <utility>
 #include <vector>
 
+#include "tests/apps/run_helpers.hpp"
+
 namespace {
 
 namespace fs = std::filesystem;
 
 using Env = std::vector<std::pair<std::string, std::string>>;
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-// generations.csv without its last column (wall time, the one thing allowed to differ).
-std::string without_wall_time(const std::string& csv) {
-  std::string out;
-  std::istringstream in(csv);
-  for (std::string line; std::getline(in, line);) out += line.substr(0, line.rfind(',')) + "\n";
-  return out;
-}
+using orni::test::slurp;
+using orni::test::without_wall_time;
 
 int count_lines_with(const std::string& text, const std::string& what) {
   int n = 0;
@@ -117,10 +107,7 @@ int complete_generations(const fs::path& run) {
   return r.empty() ? -1 : std::stoi(r.front());
 }
 
-// Small and quick, but a real run: 10 individuals, 5 generations, 0.4 s flights.
-const std::vector<std::string> kSmall = {
-    "--preset", "direct-sine", "--population",         "10", "--generations", "5", "--seed",
-    "3",        "--set",       "flight.duration_s=0.4"};
+const std::vector<std::string>& kSmall = orni::test::kSmallRun;
 
 class MpiCli : public ::testing::Test {
  protected:
