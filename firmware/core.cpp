@@ -1090,4 +1090,12 @@ void Core::stream(std::uint32_t elapsed) {
   ++seq_;
 }
 
+std::int32_t& config_value(Config& config, ConfigItem item) {
+  return *slot(config, static_cast<std::uint8_t>(item.key), item.index);
+}
+
+std::int32_t config_value(const Config& config, ConfigItem item) {
+  return config_value(const_cast<Config&>(config), item);
+}
+
 }  // namespace orni::fw

@@ -49,6 +49,40 @@ struct Config {
   std::int32_t sample_rate_hz = 0;
 };
 
+// Every settable configuration value as (key, index): per channel min, max, rest, max_speed;
+// per axis gain, offset, force limit; the watchdog timeout; the sample rate last (a host that
+// sets them all commits with the last). What a host walks to set or read a whole Config.
+struct ConfigItem {
+  proto::ConfigKey key;
+  std::uint8_t index;
+};
+inline constexpr std::size_t kConfigItemCount = kChannels * 4 + kAxes * 3 + 2;
+struct ConfigItems {
+  ConfigItem item[kConfigItemCount];
+};
+constexpr ConfigItems make_config_items() {
+  using K = proto::ConfigKey;
+  constexpr K per_channel[] = {K::channel_min_pulse_us, K::channel_max_pulse_us,
+                               K::channel_rest_pulse_us, K::channel_max_speed_us_per_s};
+  constexpr K per_axis[] = {K::loadcell_gain_uN_per_count, K::loadcell_offset_counts,
+                            K::force_limit_mN};
+  ConfigItems r{};
+  std::size_t n = 0;
+  for (std::uint8_t ch = 0; ch < kChannels; ++ch) {
+    for (K k : per_channel) r.item[n++] = {k, ch};
+  }
+  for (std::uint8_t a = 0; a < kAxes; ++a) {
+    for (K k : per_axis) r.item[n++] = {k, a};
+  }
+  r.item[n++] = {K::watchdog_timeout_ms, 0};
+  r.item[n++] = {K::sample_rate_hz, 0};
+  return r;
+}
+inline constexpr ConfigItems kConfigItems = make_config_items();
+// The value of a settable item in `config` (an item of kConfigItems).
+std::int32_t& config_value(Config& config, ConfigItem item);
+std::int32_t config_value(const Config& config, ConfigItem item);
+
 // Whole-set check of a configuration for a firmware tick (what commit does): ok or inconsistent.
 Reject validate_config(const Config& config, std::uint32_t tick_us);
 

@@ -14,6 +14,29 @@ using K = proto::ConfigKey;
 
 std::uint8_t res(Reject r) { return static_cast<std::uint8_t>(r); }
 
+TEST(FirmwareConfig, TheItemsCoverEveryValueOnce) {
+  // Item i gets i + 1: each field of the Config must hold the number of its item, in the
+  // documented order (per channel min, max, rest, speed; per axis gain, offset, force limit;
+  // watchdog; sample rate last).
+  Config c;
+  for (std::size_t i = 0; i < kConfigItemCount; ++i) {
+    config_value(c, kConfigItems.item[i]) = static_cast<std::int32_t>(i + 1);
+  }
+  EXPECT_EQ(kConfigItemCount, 23u);
+  EXPECT_EQ(c.channel[0].min_pulse_us, 1);
+  EXPECT_EQ(c.channel[1].rest_pulse_us, 7);
+  EXPECT_EQ(c.channel[2].max_speed_us_per_s, 12);
+  EXPECT_EQ(c.gain_uN_per_count[0], 13);
+  EXPECT_EQ(c.offset_counts[1], 17);
+  EXPECT_EQ(c.force_limit_mN[2], 21);
+  EXPECT_EQ(c.watchdog_timeout_ms, 22);
+  EXPECT_EQ(c.sample_rate_hz, 23);
+  const Config& k = c;
+  for (std::size_t i = 0; i < kConfigItemCount; ++i) {
+    EXPECT_EQ(config_value(k, kConfigItems.item[i]), static_cast<std::int32_t>(i + 1));
+  }
+}
+
 TEST(FirmwareConfig, StartsWithoutLimits) {
   Rig rig;
   EXPECT_FALSE(rig.core().limits_valid());

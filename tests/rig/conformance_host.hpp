@@ -197,10 +197,11 @@ class Host {
 
   // Every key of c set, the last with commit; throws unless every answer is ok.
   void configure(const fw::Config& c) {
-    const auto items = config_items(c);
-    for (std::size_t i = 0; i < items.size(); ++i) {
-      const auto v = set(items[i].key, items[i].index, items[i].value, i + 1 == items.size());
-      if (v.result != 0 || v.value != items[i].value) {
+    for (std::size_t i = 0; i < fw::kConfigItemCount; ++i) {
+      const fw::ConfigItem& it = fw::kConfigItems.item[i];
+      const std::int32_t want = fw::config_value(c, it);
+      const auto v = set(it.key, it.index, want, i + 1 == fw::kConfigItemCount);
+      if (v.result != 0 || v.value != want) {
         throw std::runtime_error("configure: key " + std::to_string(int(v.key)) + "[" +
                                  std::to_string(int(v.index)) + "] answered result " +
                                  std::to_string(int(v.result)) + " value " +
@@ -208,47 +209,12 @@ class Host {
       }
     }
   }
-  struct Item {
-    proto::ConfigKey key;
-    std::uint8_t index;
-    std::int32_t value;
-  };
-  static std::vector<Item> config_items(const fw::Config& c) {
-    using proto::ConfigKey;
-    std::vector<Item> items;
-    for (std::uint8_t ch = 0; ch < 3; ++ch) {
-      items.push_back({ConfigKey::channel_min_pulse_us, ch, c.channel[ch].min_pulse_us});
-      items.push_back({ConfigKey::channel_max_pulse_us, ch, c.channel[ch].max_pulse_us});
-      items.push_back({ConfigKey::channel_rest_pulse_us, ch, c.channel[ch].rest_pulse_us});
-      items.push_back(
-          {ConfigKey::channel_max_speed_us_per_s, ch, c.channel[ch].max_speed_us_per_s});
-    }
-    for (std::uint8_t a = 0; a < 3; ++a) {
-      items.push_back({ConfigKey::loadcell_gain_uN_per_count, a, c.gain_uN_per_count[a]});
-      items.push_back({ConfigKey::loadcell_offset_counts, a, c.offset_counts[a]});
-      items.push_back({ConfigKey::force_limit_mN, a, c.force_limit_mN[a]});
-    }
-    items.push_back({ConfigKey::watchdog_timeout_ms, 0, c.watchdog_timeout_ms});
-    items.push_back({ConfigKey::sample_rate_hz, 0, c.sample_rate_hz});
-    return items;
-  }
   // The active configuration, read key by key.
   fw::Config read_config() {
-    using proto::ConfigKey;
     fw::Config c;
-    for (std::uint8_t ch = 0; ch < 3; ++ch) {
-      c.channel[ch].min_pulse_us = get(ConfigKey::channel_min_pulse_us, ch).value;
-      c.channel[ch].max_pulse_us = get(ConfigKey::channel_max_pulse_us, ch).value;
-      c.channel[ch].rest_pulse_us = get(ConfigKey::channel_rest_pulse_us, ch).value;
-      c.channel[ch].max_speed_us_per_s = get(ConfigKey::channel_max_speed_us_per_s, ch).value;
+    for (const fw::ConfigItem& it : fw::kConfigItems.item) {
+      fw::config_value(c, it) = get(it.key, it.index).value;
     }
-    for (std::uint8_t a = 0; a < 3; ++a) {
-      c.gain_uN_per_count[a] = get(ConfigKey::loadcell_gain_uN_per_count, a).value;
-      c.offset_counts[a] = get(ConfigKey::loadcell_offset_counts, a).value;
-      c.force_limit_mN[a] = get(ConfigKey::force_limit_mN, a).value;
-    }
-    c.watchdog_timeout_ms = get(ConfigKey::watchdog_timeout_ms).value;
-    c.sample_rate_hz = get(ConfigKey::sample_rate_hz).value;
     return c;
   }
 

@@ -290,16 +290,16 @@ TEST_P(Conformance, VersionHandshake) {
 TEST_P(Conformance, ConfigurationReadsBackEveryKey) {
   Host& h = host();
   const fw::Config c = standard_config();
-  const auto items = Host::config_items(c);
   // Before any commit every key reads 0; a set answers with the pending value and leaves the
   // active one alone.
-  for (const auto& it : items) {
+  for (const fw::ConfigItem& it : fw::kConfigItems.item) {
+    const std::int32_t value = fw::config_value(c, it);
     const auto before = h.get(it.key, it.index);
     EXPECT_EQ(before.result, 0);
     EXPECT_EQ(before.value, 0) << "key " << int(it.key) << "[" << int(it.index) << "]";
-    const auto set = h.set(it.key, it.index, it.value);
+    const auto set = h.set(it.key, it.index, value);
     EXPECT_EQ(set.result, 0);
-    EXPECT_EQ(set.value, it.value);
+    EXPECT_EQ(set.value, value);
     EXPECT_EQ(h.get(it.key, it.index).value, 0) << "a set without commit changed the active value";
   }
   // Commit: every key reads back as sent; limits_crc32 is the CRC of the channel limits.
