@@ -83,6 +83,44 @@ Percentiles percentiles(std::vector<double> v) {
   return {pct(0.5), pct(0.99), v.back()};
 }
 
+// config_get(rig_id) -> config_value, one per benchmark iteration; a reply later than timeout
+// counts as lost.
+struct RoundTrips {
+  std::vector<double> us;
+  std::uint64_t lost = 0;
+};
+RoundTrips time_round_trips(benchmark::State& state, drivers::Link& host,
+                            std::chrono::milliseconds timeout) {
+  RoundTrips rt;
+  msg::config_get get;
+  get.key = static_cast<std::uint8_t>(proto::ConfigKey::rig_id);
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    host.send(proto::encode(get));
+    const bool ok = await_value(host, get.key, timeout);
+    const auto t1 = std::chrono::steady_clock::now();
+    if (!ok) {
+      ++rt.lost;
+      continue;
+    }
+    rt.us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+  }
+  return rt;
+}
+// The counters p50_us, p99_us, max_us and lost; false (and the benchmark skipped) if none came.
+bool report_round_trips(benchmark::State& state, const RoundTrips& rt) {
+  if (rt.us.empty()) {
+    state.SkipWithError("no round trip completed");
+    return false;
+  }
+  const Percentiles p = percentiles(rt.us);
+  state.counters["p50_us"] = p.p50;
+  state.counters["p99_us"] = p.p99;
+  state.counters["max_us"] = p.max;
+  state.counters["lost"] = static_cast<double>(rt.lost);
+  return true;
+}
+
 void round_trip(benchmark::State& state, rig::PtyFraming framing) {
   auto endpoint = rig::PtyEndpoint::open(framing);
   rig::SimRig sim(rig::default_sim_rig("direct-sine"), *endpoint);
@@ -98,37 +136,12 @@ void round_trip(benchmark::State& state, rig::PtyFraming framing) {
   }
   configure_stream(*host);
 
-  std::vector<double> us;
-  std::uint64_t lost = 0;
-  msg::config_get get;
-  get.key = static_cast<std::uint8_t>(proto::ConfigKey::rig_id);
-  for (auto _ : state) {
-    const auto t0 = std::chrono::steady_clock::now();
-    host->send(proto::encode(get));
-    const bool ok = await_value(*host, get.key, std::chrono::milliseconds(100));
-    const auto t1 = std::chrono::steady_clock::now();
-    if (!ok) {
-      ++lost;
-      continue;
-    }
-    us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
-  }
+  const RoundTrips rt = time_round_trips(state, *host, std::chrono::milliseconds(100));
   const drivers::LinkStats hs = host->stats();
   host.reset();
   sim.request_stop();
   runner.join();
-  if (us.empty()) {
-    state.SkipWithError("no round trip completed");
-    return;
-  }
-  std::sort(us.begin(), us.end());
-  auto pct = [&](double p) {
-    return us[std::min(us.size() - 1, static_cast<std::size_t>(p * static_cast<double>(us.size())))];
-  };
-  state.counters["p50_us"] = pct(0.50);
-  state.counters["p99_us"] = pct(0.99);
-  state.counters["max_us"] = us.back();
-  state.counters["lost"] = static_cast<double>(lost);
+  if (!report_round_trips(state, rt)) return;
   state.counters["stream_frames_rx"] = static_cast<double>(hs.frames_received);
   state.counters["decode_errors"] = static_cast<double>(hs.decode_errors);
 }
@@ -168,30 +181,8 @@ void BM_QemuRoundTrip(benchmark::State& state) {
   rig::QemuBoard board;
   auto host = board.take_link();
   configure_stream(*host, 100);
-  std::vector<double> us;
-  std::uint64_t lost = 0;
-  msg::config_get get;
-  get.key = static_cast<std::uint8_t>(proto::ConfigKey::rig_id);
-  for (auto _ : state) {
-    const auto t0 = std::chrono::steady_clock::now();
-    host->send(proto::encode(get));
-    const bool ok = await_value(*host, get.key, std::chrono::milliseconds(500));
-    const auto t1 = std::chrono::steady_clock::now();
-    if (!ok) {
-      ++lost;
-      continue;
-    }
-    us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
-  }
-  if (us.empty()) {
-    state.SkipWithError("no round trip completed");
-    return;
-  }
-  const Percentiles p = percentiles(us);
-  state.counters["p50_us"] = p.p50;
-  state.counters["p99_us"] = p.p99;
-  state.counters["max_us"] = p.max;
-  state.counters["lost"] = static_cast<double>(lost);
+  const RoundTrips rt = time_round_trips(state, *host, std::chrono::milliseconds(500));
+  report_round_trips(state, rt);
 }
 BENCHMARK(BM_QemuRoundTrip)->Iterations(1000)->UseRealTime()->Unit(benchmark::kMicrosecond);
 
