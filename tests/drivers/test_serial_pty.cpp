@@ -7,6 +7,7 @@
 
 #include "drivers/link.hpp"
 #include "protocols/framing.hpp"
+#include "frames.hpp"
 #include "pty.hpp"
 
 namespace orni::drivers {
@@ -15,19 +16,8 @@ namespace {
 using namespace std::chrono_literals;
 using testing::Pty;
 
-std::vector<std::uint8_t> packet(const proto::Frame& f) {
-  std::uint8_t buf[proto::kMaxPacket];
-  const std::size_t n = proto::encode_packet(f, buf, sizeof buf);
-  return {buf, buf + n};
-}
-
-proto::Frame frame(std::uint16_t id, std::uint8_t dlc, std::uint8_t seed) {
-  proto::Frame f{};
-  f.id = id;
-  f.dlc = dlc;
-  for (std::uint8_t i = 0; i < dlc; ++i) f.data[i] = static_cast<std::uint8_t>(seed + i * 17);
-  return f;
-}
+using testing::frame;
+using testing::packet;
 
 // Opens the link on the pty's slave and consumes the lone delimiter it writes at open.
 std::unique_ptr<Link> open_on(Pty& pty, const char* baud = "115200") {

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "drivers/link.hpp"
+#include "frames.hpp"
 #include "protocols/framing.hpp"
 
 namespace orni::drivers {
@@ -25,19 +26,8 @@ namespace {
 
 using namespace std::chrono_literals;
 
-std::vector<std::uint8_t> packet(const proto::Frame& f) {
-  std::uint8_t buf[proto::kMaxPacket];
-  const std::size_t n = proto::encode_packet(f, buf, sizeof buf);
-  return {buf, buf + n};
-}
-
-proto::Frame frame(std::uint16_t id, std::uint8_t dlc, std::uint8_t seed) {
-  proto::Frame f{};
-  f.id = id;
-  f.dlc = dlc;
-  for (std::uint8_t i = 0; i < dlc; ++i) f.data[i] = static_cast<std::uint8_t>(seed + i * 13);
-  return f;
-}
+using testing::frame;
+using testing::packet;
 
 // A listening socket (TCP on 127.0.0.1, an ephemeral port, or a Unix socket in a fresh
 // directory) and the one connection it accepts.
