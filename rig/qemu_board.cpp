@@ -80,9 +80,11 @@ QemuBoard::QemuBoard(QemuBoardOptions options)
   spec_ = "unix:" + socket_path_;
 
   const std::string chardev = "socket,id=usart1,path=" + socket_path_ + ",server=on,wait=on";
-  std::vector<std::string> args = {options.qemu, "-M",      "netduinoplus2", "-kernel", image_,
-                                   "-display",   "none",    "-monitor",      "none",    "-chardev",
-                                   chardev,      "-serial", "chardev:usart1"};
+  // An ARM guest on an x86 host has no accelerator but TCG; said explicitly, so that no QEMU
+  // default or configuration picks another.
+  std::vector<std::string> args = {options.qemu, "-M",       "netduinoplus2", "-accel",  "tcg",
+                                   "-kernel",    image_,     "-display",      "none",    "-monitor",
+                                   "none",       "-chardev", chardev,         "-serial", "chardev:usart1"};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);

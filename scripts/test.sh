@@ -12,6 +12,9 @@ FUZZ_SECONDS=${FUZZ_SECONDS:-15} scripts/fuzz.sh
 # The kernel of the VM that runs the SocketCAN tests against vcan0 (ctest socketcan_in_vm);
 # downloaded once, then cached.
 scripts/vcan_vm.sh fetch
+# Its accelerator: KVM only if a tiny guest boots under it, else TCG; the verdict is cached for
+# this boot, so the VM tests below do not probe again.
+echo "vcan_vm: accelerator $(scripts/vcan_vm.sh accel)"
 # The conformance suite boots the MCU image in QEMU (the orni_mcu_image target built it into
 # $BUILD_DIR/mcu); here a missing image or emulator fails those tests instead of skipping them.
 ORNI_REQUIRE_QEMU=1 ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$(nproc)"

@@ -13,6 +13,21 @@
 #       the guest (repeatable). Exits with PROGRAM's status; 124 when the guest did not finish
 #       within S seconds (default 120), 125 when the VM could not be built or booted, 2 on
 #       a usage error. ORNI_VM_VERBOSE=1 shows the whole guest console.
+#   scripts/vcan_vm.sh accel
+#       Prints the accelerator that run would use (kvm or tcg) and why, probing if need be.
+#
+# The accelerator. A /dev/kvm that opens is no proof that KVM runs a guest: on some hosts QEMU
+# takes KVM and the guest never prints a byte (the host logs "kvm-pvm: INTERNAL_ERROR in batch
+# emul"), and QEMU's own "-accel kvm -accel tcg" fallback does not help, because KVM did open.
+# So KVM is used only after a tiny guest has booted under it and printed a known line within
+# ORNI_VM_PROBE_TIMEOUT seconds (default 10); otherwise TCG, with one line saying why. The
+# verdict is cached for this boot of the machine (keyed by /proc/sys/kernel/random/boot_id) in
+# ORNI_VM_ACCEL_CACHE (default $ORNI_VM_CACHE/accel), so a CI run pays for the probe once.
+# ORNI_VM_ACCEL=kvm|tcg overrides the probe and its cache. For the harness's own tests
+# (tests/scripts/test_vcan_vm.sh): ORNI_VM_KVM_DEVICE (default /dev/kvm), ORNI_VM_PROBE_ACCEL
+# (what the probe tries, default kvm), ORNI_VM_PROBE_KERNEL (default the cached kernel) and
+# ORNI_VM_QEMU_EXTRA (more QEMU options, split at spaces, for the probe and the run alike:
+# -S, say, freezes the guest's CPU as a hung boot would).
 set -euo pipefail
 
 cache=${ORNI_VM_CACHE:-$HOME/.cache/orni-vcan-vm}
@@ -28,7 +43,7 @@ die() {  # one-line error, then exit with status $1
 }
 
 usage() {
-  sed -n '7,15s/^# \{0,1\}//p' "$0" >&2
+  sed -n '7,17s/^# \{0,1\}//p' "$0" >&2
   exit 2
 }
 
@@ -161,6 +176,110 @@ cmd_fetch() {
     "$cache in $((SECONDS - t0)) s"
 }
 
+# ---- accelerator ---------------------------------------------------------------------------
+
+# QEMU options every guest gets: no network card (-nic none), so the firmware has no iPXE
+# option ROM to run; panic=-1 and -no-reboot, so a guest whose /init dies panics, reboots at
+# once, and QEMU exits.
+qemu_base=(qemu-system-x86_64 -nographic -no-reboot -m 512M -nic none)
+qemu_extra=()
+read -r -a qemu_extra <<<"${ORNI_VM_QEMU_EXTRA:-}" || true
+
+# A boot of the machine: the kernel's boot_id, new at every boot ("unknown" if unreadable).
+boot_id() {
+  cat /proc/sys/kernel/random/boot_id 2>/dev/null || echo unknown
+}
+
+# Boots a guest whose /init prints a known line and powers off, under accelerator $1, within
+# ORNI_VM_PROBE_TIMEOUT seconds. Succeeds only if the line came back.
+probe_boot() {
+  local accel_opt=$1 kernel deadline busybox
+  kernel=${ORNI_VM_PROBE_KERNEL:-$cache/kernel}
+  deadline=${ORNI_VM_PROBE_TIMEOUT:-10}
+  [ -f "$kernel" ] || return 1
+  busybox=$(command -v busybox) || return 1
+  tmp=$(mktemp -d)
+  mkdir -p "$tmp/root/bin" "$tmp/root/dev"
+  cp -L "$busybox" "$tmp/root/bin/busybox"
+  printf '%s\n' '#!/bin/busybox sh' \
+    '/bin/busybox mount -t devtmpfs dev /dev' \
+    'exec </dev/console >/dev/console 2>&1' \
+    'echo ORNI-VM-PROBE-OK' \
+    '/bin/busybox poweroff -f' >"$tmp/root/init"
+  chmod +x "$tmp/root/init"
+  (cd "$tmp/root" && find . -print0 | cpio --null -o -H newc -R 0:0 --quiet) >"$tmp/initrd.cpio"
+  timeout -k 2 "$deadline" "${qemu_base[@]}" -kernel "$kernel" -initrd "$tmp/initrd.cpio" \
+    -append 'console=ttyS0 quiet panic=-1' -accel "$accel_opt" "${qemu_extra[@]}" \
+    </dev/null >"$tmp/console.log" 2>&1 || true
+  local ok=1
+  if grep -aq 'ORNI-VM-PROBE-OK' "$tmp/console.log"; then ok=0; fi
+  rm -rf "$tmp"
+  tmp=""
+  return "$ok"
+}
+
+# Sets accel (kvm or tcg) and accel_why (how it was chosen); prints one line when a /dev/kvm
+# that opens is not used.
+choose_accel() {
+  local dev=${ORNI_VM_KVM_DEVICE:-/dev/kvm} verdict_file=${ORNI_VM_ACCEL_CACHE:-$cache/accel}
+  local deadline=${ORNI_VM_PROBE_TIMEOUT:-10}
+  case ${ORNI_VM_ACCEL:-} in
+    kvm | tcg) accel=$ORNI_VM_ACCEL; accel_why="set by ORNI_VM_ACCEL"; return 0 ;;
+    "") ;;
+    *) die 2 "ORNI_VM_ACCEL wants kvm or tcg, got '$ORNI_VM_ACCEL'" ;;
+  esac
+  [[ $deadline =~ ^[1-9][0-9]*$ ]] ||
+    die 2 "ORNI_VM_PROBE_TIMEOUT wants whole seconds, got '$deadline'"
+  if ! { [ -r "$dev" ] && [ -w "$dev" ]; }; then
+    accel=tcg
+    accel_why="no $dev to open"
+    return 0
+  fi
+  # One probe at a time: the VM tests start together under ctest -j, and the second waits for
+  # the first's verdict instead of probing again.
+  mkdir -p "$(dirname "$verdict_file")"
+  local lock_fd
+  exec {lock_fd}>>"$verdict_file.lock"
+  flock "$lock_fd"
+  local id cached_id="" cached_accel=""
+  id=$(boot_id)
+  if [ -f "$verdict_file" ]; then read -r cached_id cached_accel <"$verdict_file" || true; fi
+  if [ "$cached_id" = "$id" ] && [[ $cached_accel =~ ^(kvm|tcg)$ ]]; then
+    accel=$cached_accel
+    if [ "$accel" = kvm ]; then
+      accel_why="a guest booted under it (cached for this boot in $verdict_file)"
+    else
+      accel_why="a guest did not boot under $dev (cached for this boot in $verdict_file)"
+      echo "vcan_vm: $dev present but a guest did not boot under it (verdict cached for" \
+        "this boot); using TCG" >&2
+    fi
+    exec {lock_fd}>&-
+    return 0
+  fi
+  local t0=$SECONDS
+  if probe_boot "${ORNI_VM_PROBE_ACCEL:-kvm}"; then
+    accel=kvm
+    accel_why="a guest booted under it in $((SECONDS - t0)) s"
+  else
+    accel=tcg
+    accel_why="a guest did not boot under $dev within $deadline s"
+    echo "vcan_vm: $dev present but a guest did not boot under it within $deadline s;" \
+      "using TCG" >&2
+  fi
+  # Written beside its final place and renamed: a reader sees a whole verdict or none.
+  local part
+  part=$(mktemp "$verdict_file.XXXXXX")
+  echo "$id $accel" >"$part"
+  mv -f "$part" "$verdict_file"
+  exec {lock_fd}>&-
+}
+
+cmd_accel() {
+  [ $# -eq 0 ] || usage
+  choose_accel
+  echo "$accel ($accel_why)"
+}
+
 # ---- run ----------------------------------------------------------------------------------
 
 # Copies host file $1 to the same path under the guest root $2 (dereferencing symlinks).
@@ -204,6 +323,7 @@ cmd_run() {
   [[ $timeout_s =~ ^[1-9][0-9]*$ ]] || die 2 "--timeout wants whole seconds, got '$timeout_s'"
   [ -f "$cache/complete" ] ||
     die 125 "no kernel in $cache; run scripts/vcan_vm.sh fetch first"
+  choose_accel
 
   # The program by absolute path (a bare name is looked up in PATH, as a shell would).
   local prog=$1
@@ -270,18 +390,8 @@ EOF
   # Uncompressed: the kernel unpacks it faster than it would gunzip it under TCG.
   (cd "$root" && find . -print0 | cpio --null -o -H newc -R 0:0 --quiet) >"$tmp/initrd.cpio"
 
-  # No network card (-nic none): the firmware then has no iPXE option ROM to run. panic=-1 and
-  # -no-reboot: if /init dies, the kernel panics, reboots at once, and QEMU exits.
-  local qemu=(qemu-system-x86_64 -nographic -no-reboot -m 512M -nic none
-    -kernel "$cache/kernel" -initrd "$tmp/initrd.cpio"
-    -append 'console=ttyS0 quiet panic=-1')
-  # KVM when it can be opened, else TCG; with two -accel options QEMU itself falls back to the
-  # second when the first fails to initialise.
-  if [ -r /dev/kvm ] && [ -w /dev/kvm ]; then
-    qemu+=(-accel kvm -accel tcg)
-  else
-    qemu+=(-accel tcg)
-  fi
+  local qemu=("${qemu_base[@]}" -kernel "$cache/kernel" -initrd "$tmp/initrd.cpio"
+    -append 'console=ttyS0 quiet panic=-1' -accel "$accel" "${qemu_extra[@]}")
 
   # QEMU writes the guest console into a FIFO; the filter prints the program's part of it as it
   # comes and keeps all of it for the verdict. Both run in the background so a trapped signal
@@ -333,9 +443,10 @@ EOF
     die 125 "guest setup failed: ${error_line#ORNI-VM-ERROR=}"
   elif [ "$qemu_rc" -eq 124 ] || [ "$qemu_rc" -eq 137 ]; then
     if grep -qa 'ORNI-VM-BEGIN$' "$tmp/console.log"; then
-      die 124 "timed out after $timeout_s s: $(basename "$prog") did not finish"
+      die 124 "timed out after $timeout_s s under $accel: $(basename "$prog") did not finish"
     fi
-    die 124 "timed out after $timeout_s s before $(basename "$prog") started (boot hung?)"
+    die 124 "timed out after $timeout_s s under $accel before $(basename "$prog") started" \
+      "(boot hung?)"
   elif [ "$qemu_rc" -ne 0 ]; then
     die 125 "qemu failed (status $qemu_rc): $(head -n 1 "$tmp/qemu.err")"
   fi
@@ -346,5 +457,6 @@ EOF
 case ${1:-} in
   fetch) shift; cmd_fetch "$@" ;;
   run) shift; cmd_run "$@" ;;
+  accel) shift; cmd_accel "$@" ;;
   *) usage ;;
 esac

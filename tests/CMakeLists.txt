@@ -10,3 +10,8 @@ if(ORNI_MPI)
 endif()
 add_subdirectory(rig)
 add_subdirectory(apps)
+
+# scripts/vcan_vm.sh's choice of accelerator (override, probe, cache, hung guests); boots tiny
+# guests under TCG, so it needs the cached VM kernel as the VM tests do.
+add_test(NAME vcan_vm_harness COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_vcan_vm.sh)
+set_tests_properties(vcan_vm_harness PROPERTIES TIMEOUT 180 LABELS vm)

@@ -61,7 +61,7 @@ def main():
         probe.bind(('127.0.0.1', 0))
         port = probe.getsockname()[1]
     q = subprocess.Popen(
-        ['qemu-system-arm', '-M', 'netduinoplus2', '-kernel', elf, '-nographic', '-monitor', 'none',
+        ['qemu-system-arm', '-M', 'netduinoplus2', '-accel', 'tcg', '-kernel', elf, '-nographic', '-monitor', 'none',
          '-chardev', f'socket,id=s0,host=127.0.0.1,port={port},server=on,wait=on',
          '-serial', 'chardev:s0'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
