@@ -1,7 +1,14 @@
 #include "rig/limits.hpp"
 
+#include <sys/stat.h>
+
+#include <cerrno>
 #include <charconv>
+#include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <initializer_list>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 #include <toml++/toml.h>
@@ -17,25 +24,59 @@ namespace {
   throw std::invalid_argument(path + ": " + what);
 }
 
+std::string toml_float(double v);
+
+// One value of the file, of exactly its type: an integer key takes a TOML integer only (not
+// 1200.0: toml++ would convert an exact float), a number key any finite number (nan and inf are
+// TOML floats, never a calibration value), a string key a string.
 template <class T>
 T need(const toml::table& t, const std::string& key, const std::string& path,
        const std::string& where) {
   const toml::node* n = t.get(key);
   if (n == nullptr) bad(path, where + "missing key '" + key + "'");
   if constexpr (std::is_same_v<T, std::string>) {
-    if (auto v = n->value<std::string>()) return *v;
+    if (const auto* v = n->as_string()) return v->get();
     bad(path, where + "'" + key + "' is not a string");
   } else if constexpr (std::is_floating_point_v<T>) {
-    if (auto v = n->value<double>()) return *v;
-    bad(path, where + "'" + key + "' is not a number");
-  } else {
-    auto v = n->value<std::int64_t>();
-    if (!v) bad(path, where + "'" + key + "' is not an integer");
-    if (*v < static_cast<std::int64_t>(std::numeric_limits<T>::min()) ||
-        *v > static_cast<std::int64_t>(std::numeric_limits<T>::max())) {
-      bad(path, where + "'" + key + "' = " + std::to_string(*v) + " is out of range");
+    double d = 0;
+    if (const auto* f = n->as_floating_point()) {
+      d = f->get();
+    } else if (const auto* i = n->as_integer()) {
+      d = static_cast<double>(i->get());
+    } else {
+      bad(path, where + "'" + key + "' is not a number");
     }
-    return static_cast<T>(*v);
+    if (!std::isfinite(d)) bad(path, where + "'" + key + "' is not a finite number");
+    return d;
+  } else {
+    const auto* i = n->as_integer();
+    if (i == nullptr) bad(path, where + "'" + key + "' is not an integer");
+    const std::int64_t v = i->get();
+    if (v < static_cast<std::int64_t>(std::numeric_limits<T>::min()) ||
+        v > static_cast<std::int64_t>(std::numeric_limits<T>::max())) {
+      bad(path, where + "'" + key + "' = " + std::to_string(v) + " is out of range");
+    }
+    return static_cast<T>(v);
+  }
+}
+
+// A number key inside [lo, hi].
+double need_in(const toml::table& t, const std::string& key, const std::string& path,
+               const std::string& where, double lo, double hi, const char* range) {
+  const double d = need<double>(t, key, path, where);
+  if (!(d >= lo && d <= hi)) {
+    bad(path, where + "'" + key + "' = " + toml_float(d) + " is outside " + range);
+  }
+  return d;
+}
+
+// Only the keys the format has: a misspelt key is refused, and so is anything injected.
+void only_keys(const toml::table& t, std::initializer_list<const char*> keys,
+               const std::string& path, const std::string& where) {
+  for (const auto& [k, v] : t) {
+    bool known = false;
+    for (const char* want : keys) known = known || k.str() == want;
+    if (!known) bad(path, where + "unknown key '" + std::string(k.str()) + "'");
   }
 }
 
@@ -45,11 +86,11 @@ std::array<std::int32_t, 3> need3(const toml::table& t, const std::string& key,
   if (a == nullptr || a->size() != 3) bad(path, "[loadcell] '" + key + "' must be 3 integers");
   std::array<std::int32_t, 3> out{};
   for (std::size_t i = 0; i < 3; ++i) {
-    auto v = (*a)[i].value<std::int64_t>();
-    if (!v || *v < INT32_MIN || *v > INT32_MAX) {
+    const auto* v = (*a)[i].as_integer();
+    if (v == nullptr || v->get() < INT32_MIN || v->get() > INT32_MAX) {
       bad(path, "[loadcell] '" + key + "' must be 3 32-bit integers");
     }
-    out[i] = static_cast<std::int32_t>(*v);
+    out[i] = static_cast<std::int32_t>(v->get());
   }
   return out;
 }
@@ -61,8 +102,26 @@ std::string toml_float(double v) {
   char buf[32];
   const auto r = std::to_chars(buf, buf + sizeof buf, v);
   std::string s(buf, r.ptr);
-  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
+  if (s.find_first_of(".eEni") == std::string::npos) s += ".0";
   return s;
+}
+
+// A TOML basic string holding exactly `v`, escaped by toml++'s own serializer (quotes,
+// backslashes, control characters, newlines, non-ASCII as \\u escapes), and read back to make
+// sure: text that is not UTF-8 has no TOML form and is refused, never written altered.
+std::string toml_string(const std::string& key, const std::string& v) {
+  std::ostringstream o;
+  o << toml::toml_formatter(toml::value<std::string>(v), toml::format_flags::none);
+  const std::string text = o.str();
+  bool same = false;
+  try {
+    const toml::table back = toml::parse("k = " + text);
+    const auto* s = back.get_as<std::string>("k");
+    same = s != nullptr && s->get() == v && text.find('\n') == std::string::npos;
+  } catch (const toml::parse_error&) {
+  }
+  if (!same) throw std::invalid_argument("limits: " + key + " is not UTF-8 text: not written");
+  return text;
 }
 
 void check_found_by(const std::string& v, const std::string& path, const std::string& where) {
@@ -92,6 +151,10 @@ fw::Config Limits::apply_to(fw::Config base) const {
 }
 
 Limits load_limits(const std::string& path) {
+  // Looked at before it is opened: a FIFO or a device would block the read, or never end.
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) bad(path, std::string("cannot be read: ") + std::strerror(errno));
+  if (!S_ISREG(st.st_mode)) bad(path, "is not a regular file");
   toml::table doc;
   try {
     doc = toml::parse_file(path);
@@ -101,8 +164,10 @@ Limits load_limits(const std::string& path) {
     bad(path, msg.str());
   }
   Limits l;
+  only_keys(doc, {"rig", "channel", "loadcell"}, path, "");
   const toml::table* rig = doc.get_as<toml::table>("rig");
-  if (rig == nullptr) bad(path, "missing [rig] table");
+  if (rig == nullptr) bad(path, doc.contains("rig") ? "[rig] is not a table" : "missing [rig] table");
+  only_keys(*rig, {"id", "tick_us", "calibrated_utc", "limits_crc32"}, path, "[rig] ");
   l.rig_id = need<std::uint32_t>(*rig, "id", path, "[rig] ");
   l.tick_us = need<std::uint32_t>(*rig, "tick_us", path, "[rig] ");
   l.calibrated_utc = need<std::string>(*rig, "calibrated_utc", path, "[rig] ");
@@ -114,26 +179,36 @@ Limits load_limits(const std::string& path) {
     const toml::table* t = (*chans)[ch].as_table();
     const std::string where = "channel " + std::to_string(ch) + ": ";
     if (t == nullptr) bad(path, where + "not a table");
+    only_keys(*t,
+              {"min_pulse_us", "max_pulse_us", "rest_pulse_us", "max_speed_us_per_s", "margin_us",
+               "speed_fraction", "min_found_by", "max_found_by", "end_min_us", "end_max_us",
+               "measured_speed_us_per_s"},
+              path, where);
     ChannelCalibration& c = l.channel[ch];
     c.limits.min_pulse_us = need<std::int32_t>(*t, "min_pulse_us", path, where);
     c.limits.max_pulse_us = need<std::int32_t>(*t, "max_pulse_us", path, where);
     c.limits.rest_pulse_us = need<std::int32_t>(*t, "rest_pulse_us", path, where);
     c.limits.max_speed_us_per_s = need<std::int32_t>(*t, "max_speed_us_per_s", path, where);
-    c.margin_us = need<double>(*t, "margin_us", path, where);
-    c.speed_fraction = need<double>(*t, "speed_fraction", path, where);
+    c.margin_us = need_in(*t, "margin_us", path, where, 0, 2000, "0..2000");
+    c.speed_fraction = need_in(*t, "speed_fraction", path, where, 1e-9, 1, "(0, 1]");
     c.min_found_by = need<std::string>(*t, "min_found_by", path, where);
     c.max_found_by = need<std::string>(*t, "max_found_by", path, where);
     check_found_by(c.min_found_by, path, where + "min_");
     check_found_by(c.max_found_by, path, where + "max_");
     c.end_min_us = need<std::int32_t>(*t, "end_min_us", path, where);
     c.end_max_us = need<std::int32_t>(*t, "end_max_us", path, where);
-    c.measured_speed_us_per_s = need<double>(*t, "measured_speed_us_per_s", path, where);
+    c.measured_speed_us_per_s =
+        need_in(*t, "measured_speed_us_per_s", path, where, 0, 1e7, "0..1e7");
+  }
+  if (doc.contains("loadcell") && doc.get_as<toml::table>("loadcell") == nullptr) {
+    bad(path, "[loadcell] is not a table");
   }
   if (const toml::table* lc = doc.get_as<toml::table>("loadcell")) {
+    only_keys(*lc, {"gain_uN_per_count", "offset_counts", "mass_g"}, path, "[loadcell] ");
     LoadCellCalibration cal;
     cal.gain_uN_per_count = need3(*lc, "gain_uN_per_count", path);
     cal.offset_counts = need3(*lc, "offset_counts", path);
-    cal.mass_g = need<double>(*lc, "mass_g", path, "[loadcell] ");
+    cal.mass_g = need_in(*lc, "mass_g", path, "[loadcell] ", 1e-3, 1e6, "0.001..1e6 g");
     l.loadcell = cal;
   }
 
@@ -171,7 +246,7 @@ std::string format_limits(const Limits& l) {
   o << "[rig]\n";
   o << "id = " << l.rig_id << "\n";
   o << "tick_us = " << l.tick_us << "\n";
-  o << "calibrated_utc = \"" << l.calibrated_utc << "\"\n";
+  o << "calibrated_utc = " << toml_string("calibrated_utc", l.calibrated_utc) << "\n";
   o << "limits_crc32 = " << crc << "\n";
   for (std::size_t ch = 0; ch < 3; ++ch) {
     const ChannelCalibration& c = l.channel[ch];
@@ -182,8 +257,8 @@ std::string format_limits(const Limits& l) {
     o << "max_speed_us_per_s = " << c.limits.max_speed_us_per_s << "\n";
     o << "margin_us = " << toml_float(c.margin_us) << "\n";
     o << "speed_fraction = " << toml_float(c.speed_fraction) << "\n";
-    o << "min_found_by = \"" << c.min_found_by << "\"\n";
-    o << "max_found_by = \"" << c.max_found_by << "\"\n";
+    o << "min_found_by = " << toml_string("min_found_by", c.min_found_by) << "\n";
+    o << "max_found_by = " << toml_string("max_found_by", c.max_found_by) << "\n";
     o << "end_min_us = " << c.end_min_us << "\n";
     o << "end_max_us = " << c.end_max_us << "\n";
     o << "measured_speed_us_per_s = " << toml_float(c.measured_speed_us_per_s) << "\n";

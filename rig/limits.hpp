@@ -68,10 +68,16 @@ struct Limits {
   fw::Config apply_to(fw::Config base) const;
 };
 
-// Throws std::invalid_argument with one line naming the file and what is wrong (a missing or
-// mistyped key, a limit the firmware would refuse, a CRC that does not match the values).
+// Throws std::invalid_argument with one line naming the file and what is wrong: not a regular
+// file (looked at before it is opened, so a FIFO never blocks), a missing, unknown or mistyped
+// key (an integer key takes only a TOML integer, 1200.0 is refused; a number key only a finite
+// number, inside its range: margin_us 0..2000, speed_fraction (0, 1], measured speed 0..1e7,
+// mass_g 0.001..1e6), a limit the firmware would refuse, a CRC that does not match the values.
 Limits load_limits(const std::string& path);
-// TOML text of a limits file (with its CRC).
+// TOML text of a limits file (with its CRC). Every string value is written by toml++'s own
+// serializer, so whatever it holds (quotes, newlines, backslashes, brackets, any Unicode) reads
+// back as exactly that string and never as more keys or tables; a string that is not UTF-8
+// (which TOML cannot hold) throws std::invalid_argument instead of being written altered.
 std::string format_limits(const Limits& l);
 // Writes atomically (temp file, fsync, rename): an existing file is replaced whole or not at all.
 void save_limits(const std::string& path, const Limits& l);

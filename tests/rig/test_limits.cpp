@@ -2,8 +2,13 @@
 // naming the file and what is wrong; a file for another rig is refused.
 #include <gtest/gtest.h>
 
+#include <sys/stat.h>
+#include <toml++/toml.h>
+
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <set>
 
 #include "rig/limits.hpp"
 
@@ -124,6 +129,102 @@ TEST_F(LimitsFile, DamageIsNamed) {
             std::string::npos);
   std::string two = good.substr(0, good.rfind("[[channel]]"));
   EXPECT_EQ(error_of(two), p + ": needs exactly 3 [[channel]] tables");
+}
+
+// Every string goes through toml++'s own serializer: whatever a string holds, the file reads
+// back with exactly that string and nothing else (no injected key or table).
+TEST_F(LimitsFile, HostileStringsRoundTripExactlyAndInjectNothing) {
+  const std::string hostile[] = {
+      "x\"\n[evil]\nid = 666",
+      "\"\"\" ''' ' \\",
+      "C:\\path\\ \\u0041 \\",
+      "]] [[channel]] ]",
+      "tab\there\r\nand \x01\x1f\x7f",
+      "\xc3\xa9 \xe2\x82\xac \xf0\x9f\x90\xa6 \xe2\x80\xae",  // e-acute, euro, a bird, RLO
+      "# not a comment",
+      "",
+  };
+  const std::string plain = format_limits(sample());
+  const auto plain_lines = std::count(plain.begin(), plain.end(), '\n');
+  for (const std::string& h : hostile) {
+    Limits l = sample();
+    l.calibrated_utc = h;
+    const std::string text = format_limits(l);
+    std::ofstream(path("h.toml")) << text;
+    // Exactly the same values, through our reader...
+    const Limits r = load_limits(path("h.toml"));
+    EXPECT_EQ(r.calibrated_utc, h);
+    EXPECT_EQ(r.rig_id, 7u);
+    EXPECT_EQ(r.crc32(), l.crc32());
+    // ...and no extra keys or tables, through toml++'s.
+    const toml::table doc = toml::parse(text);
+    std::set<std::string> top, rig;
+    for (const auto& [k, v] : doc) top.insert(std::string(k.str()));
+    for (const auto& [k, v] : *doc["rig"].as_table()) rig.insert(std::string(k.str()));
+    EXPECT_EQ(top, (std::set<std::string>{"rig", "channel", "loadcell"})) << text;
+    EXPECT_EQ(rig, (std::set<std::string>{"id", "tick_us", "calibrated_utc", "limits_crc32"}))
+        << text;
+    EXPECT_EQ(doc["channel"].as_array()->size(), 3u);
+    EXPECT_EQ(*doc["rig"]["calibrated_utc"].value<std::string>(), h);
+    EXPECT_EQ(*doc["rig"]["id"].value<std::int64_t>(), 7);
+    // One line per key: the string is escaped, never a multi-line string.
+    EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), plain_lines) << text;
+  }
+  // Text that is not UTF-8 has no TOML form: refused, never written altered.
+  Limits l = sample();
+  l.calibrated_utc = "\xff\xfe";
+  EXPECT_THROW(format_limits(l), std::invalid_argument);
+  EXPECT_THROW(save_limits(path("bad.toml"), l), std::invalid_argument);
+  EXPECT_FALSE(fs::exists(path("bad.toml")));
+}
+
+// Numbers of exactly their kind: no NaN or infinity where a measurement goes, no float where the
+// firmware takes an integer, nothing the format does not have.
+TEST_F(LimitsFile, NonFiniteFloatsIntegersAsFloatsAndUnknownKeysAreRefused) {
+  const std::string good = format_limits(sample());
+  const std::string p = path("l.toml");
+  EXPECT_EQ(error_of(replace(good, "margin_us = 30.0", "margin_us = nan")),
+            p + ": channel 0: 'margin_us' is not a finite number");
+  EXPECT_EQ(error_of(replace(good, "margin_us = 30.0", "margin_us = inf")),
+            p + ": channel 0: 'margin_us' is not a finite number");
+  EXPECT_EQ(error_of(replace(good, "margin_us = 30.0", "margin_us = -inf")),
+            p + ": channel 0: 'margin_us' is not a finite number");
+  EXPECT_EQ(error_of(replace(good, "mass_g = 200.0", "mass_g = nan")),
+            p + ": [loadcell] 'mass_g' is not a finite number");
+  EXPECT_EQ(error_of(replace(good, "mass_g = 200.0", "mass_g = -5.0")),
+            p + ": [loadcell] 'mass_g' = -5.0 is outside 0.001..1e6 g");
+  EXPECT_EQ(error_of(replace(good, "min_pulse_us = 1130", "min_pulse_us = 1130.0")),
+            p + ": channel 0: 'min_pulse_us' is not an integer");
+  EXPECT_EQ(error_of(replace(good, "id = 7", "id = 7.0")), p + ": [rig] 'id' is not an integer");
+  EXPECT_EQ(error_of(replace(good, "offset_counts = [1200, -800, 3500]",
+                             "offset_counts = [1200.0, -800, 3500]")),
+            p + ": [loadcell] 'offset_counts' must be 3 32-bit integers");
+  EXPECT_EQ(error_of(replace(good, "speed_fraction = 0.8", "speed_fraction = 1.5")),
+            p + ": channel 0: 'speed_fraction' = 1.5 is outside (0, 1]");
+  EXPECT_EQ(error_of(good + "[evil]\nx = 1\n"), p + ": unknown key 'evil'");
+  EXPECT_EQ(error_of(replace(good, "tick_us = 1000", "tick_us = 1000\nlimits_crc = 1")),
+            p + ": [rig] unknown key 'limits_crc'");
+  // An integer where a number goes is fine (30 is 30.0).
+  EXPECT_EQ(error_of(replace(good, "margin_us = 30.0", "margin_us = 30")), "no error");
+}
+
+// A FIFO (or anything but a regular file) is refused without being opened: reading it would
+// block until a writer came.
+TEST_F(LimitsFile, AFifoIsRefusedWithoutBlocking) {
+  const std::string fifo = path("fifo.toml");
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  try {
+    load_limits(fifo);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()), fifo + ": is not a regular file");
+  }
+  try {
+    load_limits(dir_.string());
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()), dir_.string() + ": is not a regular file");
+  }
 }
 
 TEST_F(LimitsFile, AFileForAnotherRigIsRefused) {
