@@ -10,79 +10,87 @@ namespace {
 
 using evolve::PatternKind;
 
-// A reference to one field of a preset, with its domain.
+// A reference to one field of a preset, with its domain: numbers must be finite, >= min (> min
+// when `exclusive`) and <= max. Every number has a maximum, so that no setting can ask for a
+// flight without end (flight.duration_s=1e308 used to overflow the step count into a 0-step
+// "completed" flight).
 struct Field {
   std::variant<double*, int*, bool*, Actuation*, AeroModel*, PatternKind*> ref;
-  double min = 0;  // numbers must be >= min (> min when `exclusive`)
+  double min = 0;
   bool exclusive = false;
+  double max = 0;
 };
 
 // Walks every setting of `p` in a stable order. The one table behind listing, documenting
 // and setting, so the three cannot drift.
 template <class F>
 void for_each_setting(Preset& p, F&& f) {
-  constexpr double any = -1e300;
-  auto pos = [](auto* r) { return Field{r, 0.0, true}; };
-  auto nonneg = [](auto* r) { return Field{r, 0.0, false}; };
+  constexpr double kPiRad = 3.14159265358979323846;
+  // (0, hi], [0, hi], [lo, hi]
+  auto pos = [](auto* r, double hi) { return Field{r, 0.0, true, hi}; };
+  auto nonneg = [](auto* r, double hi) { return Field{r, 0.0, false, hi}; };
+  auto in = [](auto* r, double lo, double hi) { return Field{r, lo, false, hi}; };
   auto& m = p.model;
   f("pattern.kind", "sine | bezier", Field{&p.pattern});
   f("pattern.amplitude_max", "sine: largest amplitude A_c, channel unit (rad/s or m/s)",
-    nonneg(&p.ranges.amplitude_max));
-  f("pattern.freq_min_hz", "sine: lowest frequency, Hz", pos(&p.ranges.freq_min_hz));
-  f("pattern.freq_max_hz", "sine: highest frequency, Hz", pos(&p.ranges.freq_max_hz));
+    nonneg(&p.ranges.amplitude_max, 1e4));
+  f("pattern.freq_min_hz", "sine: lowest frequency, Hz", pos(&p.ranges.freq_min_hz, 1000));
+  f("pattern.freq_max_hz", "sine: highest frequency, Hz", pos(&p.ranges.freq_max_hz, 1000));
   f("pattern.velocity_max", "bezier: largest control point, channel unit",
-    nonneg(&p.ranges.velocity_max));
-  f("pattern.period_min_s", "bezier: shortest period, s", pos(&p.ranges.period_min_s));
-  f("pattern.period_max_s", "bezier: longest period, s", pos(&p.ranges.period_max_s));
+    nonneg(&p.ranges.velocity_max, 1e4));
+  f("pattern.period_min_s", "bezier: shortest period, s", pos(&p.ranges.period_min_s, 1000));
+  f("pattern.period_max_s", "bezier: longest period, s", pos(&p.ranges.period_max_s, 1000));
   f("model.actuation", "direct | cable | cable-literal", Field{&m.actuation});
-  f("model.gravity_mps2", "gravity, m/s^2", nonneg(&m.gravity_mps2));
-  f("body.length_m", "body size along x, m", pos(&m.body.length_m));
-  f("body.width_m", "body size along y (wing roots on its sides), m", pos(&m.body.width_m));
-  f("body.height_m", "body size along z, m", pos(&m.body.height_m));
-  f("body.mass_kg", "body mass without wings, kg", pos(&m.body.mass_kg));
-  f("wing.span_m", "wing length root to tip, m", pos(&m.wing.span_m));
-  f("wing.chord_m", "wing width, m", pos(&m.wing.chord_m));
-  f("wing.thickness_m", "wing thickness (inertia only), m", pos(&m.wing.thickness_m));
-  f("wing.mass_kg", "mass of one wing, kg", pos(&m.wing.mass_kg));
-  f("wing.root_x_m", "|x| of the front and back wing roots, m", nonneg(&m.wing.root_x_m));
+  f("model.gravity_mps2", "gravity, m/s^2", nonneg(&m.gravity_mps2, 1000));
+  f("body.length_m", "body size along x, m", pos(&m.body.length_m, 100));
+  f("body.width_m", "body size along y (wing roots on its sides), m", pos(&m.body.width_m, 100));
+  f("body.height_m", "body size along z, m", pos(&m.body.height_m, 100));
+  f("body.mass_kg", "body mass without wings, kg", pos(&m.body.mass_kg, 1e4));
+  f("wing.span_m", "wing length root to tip, m", pos(&m.wing.span_m, 100));
+  f("wing.chord_m", "wing width, m", pos(&m.wing.chord_m, 100));
+  f("wing.thickness_m", "wing thickness (inertia only), m", pos(&m.wing.thickness_m, 100));
+  f("wing.mass_kg", "mass of one wing, kg", pos(&m.wing.mass_kg, 1e4));
+  f("wing.root_x_m", "|x| of the front and back wing roots, m", nonneg(&m.wing.root_x_m, 100));
   f("direct.max_torque_Nm", "direct: torque limit per rotation axis, N m",
-    pos(&m.direct.max_torque_Nm));
+    pos(&m.direct.max_torque_Nm, 1e6));
   f("direct.angle_limit_rad", "direct: +- limit of each rotation axis, rad",
-    pos(&m.direct.angle_limit_rad));
-  f("cable.max_force_N", "cable: force limit per actuator, N", pos(&m.cable.max_force_N));
-  f("cable.range_m", "cable: total actuator travel, centred on rest, m", pos(&m.cable.range_m));
+    pos(&m.direct.angle_limit_rad, kPiRad));
+  f("cable.max_force_N", "cable: force limit per actuator, N", pos(&m.cable.max_force_N, 1e6));
+  f("cable.range_m", "cable: total actuator travel, centred on rest, m",
+    pos(&m.cable.range_m, 100));
   f("cable.strut_mass_kg", "cable-literal: mass of each strut half, kg",
-    pos(&m.cable.strut_mass_kg));
+    pos(&m.cable.strut_mass_kg, 1e4));
   f("aero.model", "paper | blade-element", Field{&m.aero.model});
-  f("aero.air_density_kg_m3", "air density, kg/m^3", nonneg(&m.aero.air_density_kg_m3));
-  f("aero.drag_coefficient", "flat-plate drag coefficient C_d", nonneg(&m.aero.drag_coefficient));
-  f("aero.strips", "blade-element: spanwise strips per wing", Field{&m.aero.strips, 1, false});
+  f("aero.air_density_kg_m3", "air density, kg/m^3", nonneg(&m.aero.air_density_kg_m3, 1e4));
+  f("aero.drag_coefficient", "flat-plate drag coefficient C_d",
+    nonneg(&m.aero.drag_coefficient, 100));
+  f("aero.strips", "blade-element: spanwise strips per wing", in(&m.aero.strips, 1, 1000));
   f("aero.robofly", "blade-element: Dickinson lift/drag fits (true | false)",
     Field{&m.aero.robofly});
-  f("flight.duration_s", "simulated time per evaluation, s", pos(&p.flight.duration_s));
-  f("flight.dt_s", "time step, s", pos(&p.flight.dt_s));
+  f("flight.duration_s", "simulated time per evaluation, s", pos(&p.flight.duration_s, 3600));
+  f("flight.dt_s", "time step, s", in(&p.flight.dt_s, 1e-5, 0.1));
   f("flight.start_height_m", "start height (there is no ground), m",
-    Field{&p.flight.start_height_m, any, false});
+    in(&p.flight.start_height_m, -1e6, 1e6));
   f("flight.max_speed_mps", "explosion: any body faster than this, m/s",
-    pos(&p.flight.max_speed_mps));
+    pos(&p.flight.max_speed_mps, 1e6));
   f("flight.max_body_spin_radps", "explosion: body angular speed above this, rad/s",
-    pos(&p.flight.max_body_spin_radps));
+    pos(&p.flight.max_body_spin_radps, 1e6));
   f("flight.max_joint_gap_m", "explosion: a ball joint separated by more, m",
-    pos(&p.flight.max_joint_gap_m));
+    pos(&p.flight.max_joint_gap_m, 100));
   auto& ga = p.evolution.ga;
-  f("evolution.population", "individuals per generation", Field{&ga.population, 2, false});
-  f("evolution.generations", "generations to run", Field{&p.evolution.generations, 1, false});
-  f("evolution.parent_fraction", "top fraction that mates", nonneg(&ga.parent_fraction));
+  f("evolution.population", "individuals per generation", in(&ga.population, 2, 1000000));
+  f("evolution.generations", "generations to run", in(&p.evolution.generations, 1, 1000000));
+  f("evolution.parent_fraction", "top fraction that mates", nonneg(&ga.parent_fraction, 1));
   f("evolution.replaced_fraction", "bottom fraction replaced by offspring",
-    nonneg(&ga.replaced_fraction));
+    nonneg(&ga.replaced_fraction, 1));
   f("evolution.crossover_rate", "probability of two-point crossover per mating",
-    nonneg(&ga.crossover_rate));
+    nonneg(&ga.crossover_rate, 1));
   f("evolution.mutations_per_genome", "mean mutated genes per offspring",
-    nonneg(&ga.mutations_per_genome));
+    nonneg(&ga.mutations_per_genome, 1000));
   f("evolution.mutation_range", "largest additive mutation, gene units",
-    pos(&ga.mutation_range));
+    pos(&ga.mutation_range, 10));
   f("evolution.mutation_scale", "exponential scale of mutations, fraction of the range",
-    pos(&ga.mutation_scale));
+    pos(&ga.mutation_scale, 100));
   f("evolution.reevaluate_survivors", "evaluate survivors again (noisy evaluators)",
     Field{&ga.reevaluate_survivors});
 }
@@ -105,6 +113,12 @@ std::string text_of(const Field& f) {
       f.ref);
 }
 
+std::string domain_of(const Field& f) {
+  const bool number = std::holds_alternative<double*>(f.ref) || std::holds_alternative<int*>(f.ref);
+  if (!number) return "";
+  return std::string(f.exclusive ? "> " : ">= ") + format(f.min) + ", <= " + format(f.max);
+}
+
 void set_field(const Field& f, std::string_view key, std::string_view text) {
   auto bad = [&](std::string_view why) {
     throw std::invalid_argument("setting " + std::string(key) + ": '" + std::string(text) +
@@ -115,6 +129,7 @@ void set_field(const Field& f, std::string_view key, std::string_view text) {
     if (f.exclusive ? !(v > f.min) : !(v >= f.min)) {
       bad((f.exclusive ? "must be > " : "must be >= ") + format(f.min));
     }
+    if (!(v <= f.max)) bad("must be <= " + format(f.max));
   };
   std::visit(
       [&](auto* r) {
@@ -251,6 +266,15 @@ std::string_view setting_doc(std::string_view key) {
     if (k == key) doc = d;
   });
   return doc;
+}
+
+std::string setting_domain(std::string_view key) {
+  Preset scratch;
+  std::string domain;
+  for_each_setting(scratch, [&](std::string_view k, std::string_view, const Field& f) {
+    if (k == key) domain = domain_of(f);
+  });
+  return domain;
 }
 
 void set_setting(Preset& p, std::string_view key, std::string_view value) {

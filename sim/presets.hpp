@@ -39,6 +39,9 @@ Preset preset(std::string_view name);
 std::vector<std::pair<std::string, std::string>> settings(const Preset& p);
 // One line of documentation per key (unit and meaning).
 std::string_view setting_doc(std::string_view key);
+// The values a numeric key takes, e.g. "> 0, <= 3600" ("" for the others). Every number has
+// a finite maximum.
+std::string setting_domain(std::string_view key);
 // Sets one setting from text; throws std::invalid_argument with a one-line reason for an unknown
 // key, an unparsable value or a value outside the setting's domain.
 void set_setting(Preset& p, std::string_view key, std::string_view value);
