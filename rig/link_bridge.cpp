@@ -31,7 +31,9 @@ void LinkBridge::pump(drivers::Link& from, drivers::Link& to, Direction d) {
     (d == Direction::rig_to_host ? to_host_ : to_rig_)++;
     if (log_ != nullptr || tap_) {
       std::lock_guard lock(mu_);
-      if (log_ != nullptr) log_->write(*f);
+      if (log_ != nullptr) {
+        log_->write(*f, d == Direction::rig_to_host ? LogDir::rig_to_host : LogDir::host_to_rig);
+      }
       if (tap_) tap_(d, *f);
     }
   }

@@ -1,5 +1,9 @@
 #include "rig/sim_rig.hpp"
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -192,9 +196,29 @@ void randomize_stops(SimRigConfig& c, std::uint64_t seed, double outer_lo_us, do
   }
 }
 
+std::optional<std::uint32_t> stored_rig_id(const std::string& flash_file, std::uint32_t tick_us) {
+  struct stat st {};
+  if (flash_file.empty() || ::stat(flash_file.c_str(), &st) != 0 || !S_ISREG(st.st_mode)) {
+    return std::nullopt;
+  }
+  std::ifstream in(flash_file, std::ios::binary);
+  std::uint8_t image[fw::kConfigImageBytes] = {};
+  if (!in.read(reinterpret_cast<char*>(image), sizeof image)) return std::nullopt;
+  const std::uint32_t id = static_cast<std::uint32_t>(image[8]) |
+                           static_cast<std::uint32_t>(image[9]) << 8 |
+                           static_cast<std::uint32_t>(image[10]) << 16 |
+                           static_cast<std::uint32_t>(image[11]) << 24;
+  fw::Config config;
+  if (!fw::decode_config_image(image, sizeof image, fw::Identity{id, tick_us}, config)) {
+    return std::nullopt;
+  }
+  return id;
+}
+
 // ---- candump log -------------------------------------------------------------------------------
 
-std::string candump_line(const proto::Frame& f, std::int64_t t_us, std::string_view iface) {
+std::string candump_line(const proto::Frame& f, std::int64_t t_us, std::string_view iface,
+                         LogDir dir) {
   char buf[96];
   const auto sec = static_cast<long long>(t_us / 1000000);
   const auto us = static_cast<long long>(t_us % 1000000);
@@ -204,6 +228,8 @@ std::string candump_line(const proto::Frame& f, std::int64_t t_us, std::string_v
   for (int i = 0; i < f.dlc && i < 8; ++i) {
     n += std::snprintf(buf + n, sizeof buf - static_cast<std::size_t>(n), "%02X", f.data[i]);
   }
+  n += std::snprintf(buf + n, sizeof buf - static_cast<std::size_t>(n), " %c",
+                     static_cast<char>(dir));
   return std::string(buf, static_cast<std::size_t>(n));
 }
 
@@ -213,12 +239,39 @@ std::int64_t wall_us() {
              std::chrono::system_clock::now().time_since_epoch())
       .count();
 }
+
+bool valid_iface(const std::string& name) {
+  if (name.empty() || name.size() > 15) return false;
+  for (const char c : name) {
+    const bool ok = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
+                    c == '_' || c == '-' || c == '.';
+    if (!ok) return false;
+  }
+  return true;
+}
 }  // namespace
 
 CandumpLog::CandumpLog(const std::string& path, std::string iface)
     : path_(path), iface_(std::move(iface)) {
-  file_ = std::fopen(path.c_str(), "w");
+  // The name is a field of every line: a space or a newline in it would make lines of its own.
+  if (!valid_iface(iface_)) {
+    throw std::invalid_argument("candump log: interface name '" + iface_ +
+                                "' is not 1..15 of A-Z a-z 0-9 _ - .");
+  }
+  // O_NONBLOCK: a FIFO with no reader fails at once (ENXIO) instead of blocking the open.
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_NONBLOCK | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    throw std::runtime_error(path + ": cannot create the session log: " + std::strerror(errno));
+  }
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    throw std::runtime_error(path + ": cannot create the session log: not a regular file");
+  }
+  ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) & ~O_NONBLOCK);
+  file_ = ::fdopen(fd, "w");
   if (file_ == nullptr) {
+    ::close(fd);
     throw std::runtime_error(path + ": cannot create the session log: " + std::strerror(errno));
   }
   last_flush_us_ = wall_us();
@@ -228,9 +281,9 @@ CandumpLog::~CandumpLog() {
   if (file_ != nullptr) std::fclose(file_);
 }
 
-void CandumpLog::write(const proto::Frame& f) {
+void CandumpLog::write(const proto::Frame& f, LogDir dir) {
   const std::int64_t now = wall_us();
-  const std::string line = candump_line(f, now, iface_);
+  const std::string line = candump_line(f, now, iface_, dir);
   std::fputs(line.c_str(), file_);
   std::fputc('\n', file_);
   ++lines_;
@@ -293,6 +346,7 @@ SimRig::SimRig(SimRigConfig config, drivers::Link& link, CandumpLog* log)
   hal.transmit = &SimRig::hal_transmit;
   hal.estop_input = &SimRig::hal_estop;
   hal.read_servo_us = &SimRig::hal_read_servo;
+  hal.rx_lost = &SimRig::hal_rx_lost;
   if (!config_.flash_file.empty()) {
     hal.load_config = &SimRig::hal_load_config;
     hal.store_config = &SimRig::hal_store_config;
@@ -354,7 +408,7 @@ void SimRig::hal_transmit(void* ctx, const proto::Frame& f) {
     return;
   }
   ++self->stats_.frames_out;
-  if (self->log_ != nullptr) self->log_->write(f);
+  if (self->log_ != nullptr) self->log_->write(f, LogDir::rig_to_host);
 }
 
 bool SimRig::hal_estop(void* ctx) { return static_cast<SimRig*>(ctx)->estop_; }
@@ -365,6 +419,12 @@ bool SimRig::hal_read_servo(void* ctx, int ch, std::uint16_t* pulse_us) {
   const double p = std::clamp(self->servo_position_us(ch), 1.0, 65535.0);
   *pulse_us = static_cast<std::uint16_t>(std::lround(p));
   return true;
+}
+
+// The receive queue's overflows: frames the rig's link lost before the core saw them.
+std::uint32_t SimRig::hal_rx_lost(void* ctx) {
+  const std::uint64_t n = static_cast<SimRig*>(ctx)->link_.stats().rx_overflows;
+  return n > 0xFFFFFFFFu ? 0xFFFFFFFFu : static_cast<std::uint32_t>(n);
 }
 
 bool SimRig::hal_load_config(void* ctx, std::uint8_t* image, std::size_t size) {
@@ -396,7 +456,7 @@ void SimRig::ingest(const proto::Frame& f, std::uint64_t at_us) {
     ++stats_.dropped_in;
     return;
   }
-  if (log_ != nullptr) log_->write(f);
+  if (log_ != nullptr) log_->write(f, LogDir::host_to_rig);
   ++stats_.frames_in;
   core_->ingest(f, static_cast<std::uint32_t>(at_us));
 }

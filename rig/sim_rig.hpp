@@ -105,17 +105,33 @@ void check_sim_rig(const SimRigConfig& c);
 void randomize_stops(SimRigConfig& c, std::uint64_t seed, double outer_lo_us, double outer_hi_us,
                      double min_inset_us, double max_inset_us);
 
-// A session log in candump format, `(seconds.micros) IFACE ID#DATA`, one line per frame on the
-// wire, both directions (the message id says which way a frame went). python-can reads it with
-// can.CanutilsLogReader. Lines are flushed at least every 100 ms of wall time and on close.
+// The rig's id as stored in a flash file (the firmware's configuration image, fw::kConfigImageBytes,
+// intact and for this tick), or nullopt: no file, not a regular file, nothing stored, or an image
+// the firmware would not load. `orni rig-sim --flash FILE` keeps the id of the rig that stored it.
+std::optional<std::uint32_t> stored_rig_id(const std::string& flash_file, std::uint32_t tick_us);
+
+// Which way a logged frame went, from the rig's side of the link.
+enum class LogDir : char {
+  host_to_rig = 'R',  // received by the rig
+  rig_to_host = 'T',  // transmitted by the rig
+};
+
+// A session log in candump format, one line per frame on the wire, both directions, each marked
+// with the way it went: `(seconds.micros) IFACE ID#DATA R` for a frame the rig received from the
+// host, `... T` for one the rig sent. The marker is python-can's (can.CanutilsLogReader reads it
+// into Message.is_rx; can-utils' canplayer and log2asc ignore what follows the frame), so the
+// direction is recorded, never inferred from the id: a host that sends a frame with a rig-side
+// id is logged as host -> rig. Lines are flushed at least every 100 ms of wall time and on close.
 class CandumpLog {
  public:
-  // Throws std::runtime_error naming the path if it cannot be created.
+  // Throws std::invalid_argument for an interface name that is not 1..15 of [A-Za-z0-9_.-];
+  // std::runtime_error naming the path if it cannot be created, or is not a regular file (it is
+  // opened without blocking, so a FIFO is refused, not waited on).
   CandumpLog(const std::string& path, std::string iface);
   ~CandumpLog();
   CandumpLog(const CandumpLog&) = delete;
   CandumpLog& operator=(const CandumpLog&) = delete;
-  void write(const proto::Frame& f);
+  void write(const proto::Frame& f, LogDir dir);
   void flush();
   std::uint64_t lines() const { return lines_; }
   const std::string& path() const { return path_; }
@@ -129,7 +145,8 @@ class CandumpLog {
 };
 
 // Formats one candump line (without newline) for a frame at wall time t_us since the epoch.
-std::string candump_line(const proto::Frame& f, std::int64_t t_us, std::string_view iface);
+std::string candump_line(const proto::Frame& f, std::int64_t t_us, std::string_view iface,
+                         LogDir dir);
 
 struct SimRigStats {
   std::uint64_t ticks = 0;
@@ -188,6 +205,7 @@ class SimRig {
   static void hal_transmit(void* ctx, const proto::Frame& f);
   static bool hal_estop(void* ctx);
   static bool hal_read_servo(void* ctx, int ch, std::uint16_t* pulse_us);
+  static std::uint32_t hal_rx_lost(void* ctx);
   static bool hal_load_config(void* ctx, std::uint8_t* image, std::size_t size);
   static bool hal_store_config(void* ctx, const std::uint8_t* image, std::size_t size);
 

@@ -11,8 +11,8 @@ What it checks, in order:
   3. The load-cell stream starts (100 Hz); its force on z is the ornithopter's weight (-0.050 kg * 9.81:
      -490 mN, the simulated cell's true offsets and gain being the configured ones).
   4. SIGINT stops rig-sim with exit 0; the candump log loads with can.CanutilsLogReader, every
-     frame decodes with canmatrix, and the log holds our heartbeat and config frames and the
-     rig's replies in the order they happened.
+     frame decodes with canmatrix, and the log holds our heartbeat and config frames (marked R:
+     received by the rig) and the rig's replies (T) in the order they happened.
 
 Run with Debian's python3 (python3-can, python3-canmatrix):
   /usr/bin/python3 python_can_interop.py --orni build/apps/orni --dbc protocols/rig.dbc --workdir DIR
@@ -178,13 +178,18 @@ def main():
     print(out.strip().splitlines()[-1])
 
     # 4. The session log through python-can's candump reader and canmatrix.
+    # Every line carries its direction (python-can's R/T marker, read into is_rx): the rig
+    # received (R) what the host sent and transmitted (T) the rest, whatever the ids say.
     names = []
+    host_sent = {"heartbeat", "config_set"}
     for msg in can.CanutilsLogReader(log_path):
         name, _ = dbc.decode(msg)
         if name is None:
             fail(f"log frame id 0x{msg.arbitration_id:03X} is not in rig.dbc")
         if msg.channel != "orni0":
             fail(f"log channel {msg.channel!r}, want 'orni0'")
+        if msg.is_rx != (name in host_sent):
+            fail(f"log frame {name} has is_rx {msg.is_rx}: the marker says the wrong direction")
         names.append(name)
     for want in ("status", "heartbeat", "config_set", "config_value", "loadcell", "servo"):
         if want not in names:

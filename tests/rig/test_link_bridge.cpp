@@ -54,8 +54,10 @@ TEST(LinkBridge, ForwardsBothWaysLogsAndTaps) {
   std::ifstream in(log_path);
   std::stringstream ss;
   ss << in.rdbuf();
-  EXPECT_NE(ss.str().find(" br0 400#0102"), std::string::npos) << ss.str().substr(0, 200);
-  EXPECT_NE(ss.str().find(" br0 100#07"), std::string::npos);
+  // The board's frames went to the host (T), the host's to the board (R).
+  EXPECT_NE(ss.str().find(" br0 400#0102 T\n"), std::string::npos) << ss.str().substr(0, 200);
+  EXPECT_NE(ss.str().find(" br0 100#07 R\n"), std::string::npos);
+  EXPECT_EQ(ss.str().find("400#0102 R"), std::string::npos);
   std::filesystem::remove(log_path);
 }
 

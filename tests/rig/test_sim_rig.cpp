@@ -3,8 +3,13 @@
 // ornithopter's weight on the load cell), hidden end stops, servo speed, and every injected fault.
 #include <gtest/gtest.h>
 
+#include <sys/stat.h>
+
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <numeric>
+#include <sstream>
 
 #include "rig/sim_rig.hpp"
 #include "tests/rig/lockstep_host.hpp"
@@ -388,12 +393,96 @@ TEST(SimRigSettings, RandomStopsAreReproducibleAndInsideTheirBand) {
 }
 
 TEST(Candump, GoldenLines) {
-  EXPECT_EQ(candump_line(proto::Frame{0x123, 3, {0x11, 0x22, 0x33}}, 1700000000123456, "orni0"),
-            "(1700000000.123456) orni0 123#112233");
-  EXPECT_EQ(candump_line(proto::Frame{0x010, 0, {}}, 5, "can0"), "(0.000005) can0 010#");
+  EXPECT_EQ(candump_line(proto::Frame{0x123, 3, {0x11, 0x22, 0x33}}, 1700000000123456, "orni0",
+                         LogDir::host_to_rig),
+            "(1700000000.123456) orni0 123#112233 R");
+  EXPECT_EQ(candump_line(proto::Frame{0x010, 0, {}}, 5, "can0", LogDir::rig_to_host),
+            "(0.000005) can0 010# T");
   EXPECT_EQ(candump_line(proto::Frame{0x7FF, 8, {0, 1, 0xAB, 0xCD, 0xEF, 0x10, 0x20, 0xFF}},
-                         1000000, "x"),
-            "(1.000000) x 7FF#0001ABCDEF1020FF");
+                         1000000, "x", LogDir::rig_to_host),
+            "(1.000000) x 7FF#0001ABCDEF1020FF T");
+}
+
+std::string slurp_file(const std::string& p) {
+  std::ifstream in(p);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// The log says which way a frame went; it never infers it from the id. A host that sends a
+// frame with a rig-side id (0x420 servo, 0x110 status) is logged as host -> rig, so nobody
+// reading the log can take it for what the rig commanded.
+TEST(Candump, AHostFrameWithARigSideIdIsLoggedAsHostToRig) {
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "orni_candump_direction.log").string();
+  {
+    CandumpLog log(path, "orni0");
+    auto [host, dev] = drivers::make_loopback_pair();
+    SimRig rig(quiet_rig(), *dev, &log);
+    ASSERT_TRUE(host->send(proto::Frame{0x420, 8, {0, 0, 0xDC, 0x05, 0xDC, 0x05, 0xDC, 0x05}}));
+    ASSERT_TRUE(host->send(proto::Frame{0x110, 3, {0, 0, 0}}));
+    rig.pump();
+    for (int i = 0; i < 150; ++i) rig.tick();  // the rig's own status (every 100 ms)
+  }
+  const std::string text = slurp_file(path);
+  std::istringstream in(text);
+  int forged = 0, status_from_rig = 0, status_from_host = 0;
+  for (std::string line; std::getline(in, line);) {
+    ASSERT_TRUE(line.size() > 2 && (line.substr(line.size() - 2) == " R" ||
+                                    line.substr(line.size() - 2) == " T"))
+        << line;
+    const bool rx = line.back() == 'R';
+    if (line.find(" orni0 420#0000DC05DC05DC05") != std::string::npos) {
+      EXPECT_TRUE(rx) << line;
+      ++forged;
+    }
+    if (line.find(" orni0 110#") != std::string::npos) ++(rx ? status_from_host : status_from_rig);
+  }
+  EXPECT_EQ(forged, 1) << text;
+  EXPECT_EQ(status_from_host, 1) << text;
+  EXPECT_GE(status_from_rig, 1) << text;
+  std::filesystem::remove(path);
+}
+
+TEST(Candump, RefusesAnInterfaceNameThatWouldSplitALineAndAFifo) {
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "orni_candump_iface.log").string();
+  EXPECT_THROW(CandumpLog(path, "orni0 123#00 T\n(0.0) orni0"), std::invalid_argument);
+  EXPECT_THROW(CandumpLog(path, ""), std::invalid_argument);
+  EXPECT_FALSE(std::filesystem::exists(path));
+  const std::string fifo =
+      (std::filesystem::temp_directory_path() / "orni_candump_fifo.log").string();
+  std::filesystem::remove(fifo);
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  EXPECT_THROW(CandumpLog(fifo, "orni0"), std::runtime_error);  // at once: no reader, no wait
+  std::filesystem::remove(fifo);
+}
+
+// orni rig-sim --flash keeps its rig's id: the id of an intact stored image, nothing else.
+TEST(SimRigSettings, TheStoredRigIdIsTheFlashImages) {
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "orni_stored_rig_id.bin").string();
+  std::filesystem::remove(path);
+  EXPECT_FALSE(stored_rig_id(path, 1000));
+  fw::Config c;
+  for (std::size_t ch = 0; ch < 3; ++ch) c.channel[ch] = {1200, 1800, 1500, 4000};
+  for (std::size_t a = 0; a < 3; ++a) {
+    c.gain_uN_per_count[a] = 1000;
+    c.force_limit_mN[a] = 20000;
+  }
+  c.watchdog_timeout_ms = 200;
+  c.sample_rate_hz = 1000;
+  std::uint8_t image[fw::kConfigImageBytes];
+  fw::encode_config_image(c, fw::Identity{31337, 1000}, image);
+  std::ofstream(path, std::ios::binary).write(reinterpret_cast<const char*>(image), sizeof image);
+  EXPECT_EQ(stored_rig_id(path, 1000), std::optional<std::uint32_t>(31337));
+  EXPECT_FALSE(stored_rig_id(path, 500));  // another tick: the firmware would not load it
+  image[20] ^= 1;                          // damaged: its CRC fails
+  std::ofstream(path, std::ios::binary).write(reinterpret_cast<const char*>(image), sizeof image);
+  EXPECT_FALSE(stored_rig_id(path, 1000));
+  std::filesystem::remove(path);
+  EXPECT_FALSE(stored_rig_id(std::filesystem::temp_directory_path().string(), 1000));  // a dir
 }
 
 }  // namespace
