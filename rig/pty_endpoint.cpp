@@ -62,22 +62,22 @@ std::unique_ptr<PtyEndpoint> PtyEndpoint::open(PtyFraming framing, const std::st
   if (ep->wake_ < 0) os_error("eventfd");
 
   if (!link_path.empty()) {
-    struct stat st {};
-    if (::lstat(link_path.c_str(), &st) == 0 && !S_ISLNK(st.st_mode)) {
-      throw std::runtime_error("pty endpoint: " + link_path +
-                               " exists and is not a symlink; not replacing it");
-    }
-    // Atomic: a symlink under a temporary name in the same directory, renamed over the path.
-    static std::atomic<unsigned> counter{0};
-    const std::string tmp = link_path + ".tmp-" + std::to_string(::getpid()) + "-" +
-                            std::to_string(counter.fetch_add(1));
-    ::unlink(tmp.c_str());
-    if (::symlink(name, tmp.c_str()) != 0) os_error("cannot create symlink " + tmp);
-    if (::rename(tmp.c_str(), link_path.c_str()) != 0) {
+    // Created where nothing is, or not at all: symlink() fails with EEXIST for anything at the
+    // path, a stale symlink included (after a SIGKILL it names a pty that is gone, or one that
+    // has since been given to someone else), so a host opening the path never reaches another
+    // rig through it. Atomic: two rigs racing for one path cannot both get it.
+    if (::symlink(name, link_path.c_str()) != 0) {
       const int e = errno;
-      ::unlink(tmp.c_str());
+      struct stat st {};
+      if (e == EEXIST && ::lstat(link_path.c_str(), &st) == 0) {
+        throw std::runtime_error("pty endpoint: " + link_path +
+                                 (S_ISLNK(st.st_mode)
+                                      ? " is already a symlink (stale, or another rig's); not "
+                                        "replacing it"
+                                      : " exists and is not a symlink; not replacing it"));
+      }
       errno = e;
-      os_error("cannot rename " + tmp + " to " + link_path);
+      os_error("cannot create symlink " + link_path);
     }
     ep->link_path_ = link_path;
     ep->owns_symlink_ = true;

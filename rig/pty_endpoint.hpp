@@ -61,8 +61,8 @@
 // Threading: as drivers::Link (one sender thread, one receiver thread); cut(), stats(),
 // describe(), up() from any thread. A reader thread inside decodes the master's input and
 // writes the SLCAN replies. send() allocates nothing and never blocks beyond a short mutex.
-// Errors: open() throws std::runtime_error (OS errors, a non-symlink at link_path); afterwards
-// nothing throws.
+// Errors: open() throws std::runtime_error (OS errors, anything already at link_path);
+// afterwards nothing throws.
 #pragma once
 
 #include <atomic>
@@ -90,10 +90,10 @@ class PtyEndpoint : public drivers::Link {
   static constexpr std::uint32_t kHostBaud = 1000000;
 
   // Opens a pty master and its slave. link_path non-empty: also a symlink there to the slave,
-  // created atomically (a symlink under a temporary name, then rename over link_path), so a
-  // restarted rig can be found at the same path; an existing symlink there (e.g. a stale one
-  // from an earlier run) is replaced, anything else at the path makes open() throw. The
-  // symlink is removed by cut() and the destructor if it still points to this slave.
+  // so a restarted rig can be found at a path the operator chose. It is created only where
+  // nothing is (symlink(2), atomic): anything at the path, a stale symlink of a killed rig
+  // included, makes open() throw, since it may name a pty now given to another rig or program.
+  // The symlink is removed by cut() and the destructor if it still points to this slave.
   static std::unique_ptr<PtyEndpoint> open(PtyFraming framing, const std::string& link_path = "");
   ~PtyEndpoint() override;  // cut()
   PtyEndpoint(const PtyEndpoint&) = delete;

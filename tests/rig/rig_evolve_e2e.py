@@ -5,8 +5,9 @@ would run them, both as separate processes.
   1. A small run completes; every individual has a result, no individual has two scored
      trials, and no table_data frame on the wire (the rig-sim's candump log) carries a pulse
      outside the limits file's range, whatever the genomes asked for (refuse policy).
-  2. The simulated rig is SIGKILLed mid-trial (while running) and restarted on the same pty
-     symlink: the host reconnects, the interrupted trial is journaled as aborted and run again,
+  2. The simulated rig is SIGKILLed mid-trial (while running), its stale pty symlink removed (as
+     an operator must: rig-sim refuses a stale one) and the same rig (rig.id=1) restarted on the
+     same path: the host reconnects, the interrupted trial is journaled as aborted and run again,
      and the run completes with no trial lost or counted twice.
   3. A stuck load cell pauses the run (exit 3, a clear message); an over-force trip pauses it,
      and on --resume the same genome trips again and is scored failed with the reason.
@@ -59,7 +60,7 @@ class RigSim:
         self.log = os.path.join(workdir, name + ".candump")
         self.proc = subprocess.Popen(
             [orni, "rig-sim", "--link", "pty", "--pty-link", self.pty, "--speed", SPEED,
-             "--log", self.log, *extra],
+             "--log", self.log, "--rig", "rig.id=1", *extra],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
         self.lines = []
         # A reader thread: wait_for keeps its deadline even when the rig-sim prints nothing.
@@ -96,6 +97,10 @@ class RigSim:
     def kill(self):
         self.proc.send_signal(signal.SIGKILL)
         self.proc.wait()
+        # Killed, it could not remove its --pty-link; a new rig-sim refuses a stale link, so the
+        # operator removes it (knowing the restarted rig is the same rig: rig.id=1, the limits
+        # file's).
+        os.unlink(self.pty)
 
     def stop(self):
         if self.proc.poll() is None:

@@ -454,25 +454,22 @@ TEST_P(PtyEndpointBoth, SymlinkPointsToTheSlaveAndIsRemovedOnDestruction) {
   EXPECT_FALSE(fs::exists(slave));  // the pty is gone too
 }
 
-TEST_P(PtyEndpointBoth, StaleSymlinkIsReplacedAndANewerOwnerIsLeftAlone) {
+// A symlink already at the path is never taken over: after a SIGKILL it names a pty that is
+// gone or, once the number is reused, another program's or another rig's pty; a host opening
+// the old path would reach that one. Refused whole: the link is left as it was.
+TEST_P(PtyEndpointBoth, AStaleOrTakenSymlinkIsRefusedAndLeftAsItWas) {
   const std::string link = temp_link(framing_name({GetParam(), 0}) + "_stale");
-  fs::create_symlink("/dev/pts/orni-no-such-pty", link);  // left by a crashed run
-  auto first = PtyEndpoint::open(GetParam(), link);
-  EXPECT_EQ(fs::read_symlink(link).string(), first->slave_path());
-  // A restarted rig takes the path over; the old one, going away, leaves it alone.
-  auto second = PtyEndpoint::open(GetParam(), link);
-  EXPECT_EQ(fs::read_symlink(link).string(), second->slave_path());
-  first.reset();
+  fs::create_symlink("/dev/pts/orni-no-such-pty", link);  // left by a killed run
+  EXPECT_THROW(PtyEndpoint::open(GetParam(), link), std::runtime_error);
   ASSERT_TRUE(fs::is_symlink(fs::symlink_status(link)));
-  EXPECT_EQ(fs::read_symlink(link).string(), second->slave_path());
-  second.reset();
+  EXPECT_EQ(fs::read_symlink(link).string(), "/dev/pts/orni-no-such-pty");
+  fs::remove(link);
+  // A live rig's link: a second rig cannot take it; the first keeps it and removes it.
+  auto first = PtyEndpoint::open(GetParam(), link);
+  EXPECT_THROW(PtyEndpoint::open(GetParam(), link), std::runtime_error);
+  EXPECT_EQ(fs::read_symlink(link).string(), first->slave_path());
+  first.reset();
   EXPECT_FALSE(fs::exists(fs::symlink_status(link)));
-  // No temporary names left behind.
-  for (const auto& e : fs::directory_iterator(fs::path(link).parent_path())) {
-    EXPECT_EQ(e.path().filename().string().find(fs::path(link).filename().string() + ".tmp"),
-              std::string::npos)
-        << e.path();
-  }
 }
 
 TEST_P(PtyEndpointBoth, RefusesToReplaceSomethingThatIsNotASymlink) {
