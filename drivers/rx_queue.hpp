@@ -4,6 +4,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
+#include <algorithm>
 #include <deque>
 #include <mutex>
 #include <optional>
@@ -16,16 +17,36 @@ class RxQueue {
  public:
   explicit RxQueue(std::size_t capacity) : capacity_(capacity) {}
 
-  // Returns false if the oldest frame had to be dropped to make room.
+  // Returns false if a frame had to be dropped to make room. A full queue drops its oldest
+  // frame that is not a safety frame (proto::is_safety_frame); a safety frame is never
+  // dropped: when only safety frames are queued the queue grows past its capacity, up to
+  // twice it, and past that an incoming safety frame whose kind is already queued (an e-stop
+  // behind an e-stop: the same effect) is the one not kept, so the queue stays bounded. Order
+  // is kept: a safety frame is acted on after what came before it, never ahead of it (a clear
+  // sent before an e-stop must not be taken after it).
   bool push(const proto::Frame& f) {
     bool dropped = false;
     {
       std::lock_guard lock(mu_);
       if (q_.size() >= capacity_) {
-        q_.pop_front();
-        dropped = true;
+        auto victim = std::find_if(q_.begin(), q_.end(),
+                                   [](const proto::Frame& g) { return !proto::is_safety_frame(g); });
+        if (victim != q_.end()) {
+          q_.erase(victim);
+          q_.push_back(f);
+          dropped = true;
+        } else if (!proto::is_safety_frame(f)) {
+          dropped = true;  // every queued frame is a safety frame: the newcomer is the one lost
+        } else if (q_.size() < 2 * capacity_ ||
+                   std::none_of(q_.begin(), q_.end(),
+                                [&](const proto::Frame& g) { return g.id == f.id; })) {
+          q_.push_back(f);
+        } else {
+          dropped = true;  // one of its kind is already queued
+        }
+      } else {
+        q_.push_back(f);
       }
-      q_.push_back(f);
     }
     cv_.notify_one();
     return !dropped;

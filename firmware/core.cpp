@@ -113,7 +113,8 @@ KeyKind kind_of(std::uint8_t key) {
     case ConfigKey::sample_rate_hz: return KeyKind::scalar;
     case ConfigKey::tick_us:
     case ConfigKey::limits_crc32:
-    case ConfigKey::rig_id: return KeyKind::read_only;
+    case ConfigKey::rig_id:
+    case ConfigKey::rx_lost: return KeyKind::read_only;
   }
   return KeyKind::unknown;
 }
@@ -343,7 +344,7 @@ void Core::send_status() {
   s.protocol_version = proto::kProtocolVersion;
   s.flags = static_cast<std::uint8_t>((limits_valid_ ? 1u : 0u) | (table_valid_ ? 2u : 0u) |
                                       (tared_ ? 4u : 0u) | (estop_pressed_ ? 8u : 0u) |
-                                      (tare_target_ > 0 ? 16u : 0u));
+                                      (tare_target_ > 0 ? 16u : 0u) | (rx_lost() > 0 ? 32u : 0u));
   s.rx_frames = rx_frames_;
   s.rx_errors = rx_errors_;
   send(proto::encode(s));
@@ -374,6 +375,10 @@ void Core::cut_outputs() {
     out_us_[c] = kNoPulse;
     if (hal_.set_pulse_us != nullptr) hal_.set_pulse_us(hal_.ctx, c, kNoPulse);
   }
+}
+
+std::uint32_t Core::rx_lost() const {
+  return hal_.rx_lost != nullptr ? hal_.rx_lost(hal_.ctx) : 0u;
 }
 
 bool Core::any_pulsing() const {
@@ -597,6 +602,14 @@ Reject Core::commit(std::uint32_t now) {
       (state_ == State::armed || state_ == State::running || any_pulsing())) {
     return Reject::wrong_state;
   }
+  // Nor past a limp servo's known position: its next pulse starts where it stands (see
+  // drive_outputs), which must be inside the limits, so the first pulse could not be a jump.
+  // Arm under the old limits to bring it to rest first.
+  for (int c = 0; c < kChannels; ++c) {
+    if (known_[c] && !inside_limits(ps_to_us(known_ps_[c]), pending_.channel[c])) {
+      return Reject::outside_limits;
+    }
+  }
   if (!same_offsets(pending_, active_)) {
     // The tare was taken against the old offsets.
     tared_ = false;
@@ -659,6 +672,7 @@ std::int32_t Core::read_only_value(std::uint8_t key) const {
   switch (static_cast<ConfigKey>(key)) {
     case ConfigKey::tick_us: return static_cast<std::int32_t>(tick_us_);
     case ConfigKey::rig_id: return static_cast<std::int32_t>(rig_id_);
+    case ConfigKey::rx_lost: return sat32(rx_lost());
     case ConfigKey::limits_crc32:
       return limits_valid_ ? static_cast<std::int32_t>(limits_crc32(active_)) : 0;
     default: return 0;
@@ -1029,17 +1043,34 @@ void Core::drive_outputs(std::uint32_t dt) {
       const std::int64_t hi = std::int64_t{l.max_pulse_us} * kPsPerUs;
       target = clamp64(target, lo, hi);
       if (!pulsing_[c]) {
-        // First pulse after silence: the rest pulse (the servo's position is unknown).
-        out_ps_[c] = clamp64(rest_ps(l), lo, hi);
+        // First pulse after silence: where the servo is, never a jump to rest. A limp servo
+        // stays where it was, so that is its measured position where there is feedback, else
+        // the last pulse it was driven to; only before its first pulse since start-up is its
+        // position unknown, and then the first pulse is rest. From there it moves toward its
+        // target at the slew limit like any other tick. (A commit never puts the limits past a
+        // known position: see commit.)
+        out_ps_[c] = clamp64(resume_ps(c, l), lo, hi);
         pulsing_[c] = true;
       } else {
         const std::int64_t budget = std::int64_t{l.max_speed_us_per_s} * dt;
         out_ps_[c] = clamp64(out_ps_[c] + clamp64(target - out_ps_[c], -budget, budget), lo, hi);
       }
     }
+    if (drive) {
+      known_ps_[c] = out_ps_[c];
+      known_[c] = true;
+    }
     out_us_[c] = drive ? ps_to_us(out_ps_[c]) : kNoPulse;
     if (hal_.set_pulse_us != nullptr) hal_.set_pulse_us(hal_.ctx, c, out_us_[c]);
   }
+}
+
+std::int64_t Core::resume_ps(int c, const ChannelLimits& l) const {
+  std::uint16_t measured = 0;
+  if (hal_.read_servo_us != nullptr && hal_.read_servo_us(hal_.ctx, c, &measured) && measured > 0) {
+    return std::int64_t{measured} * kPsPerUs;
+  }
+  return known_[c] ? known_ps_[c] : rest_ps(l);
 }
 
 void Core::stream(std::uint32_t elapsed) {

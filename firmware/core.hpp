@@ -217,6 +217,7 @@ class Core {
   bool loadcell_alive(std::uint32_t now) const;
   bool fault_cause_gone(std::uint32_t now) const;
   bool any_pulsing() const;
+  std::uint32_t rx_lost() const;
 
   // step stages
   void sample_loadcell(std::uint32_t now);
@@ -224,6 +225,7 @@ class Core {
   void advance_player(std::uint32_t elapsed_us, std::uint32_t now);
   void advance_jogs(std::uint32_t dt_us, std::uint32_t now);
   void drive_outputs(std::uint32_t dt_us);
+  std::int64_t resume_ps(int channel, const ChannelLimits& limits) const;
   void store_config();
   void stream(std::uint32_t elapsed_us);
 
@@ -306,6 +308,10 @@ class Core {
   std::uint32_t park_held_us_[kChannels] = {};  // park: time the rest pulse has been held
   std::int64_t out_ps_[kChannels] = {};
   std::uint16_t out_us_[kChannels] = {};
+  // Where each servo was last driven to, kept while it is limp (a cut, a park's end, idle):
+  // the next first pulse starts there. Unknown until the first pulse after start-up.
+  bool known_[kChannels] = {};
+  std::int64_t known_ps_[kChannels] = {};
 
   std::uint16_t rx_frames_ = 0;
   std::uint16_t rx_errors_ = 0;

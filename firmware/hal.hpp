@@ -41,6 +41,10 @@ struct Hal {
   // (or faulted) with no servo pulsing, because programming flash may stall the MCU; returns
   // false when the image could not be stored (counted: Core::store_failures()).
   bool (*store_config)(void* ctx, const std::uint8_t* image, std::size_t size) = nullptr;
+  // Frames the link lost before they reached ingest() since start-up (a full receive queue, a
+  // UART or CAN overrun): reported as status flag bit 5 and read-only config key rx_lost.
+  // Null: the board cannot tell, and reports none.
+  std::uint32_t (*rx_lost)(void* ctx) = nullptr;
 };
 
 // What this rig is; fixed at construction.

@@ -72,7 +72,19 @@ enum class ConfigKey : std::uint8_t {
   tick_us = 22,                       // read-only: the firmware's control tick
   limits_crc32 = 30,                  // read-only: CRC-32 of the committed channel limits
   rig_id = 31,                        // read-only: this rig's identity
+  rx_lost = 32,                       // read-only: frames lost on receive since start-up
 };
+
+// The frames that make the rig safer: an e-stop, a stop, a disarm (control op 2). A receive
+// queue never drops one of them, whatever the load (drivers/rx_queue.hpp, the MCU's rings):
+// when it is full it drops the oldest other frame instead. Judged by id and the op byte alone,
+// so that a malformed e-stop (which still stops the rig) is kept too.
+inline constexpr std::uint16_t kEstopId = 0x010;
+inline constexpr std::uint16_t kStopId = 0x080;
+inline constexpr std::uint16_t kControlId = 0x120;
+inline constexpr bool is_safety_frame(const Frame& f) {
+  return f.id == kEstopId || f.id == kStopId || (f.id == kControlId && f.dlc >= 1 && f.data[0] == 2);
+}
 
 enum class EventCode : std::uint8_t {
   state_changed = 1,   // arg: new state

@@ -64,7 +64,7 @@ struct RigSample {
 
 // RigStatus::flags bits (the status message's flags field).
 inline constexpr std::uint8_t kStatusLimitsValid = 1, kStatusTableValid = 2, kStatusTared = 4,
-                              kStatusEStop = 8, kStatusTaring = 16;
+                              kStatusEStop = 8, kStatusTaring = 16, kStatusRxLost = 32;
 
 struct RigStatus {
   bool valid = false;  // a status frame has been received

@@ -3,8 +3,12 @@
 // Shared state between ISRs and the main loop is in single-producer/single-consumer rings with
 // volatile indices; the one read-modify-write both sides do (USART1 CR1.TXEIE) happens with
 // interrupts masked. Nothing here has a constructor: all state is constant-initialised .bss.
+// Received serial bytes are decoded into frames in the USART interrupt itself, so that both
+// links hand the main loop frames through a FrameRing (firmware/frame_ring.hpp), whose full
+// ring never drops an e-stop, a stop or a disarm.
 #include "firmware/mcu/board.hpp"
 
+#include "firmware/frame_ring.hpp"
 #include "firmware/mcu/stm32f405.hpp"
 #include "protocols/framing.hpp"
 
@@ -178,9 +182,12 @@ struct ByteRing {
   volatile std::uint32_t head;  // written by the producer
   volatile std::uint32_t tail;  // written by the consumer
 };
-ByteRing g_rx{};
 ByteRing g_tx{};
-volatile std::uint32_t g_rx_overruns = 0;
+// Received: frames decoded by the USART interrupt (a frame is 4..14 bytes on the wire, so 32
+// frames hold more than the 256 bytes the byte ring used to).
+proto::PacketDecoder g_rx_decoder{};
+fw::FrameRing<32> g_rx{};
+volatile std::uint32_t g_rx_overruns = 0;  // bytes the USART lost (ORE)
 std::uint32_t g_tx_dropped = 0;
 
 void usart_init() {
@@ -212,14 +219,7 @@ bool tx_pump_one() {
 
 // ---- bxCAN1 (RM0090 §32) ----------------------------------------------------------------------
 
-constexpr std::uint32_t kCanRing = 16;  // frames, power of two
-struct FrameRing {
-  proto::Frame buf[kCanRing];
-  volatile std::uint32_t head;
-  volatile std::uint32_t tail;
-};
-FrameRing g_can_rx{};
-volatile std::uint32_t g_can_rx_overruns = 0;
+fw::FrameRing<16> g_can_rx{};
 std::uint32_t g_can_tx_dropped = 0;
 
 void can_init() {
@@ -268,14 +268,8 @@ extern "C" void USART1_IRQHandler() {
     // Reading DR after SR clears RXNE and ORE (§30.6.1).
     const auto byte = static_cast<std::uint8_t>(reg(usart1::DR));
     if ((sr & usart1::SR_ORE) != 0) g_rx_overruns = g_rx_overruns + 1;
-    const std::uint32_t head = g_rx.head;
-    const std::uint32_t next = (head + 1) & (kRingSize - 1);
-    if (next == g_rx.tail) {
-      g_rx_overruns = g_rx_overruns + 1;
-    } else {
-      g_rx.buf[head] = byte;
-      g_rx.head = next;
-    }
+    const proto::FeedResult r = g_rx_decoder.feed(byte);
+    if (r.status == proto::FeedStatus::frame) g_rx.push(r.frame);
   }
   if ((reg(usart1::CR1) & usart1::CR1_TXEIE) != 0 && (sr & usart1::SR_TXE) != 0) {
     if (!tx_pump_one()) clear_bits(usart1::CR1, usart1::CR1_TXEIE);
@@ -290,13 +284,7 @@ extern "C" void CAN1_RX0_IRQHandler() {
     const std::uint32_t hi = reg(can1::RDH0R);
     reg(can1::RF0R) = can1::RF0R_RFOM0;  // release the mailbox
     if ((ir & (can1::IR_IDE | can1::IR_RTR)) != 0) continue;  // 11-bit data frames only
-    const std::uint32_t head = g_can_rx.head;
-    const std::uint32_t next = (head + 1) & (kCanRing - 1);
-    if (next == g_can_rx.tail) {
-      g_can_rx_overruns = g_can_rx_overruns + 1;
-      continue;
-    }
-    proto::Frame& f = g_can_rx.buf[head];
+    proto::Frame f;
     f.id = static_cast<std::uint16_t>(ir >> can1::IR_STID_Pos);
     const std::uint32_t dlc = dt & 0xFu;
     f.dlc = static_cast<std::uint8_t>(dlc > 8 ? 8 : dlc);
@@ -304,7 +292,7 @@ extern "C" void CAN1_RX0_IRQHandler() {
       f.data[i] = static_cast<std::uint8_t>(lo >> (8 * i));
       f.data[4 + i] = static_cast<std::uint8_t>(hi >> (8 * i));
     }
-    g_can_rx.head = next;
+    g_can_rx.push(f);
   }
 }
 
@@ -396,13 +384,7 @@ bool estop_pressed() {
   return (reg(kEstopPort + gpio::IDR) & (1u << kEstopPin)) == 0;
 }
 
-bool serial_read(std::uint8_t& byte) {
-  const std::uint32_t tail = g_rx.tail;
-  if (tail == g_rx.head) return false;
-  byte = g_rx.buf[tail];
-  g_rx.tail = (tail + 1) & (kRingSize - 1);
-  return true;
-}
+bool serial_read(proto::Frame& f) { return g_rx.pop(f); }
 
 bool serial_send(const proto::Frame& f) {
   std::uint8_t packet[proto::kMaxPacket];
@@ -441,15 +423,10 @@ void serial_poll_tx() {
 }
 
 std::uint32_t serial_rx_overruns() { return g_rx_overruns; }
+std::uint32_t rx_lost() { return g_rx_overruns + g_rx.lost() + g_can_rx.lost(); }
 std::uint32_t serial_tx_dropped() { return g_tx_dropped; }
 
-bool can_read(proto::Frame& f) {
-  const std::uint32_t tail = g_can_rx.tail;
-  if (tail == g_can_rx.head) return false;
-  f = g_can_rx.buf[tail];
-  g_can_rx.tail = (tail + 1) & (kCanRing - 1);
-  return true;
-}
+bool can_read(proto::Frame& f) { return g_can_rx.pop(f); }
 
 bool can_send(const proto::Frame& f) {
   if (!ORNI_MCU_LINK_CAN || !g_clocks.can_ready || f.id > 0x7FF || f.dlc > 8) return false;
@@ -474,7 +451,7 @@ bool can_send(const proto::Frame& f) {
 std::uint32_t can_tx_dropped() { return g_can_tx_dropped; }
 
 bool rx_idle() {
-  return g_rx.tail == g_rx.head && g_can_rx.tail == g_can_rx.head && g_tx.tail == g_tx.head;
+  return g_rx.empty() && g_can_rx.empty() && g_tx.tail == g_tx.head;
 }
 
 }  // namespace orni::mcu

@@ -62,13 +62,17 @@ bool loadcell_read(std::int32_t counts[3]);
 // E-stop input: true while pressed.
 bool estop_pressed();
 
-// Serial link: received bytes (ISR ring buffer) and packet transmit. serial_send returns false
-// (and sends nothing) when the TX ring has no room for the whole packet.
-bool serial_read(std::uint8_t& byte);
+// Serial link: received frames (COBS packets decoded in the USART interrupt, in a FrameRing that
+// never drops a safety frame) and packet transmit. serial_send returns false (and sends
+// nothing) when the TX ring has no room for the whole packet.
+bool serial_read(proto::Frame& f);
 bool serial_send(const proto::Frame& f);
 bool serial_send_bytes(const std::uint8_t* bytes, std::size_t n);  // all or nothing
 void serial_poll_tx();       // moves queued bytes to the USART when TXE is set (no-IRQ path)
 std::uint32_t serial_rx_overruns();
+// Frames lost on receive since start-up: USART overruns, and frames a full ring of either link
+// dropped (the Hal's rx_lost).
+std::uint32_t rx_lost();
 std::uint32_t serial_tx_dropped();
 
 // CAN link: received frames (from the FIFO0 ISR) and transmit into a free mailbox.

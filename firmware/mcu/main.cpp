@@ -1,6 +1,6 @@
 // Orni rig firmware on the STM32F405: binds the board (board.hpp) to the firmware core's Hal
-// and runs the core. Once per SysTick millisecond: core.step(now_us). In between: received
-// serial bytes go through the COBS PacketDecoder, decoded frames and CAN frames go to
+// and runs the core. Once per SysTick millisecond: core.step(now_us). In between: frames
+// received on the serial link (decoded from COBS in its interrupt) and on CAN go to
 // Core::ingest; then `wfi` until the next interrupt when nothing is left to do.
 //
 // After the USART is enabled the board sends a 0x00 delimiter and one status frame (state
@@ -36,6 +36,7 @@ void hal_transmit(void*, const proto::Frame& frame) {
   if (ORNI_MCU_LINK_CAN) mcu::can_send(frame);
 }
 bool hal_estop_input(void*) { return mcu::estop_pressed(); }
+std::uint32_t hal_rx_lost(void*) { return mcu::rx_lost(); }
 bool hal_load_config(void*, std::uint8_t* image, std::size_t size) {
   return mcu::flash_store_load(image, size);
 }
@@ -63,11 +64,11 @@ int main() {
   mcu::board_init();
 
   const Hal hal{nullptr,         hal_set_pulse_us, hal_read_loadcell, hal_transmit,
-                hal_estop_input, nullptr,          hal_load_config,   hal_store_config};
+                hal_estop_input, nullptr,          hal_load_config,   hal_store_config,
+                hal_rx_lost};
   // Function-local statics: in .bss, constructed here (no guard code with
   // -fno-threadsafe-statics; trivially destructible, so no atexit).
   static Core core(hal, Identity{ORNI_RIG_ID, 1000});
-  static proto::PacketDecoder decoder;
 
   send_ready();
 
@@ -79,12 +80,8 @@ int main() {
       last_ms = ms;
       core.step(mcu::micros());
     }
-    std::uint8_t byte;
-    while (mcu::serial_read(byte)) {
-      const proto::FeedResult r = decoder.feed(byte);
-      if (r.status == proto::FeedStatus::frame) core.ingest(r.frame, mcu::micros());
-    }
     proto::Frame frame;
+    while (mcu::serial_read(frame)) core.ingest(frame, mcu::micros());
     while (mcu::can_read(frame)) core.ingest(frame, mcu::micros());
     mcu::serial_poll_tx();
 

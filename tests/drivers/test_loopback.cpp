@@ -155,12 +155,73 @@ TEST(Loopback, DestroyingOneEndTakesThePeerDown) {
 TEST(Loopback, FullQueueDropsTheOldest) {
   auto [a, b] = make_loopback_pair();
   for (std::size_t i = 0; i < kRxQueueCapacity + 5; ++i) {
-    a->send(frame(0x10, static_cast<std::uint8_t>(i)));
+    a->send(frame(0x100, static_cast<std::uint8_t>(i)));  // heartbeats: no safety frames
   }
   EXPECT_EQ(b->stats().rx_overflows, 5u);
   auto r = b->receive(0us);
   ASSERT_TRUE(r);
   EXPECT_EQ(r->data[0], 5);
+}
+
+// The campaign's flood: 200,000 frames with an e-stop in the middle, none read meanwhile. The
+// e-stop, a stop and a disarm are still there, in order, and every drop is counted.
+TEST(Loopback, AFloodNeverDropsASafetyFrame) {
+  auto [a, b] = make_loopback_pair();
+  const std::size_t n = 200000;
+  proto::Frame disarm = frame(proto::kControlId, 2);
+  disarm.data[1] = proto::kControlKey;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (i == n / 2) {
+      a->send(frame(proto::kEstopId, 77));
+    } else if (i == n / 2 + 1) {
+      a->send(frame(proto::kStopId, 0));
+    } else if (i == n / 2 + 2) {
+      a->send(disarm);
+    } else {
+      // Heartbeats and arms: a control op 1 is no safety frame.
+      a->send(i % 2 == 0 ? frame(0x100, static_cast<std::uint8_t>(i)) : frame(proto::kControlId, 1));
+    }
+  }
+  EXPECT_EQ(b->stats().rx_overflows, n - kRxQueueCapacity);
+  std::vector<std::uint16_t> safety;
+  std::size_t got = 0;
+  while (auto r = b->receive(0us)) {
+    ++got;
+    if (proto::is_safety_frame(*r)) safety.push_back(r->id);
+  }
+  EXPECT_EQ(got, kRxQueueCapacity);
+  EXPECT_EQ(safety, (std::vector<std::uint16_t>{proto::kEstopId, proto::kStopId, proto::kControlId}));
+}
+
+// Order is kept around a safety frame: a clear sent before an e-stop is taken before it.
+TEST(Loopback, AFullQueueKeepsTheOrderAroundASafetyFrame) {
+  auto [a, b] = make_loopback_pair();
+  a->send(frame(proto::kControlId, 3));  // clear
+  a->send(frame(proto::kEstopId, 1));
+  for (std::size_t i = 0; i < kRxQueueCapacity; ++i) a->send(frame(0x100, 0));
+  auto first = b->receive(0us);
+  ASSERT_TRUE(first);
+  EXPECT_EQ(first->id, proto::kEstopId);  // the clear, oldest, was dropped; the e-stop kept
+  EXPECT_EQ(b->stats().rx_overflows, 2u);
+}
+
+// Only safety frames: the queue holds up to twice its capacity, then keeps one of each kind.
+TEST(Loopback, AFloodOfEstopsStaysBoundedAndKeepsTheStop) {
+  auto [a, b] = make_loopback_pair();
+  for (std::size_t i = 0; i < 3 * kRxQueueCapacity; ++i) a->send(frame(proto::kEstopId, 1));
+  a->send(frame(proto::kStopId, 0));
+  a->send(frame(0x100, 0));  // a heartbeat behind a wall of e-stops: the one to lose
+  std::size_t estops = 0, stops = 0, others = 0;
+  while (auto r = b->receive(0us)) {
+    if (r->id == proto::kEstopId) ++estops;
+    else if (r->id == proto::kStopId) ++stops;
+    else ++others;
+  }
+  EXPECT_EQ(estops, 2 * kRxQueueCapacity);
+  EXPECT_EQ(stops, 1u);
+  EXPECT_EQ(others, 0u);
+  // The third 4096 e-stops and the heartbeat lost; the stop, the first of its kind, kept.
+  EXPECT_EQ(b->stats().rx_overflows, kRxQueueCapacity + 1);
 }
 
 TEST(Loopback, UsableThroughTheLinkInterface) {

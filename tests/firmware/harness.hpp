@@ -47,6 +47,7 @@ struct FakeHal {
   std::optional<std::vector<std::uint8_t>> storage;
   int stores = 0;
   bool store_fails = false;
+  std::uint32_t rx_lost = 0;  // what the link says it lost on receive
 
   Hal hal() {
     Hal h;
@@ -80,6 +81,7 @@ struct FakeHal {
       self->frames.push_back({self->now, f});
     };
     h.estop_input = [](void* ctx) { return static_cast<FakeHal*>(ctx)->estop; };
+    h.rx_lost = [](void* ctx) { return static_cast<FakeHal*>(ctx)->rx_lost; };
     if (feedback) {
       h.read_servo_us = [](void* ctx, int ch, std::uint16_t* p) {
         const auto v = (*static_cast<FakeHal*>(ctx)->feedback)[static_cast<std::size_t>(ch)];

@@ -2,7 +2,9 @@
 // any length and any load-cell samples,
 //   (1) no pulse sent to the HAL is outside its channel's committed limits (0 = no pulse),
 //   (2) no two consecutive non-zero pulses of a channel differ by more than
-//       max_speed * elapsed (+1 us rounding),
+//       max_speed * elapsed (+1 us rounding), and none after a silence (a cut, a park's end,
+//       a disarm: the servo limp where it stood) by more than one tick's worth from the last
+//       pulse before it, across any sequence of cut, park, disarm, arm, clear and e-stop,
 //   (3) once heartbeats stop, the first tick past watchdog_timeout leaves the core out of
 //       armed/running, and in fault the outputs only move toward rest;
 // and (4) the verdict of a table upload, checked sample by sample as it arrives, is the one
@@ -306,7 +308,9 @@ class Scenario {
       const std::string where = "channel " + std::to_string(r.channel) + " pulse " +
                                 std::to_string(r.pulse_us) + " at " + std::to_string(r.t_us);
       if (r.pulse_us == kNoPulse) {
-        last.valid = false;
+        // Limp: the servo stays where its last pulse put it, and the next pulse, however
+        // much later, is a step from there.
+        last.gap = last.valid;
         continue;
       }
       if (r.state == State::idle) RC_FAIL("pulsing while idle: " + where);
@@ -316,7 +320,8 @@ class Scenario {
       }
       if (last.valid) {
         const std::int64_t d = std::abs(int{r.pulse_us} - int{last.pulse_us});
-        const std::int64_t dt = r.t_us - last.t_us;
+        // Across a silence, one tick's worth: the servo did not move while limp.
+        const std::int64_t dt = last.gap ? std::int64_t{tick_} : std::int64_t{r.t_us - last.t_us};
         if (d * 1000000 > std::int64_t{r.limits.max_speed_us_per_s} * dt + 1000000) {
           RC_FAIL("slew: " + std::to_string(d) + " us in " + std::to_string(dt) + " us at " +
                   std::to_string(r.limits.max_speed_us_per_s) + " us/s: " + where);
@@ -327,12 +332,13 @@ class Scenario {
           RC_FAIL("moving away from rest in fault: " + where);
         }
       }
-      last = {true, r.t_us, r.pulse_us};
+      last = {true, false, r.t_us, r.pulse_us};
     }
   }
 
   struct Last {
-    bool valid = false;
+    bool valid = false;  // a pulse has been sent on this channel since start-up
+    bool gap = false;    // and the channel has been limp since it
     std::uint32_t t_us = 0;
     std::uint16_t pulse_us = 0;
   };

@@ -281,3 +281,27 @@ TEST(FirmwareSafety, NullHalIsHarmless) {
 
 }  // namespace
 }  // namespace orni::fw::test
+
+namespace orni::fw::test {
+namespace {
+
+// Frames the link lost (a full receive queue, an overrun) are reported: status flag bit 5 once
+// any was lost, and the count as the read-only key rx_lost.
+TEST(FirmwareSafety, FramesLostOnReceiveAreReportedInStatusAndAKey) {
+  Rig rig;
+  rig.ready();
+  rig.tick(100);
+  EXPECT_EQ(rig.last<msg::status>()->flags & 32, 0);
+  EXPECT_EQ(rig.get(proto::ConfigKey::rx_lost).value, 0);
+  rig.fake().rx_lost = 47675;
+  rig.tick(100);
+  EXPECT_EQ(rig.last<msg::status>()->flags & 32, 32);
+  const auto v = rig.get(proto::ConfigKey::rx_lost);
+  EXPECT_EQ(v.result, 0);
+  EXPECT_EQ(v.value, 47675);
+  EXPECT_EQ(rig.set(proto::ConfigKey::rx_lost, 0, 0).result,
+            static_cast<std::uint8_t>(Reject::read_only));
+}
+
+}  // namespace
+}  // namespace orni::fw::test

@@ -451,13 +451,28 @@ TEST_P(Conformance, RunAndStop) {
   Host& h = configured();
   const Table t = plateau_table();
   ASSERT_EQ(h.upload(t).result, 0);
-  h.arm();  // returns with the state_changed event received: the next servo frame is armed's
   std::size_t from = h.mark();
+  h.arm();
+  // Armed, each servo is driven from where it stands (its measured position on the simulated
+  // rig, which has feedback; rest on the board, which has none and has never pulsed) to rest
+  // at its slew limit, never faster.
   const auto rest = h.expect<msg::servo>(
-      from, [](const msg::servo&) { return true; }, "servo frame");
+      from,
+      [](const msg::servo& m) {
+        return m.pulse0_us == 1500 && m.pulse1_us == 1450 && m.pulse2_us == 1550;
+      },
+      "servo frame at rest");
   EXPECT_EQ(rest.pulse0_us, 1500);
-  EXPECT_EQ(rest.pulse1_us, 1450);
-  EXPECT_EQ(rest.pulse2_us, 1550);
+  const fw::Config c = standard_config();
+  const auto settling = h.all<msg::servo>(from);
+  for (std::size_t k = 1; k < settling.size(); ++k) {
+    const auto& a = settling[k - 1];
+    const auto& b = settling[k];
+    if (a.pulse0_us == 0 || b.pulse0_us == 0) continue;  // idle before the arm
+    const auto gap = static_cast<std::int32_t>(static_cast<std::uint16_t>(b.seq - a.seq));
+    EXPECT_LE(std::abs(b.pulse1_us - a.pulse1_us), slew_bound(c.channel[1], gap));
+    EXPECT_LE(std::abs(b.pulse2_us - a.pulse2_us), slew_bound(c.channel[2], gap));
+  }
 
   // run 2 cycles with one cycle of ramp-in and one of ramp-out: 1 s of rig time.
   from = h.mark();
