@@ -3,11 +3,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <string>
 
+#include "apps/checks.hpp"
 #include "apps/commands.hpp"
 #include "drivers/link.hpp"
 #include "rig/calibrate.hpp"
@@ -111,11 +111,7 @@ int run_calibrate_servos(CalibrateServosArgs a) {
   }
   if (a.out.empty()) throw UsageError("--out is required (the limits file to write)");
   // Fail before anything moves if the file cannot be written where it is asked for.
-  const std::filesystem::path out(a.out);
-  const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : ".";
-  if (!std::filesystem::is_directory(dir)) {
-    throw UsageError("--out: " + dir.string() + " is not a directory");
-  }
+  require_output_file("--out", a.out);
   auto s = open_session(a.link, a.time_scale);
   const rig::Limits l = rig::calibrate_servos(*s, p, say);
   rig::save_limits(a.out, l);
@@ -179,6 +175,10 @@ int run_limits_upload(const LimitsUploadArgs& a) {
   if (a.limits.empty()) throw UsageError("--limits is required");
   const rig::Limits l = load_limits_file(a.limits);
   auto s = open_session(a.link, a.time_scale);
+  // Which rig this is, before anything is committed to it: the operator sees it, whatever
+  // the file says (a stale path can lead to another rig; check_match then refuses it).
+  say("limits: connected to rig " + std::to_string(s->rig_id()) + " (tick " +
+      std::to_string(s->tick_us()) + " us) on " + a.link);
   check_match(l, a.limits, *s);
   rig::upload_limits(*s, l, a.limits);
   char crc[16];

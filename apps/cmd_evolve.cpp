@@ -6,6 +6,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "apps/checks.hpp"
 #include "apps/commands.hpp"
 #include "apps/evolve_run.hpp"
 #include "apps/genome_file.hpp"
@@ -99,12 +100,14 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     } catch (const std::invalid_argument& e) {
       throw UsageError(e.what());
     }
+    if (!a.seed_from.empty()) require_input_file("--seed-from", a.seed_from);
   }
   if (!a.resume.empty()) {
     if (!a.overrides.empty() || a.generations || a.population) {
       throw UsageError("--resume continues the journal's own config; drop --set/--generations/"
                        "--population");
     }
+    require_input_file("--resume", a.resume);
     try {
       run.journal.emplace(evolve::Journal::open(a.resume));
       p = preset_from_config(run.journal->config());
@@ -129,12 +132,15 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     }
     run.rig = a.backend == "rig";
     run.dir = a.out.empty() ? "runs/" + p.name + "-s" + std::to_string(a.seed) : a.out;
+    require_output_dir("--out", run.dir);
     const std::string db = run.dir + "/run.db";
-    if (fs::exists(db)) {
+    if (fs::exists(fs::symlink_status(db))) {
       throw UsageError(db + " exists: continue it with --resume " + db +
                        ", or choose another --out");
     }
-    fs::create_directories(run.dir);
+    std::error_code ec;
+    fs::create_directories(run.dir, ec);
+    if (ec) throw UsageError("--out " + run.dir + ": cannot create it: " + ec.message());
     try {
       run.journal.emplace(evolve::Journal::create(db, config_pairs(p), a.seed));
     } catch (const evolve::JournalError& e) {
@@ -152,29 +158,54 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
   evolve::Journal& journal = *run.journal;
   const sim::Preset& p = run.preset;
   rig::RigEvaluatorConfig rc;
-  rc.link_spec = !a.link.empty() ? a.link : meta_or(journal, "rig.link", "");
+  const bool stored_link = a.link.empty();
+  rc.link_spec = !stored_link ? a.link : meta_or(journal, "rig.link", "");
   rc.limits_path = !a.limits.empty() ? a.limits : meta_or(journal, "rig.limits", "");
   if (rc.link_spec.empty()) throw UsageError("--backend rig needs --link");
   if (rc.limits_path.empty()) throw UsageError("--backend rig needs --limits (orni calibrate servos)");
+  drivers::LinkSpec spec;
   try {
+    spec = drivers::parse_link_spec(rc.link_spec);
     rc.limits = rig::load_limits(rc.limits_path);
     rc.policy = rig::table_policy_from_string(
         !a.table_policy.empty() ? a.table_policy : meta_or(journal, "rig.table_policy", "refuse"));
-    drivers::parse_link_spec(rc.link_spec);
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
   }
-  const double scale = a.time_scale > 0 ? a.time_scale
-                                        : std::stod(meta_or(journal, "rig.time_scale", "1"));
+  // A journal is data, not a command: what it says about where to send frames is taken only for
+  // a link on this machine. A network link (tcp:, whatever the host, loopback included: any
+  // service may listen on a port) must be named again on the command line. unix: is local: a
+  // socket in this machine's file system, reached only through its permissions, like the
+  // serial and CAN devices.
+  if (stored_link && spec.kind == drivers::LinkSpec::Kind::tcp) {
+    throw UsageError("the journal's rig.link " + rc.link_spec +
+                     " is a network link; a journal does not choose where frames go: give "
+                     "--link to resume on it (or on another)");
+  }
+  // The journal's numbers go through the same checks as the options they came from.
+  const double scale =
+      a.time_scale > 0
+          ? a.time_scale
+          : checked_number("the journal's rig.time_scale", meta_or(journal, "rig.time_scale", "1"),
+                           0.01, 100);
   rc.session.time_scale = scale;
   rc.pattern = p.pattern;
   rc.ranges = p.ranges;
   rc.map = rig::default_channel_map(p.model.actuation == sim::Actuation::direct);
   rc.base = rig::default_trial_base();
-  rc.repeats = a.repeats > 0 ? a.repeats : std::stoi(meta_or(journal, "rig.repeats", "1"));
-  rc.trial.measure_cycles = a.measure_cycles > 0
-                                ? a.measure_cycles
-                                : std::stoi(meta_or(journal, "rig.measure_cycles", "3"));
+  rc.repeats = a.repeats > 0 ? a.repeats
+                             : static_cast<int>(checked_whole("the journal's rig.repeats",
+                                                              meta_or(journal, "rig.repeats", "1"),
+                                                              1, 100));
+  rc.trial.measure_cycles =
+      a.measure_cycles > 0
+          ? a.measure_cycles
+          : static_cast<int>(checked_whole("the journal's rig.measure_cycles",
+                                           meta_or(journal, "rig.measure_cycles", "3"), 1, 250));
+  if (run.resuming) {
+    std::fprintf(stderr, "orni: rig link %s (%s)\n", rc.link_spec.c_str(),
+                 stored_link ? "stored in the journal" : "from --link");
+  }
   journal.set_meta("rig.repeats", std::to_string(rc.repeats));
   journal.set_meta("rig.measure_cycles", std::to_string(rc.trial.measure_cycles));
   journal.set_meta("backend", "rig");
@@ -268,6 +299,11 @@ int run_evolve(const EvolveArgs& a) {
 }
 
 int run_report(const std::string& path, const std::string& out) {
+  require_input_file("report", path);
+  std::string dir = out;
+  if (dir.empty()) dir = fs::path(path).parent_path().string();
+  if (dir.empty()) dir = ".";
+  require_output_dir("--out", dir);
   std::optional<evolve::Journal> journal;
   try {
     journal.emplace(evolve::Journal::open_read_only(path));
@@ -275,14 +311,16 @@ int run_report(const std::string& path, const std::string& out) {
   } catch (const std::exception& e) {
     throw UsageError(e.what());
   }
-  std::string dir = out;
-  if (dir.empty()) dir = fs::path(path).parent_path().string();
-  if (dir.empty()) dir = ".";
   for (const auto& f : write_run_outputs(*journal, dir)) std::printf("%s\n", f.c_str());
   return 0;
 }
 
 int run_replay(const std::string& best, const std::string& out) {
+  require_input_file("replay", best);
+  std::string dir = out;
+  if (dir.empty()) dir = fs::path(best).parent_path().string();
+  if (dir.empty()) dir = ".";
+  require_output_dir("--out", dir);
   sim::Preset p;
   evolve::Genome genome;
   try {
@@ -313,9 +351,6 @@ int run_replay(const std::string& best, const std::string& out) {
   } catch (const std::runtime_error& e) {
     throw UsageError(e.what());
   }
-  std::string dir = out;
-  if (dir.empty()) dir = fs::path(best).parent_path().string();
-  if (dir.empty()) dir = ".";
   for (const auto& f : write_replay(p, genome, dir)) std::printf("%s\n", f.c_str());
   return 0;
 }

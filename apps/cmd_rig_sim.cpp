@@ -1,15 +1,22 @@
 // `orni rig-sim`: the simulated rig served on a link until Ctrl-C; with `--firmware qemu`, the
 // real MCU image booted in QEMU and bridged to that link.
+#include <limits.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <ctime>
-#include <filesystem>
 #include <memory>
+#include <random>
 #include <string>
 #include <thread>
 
+#include "apps/checks.hpp"
 #include "apps/commands.hpp"
 #include "drivers/link.hpp"
 #include "protocols/codec.hpp"
@@ -62,6 +69,48 @@ std::string default_log_path() {
   return buf;
 }
 
+// --pty-link PATH: nothing may be there yet. A symlink left there is never taken over: after a
+// rig-sim was killed (SIGKILL: no chance to remove it) it names a pty that is gone, or, worse,
+// one that has since been given to another program or another rig-sim, and a host opening the
+// old path would talk to that instead. The operator removes it, knowing which rig is which.
+void require_free_pty_link(const std::string& path) {
+  if (path.empty()) return;
+  struct stat st {};
+  if (::lstat(path.c_str(), &st) != 0) {
+    if (errno != ENOENT) throw UsageError("--pty-link " + path + ": " + std::strerror(errno));
+    require_output_file("--pty-link", path);  // its directory exists
+    return;
+  }
+  if (!S_ISLNK(st.st_mode)) {
+    throw UsageError("--pty-link " + path + " exists and is not a symlink; not replacing it");
+  }
+  char target[PATH_MAX] = {};
+  const ssize_t n = ::readlink(path.c_str(), target, sizeof target - 1);
+  const std::string to = n > 0 ? std::string(target, static_cast<std::size_t>(n)) : "?";
+  struct stat t {};
+  if (::stat(path.c_str(), &t) != 0) {
+    throw UsageError("--pty-link " + path + " is a stale symlink to " + to +
+                     ", which is gone (a rig-sim killed before it could remove it); remove it, "
+                     "then start again");
+  }
+  throw UsageError("--pty-link " + path + " already links to " + to +
+                   " (another rig-sim's pty, or a stale link to a pty that is now someone "
+                   "else's); remove it if no rig-sim serves it, or choose another path");
+}
+
+// The checks every rig-sim makes before it opens or writes anything.
+void check_rig_sim_files(const RigSimArgs& a) {
+  require_log_iface("--log-iface", a.log_iface);
+  if (!a.log.empty()) require_output_file("--log", a.log);
+  if (!a.flash.empty()) require_output_file("--flash", a.flash);
+  if (!a.image.empty()) require_input_file("--image", a.image);
+  if (a.link == "pty" || a.link == "slcan-pty") {
+    require_free_pty_link(a.pty_link);
+  } else if (!a.pty_link.empty()) {
+    throw UsageError("--pty-link is for --link pty or slcan-pty");
+  }
+}
+
 // The rig's end of the link: a pty (COBS or an emulated SLCAN adapter) or a host driver link.
 // `connect` gets what a host connects with; `pty` the endpoint when it is one.
 std::unique_ptr<drivers::Link> open_rig_end(const RigSimArgs& a, rig::PtyEndpoint*& pty,
@@ -95,6 +144,7 @@ int run_rig_sim_qemu(const RigSimArgs& a) {
     throw UsageError("--firmware qemu runs the MCU image on its own: --preset, --set, --rig, "
                      "--stops-seed, --speed and --list belong to the simulated stand");
   }
+  check_rig_sim_files(a);
   rig::PtyEndpoint* pty = nullptr;
   std::string connect;
   std::unique_ptr<drivers::Link> link = open_rig_end(a, pty, connect);
@@ -163,17 +213,56 @@ int run_rig_sim_qemu(const RigSimArgs& a) {
   bridge.stop();
   board.stop();
   log.flush();
+  const drivers::LinkStats served = link->stats();
+  const drivers::LinkStats board_link = usart->stats();
   std::printf("rig-sim: stopped after %.3f s: %llu frames to the host, %llu to the board, %llu "
-              "decode errors on the served link, %llu from the board; %llu lines logged\n",
+              "decode errors on the served link, %llu from the board, %llu receive-queue "
+              "overflows on the served link, %llu from the board; %llu lines logged\n",
               t_s(), static_cast<unsigned long long>(bridge.forwarded(Dir::rig_to_host)),
               static_cast<unsigned long long>(bridge.forwarded(Dir::host_to_rig)),
-              static_cast<unsigned long long>(link->stats().decode_errors),
-              static_cast<unsigned long long>(usart->stats().decode_errors),
+              static_cast<unsigned long long>(served.decode_errors),
+              static_cast<unsigned long long>(board_link.decode_errors),
+              static_cast<unsigned long long>(served.rx_overflows),
+              static_cast<unsigned long long>(board_link.rx_overflows),
               static_cast<unsigned long long>(log.lines()));
   return status;
 }
 
+bool sets_rig_id(const std::vector<std::string>& settings) {
+  for (const std::string& s : settings) {
+    if (s.rfind("rig.id=", 0) == 0) return true;
+  }
+  return false;
+}
+
+// A random rig id: never 0, never 1 (what every simulated rig used to be, and what in-process
+// test rigs still are), never the MCU image's.
+std::uint32_t random_rig_id() {
+  std::random_device rd;
+  for (;;) {
+    const std::uint32_t id = rd();
+    if (id > 1 && id != 0x0F405001u) return id;
+  }
+}
+
 }  // namespace
+
+std::string rig_sim_summary(double t_s, const rig::SimRigStats& st, const drivers::LinkStats& ls,
+                            std::uint64_t lines) {
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                "rig-sim: stopped at t=%.3f s: %llu frames in, %llu out, %llu dropped by "
+                "injection, %llu decode errors, %llu receive-queue overflows, %llu late ticks; "
+                "%llu lines logged",
+                t_s, static_cast<unsigned long long>(st.frames_in),
+                static_cast<unsigned long long>(st.frames_out),
+                static_cast<unsigned long long>(st.dropped_in + st.dropped_out),
+                static_cast<unsigned long long>(ls.decode_errors),
+                static_cast<unsigned long long>(ls.rx_overflows),
+                static_cast<unsigned long long>(st.late_ticks),
+                static_cast<unsigned long long>(lines));
+  return buf;
+}
 
 int run_rig_sim(const RigSimArgs& a) {
   if (a.firmware == "qemu") return run_rig_sim_qemu(a);
@@ -189,16 +278,23 @@ int run_rig_sim(const RigSimArgs& a) {
       rig::randomize_stops(cfg, a.stops_seed, 1000, 2000, 50, 250);
     }
     cfg.flash_file = a.flash;
-    if (!a.flash.empty()) {
-      const std::filesystem::path f(a.flash);
-      const std::filesystem::path dir = f.has_parent_path() ? f.parent_path() : ".";
-      if (!std::filesystem::is_directory(dir)) {
-        throw std::invalid_argument("--flash: " + dir.string() + " is not a directory");
-      }
-    }
     rig::check_sim_rig(cfg);
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
+  }
+  check_rig_sim_files(a);
+  // Every simulated rig its own id, so that a limits file, a journal or a stale path made for
+  // one is refused by another: the one set with --rig rig.id=N, else the one its --flash file
+  // stored, else a random one.
+  std::string id_source = "set by --rig rig.id";
+  if (!sets_rig_id(a.rig_settings)) {
+    if (const auto stored = rig::stored_rig_id(a.flash, cfg.identity.tick_us)) {
+      cfg.identity.rig_id = *stored;
+      id_source = "stored in " + a.flash;
+    } else {
+      cfg.identity.rig_id = random_rig_id();
+      id_source = "random; --rig rig.id=N fixes it";
+    }
   }
   if (a.list) {
     for (const auto& [k, v] : rig::sim_rig_settings(cfg)) {
@@ -218,8 +314,9 @@ int run_rig_sim(const RigSimArgs& a) {
   rig::SimRig sim(cfg, *link, &log);
   if (pty != nullptr) sim.set_link_cutter([pty] { pty->cut(); });
 
-  std::printf("rig-sim: rig %u, %s on the stand, tick %u us, %.3gx real time\n",
-              cfg.identity.rig_id, cfg.preset.c_str(), cfg.identity.tick_us, a.speed);
+  std::printf("rig-sim: rig %u (%s), %s on the stand, tick %u us, %.3gx real time\n",
+              cfg.identity.rig_id, id_source.c_str(), cfg.preset.c_str(), cfg.identity.tick_us,
+              a.speed);
   std::printf("rig-sim: session log %s\n", log_path.c_str());
   if (!a.flash.empty()) {
     const fw::StoredConfig sc = sim.core().stored_config();
@@ -263,16 +360,7 @@ int run_rig_sim(const RigSimArgs& a) {
   std::signal(SIGTERM, SIG_DFL);
   g_rig = nullptr;
 
-  const rig::SimRigStats& st = sim.stats();
-  const drivers::LinkStats ls = link->stats();
-  std::printf("rig-sim: stopped at t=%.3f s: %llu frames in, %llu out, %llu dropped by "
-              "injection, %llu decode errors, %llu late ticks; %llu lines logged\n",
-              sim.time_s(), static_cast<unsigned long long>(st.frames_in),
-              static_cast<unsigned long long>(st.frames_out),
-              static_cast<unsigned long long>(st.dropped_in + st.dropped_out),
-              static_cast<unsigned long long>(ls.decode_errors),
-              static_cast<unsigned long long>(st.late_ticks),
-              static_cast<unsigned long long>(log.lines()));
+  std::printf("%s\n", rig_sim_summary(sim.time_s(), sim.stats(), link->stats(), log.lines()).c_str());
   return 0;
 }
 

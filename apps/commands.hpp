@@ -6,7 +6,9 @@
 #include <string>
 #include <vector>
 
+#include "drivers/link.hpp"
 #include "rig/calibrate.hpp"
+#include "rig/sim_rig.hpp"
 #include "sim/presets.hpp"
 
 namespace orni::app {
@@ -14,6 +16,12 @@ namespace orni::app {
 struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
+
+// The longest `orni simulate --stand` trial, s (as flight.duration_s): ~10 s of computing on one
+// core for the direct model at dt 2 ms.
+inline constexpr double kMaxStandS = 3600;
+// The longest `orni rig-sim --duration`, s of rig time (11.6 days; 0 runs until Ctrl-C).
+inline constexpr double kMaxRigSimS = 1e6;
 
 // A preset with `key=value` overrides applied; UsageError naming a bad name or override.
 sim::Preset preset_with(const std::string& name, const std::vector<std::string>& overrides);
@@ -61,6 +69,11 @@ struct RigSimArgs {
   std::string flash;                 // the firmware's configuration storage as a file
 };
 int run_rig_sim(const RigSimArgs& a);
+// The closing line of `orni rig-sim` (the simulated stand): frames each way, injected drops,
+// the served link's decode errors and receive-queue overflows (frames the rig never saw),
+// late ticks, log lines.
+std::string rig_sim_summary(double t_s, const rig::SimRigStats& st, const drivers::LinkStats& ls,
+                            std::uint64_t lines);
 
 // `orni calibrate servos`, `orni calibrate loadcell`, `orni limits upload` (cmd_calibrate.cpp).
 struct CalibrateServosArgs {

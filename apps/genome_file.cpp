@@ -1,5 +1,7 @@
 #include "apps/genome_file.hpp"
 
+#include <sys/stat.h>
+
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -12,6 +14,10 @@ evolve::Genome load_genome(const std::string& path, evolve::PatternKind pattern)
   auto fail = [&](const std::string& why) {
     throw std::runtime_error("genome file " + path + ": " + why);
   };
+  // Looked at before it is opened: a FIFO or a device would block the read, or never end.
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) fail("cannot be opened");
+  if (!S_ISREG(st.st_mode)) fail("is not a regular file");
   std::ifstream in(path);
   if (!in) fail("cannot be opened");
   nlohmann::json j;

@@ -1,12 +1,16 @@
 // The `orni` command.
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <cstdint>
 #include <cstdlib>
+#include <limits>
+#include <type_traits>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
+#include "apps/checks.hpp"
 #include "apps/commands.hpp"
 #include "apps/genome_file.hpp"
 #include "apps/trace_csv.hpp"
@@ -36,6 +40,7 @@ struct SimulateArgs {
 
 int run_simulate(const SimulateArgs& a) {
   const sim::Preset p = app::preset_with(a.preset, a.overrides);
+  if (!a.trace.empty()) app::require_output_file("--trace", a.trace);
   evolve::Genome g = p.demo;
   if (!a.genome.empty()) {
     try {
@@ -129,8 +134,10 @@ int run_presets(const std::string& name, const std::vector<std::string>& overrid
   const sim::Preset p = app::preset_with(name, overrides);
   std::printf("# %s: %s\n", p.name.c_str(), p.description.c_str());
   for (const auto& [k, v] : sim::settings(p)) {
-    std::printf("%-28s %-14s # %s\n", k.c_str(), v.c_str(),
-                std::string(sim::setting_doc(k)).c_str());
+    const std::string domain = sim::setting_domain(k);
+    std::printf("%-28s %-14s # %s%s%s%s\n", k.c_str(), v.c_str(),
+                std::string(sim::setting_doc(k)).c_str(), domain.empty() ? "" : " (",
+                domain.c_str(), domain.empty() ? "" : ")");
   }
   return 0;
 }
@@ -145,6 +152,40 @@ bool secondary_mpi_rank() {
   return false;
 }
 
+// The one way a numeric option is added: its text must be a finite number (floating-point
+// options) or a decimal whole number (integer options) inside [lo, hi], checked before CLI11
+// converts it. CLI11's own Range/PositiveNumber let NaN through (every comparison with NaN is
+// false) and its integer conversion takes "-1" for 2^64-1 and "010" for 8.
+template <class T>
+CLI::Option* number(CLI::App* sub, const std::string& name, T& var, const std::string& desc,
+                    double lo, double hi) {
+  CLI::Option* o = sub->add_option(name, var, desc);
+  char range[96];
+  if constexpr (std::is_floating_point_v<T>) {
+    std::snprintf(range, sizeof range, "a number in %.10g..%.10g", lo, hi);
+    o->check(CLI::Validator(
+        [lo, hi](std::string& text) { return app::number_problem(text, lo, hi); }, range));
+  } else {
+    static_assert(std::is_integral_v<T>);
+    const auto ilo = static_cast<std::int64_t>(std::max<double>(lo, static_cast<double>(std::numeric_limits<T>::min())));
+    const std::uint64_t ihi = hi >= static_cast<double>(std::numeric_limits<T>::max())
+                                  ? static_cast<std::uint64_t>(std::numeric_limits<T>::max())
+                                  : static_cast<std::uint64_t>(hi);
+    std::snprintf(range, sizeof range, "a whole number in %lld..%llu",
+                  static_cast<long long>(ilo), static_cast<unsigned long long>(ihi));
+    o->check(CLI::Validator(
+        [ilo, ihi](std::string& text) {
+          std::string why = app::whole_problem(text, ilo, ihi);
+          if (why.empty()) text = app::canonical_whole(text);  // what CLI11 then converts
+          return why;
+        },
+        range));
+  }
+  return o;
+}
+
+constexpr double kMaxU64 = 18446744073709551615.0;  // rounds up to 2^64: clamped to the type
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -156,8 +197,8 @@ int main(int argc, char** argv) {
   simulate->add_option("--genome", sa.genome, "genome JSON file; default: the demo pattern");
   simulate->add_option("--trace", sa.trace, "write a CSV trace of every step to this file");
   simulate->add_option("--set", sa.overrides, "override a setting, key=value (repeatable)");
-  simulate->add_option("--stand", sa.stand_s, "clamp to the test stand for this many seconds")
-      ->check(CLI::PositiveNumber);
+  number(simulate, "--stand", sa.stand_s,
+         "clamp to the test stand for this many seconds (at most 3600)", 0.01, app::kMaxStandS);
   simulate->add_flag("--json", sa.json, "print the result as JSON");
 
   std::string show;
@@ -170,42 +211,39 @@ int main(int argc, char** argv) {
   app::EvolveArgs ea;
   auto* evolve = app.add_subcommand("evolve", "evolve a wing-beat pattern in simulation");
   evolve->add_option("--preset", ea.preset, "preset (orni presets lists them)");
-  evolve->add_option("--generations", ea.generations, "generations (default: the preset's)")
-      ->check(CLI::PositiveNumber);
-  evolve->add_option("--population", ea.population, "individuals (default: the preset's)")
-      ->check(CLI::Range(2, 1000000));
-  evolve->add_option("--seed", ea.seed, "random seed (default 1)");
-  evolve->add_option("--threads", ea.threads,
-                     "evaluation threads (default: all cores); with --mpi, per worker rank")
-      ->check(CLI::Range(0, 4096));
+  number(evolve, "--generations", ea.generations, "generations (default: the preset's)", 1,
+         1000000);
+  number(evolve, "--population", ea.population, "individuals (default: the preset's)", 2,
+         1000000);
+  number(evolve, "--seed", ea.seed, "random seed (default 1)", 0, kMaxU64);
+  number(evolve, "--threads", ea.threads,
+         "evaluation threads (default: all cores); with --mpi, per worker rank", 0, 4096);
   evolve->add_option("--out", ea.out, "output directory (default runs/PRESET-sSEED)");
   evolve->add_option("--resume", ea.resume, "continue the run in this journal (run.db)");
   evolve->add_option("--set", ea.overrides, "override a setting, key=value (repeatable)");
-  evolve->add_option("--batch", ea.batch,
-                     "genomes per batch and journal transaction (default 8/thread; with --mpi "
-                     "2 per worker thread)")
-      ->check(CLI::Range(1, 1000000));
+  number(evolve, "--batch", ea.batch,
+         "genomes per batch and journal transaction (default 8/thread; with --mpi 2 per worker "
+         "thread)",
+         1, 1000000);
   evolve->add_option("--backend", ea.backend, "sim (default) or rig: trials on the load-cell stand");
   evolve->add_option("--link", ea.link, "rig: the link, e.g. serial:/dev/ttyACM0@1000000");
   evolve->add_option("--limits", ea.limits, "rig: the limits file of orni calibrate servos");
   evolve->add_option("--seed-from", ea.seed_from, "rig: start from the best of this run.db");
   evolve->add_option("--table-policy", ea.table_policy,
                      "rig: a table beyond the limits: refuse (default), clamp or scale");
-  evolve->add_option("--time-scale", ea.time_scale,
-                     "rig: rig seconds per host second (orni rig-sim --speed)")
-      ->check(CLI::Range(0.01, 100.0));
-  evolve->add_option("--repeats", ea.repeats, "rig: trials per genome, fitness their mean (default 1)")
-      ->check(CLI::Range(1, 100));
-  evolve->add_option("--measure-cycles", ea.measure_cycles,
-                     "rig: flap cycles measured per trial (default 3)")
-      ->check(CLI::Range(1, 250));
+  number(evolve, "--time-scale", ea.time_scale,
+         "rig: rig seconds per host second (orni rig-sim --speed)", 0.01, 100);
+  number(evolve, "--repeats", ea.repeats, "rig: trials per genome, fitness their mean (default 1)",
+         1, 100);
+  number(evolve, "--measure-cycles", ea.measure_cycles,
+         "rig: flap cycles measured per trial (default 3)", 1, 250);
   auto* mpi_flag = evolve->add_flag(
       "--mpi", ea.mpi,
       "evaluate on MPI worker processes: mpirun -np N orni evolve --mpi ... (rank 0 runs the GA "
       "and the journal; --threads is per worker)");
-  evolve->add_option("--mpi-timeout", ea.mpi_timeout_s,
-                     "seconds of silence after which a busy MPI worker counts as dead (default 60)")
-      ->check(CLI::Range(0.1, 86400.0))
+  number(evolve, "--mpi-timeout", ea.mpi_timeout_s,
+         "seconds of silence after which a busy MPI worker counts as dead (default 60)", 0.1,
+         86400)
       ->needs(mpi_flag);
 
   std::string report_db, report_out;
@@ -230,11 +268,11 @@ int main(int argc, char** argv) {
   rigsim->add_option("--set", ra.preset_overrides, "override a preset setting, key=value");
   rigsim->add_option("--rig", ra.rig_settings,
                      "a simulated-rig setting, key=value (servo, load cell, faults; see --list)");
-  rigsim->add_option("--stops-seed", ra.stops_seed, "random hidden end stops from this seed");
-  rigsim->add_option("--speed", ra.speed, "times real time (default 1)")
-      ->check(CLI::Range(0.01, 100.0));
-  rigsim->add_option("--duration", ra.duration_s, "stop after this much rig time, s")
-      ->check(CLI::NonNegativeNumber);
+  number(rigsim, "--stops-seed", ra.stops_seed, "random hidden end stops from this seed", 0,
+         kMaxU64);
+  number(rigsim, "--speed", ra.speed, "times real time (default 1)", 0.01, 100);
+  number(rigsim, "--duration", ra.duration_s,
+         "stop after this much rig time, s (0: at Ctrl-C; at most 1e6)", 0, app::kMaxRigSimS);
   rigsim->add_option("--log", ra.log, "candump session log (default rig-sim-DATE.log)");
   rigsim->add_option("--log-iface", ra.log_iface, "interface name in the log (default orni0)");
   rigsim->add_flag("--list", ra.list, "print every --rig setting with its value and exit");
@@ -261,67 +299,74 @@ int main(int argc, char** argv) {
     cal_servos->add_option("--out", cs.out, "the limits file to write (replaced whole, on success only)");
     cal_servos->add_option("--range", cs.range, "absolute range MIN:MAX in us (default 1000:2000)");
     cal_servos->add_option("--rest", cs.rest, "rest pulse, US or US0,US1,US2 (default mid-range)");
-    cal_servos->add_option("--step", p.step_us, "jog step outward, us (default 5)");
-    cal_servos->add_option("--jog-speed", p.jog_speed_us_per_s, "speed of a step, us/s (default 250)");
-    cal_servos->add_option("--move-speed", p.move_speed_us_per_s,
-                           "back to rest and within found travel, us/s (default 1000)");
-    cal_servos->add_option("--settle-ms", p.settle_ms, "settling after a step, ms (default 20)");
-    cal_servos->add_option("--average-ms", p.average_ms, "averaging at a step, ms (default 10)");
-    cal_servos->add_option("--force-threshold", p.force_threshold_N,
-                           "end of travel: force above the baseline, N (default 0.1)");
-    cal_servos->add_option("--follow-tolerance", p.follow_tolerance_us,
-                           "end of travel: measured off the commanded by, us (default 15)");
-    cal_servos->add_option("--margin", p.margin_us, "backed off from the end of travel, us (default 30)");
-    cal_servos->add_option("--speed-fraction", p.speed_fraction,
-                           "slew limit as a fraction of the measured speed (default 0.8)");
-    cal_servos->add_option("--speed", cs.speed_us_per_s,
-                           "speed of servos without position feedback, us/s (their datasheet)");
-    cal_servos->add_option("--ceiling-force", p.ceiling_force_N, "force ceiling, N (default 1)");
-    cal_servos->add_option("--ceiling-speed", p.ceiling_speed_us_per_s,
-                           "speed ceiling, us/s (default 10000)");
-    cal_servos->add_option("--ceiling-travel", p.ceiling_travel_us,
-                           "travel ceiling from rest, us (default 500)");
-    cal_servos->add_option("--search-trip", p.search_trip_force_N,
-                           "the firmware's force trip while searching, N (default 5)");
-    cal_servos->add_option("--step-trip", p.step_trip_force_N,
-                           "the firmware's force trip in the step responses, N (default 20)");
-    cal_servos->add_option("--sample-timeout-ms", p.sample_timeout_ms,
-                           "no load-cell sample this long aborts, ms (default 250)");
-    cal_servos->add_option("--jog-timeout-slack-ms", p.timeout_slack_ms,
-                           "a jog late by this much aborts, ms (default 500)");
-    cal_servos->add_option("--watchdog-ms", p.watchdog_timeout_ms,
-                           "heartbeat watchdog of a rig without configuration, ms (default 200)");
-    cal_servos->add_option("--gain", p.nominal_gain_uN_per_count,
-                           "load-cell gain of a rig without configuration, uN per count (default 1000)");
-    cal_servos->add_option("--time-scale", cs.time_scale,
-                           "rig seconds per second: a simulated rig run with --speed X (default 1)")
-        ->check(CLI::Range(0.01, 100.0));
+    number(cal_servos, "--step", p.step_us, "jog step outward, us (default 5)", 1, 100);
+    number(cal_servos, "--jog-speed", p.jog_speed_us_per_s, "speed of a step, us/s (default 250)",
+           1, 65535);
+    number(cal_servos, "--move-speed", p.move_speed_us_per_s,
+           "back to rest and within found travel, us/s (default 1000)", 1, 65535);
+    number(cal_servos, "--settle-ms", p.settle_ms, "settling after a step, ms (default 20)", 0,
+           60000);
+    number(cal_servos, "--average-ms", p.average_ms, "averaging at a step, ms (default 10)", 0.1,
+           60000);
+    number(cal_servos, "--force-threshold", p.force_threshold_N,
+           "end of travel: force above the baseline, N (default 0.1)", 0.001, 32);
+    number(cal_servos, "--follow-tolerance", p.follow_tolerance_us,
+           "end of travel: measured off the commanded by, us (default 15)", 1, 1000);
+    number(cal_servos, "--margin", p.margin_us,
+           "backed off from the end of travel, us (default 30)", 1, 1000);
+    number(cal_servos, "--speed-fraction", p.speed_fraction,
+           "slew limit as a fraction of the measured speed (default 0.8)", 0.01, 1);
+    number(cal_servos, "--speed", cs.speed_us_per_s,
+           "speed of servos without position feedback, us/s (their datasheet)", 1, 65535);
+    number(cal_servos, "--ceiling-force", p.ceiling_force_N, "force ceiling, N (default 1)",
+           0.001, 32);
+    number(cal_servos, "--ceiling-speed", p.ceiling_speed_us_per_s,
+           "speed ceiling, us/s (default 10000)", 1, 65535);
+    number(cal_servos, "--ceiling-travel", p.ceiling_travel_us,
+           "travel ceiling from rest, us (default 500)", 1, 1000);
+    number(cal_servos, "--search-trip", p.search_trip_force_N,
+           "the firmware's force trip while searching, N (default 5)", 0.001, 1000);
+    number(cal_servos, "--step-trip", p.step_trip_force_N,
+           "the firmware's force trip in the step responses, N (default 20)", 0.001, 1000);
+    number(cal_servos, "--sample-timeout-ms", p.sample_timeout_ms,
+           "no load-cell sample this long aborts, ms (default 250)", 1, 600000);
+    number(cal_servos, "--jog-timeout-slack-ms", p.timeout_slack_ms,
+           "a jog late by this much aborts, ms (default 500)", 0, 600000);
+    number(cal_servos, "--watchdog-ms", p.watchdog_timeout_ms,
+           "heartbeat watchdog of a rig without configuration, ms (default 200)", 20, 5000);
+    number(cal_servos, "--gain", p.nominal_gain_uN_per_count,
+           "load-cell gain of a rig without configuration, uN per count (default 1000)", -1e6,
+           1e6);
+    number(cal_servos, "--time-scale", cs.time_scale,
+           "rig seconds per second: a simulated rig run with --speed X (default 1)", 0.01, 100);
     cal_servos->add_flag("--dry-run", cs.dry_run, "print the plan and move nothing");
   }
   auto* cal_loadcell = calibrate->add_subcommand(
       "loadcell", "tare, then a known mass on each axis: gains and zero into the rig");
   cal_loadcell->add_option("--link", cl.link, "the rig (serial:PATH@BAUD, slcan:PATH, socketcan:IF)");
-  cal_loadcell->add_option("--mass-g", cl.plan.mass_g, "the calibration mass, g")->required();
+  number(cal_loadcell, "--mass-g", cl.plan.mass_g, "the calibration mass, g", 0.001, 1e6)
+      ->required();
   cal_loadcell->add_option("--limits", cl.limits,
                            "a limits file of this rig: committed with the gains if the rig has no "
                            "configuration, and the calibration written into it");
-  cal_loadcell->add_option("--settle-ms", cl.plan.settle_ms, "settling after each step, ms (default 1000)");
-  cal_loadcell->add_option("--average-ms", cl.plan.average_ms, "averaging, ms (default 500)");
-  cal_loadcell->add_option("--zero-tolerance", cl.plan.zero_tolerance,
-                           "zero after removal, fraction of the mass's reading (default 0.02)");
-  cal_loadcell->add_option("--sample-timeout-ms", cl.plan.sample_timeout_ms,
-                           "no load-cell sample this long aborts, ms (default 250)");
-  cal_loadcell->add_option("--time-scale", cl.time_scale,
-                           "rig seconds per second: a simulated rig run with --speed X (default 1)")
-      ->check(CLI::Range(0.01, 100.0));
+  number(cal_loadcell, "--settle-ms", cl.plan.settle_ms,
+         "settling after each step, ms (default 1000)", 0, 600000);
+  number(cal_loadcell, "--average-ms", cl.plan.average_ms, "averaging, ms (default 500)", 0.1,
+         600000);
+  number(cal_loadcell, "--zero-tolerance", cl.plan.zero_tolerance,
+         "zero after removal, fraction of the mass's reading (default 0.02)", 0, 1);
+  number(cal_loadcell, "--sample-timeout-ms", cl.plan.sample_timeout_ms,
+         "no load-cell sample this long aborts, ms (default 250)", 1, 600000);
+  number(cal_loadcell, "--time-scale", cl.time_scale,
+         "rig seconds per second: a simulated rig run with --speed X (default 1)", 0.01, 100);
   auto* limits = app.add_subcommand("limits", "limits files and the rig");
   limits->require_subcommand(1);
   auto* limits_upload = limits->add_subcommand(
       "upload", "commit a limits file to its rig and check the rig's limits_crc32");
   limits_upload->add_option("--link", lu.link, "the rig")->required();
   limits_upload->add_option("--limits", lu.limits, "the limits file")->required();
-  limits_upload->add_option("--time-scale", lu.time_scale, "rig seconds per second (default 1)")
-      ->check(CLI::Range(0.01, 100.0));
+  number(limits_upload, "--time-scale", lu.time_scale, "rig seconds per second (default 1)", 0.01,
+         100);
 
   try {
     app.parse(argc, argv);

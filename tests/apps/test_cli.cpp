@@ -1,6 +1,10 @@
 // The `orni` command as a user meets it: exit codes, one-line errors, files left behind.
 #include <gtest/gtest.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -13,8 +17,11 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <vector>
 
+#include "apps/commands.hpp"
 #include "drivers/link.hpp"
+#include "evolve/journal.hpp"
 #include "protocols/codec.hpp"
 #include "rig/qemu_board.hpp"
 
@@ -50,9 +57,16 @@ class Cli : public ::testing::Test {
     ss << in.rdbuf();
     return ss.str();
   }
-  Result run(const std::string& args) const {
-    const std::string cmd = std::string(ORNI_BINARY) + " " + args + " >" + path("out") + " 2>" +
-                            path("err") + " </dev/null";
+  Result run(std::string args) const {
+    // "--bounded-by-timeout ARGS": killed after 20 s (exit 124), so a hang fails the test.
+    std::string prefix;
+    const std::string bounded = "--bounded-by-timeout ";
+    if (args.rfind(bounded, 0) == 0) {
+      prefix = "timeout -s KILL 20 ";
+      args = args.substr(bounded.size());
+    }
+    const std::string cmd = prefix + std::string(ORNI_BINARY) + " " + args + " >" + path("out") +
+                            " 2>" + path("err") + " </dev/null";
     const int raw = std::system(cmd.c_str());
     return {WIFEXITED(raw) ? WEXITSTATUS(raw) : -1, slurp(path("out")), slurp(path("err"))};
   }
@@ -63,6 +77,23 @@ class Cli : public ::testing::Test {
     EXPECT_NE(r.err.find(what), std::string::npos) << args << " -> " << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << args << " -> " << r.err;
     EXPECT_EQ(r.err.rfind("orni: ", 0), 0u) << r.err;
+  }
+  // Every entry of the test directory (but the captured out and err), recursively.
+  std::vector<std::string> entries() const {
+    std::vector<std::string> v;
+    for (const auto& e : fs::recursive_directory_iterator(dir_)) {
+      const std::string n = e.path().lexically_relative(dir_).string();
+      if (n != "out" && n != "err") v.push_back(n);
+    }
+    std::sort(v.begin(), v.end());
+    return v;
+  }
+  // A usage error that writes nothing: exit 2 within 20 s (a FIFO must not block it), one line
+  // naming `what`, and no file or directory created or removed (no log, no output, no journal).
+  void expect_refused(const std::string& args, const std::string& what) const {
+    const auto before = entries();
+    expect_usage_error("--bounded-by-timeout " + args, what);
+    EXPECT_EQ(entries(), before) << args;
   }
 
   fs::path dir_;
@@ -183,10 +214,10 @@ TEST_F(Cli, RigSimServesAPtyForItsDurationAndLogsTheSession) {
 }
 
 TEST_F(Cli, RigSimCannotCreateItsLogAndSaysSo) {
-  const Result r = run("rig-sim --duration 0.1 --log " + path("no/such/dir/s.log"));
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("cannot create the session log"), std::string::npos) << r.err;
-  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  // Refused before the link is opened: a usage error, nothing created.
+  expect_refused("rig-sim --duration 0.1 --log " + path("no/such/dir/s.log"),
+                 "--log " + path("no/such/dir/s.log") + ": " + path("no/such/dir") +
+                     " is not a directory");
 }
 
 // ---- orni evolve --backend rig: refusals before anything is written ---------------------------
@@ -214,10 +245,9 @@ TEST_F(Cli, RigSimFirmwareQemuRefusesWhatBelongsToTheSimulatedStand) {
                      "belong to the simulated stand");
   expect_usage_error("rig-sim --image x.elf --duration 0.1", "--image is for --firmware qemu");
   expect_usage_error("rig-sim --firmware fpga --duration 0.1", "--firmware");
-  const Result r = run("rig-sim --firmware qemu --image " + path("none.elf") + " --duration 0.1");
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.err.find("no MCU image at " + path("none.elf")), std::string::npos) << r.err;
-  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  expect_refused("rig-sim --firmware qemu --image " + path("none.elf") + " --duration 0.1 --log " +
+                     path("q.log"),
+                 "--image " + path("none.elf") + ": No such file or directory");
 }
 
 TEST_F(Cli, RigSimServesTheMcuImageInQemuOnAPty) {
@@ -369,7 +399,11 @@ TEST_F(Cli, CalibrateServosOnARigSimWritesALimitsFileThatTheRigKeeps) {
     Result u = run("limits upload --link " + sim.link() + " --limits " + path("l.toml") +
                    " --time-scale 4");
     ASSERT_EQ(u.status, 0) << u.err;
+    // The rig it talks to, named before anything is committed.
+    const auto connected = u.out.find("limits: connected to rig 9 (tick 1000 us) on " + sim.link());
+    EXPECT_NE(connected, std::string::npos) << u.out;
     EXPECT_NE(u.out.find("limits: rig 9 enforces "), std::string::npos) << u.out;
+    EXPECT_LT(connected, u.out.find("limits: rig 9 enforces ")) << u.out;
     std::string other = slurp(path("l.toml"));
     other.replace(other.find("id = 9"), 6, "id = 8");
     write("other.toml", other);
@@ -403,7 +437,7 @@ TEST_F(Cli, AFailedCalibrationLeavesTheOutputFileAsItWas) {
 }
 
 TEST_F(Cli, CalibrateLoadcellNeedsAConfigurationAndAnOperator) {
-  RigSimProcess sim(dir_, "--stops-seed 2");
+  RigSimProcess sim(dir_, "--stops-seed 2 --rig rig.id=1");
   Result r = run("calibrate loadcell --mass-g 200 --link " + sim.link() + " --time-scale 4");
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.err.find("no committed configuration"), std::string::npos) << r.err;
@@ -429,4 +463,349 @@ TEST_F(Cli, CalibrateLoadcellNeedsAConfigurationAndAnOperator) {
   EXPECT_NE(r.err.find("no operator: the input ended before the mass was placed on +x"),
             std::string::npos) << r.err;
   EXPECT_EQ(slurp(path("l.toml")), text);  // not rewritten
+}
+
+// ---- hostile input: every bad value, file or path is one line, exit 2, nothing written ------
+
+namespace {
+
+// A limits file the firmware accepts, for rig `id`.
+orni::rig::Limits limits_for(std::uint32_t id) {
+  orni::rig::Limits l;
+  l.rig_id = id;
+  l.calibrated_utc = "2026-12-18T00:00:00Z";
+  for (auto& c : l.channel) {
+    c.limits = {1200, 1800, 1500, 4000};
+    c.margin_us = 30;
+    c.speed_fraction = 0.8;
+    c.min_found_by = c.max_found_by = "force";
+    c.measured_speed_us_per_s = 5000;
+  }
+  return l;
+}
+
+// The id `orni rig-sim` says it serves ("rig-sim: rig N (...").
+std::string served_rig_id(const std::string& out) {
+  const std::string key = "rig-sim: rig ";
+  const auto at = out.find(key);
+  if (at == std::string::npos) return "";
+  const auto end = out.find(' ', at + key.size());
+  return out.substr(at + key.size(), end - at - key.size());
+}
+
+}  // namespace
+
+// The general cause: CLI11's Range and PositiveNumber let NaN through (every comparison with
+// NaN is false) and its integer conversion wraps "-1" to 2^64-1. Every numeric option now goes
+// through one validator (finite, decimal, inside a documented range): each option here is one
+// of the class, each refused with its own name.
+TEST_F(Cli, EveryNumericOptionRefusesNanInfinityNegativesAndHugeValues) {
+  const std::string log = " --log " + path("s.log");
+  const std::string out = " --out " + path("run");
+  const std::string rig = " --backend rig --link loopback --limits " + path("l.toml");
+  orni::rig::save_limits(path("l.toml"), limits_for(1));
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"simulate --stand nan", "--stand: 'nan' is not a finite number"},
+      {"simulate --stand inf", "--stand: 'inf' is not a finite number"},
+      {"simulate --stand 1e9", "--stand: 1e9 is outside 0.01..3600"},
+      {"simulate --stand 0x10", "--stand: '0x10' is not a finite number"},
+      {"evolve --seed -1" + out, "--seed: '-1' is outside 0..18446744073709551615"},
+      {"evolve --seed 18446744073709551616" + out, "--seed: '18446744073709551616' is outside"},
+      {"evolve --seed 0x10" + out, "--seed: '0x10' is not a whole number"},
+      {"evolve --generations 1e3" + out, "--generations: '1e3' is not a whole number"},
+      {"evolve --generations 0" + out, "--generations: '0' is outside 1..1000000"},
+      {"evolve --population nan" + out, "--population: 'nan' is not a whole number"},
+      {"evolve --threads -1" + out, "--threads: '-1' is outside 0..4096"},
+      {"evolve --batch 2.5" + out, "--batch: '2.5' is not a whole number"},
+      {"evolve --time-scale nan" + rig + out, "--time-scale: 'nan' is not a finite number"},
+      {"evolve --repeats 101" + rig + out, "--repeats: '101' is outside 1..100"},
+      {"evolve --measure-cycles -3" + rig + out, "--measure-cycles: '-3' is outside 1..250"},
+      {"evolve --mpi --mpi-timeout nan" + out, "--mpi-timeout: 'nan' is not a finite number"},
+      {"rig-sim --stops-seed -1" + log, "--stops-seed: '-1' is outside 0..18446744073709551615"},
+      {"rig-sim --speed nan" + log, "--speed: 'nan' is not a finite number"},
+      {"rig-sim --speed 1000" + log, "--speed: 1000 is outside 0.01..100"},
+      {"rig-sim --duration nan" + log, "--duration: 'nan' is not a finite number"},
+      {"rig-sim --duration 1e308" + log, "--duration: 1e308 is outside 0..1000000"},
+      {"rig-sim --duration -1" + log, "--duration: -1 is outside 0..1000000"},
+      {"calibrate servos --dry-run --speed -1", "--speed: -1 is outside 1..65535"},
+      {"calibrate servos --dry-run --speed nan", "--speed: 'nan' is not a finite number"},
+      {"calibrate servos --dry-run --step nan", "--step: 'nan' is not a whole number"},
+      {"calibrate servos --dry-run --jog-speed 0", "--jog-speed: '0' is outside 1..65535"},
+      {"calibrate servos --dry-run --move-speed -5", "--move-speed: '-5' is outside"},
+      {"calibrate servos --dry-run --settle-ms inf", "--settle-ms: 'inf' is not a finite number"},
+      {"calibrate servos --dry-run --average-ms nan", "--average-ms: 'nan' is not a finite"},
+      {"calibrate servos --dry-run --force-threshold nan", "--force-threshold: 'nan' is not"},
+      {"calibrate servos --dry-run --follow-tolerance -1", "--follow-tolerance: '-1' is outside"},
+      {"calibrate servos --dry-run --margin 1e9", "--margin: '1e9' is not a whole number"},
+      {"calibrate servos --dry-run --speed-fraction nan", "--speed-fraction: 'nan' is not"},
+      {"calibrate servos --dry-run --ceiling-force inf", "--ceiling-force: 'inf' is not"},
+      {"calibrate servos --dry-run --ceiling-speed 70000", "--ceiling-speed: '70000' is outside"},
+      {"calibrate servos --dry-run --ceiling-travel 0", "--ceiling-travel: '0' is outside"},
+      {"calibrate servos --dry-run --search-trip nan", "--search-trip: 'nan' is not"},
+      {"calibrate servos --dry-run --step-trip -1", "--step-trip: -1 is outside"},
+      {"calibrate servos --dry-run --sample-timeout-ms inf", "--sample-timeout-ms: 'inf' is not"},
+      {"calibrate servos --dry-run --jog-timeout-slack-ms nan", "--jog-timeout-slack-ms: 'nan'"},
+      {"calibrate servos --dry-run --watchdog-ms 1", "--watchdog-ms: '1' is outside 20..5000"},
+      {"calibrate servos --dry-run --gain 1.5", "--gain: '1.5' is not a whole number"},
+      {"calibrate servos --dry-run --time-scale nan", "--time-scale: 'nan' is not a finite"},
+      {"calibrate loadcell --link serial:/x@1000000 --mass-g nan", "--mass-g: 'nan' is not"},
+      {"calibrate loadcell --link serial:/x@1000000 --mass-g 200 --settle-ms nan",
+       "--settle-ms: 'nan'"},
+      {"calibrate loadcell --link serial:/x@1000000 --mass-g 200 --average-ms inf",
+       "--average-ms: 'inf'"},
+      {"calibrate loadcell --link serial:/x@1000000 --mass-g 200 --zero-tolerance 2",
+       "--zero-tolerance: 2 is outside 0..1"},
+      {"calibrate loadcell --link serial:/x@1000000 --mass-g 200 --sample-timeout-ms nan",
+       "--sample-timeout-ms: 'nan'"},
+      {"calibrate loadcell --link serial:/x@1000000 --mass-g 200 --time-scale nan",
+       "--time-scale: 'nan'"},
+      {"limits upload --link serial:/x@1000000 --limits " + path("l.toml") + " --time-scale nan",
+       "--time-scale: 'nan' is not a finite number"},
+  };
+  for (const auto& [args, what] : cases) expect_refused(args, what);
+}
+
+// The --set settings are checked for a finite value inside a documented maximum:
+// flight.duration_s=1e308 overflowed the step count into a 0-step "completed" flight.
+TEST_F(Cli, SetSettingsNeedFiniteValuesInsideTheirDocumentedRange) {
+  expect_refused("simulate --set flight.duration_s=1e308",
+                 "setting flight.duration_s: '1e308' must be <= 3600");
+  expect_refused("simulate --set flight.duration_s=inf",
+                 "setting flight.duration_s: 'inf' is not a finite number");
+  expect_refused("simulate --set flight.dt_s=1e-300", "setting flight.dt_s: '1e-300' must be >= ");
+  expect_refused("simulate --set aero.strips=100000", "setting aero.strips: '100000' must be <= 1000");
+  expect_refused("evolve --set evolution.population=1e9 --out " + path("run"),
+                 "setting evolution.population");
+  expect_refused("rig-sim --set flight.duration_s=nan --log " + path("s.log"),
+                 "setting flight.duration_s");
+  expect_refused("rig-sim --rig servo0.tau_s=nan --log " + path("s.log"), "servo0.tau_s");
+  expect_refused("rig-sim --rig rig.seed=-1 --log " + path("s.log"), "rig.seed");
+  // The range is documented where the settings are listed.
+  const Result r = run("presets show direct-sine");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("simulated time per evaluation, s (> 0, <= 3600)"), std::string::npos)
+      << r.out;
+}
+
+// Files: an input is a regular file (a FIFO is refused before it is opened, so nothing hangs);
+// an output's directory exists and nothing but a regular file is in its place.
+TEST_F(Cli, FilesThatAreNotWhatTheyShouldBeAreRefusedWithoutBlockingOrWriting) {
+  ASSERT_EQ(::mkfifo(path("fifo").c_str(), 0600), 0);
+  fs::create_directories(path("adir"));
+  write("afile", "precious\n");
+  const std::string fifo = path("fifo");
+  // FIFOs as inputs: refused at once (each case is killed after 20 s if it blocks).
+  expect_refused("simulate --genome " + fifo, "is not a regular file");
+  expect_refused("replay " + fifo, "replay " + fifo + " is a FIFO, not a regular file");
+  expect_refused("report " + fifo, "report " + fifo + " is a FIFO, not a regular file");
+  expect_refused("evolve --resume " + fifo, "--resume " + fifo + " is a FIFO");
+  expect_refused("evolve --backend rig --link loopback --limits " + fifo + " --out " + path("run"),
+                 fifo + ": is not a regular file");
+  expect_refused("limits upload --link serial:/x@1000000 --limits " + fifo,
+                 fifo + ": is not a regular file");
+  expect_refused("calibrate loadcell --link serial:/x@1000000 --mass-g 200 --limits " + fifo,
+                 fifo + ": is not a regular file");
+  expect_refused("rig-sim --firmware qemu --image " + fifo + " --log " + path("q.log"),
+                 "--image " + fifo + " is a FIFO");
+  // Outputs: a directory, a missing parent, a FIFO in the way.
+  expect_refused("simulate --set flight.duration_s=0.1 --trace " + path("adir"),
+                 "--trace " + path("adir") + " is a directory, not a file to write");
+  expect_refused("simulate --set flight.duration_s=0.1 --trace " + path("no/t.csv"),
+                 "--trace " + path("no/t.csv") + ": " + path("no") + " is not a directory");
+  expect_refused("evolve --out " + path("afile"),
+                 "--out " + path("afile") + " is a regular file, not a directory");
+  expect_refused("evolve --out " + path("afile/run"),
+                 "--out " + path("afile/run") + ": " + path("afile") + " is a regular file, not a directory");
+  expect_refused("report " + path("none.db") + " --out " + path("afile"), "report " + path("none.db"));
+  expect_refused("replay " + path("afile") + " --out " + path("afile"),
+                 "--out " + path("afile") + " is a regular file, not a directory");
+  expect_refused("rig-sim --duration 0.1 --log " + path("adir"),
+                 "--log " + path("adir") + " is a directory");
+  expect_refused("rig-sim --duration 0.1 --log " + fifo, "--log " + fifo + " is a FIFO");
+  expect_refused("rig-sim --duration 0.1 --flash " + path("adir") + " --log " + path("s.log"),
+                 "--flash " + path("adir") + " is a directory, not a file to write");
+  expect_refused("rig-sim --duration 0.1 --flash " + path("no/f.bin") + " --log " + path("s.log"),
+                 "--flash " + path("no/f.bin") + ": " + path("no") + " is not a directory");
+  expect_refused("calibrate servos --link serial:/x@1000000 --out " + path("adir"),
+                 "--out " + path("adir") + " is a directory, not a file to write");
+  expect_refused("rig-sim --duration 0.1 --log-iface 'orni0 123#00' --log " + path("s.log"),
+                 "--log-iface: 'orni0 123#00' is not an interface name");
+  EXPECT_EQ(slurp(path("afile")), "precious\n");
+}
+
+// A stale --pty-link is never reused: after a SIGKILL the old symlink is left behind, and a new
+// rig-sim (or anything) may be given the same pty; a host using the old path would reach it.
+TEST_F(Cli, AStaleOrTakenPtyLinkIsRefused) {
+  const std::string link = path("rig.pty");
+  // A rig-sim killed with SIGKILL leaves its symlink, now dangling.
+  {
+    const std::string cmd = "exec " + std::string(ORNI_BINARY) + " rig-sim --pty-link " + link +
+                            " --log " + path("first.log") + " >/dev/null 2>&1 </dev/null";
+    const pid_t pid = fork();
+    if (pid == 0) {
+      execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    for (int i = 0; i < 1000 && !fs::is_symlink(link); ++i) usleep(10000);
+    ASSERT_TRUE(fs::is_symlink(link));
+    kill(pid, SIGKILL);
+    waitpid(pid, nullptr, 0);
+  }
+  ASSERT_TRUE(fs::is_symlink(fs::symlink_status(link)));
+  const std::string target = fs::read_symlink(link).string();
+  fs::remove(path("first.log"));
+  expect_refused("rig-sim --duration 0.1 --pty-link " + link + " --log " + path("s.log"),
+                 "--pty-link " + link + " is a stale symlink to " + target);
+  // Pointing at something that exists (another rig-sim's pty, or a pty reused since): refused too.
+  fs::remove(link);
+  fs::create_symlink("/dev/null", link);
+  expect_refused("rig-sim --duration 0.1 --pty-link " + link + " --log " + path("s.log"),
+                 "--pty-link " + link + " already links to /dev/null");
+  fs::remove(link);
+  write("rig.pty", "not a link\n");
+  expect_refused("rig-sim --duration 0.1 --link slcan-pty --pty-link " + link + " --log " +
+                     path("s.log"),
+                 "--pty-link " + link + " exists and is not a symlink");
+  expect_refused("rig-sim --duration 0.1 --link serial:/x@1000000 --pty-link " + path("other") +
+                     " --log " + path("s.log"),
+                 "--pty-link is for --link pty or slcan-pty");
+  EXPECT_EQ(slurp(link), "not a link\n");
+}
+
+// Every simulated rig its own id: set, stored in its flash file, or random (never the old
+// universal 1), so a limits file or a stale path made for one rig is refused by another.
+TEST_F(Cli, EachRigSimHasItsOwnRigId) {
+  Result a = run("rig-sim --duration 0.05 --log " + path("a.log"));
+  ASSERT_EQ(a.status, 0) << a.err;
+  Result b = run("rig-sim --duration 0.05 --log " + path("b.log"));
+  ASSERT_EQ(b.status, 0) << b.err;
+  const std::string ida = served_rig_id(a.out), idb = served_rig_id(b.out);
+  EXPECT_NE(a.out.find("rig-sim: rig " + ida + " (random; --rig rig.id=N fixes it)"),
+            std::string::npos)
+      << a.out;
+  EXPECT_FALSE(ida.empty());
+  EXPECT_NE(ida, "1");
+  EXPECT_NE(ida, idb);
+  // Set on the command line.
+  Result c = run("rig-sim --duration 0.05 --rig rig.id=5 --log " + path("c.log"));
+  ASSERT_EQ(c.status, 0) << c.err;
+  EXPECT_NE(c.out.find("rig-sim: rig 5 (set by --rig rig.id)"), std::string::npos) << c.out;
+  // Stored in the flash file by the rig that committed it.
+  orni::fw::Config cfg = limits_for(4242).apply_to(orni::fw::Config{});
+  for (std::size_t ax = 0; ax < 3; ++ax) {
+    cfg.gain_uN_per_count[ax] = 1000;
+    cfg.force_limit_mN[ax] = 20000;
+  }
+  cfg.watchdog_timeout_ms = 200;
+  cfg.sample_rate_hz = 1000;
+  std::uint8_t image[orni::fw::kConfigImageBytes];
+  orni::fw::encode_config_image(cfg, orni::fw::Identity{4242, 1000}, image);
+  std::ofstream(path("flash.bin"), std::ios::binary)
+      .write(reinterpret_cast<const char*>(image), sizeof image);
+  Result d = run("rig-sim --duration 0.05 --flash " + path("flash.bin") + " --log " + path("d.log"));
+  ASSERT_EQ(d.status, 0) << d.err;
+  EXPECT_NE(d.out.find("rig-sim: rig 4242 (stored in " + path("flash.bin") + ")"),
+            std::string::npos)
+      << d.out;
+  EXPECT_NE(d.out.find("stored configuration loaded"), std::string::npos) << d.out;
+}
+
+// The closing summary reports the served link's receive-queue overflows (frames the rig never
+// saw), beside the injected drops it already reported.
+TEST_F(Cli, TheRigSimSummaryReportsReceiveQueueOverflows) {
+  orni::rig::SimRigStats st;
+  st.frames_in = 10;
+  st.frames_out = 20;
+  st.dropped_in = 1;
+  orni::drivers::LinkStats ls;
+  ls.decode_errors = 2;
+  ls.rx_overflows = 7;
+  EXPECT_EQ(orni::app::rig_sim_summary(1.5, st, ls, 30),
+            "rig-sim: stopped at t=1.500 s: 10 frames in, 20 out, 1 dropped by injection, 2 decode "
+            "errors, 7 receive-queue overflows, 0 late ticks; 30 lines logged");
+  const Result r = run("rig-sim --duration 0.05 --log " + path("s.log"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find(" 0 receive-queue overflows, "), std::string::npos) << r.out;
+}
+
+// The session log records which way each frame went (python-can's R/T marker), so a host
+// cannot forge rig-side lines by sending a rig-side id.
+TEST_F(Cli, TheSessionLogMarksEveryFrameWithItsDirection) {
+  RigSimProcess sim(dir_, "");
+  {
+    auto link = orni::drivers::open_link(sim.link());
+    // A host frame with a rig-side id (0x420 servo): the rig ignores it; the log says host -> rig.
+    link->send(orni::proto::Frame{0x420, 8, {0, 0, 0xDC, 0x05, 0xDC, 0x05, 0xDC, 0x05}});
+    usleep(300000);
+  }
+  sim.stop();
+  const std::string log = slurp(path("s.log"));
+  std::istringstream in(log);
+  int forged = 0, from_rig = 0;
+  for (std::string line; std::getline(in, line);) {
+    ASSERT_GE(line.size(), 2u);
+    const std::string mark = line.substr(line.size() - 2);
+    ASSERT_TRUE(mark == " R" || mark == " T") << line;
+    if (line.find(" orni0 420#0000DC05DC05DC05 ") != std::string::npos) {
+      EXPECT_EQ(mark, " R") << line;
+      ++forged;
+    }
+    if (line.find(" orni0 110#") != std::string::npos && mark == " T") ++from_rig;
+  }
+  EXPECT_EQ(forged, 1) << log;
+  EXPECT_GE(from_rig, 1) << log;
+}
+
+// A journal is data, not a command: its rig.link decides where frames go only for a link on
+// this machine. Edited to a network link, a resume refuses it (without connecting) and asks
+// for --link; a local link is shown before it is used.
+TEST_F(Cli, AResumeNeverFollowsAJournalsNetworkLinkAndShowsTheLinkItUses) {
+  // A small finished run, its journal then edited as a hostile one would be.
+  Result r = run("evolve --population 4 --generations 1 --set flight.duration_s=0.05 --threads 1"
+                 " --out " + path("run"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string db = path("run/run.db");
+  orni::rig::save_limits(path("l.toml"), limits_for(1));
+  // A listener the edited link points to: it must never see a connection.
+  const int srv = ::socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK, 0);
+  ASSERT_GE(srv, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::bind(srv, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+  ASSERT_EQ(::listen(srv, 4), 0);
+  socklen_t len = sizeof addr;
+  ASSERT_EQ(::getsockname(srv, reinterpret_cast<sockaddr*>(&addr), &len), 0);
+  const std::string tcp = "tcp:127.0.0.1:" + std::to_string(ntohs(addr.sin_port));
+  {
+    auto j = orni::evolve::Journal::open(db);
+    j.set_meta("backend", "rig");
+    j.set_meta("rig.link", tcp);
+    j.set_meta("rig.limits", path("l.toml"));
+  }
+  const auto before = slurp(db);
+  expect_usage_error("--bounded-by-timeout evolve --resume " + db,
+                     "the journal's rig.link " + tcp + " is a network link");
+  EXPECT_NE(run("evolve --resume " + db).err.find("give --link to resume on it"), std::string::npos);
+  EXPECT_LT(::accept(srv, nullptr, nullptr), 0) << "the resume connected to " << tcp;
+  ::close(srv);
+  EXPECT_EQ(slurp(db), before);  // refused before anything was written
+  // The journal's other numbers are checked like the options they came from.
+  {
+    auto j = orni::evolve::Journal::open(db);
+    j.set_meta("rig.link", "serial:" + path("no-such-tty") + "@1000000");
+    j.set_meta("rig.time_scale", "nan");
+  }
+  expect_usage_error("evolve --resume " + db, "the journal's rig.time_scale: 'nan' is not a finite");
+  // A local link is used, and said first.
+  {
+    auto j = orni::evolve::Journal::open(db);
+    j.set_meta("rig.time_scale", "1");
+  }
+  r = run("--bounded-by-timeout evolve --resume " + db);
+  EXPECT_EQ(r.err.rfind("orni: rig link serial:" + path("no-such-tty") +
+                            "@1000000 (stored in the journal)\n",
+                        0),
+            0u)
+      << r.err;
 }
