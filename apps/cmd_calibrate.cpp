@@ -17,18 +17,12 @@
 namespace orni::app {
 namespace {
 
+// A pulse width of --range or --rest: decimal digits, 0..65535 (what every number goes through).
 std::int32_t parse_us(const std::string& what, const std::string& v) {
-  std::size_t used = 0;
-  long n = 0;
-  try {
-    n = std::stol(v, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != v.size() || n < 0 || n > 65535) {
+  if (!whole_problem(v, 0, 65535).empty()) {
     throw UsageError(what + ": '" + v + "' is not a pulse width in us");
   }
-  return static_cast<std::int32_t>(n);
+  return static_cast<std::int32_t>(std::stol(canonical_whole(v)));
 }
 
 std::unique_ptr<rig::Session> open_session(const std::string& link, double time_scale) {
