@@ -1,6 +1,13 @@
 // The run journal: one SQLite file per run holding its config and seed and every individual
 // ever made, with genes, generation, parents, fitness, reason and metrics. Written in
 // transactions before anything is reported, so a run killed at any moment resumes from it.
+//
+// Integrity (schema 2): every row of every table carries a CRC-64 of its contents (column
+// `crc`), and a `census` table holds each table's row count. Opening a journal checks every
+// row, the slots of every generation, the trials' numbering and the census before anything is
+// written; a damaged journal is refused with one line naming the first bad row, and its file is
+// left byte for byte as it was. A journal is created whole or not at all: it is built under a
+// temporary name in the same directory and renamed into place. See docs/evolution.md.
 #pragma once
 
 #include <cstdint>
@@ -9,6 +16,7 @@
 #include <stdexcept>
 #include <span>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -23,7 +31,13 @@ struct JournalError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-inline constexpr int kJournalSchemaVersion = 1;
+// 1: before row checksums (refused: see docs/evolution.md, "The journal's integrity").
+// 2: every row with its CRC-64, the census, generations with their size.
+inline constexpr int kJournalSchemaVersion = 2;
+
+// CRC-64/XZ (ECMA-182 polynomial, reflected, initial value and final xor all ones): the
+// row checksum. crc64("123456789") == 0x995DC9BBDF1939FA.
+std::uint64_t crc64(std::string_view bytes);
 
 // Per-generation summary, over every individual of the generation (inherited results count).
 struct GenerationSummary {
@@ -50,15 +64,24 @@ struct TrialRecord {
 class Journal {
  public:
   // Creates a new journal; refuses (JournalError) if the file exists, so nothing is ever
-  // overwritten. `config` is free-form (key, value) text pairs stored verbatim, `seed` the run's.
+  // overwritten. `config` is free-form (key, value) text pairs stored verbatim, `seed` the run's,
+  // `meta` run-level values stored with them (as set_meta would, reserved keys refused).
+  // Atomic: the journal is built whole (schema, seed, config, meta) in a new hidden file beside
+  // `path`, synced and renamed to `path` (never over an existing file), so a process killed at
+  // any moment leaves either no file at `path` or a journal that open() accepts. Temporaries
+  // left by killed creations (no process holds them) are removed by the next create() of the
+  // same path.
   static Journal create(const std::string& path,
                         const std::vector<std::pair<std::string, std::string>>& config,
-                        std::uint64_t seed);
+                        std::uint64_t seed,
+                        const std::vector<std::pair<std::string, std::string>>& meta = {});
   // Opens an existing journal read-write for resuming; JournalError if it is missing, not a
-  // SQLite database, fails its integrity check, has another schema version, or is open for
-  // writing in another process (create() and open() hold an exclusive flock until closed).
+  // SQLite database, fails its integrity check (pages, then every row's checksum and the
+  // journal's structure), has another schema version, or is open for writing in another
+  // process (create() and open() hold an exclusive flock until closed). The lock is taken and
+  // every check made before the first write; a refused file is never written.
   static Journal open(const std::string& path);
-  // Opens read-only (orni report).
+  // Opens read-only (orni report), with the same checks.
   static Journal open_read_only(const std::string& path);
 
   Journal(Journal&&) noexcept;
@@ -93,18 +116,23 @@ class Journal {
 
   // ---- trials: evaluation attempts on a rig ---------------------------------------------
   // Every attempt is written, in its own durable transaction, whatever its outcome; an aborted
-  // one leads to no result and the individual is evaluated again (attempt + 1). The table is
-  // created on first use, so journals made before it existed still open.
+  // one leads to no result and the individual is evaluated again (attempt + 1). Trials are
+  // numbered 1, 2, ... in the order written.
   void add_trial(const TrialRecord& t);
   // Trials of one individual (or all with individual = -1), in the order written.
   std::vector<TrialRecord> trials(std::int64_t individual = -1) const;
 
  private:
   Journal(sqlite3* db, std::string path);
-  void lock_for_writing();
   sqlite3* db_ = nullptr;
   std::string path_;
   int lock_fd_ = -1;  // flock held by a read-write journal
 };
+
+// Testing only: called with the name of each step of Journal::create as it is passed
+// ("temporary", "schema", "closed", "synced", "renamed", "directory synced"), so that a test
+// can kill the process at each one. nullptr (the default) for none.
+using CreateStepHook = void (*)(const char* step);
+void set_create_step_hook(CreateStepHook hook);
 
 }  // namespace orni::evolve

@@ -521,7 +521,7 @@ TEST_F(JournalTest, OpenRefusesAnotherSchemaVersion) {
     j.add_generation(plain_generation(0, 0, 4));
   }
   raw_exec(path, "PRAGMA user_version = 99;");
-  expect_refused(path, "was written with journal schema 99; this orni reads schema 1");
+  expect_refused(path, "was written with journal schema 99; this orni reads schema 2");
 }
 
 TEST_F(JournalTest, OpenRefusesACorruptJournal) {
