@@ -96,7 +96,8 @@ class Journal {
   std::optional<std::string> meta(const std::string& key) const;
 
   // Stores a whole planned generation (results may be empty or inherited) in one transaction.
-  // JournalError if any of its ids or (generation, slot) pairs already exist.
+  // Its slots must be 0 .. size-1, each once. JournalError if any of its ids or (generation,
+  // slot) pairs already exist.
   void add_generation(std::span<const Individual> planned);
   // Stores the results of evaluated individuals in one transaction; each id must exist and
   // have no result yet (JournalError otherwise: nothing is counted twice). `wall_s` is added

@@ -486,6 +486,20 @@ TEST_F(Integrity, DamageStillInTheWalIsRefusedToo) {
   EXPECT_TRUE(slurp(path + "-wal") == wal);
 }
 
+// What the checks on opening require, add_generation requires of what it stores.
+TEST_F(Integrity, AGenerationsSlotsAreZeroToItsSizeMinusOne) {
+  const std::string path = file("run.db");
+  Journal j = Journal::create(path, kConfig, 3);
+  std::vector<Individual> gap = {make(0, 0, 0), make(1, 0, 2)};
+  const std::string msg = journal_error([&] { j.add_generation(gap); });
+  EXPECT_NE(msg.find("individual 1 is in slot 2 of a generation of 2"), std::string::npos) << msg;
+  EXPECT_EQ(j.last_generation(), -1);
+  std::vector<Individual> shuffled = {make(0, 0, 1), make(1, 0, 0)};
+  j.add_generation(shuffled);
+  EXPECT_EQ(j.generation(0).at(0).id, 1);
+  EXPECT_NO_THROW(Journal::open_read_only(path));
+}
+
 // orni report reads a journal while a run writes it: the checks see one snapshot, so a census
 // is never compared with the counts of a later commit.
 TEST_F(Integrity, AJournalCheckedWhileARunWritesItIsNeverReportedDamaged) {
