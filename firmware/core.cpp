@@ -114,7 +114,8 @@ KeyKind kind_of(std::uint8_t key) {
     case ConfigKey::tick_us:
     case ConfigKey::limits_crc32:
     case ConfigKey::rig_id:
-    case ConfigKey::rx_lost: return KeyKind::read_only;
+    case ConfigKey::rx_lost:
+    case ConfigKey::calibrations: return KeyKind::read_only;
   }
   return KeyKind::unknown;
 }
@@ -164,9 +165,30 @@ bool step_within_slew(std::int32_t from_us, std::int32_t to_us, const ChannelLim
 // ---------------------------------------------------------------------------------------------
 // Free checks
 
-Reject validate_config(const Config& config, std::uint32_t tick_us) {
+Reject check_ceiling(ConfigKey key, std::int32_t value, const Ceilings& k) {
+  bool ok = true;
+  switch (key) {
+    case ConfigKey::channel_min_pulse_us:
+    case ConfigKey::channel_max_pulse_us:
+    case ConfigKey::channel_rest_pulse_us:
+      ok = value >= k.min_pulse_us && value <= k.max_pulse_us;
+      break;
+    case ConfigKey::channel_max_speed_us_per_s: ok = value <= k.max_speed_us_per_s; break;
+    case ConfigKey::force_limit_mN: ok = value <= k.force_limit_mN; break;
+    case ConfigKey::watchdog_timeout_ms: ok = value <= k.watchdog_timeout_ms; break;
+    default: break;
+  }
+  return ok ? Reject::ok : Reject::out_of_range;
+}
+
+Reject validate_config(const Config& config, std::uint32_t tick_us, const Ceilings& ceilings) {
   for (const ChannelLimits& c : config.channel) {
     if (!channel_ok(c)) return Reject::inconsistent;
+  }
+  for (const ConfigItem& it : kConfigItems.item) {
+    if (check_ceiling(it.key, config_value(config, it), ceilings) != Reject::ok) {
+      return Reject::inconsistent;
+    }
   }
   for (int a = 0; a < kAxes; ++a) {
     if (config.gain_uN_per_count[a] == 0) return Reject::inconsistent;
@@ -213,7 +235,7 @@ void encode_config_image(const Config& config, const Identity& identity,
 }
 
 bool decode_config_image(const std::uint8_t* image, std::size_t size, const Identity& identity,
-                         Config& config) {
+                         Config& config, const Ceilings& ceilings) {
   if (image == nullptr || size < kConfigImageBytes) return false;
   if (get_le32(image) != kImageMagic) return false;
   if ((image[4] | image[5] << 8) != kImageVersion) return false;
@@ -228,7 +250,7 @@ bool decode_config_image(const std::uint8_t* image, std::size_t size, const Iden
     v = static_cast<std::int32_t>(get_le32(p));
     p += 4;
   });
-  if (validate_config(c, identity.tick_us) != Reject::ok) return false;
+  if (validate_config(c, identity.tick_us, ceilings) != Reject::ok) return false;
   config = c;
   return true;
 }
@@ -285,8 +307,8 @@ TableVerdict check_table(const std::uint16_t (*samples)[kChannels], std::uint16_
 // ---------------------------------------------------------------------------------------------
 // Core
 
-Core::Core(const Hal& hal, const Identity& identity)
-    : hal_(hal), rig_id_(identity.rig_id), tick_us_(identity.tick_us) {
+Core::Core(const Hal& hal, const Identity& identity, const Ceilings& ceilings)
+    : hal_(hal), rig_id_(identity.rig_id), tick_us_(identity.tick_us), ceilings_(ceilings) {
   // A tick the tables cannot be timed against is a broken build: run safely on 1 ms and
   // latch a fault nobody can clear.
   if (tick_us_ == 0 || tick_us_ > 65535) {
@@ -303,7 +325,7 @@ Core::Core(const Hal& hal, const Identity& identity)
     std::uint8_t image[kConfigImageBytes] = {};
     if (hal_.load_config(hal_.ctx, image, sizeof image)) {
       Config c;
-      if (decode_config_image(image, sizeof image, identity, c)) {
+      if (decode_config_image(image, sizeof image, identity, c, ceilings_)) {
         active_ = c;
         pending_ = c;
         limits_valid_ = true;
@@ -344,7 +366,8 @@ void Core::send_status() {
   s.protocol_version = proto::kProtocolVersion;
   s.flags = static_cast<std::uint8_t>((limits_valid_ ? 1u : 0u) | (table_valid_ ? 2u : 0u) |
                                       (tared_ ? 4u : 0u) | (estop_pressed_ ? 8u : 0u) |
-                                      (tare_target_ > 0 ? 16u : 0u) | (rx_lost() > 0 ? 32u : 0u));
+                                      (tare_target_ > 0 ? 16u : 0u) | (rx_lost() > 0 ? 32u : 0u) |
+                                      (calibrating_ ? 64u : 0u));
   s.rx_frames = rx_frames_;
   s.rx_errors = rx_errors_;
   send(proto::encode(s));
@@ -525,8 +548,26 @@ void Core::on_control(const Frame& f, std::uint32_t now) {
       cancel_motion();
       set_state(State::idle, now);
       return;
+    case 4:  // enter calibration mode: only at rest (idle, or a fault whose park has ended)
+      if (state_ != State::idle && !(state_ == State::fault && !any_pulsing())) {
+        return reject_frame(f, Reject::wrong_state, now);
+      }
+      set_calibrating(true, now);
+      return;
+    case 5:  // leave calibration mode
+      set_calibrating(false, now);
+      return;
     default: return reject_frame(f, Reject::out_of_range, now);
   }
+}
+
+// The mode's change is an event (arg 1 entered, 0 left; value the calibrations committed since
+// start-up) and a status frame (flag bit 6), sent even when the mode was already so: the
+// host's retry of a lost answer is answered.
+void Core::set_calibrating(bool on, std::uint32_t now) {
+  calibrating_ = on;
+  send_event(EventCode::calibration, on ? 1 : 0, static_cast<std::uint16_t>(calibrations_), now);
+  send_status();
 }
 
 void Core::on_run(const Frame& f, std::uint32_t now) {
@@ -596,7 +637,22 @@ void Core::on_jog(const Frame& f, std::uint32_t now) {
 }
 
 Reject Core::commit(std::uint32_t now) {
-  if (validate_config(pending_, tick_us_) != Reject::ok) return Reject::inconsistent;
+  if (validate_config(pending_, tick_us_, ceilings_) != Reject::ok) return Reject::inconsistent;
+  // What only calibration mode may do: change the calibration, or loosen a safety setting.
+  bool loosens = false, recalibrates = !limits_valid_ || !same_limits(pending_, active_) ||
+                                     !same_offsets(pending_, active_) ||
+                                     pending_.sample_rate_hz != active_.sample_rate_hz;
+  for (int a = 0; a < kAxes; ++a) {
+    if (pending_.gain_uN_per_count[a] != active_.gain_uN_per_count[a]) recalibrates = true;
+    if (pending_.force_limit_mN[a] > active_.force_limit_mN[a]) loosens = true;
+  }
+  if (pending_.watchdog_timeout_ms > active_.watchdog_timeout_ms) loosens = true;
+  // Armed (or a servo still driven), only tightening: lower force limits, a shorter watchdog.
+  if ((recalibrates || loosens) &&
+      (state_ == State::armed || state_ == State::running || any_pulsing())) {
+    return Reject::wrong_state;
+  }
+  if ((recalibrates || loosens) && !calibrating_) return Reject::not_calibrating;
   // Never move the limits under a driven servo: a new range could put it outside at once.
   if (!same_limits(pending_, active_) &&
       (state_ == State::armed || state_ == State::running || any_pulsing())) {
@@ -637,6 +693,7 @@ Reject Core::commit(std::uint32_t now) {
     upload_.slew = TableVerdict{};
     for (std::uint16_t k = 0; k < upload_.next; ++k) check_upload_sample(k);
   }
+  if (recalibrates || loosens) ++calibrations_;
   // Kept across power cycles: stored by step() once nothing is driven (see store_config).
   if (hal_.store_config != nullptr) store_pending_ = true;
   send_event(EventCode::config_committed, 0, 0, now);
@@ -650,6 +707,7 @@ void Core::on_config_set(const Frame& f, std::uint32_t now) {
   Reject result = check_index(kind, m.index);
   if (result == Reject::ok && kind == KeyKind::read_only) result = Reject::read_only;
   if (result == Reject::ok && state_ == State::running) result = Reject::wrong_state;
+  if (result == Reject::ok) result = check_ceiling(static_cast<ConfigKey>(m.key), m.value, ceilings_);
   if (result == Reject::ok) {
     *slot(pending_, m.key, m.index) = m.value;
     if (m.commit != 0) result = commit(now);
@@ -673,6 +731,7 @@ std::int32_t Core::read_only_value(std::uint8_t key) const {
     case ConfigKey::tick_us: return static_cast<std::int32_t>(tick_us_);
     case ConfigKey::rig_id: return static_cast<std::int32_t>(rig_id_);
     case ConfigKey::rx_lost: return sat32(rx_lost());
+    case ConfigKey::calibrations: return sat32(calibrations_);
     case ConfigKey::limits_crc32:
       return limits_valid_ ? static_cast<std::int32_t>(limits_crc32(active_)) : 0;
     default: return 0;
@@ -915,6 +974,14 @@ void Core::supervise(std::uint32_t now) {
   // Liveness is kept as flags updated every tick, so that a silence longer than the clock's
   // wrap can never look fresh again.
   if (hb_alive_ && !heartbeat_alive(now)) hb_alive_ = false;
+  // The host that calibrates is gone when its heartbeats stop for the watchdog timeout (before
+  // the first commit, for kCalibrationHostTimeoutUs): nobody is calibrating then.
+  if (calibrating_) {
+    const std::uint64_t timeout_us = limits_valid_
+                                         ? std::uint64_t(active_.watchdog_timeout_ms) * 1000u
+                                         : std::uint64_t{kCalibrationHostTimeoutUs};
+    if (hb_age > timeout_us) set_calibrating(false, now);
+  }
   if (lc_alive_ && !loadcell_alive(now)) lc_alive_ = false;
   if (state_ != State::armed && state_ != State::running) return;
   if (!hb_alive_) {

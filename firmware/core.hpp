@@ -28,6 +28,9 @@ inline constexpr std::uint8_t kNone = 255;               // "no channel / axis" 
 // Park holds the rest pulse this long before the pulses stop: a servo lags its pulse by its
 // position loop (a few ms) and its speed, and must be at rest, not on the way, when it goes limp.
 inline constexpr std::uint32_t kParkHoldUs = 250000;
+// Calibration mode ends when the host's heartbeats stop for the watchdog timeout, or for this
+// long while no configuration has been committed yet (there is no timeout to go by).
+inline constexpr std::uint32_t kCalibrationHostTimeoutUs = 1000000;
 
 // One servo channel's limits (config keys 1..4).
 struct ChannelLimits {
@@ -83,8 +86,25 @@ inline constexpr ConfigItems kConfigItems = make_config_items();
 std::int32_t& config_value(Config& config, ConfigItem item);
 std::int32_t config_value(const Config& config, ConfigItem item);
 
-// Whole-set check of a configuration for a firmware tick (what commit does): ok or inconsistent.
-Reject validate_config(const Config& config, std::uint32_t tick_us);
+// A board's hard ceilings: compiled into its image (the MCU board's kBoardCeilings), or given to
+// the simulated rig at its start; no frame can lift them. A config_set past one is refused
+// (out_of_range) and never reaches the pending configuration, and a stored configuration past
+// one is ignored at start-up.
+struct Ceilings {
+  std::int32_t min_pulse_us = 500;           // no channel limit below
+  std::int32_t max_pulse_us = 2500;          // no channel limit above
+  std::int32_t max_speed_us_per_s = 20000;   // no slew limit faster
+  std::int32_t force_limit_mN = 100000;      // no over-force trip higher, per axis
+  std::int32_t watchdog_timeout_ms = 5000;   // no heartbeat watchdog longer
+};
+inline constexpr Ceilings kDefaultCeilings{};
+
+// Whole-set check of a configuration for a firmware tick (what commit does): ok or inconsistent
+// (out of the ceilings included).
+Reject validate_config(const Config& config, std::uint32_t tick_us,
+                       const Ceilings& ceilings = kDefaultCeilings);
+// The check of one settable value against the ceilings (config_set): ok or out_of_range.
+Reject check_ceiling(proto::ConfigKey key, std::int32_t value, const Ceilings& ceilings);
 
 // CRC-32 (zlib) of the channel limits: for channel 0, 1, 2 in turn, min, max, rest and
 // max_speed, each as a 32-bit little-endian integer (48 bytes).
@@ -100,7 +120,7 @@ void encode_config_image(const Config& config, const Identity& identity,
 // True (and `config` set) only for an intact image of this rig and tick whose configuration
 // validate_config accepts.
 bool decode_config_image(const std::uint8_t* image, std::size_t size, const Identity& identity,
-                         Config& config);
+                         Config& config, const Ceilings& ceilings = kDefaultCeilings);
 
 // What the Core found in storage at construction.
 enum class StoredConfig : std::uint8_t {
@@ -136,7 +156,7 @@ enum class Phase : std::uint8_t { ramp_in = 0, steady = 1, ramp_out = 2, done = 
 
 class Core {
  public:
-  Core(const Hal& hal, const Identity& identity);
+  Core(const Hal& hal, const Identity& identity, const Ceilings& ceilings = kDefaultCeilings);
 
   // One received frame, at the time it was received.
   void ingest(const Frame& frame, std::uint32_t now_us);
@@ -160,6 +180,9 @@ class Core {
   std::uint32_t tick_us() const { return tick_us_; }
   StoredConfig stored_config() const { return stored_config_; }
   bool store_pending() const { return store_pending_; }
+  bool calibrating() const { return calibrating_; }
+  std::uint32_t calibrations() const { return calibrations_; }
+  const Ceilings& ceilings() const { return ceilings_; }
   std::uint32_t store_failures() const { return store_failures_; }
 
  private:
@@ -241,9 +264,20 @@ class Core {
   void send(const Frame& f);
   std::uint32_t clock_ms(std::uint32_t now) const;
 
+  void set_calibrating(bool on, std::uint32_t now);
+
   Hal hal_;
   std::uint32_t rig_id_;
   std::uint32_t tick_us_;
+  Ceilings ceilings_;
+
+  // Calibration mode: entered at rest (idle: disarmed, its pulses stop at the next tick; or a
+  // fault whose park has ended) by control op 4, left by op 5 or
+  // when the host's heartbeats stop. Only in it may a commit change the calibration (channel
+  // limits, load-cell gains and offsets, the sample rate) or loosen a safety setting (raise a
+  // force limit or the watchdog timeout); commits that did are counted.
+  bool calibrating_ = false;
+  std::uint32_t calibrations_ = 0;
 
   State state_ = State::idle;
   FaultCode fault_code_ = FaultCode::none;

@@ -330,6 +330,7 @@ const char* to_string(Reject r) {
     case Reject::incomplete_table: return "incomplete-table";
     case Reject::faulted: return "faulted";
     case Reject::read_only: return "read-only";
+    case Reject::not_calibrating: return "not-calibrating";
   }
   return "invalid";
 }

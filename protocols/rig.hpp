@@ -55,6 +55,7 @@ enum class Reject : std::uint8_t {
   read_only = 16,        // a key that cannot be set
   reserved_bits = 17,    // a bit no field covers is set
   not_ready = 18,        // arm refused: no live heartbeat or load-cell stream
+  not_calibrating = 19,  // commit: a calibration change or a loosening outside calibration mode
 };
 
 // Configuration keys (config_set / config_get / config_value). Indexed by channel (c) or axis
@@ -73,6 +74,7 @@ enum class ConfigKey : std::uint8_t {
   limits_crc32 = 30,                  // read-only: CRC-32 of the committed channel limits
   rig_id = 31,                        // read-only: this rig's identity
   rx_lost = 32,                       // read-only: frames lost on receive since start-up
+  calibrations = 33,                  // read-only: commits made in calibration mode since start-up
 };
 
 // The frames that make the rig safer: an e-stop, a stop, a disarm (control op 2). A receive
@@ -93,6 +95,7 @@ enum class EventCode : std::uint8_t {
   tared = 4,           // value: samples averaged
   config_committed = 5,
   jog_done = 6,        // arg: channel
+  calibration = 7,     // arg: 1 calibration mode entered, 0 left; value: calibrations
 };
 
 }  // namespace orni::proto

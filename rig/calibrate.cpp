@@ -591,10 +591,13 @@ class LoadcellRun {
   // Stream readings in counts (the probe gain makes mN = counts x probe / 1000).
   double counts(double mN) const { return mN * 1000.0 / p_.probe_gain_uN_per_count; }
 
+  // Offsets are calibration: committed in calibration mode (the rig is idle throughout).
   void set_offsets(const std::array<std::int32_t, 3>& o) {
+    s_.calibration_mode(true);
     for (std::uint8_t a = 0; a < 3; ++a) {
       s_.set(ConfigKey::loadcell_offset_counts, a, o[a], a == 2);
     }
+    s_.calibration_mode(false);
   }
 
   // After the operator: a request answered by the rig marks "now" in the stream (a link keeps

@@ -326,6 +326,48 @@ msg::config_value Session::get(ConfigKey key, std::uint8_t index) {
 }
 
 void Session::configure(const fw::Config& c) {
+  const State st = status().state;
+  const bool at_rest = st == State::idle || st == State::fault;
+  if (at_rest) calibration_mode(true);
+  try {
+    set_all(c);
+  } catch (...) {
+    if (at_rest && link_up()) {
+      try {
+        calibration_mode(false);
+      } catch (const SessionError&) {
+        // The first error is the one to report; the rig leaves the mode when the host goes.
+      }
+    }
+    throw;
+  }
+  if (at_rest) calibration_mode(false);
+}
+
+void Session::calibration_mode(bool on) {
+  std::uint64_t since;
+  {
+    std::lock_guard lock(mu_);
+    since = event_no_;
+  }
+  msg::control m;
+  m.op = on ? 4 : 5;
+  m.key = proto::kControlKey;
+  const auto id = static_cast<std::uint16_t>(MessageId::control);
+  const bool ok = request(proto::encode(m), [&] {
+    return ((status_.flags & kStatusCalibrating) != 0) == on || rejection_of(id, since).has_value();
+  }, options_.reply_timeout, options_.attempts);
+  std::lock_guard lock(mu_);
+  if (auto why = rejection_of(id, since)) {
+    refused(on ? "to enter calibration mode" : "to leave calibration mode", *why);
+  }
+  if (!ok) {
+    throw SessionError(std::string("the rig did not ") + (on ? "enter" : "leave") +
+                       " calibration mode");
+  }
+}
+
+void Session::set_all(const fw::Config& c) {
   const auto& items = fw::kConfigItems.item;
   for (std::size_t i = 0; i < fw::kConfigItemCount; ++i) {
     const fw::ConfigItem& it = items[i];

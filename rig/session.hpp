@@ -64,7 +64,8 @@ struct RigSample {
 
 // RigStatus::flags bits (the status message's flags field).
 inline constexpr std::uint8_t kStatusLimitsValid = 1, kStatusTableValid = 2, kStatusTared = 4,
-                              kStatusEStop = 8, kStatusTaring = 16, kStatusRxLost = 32;
+                              kStatusEStop = 8, kStatusTaring = 16, kStatusRxLost = 32,
+                              kStatusCalibrating = 64;
 
 struct RigStatus {
   bool valid = false;  // a status frame has been received
@@ -122,8 +123,14 @@ class Session {
   msg::config_value set(proto::ConfigKey key, std::uint8_t index, std::int32_t value,
                         bool commit = false);
   msg::config_value get(proto::ConfigKey key, std::uint8_t index = 0);
-  // Every key of `c` set, then committed; every value read back and compared.
+  // Every key of `c` set, then committed; every value read back and compared. With the rig at
+  // rest (idle or faulted) this is a calibration: the rig is put in calibration mode for it and
+  // out of it after, since only there may a commit change limits, gains, offsets or the sample
+  // rate, or loosen a force limit or the watchdog. Armed, only a tightening is taken.
   void configure(const fw::Config& c);
+  // Calibration mode on (control op 4, taken only at rest) or off (op 5); waits for the status
+  // that shows it; throws SessionError with the rig's reason for a refusal.
+  void calibration_mode(bool on);
   fw::Config read_config();
 
   // Uploads a table of `channels` channels at the rig's tick; throws SessionError with the rig's
@@ -182,6 +189,7 @@ class Session {
   bool request(const proto::Frame& f, const std::function<bool()>& done,
                std::chrono::milliseconds per_try, int attempts);
   [[noreturn]] void refused(const std::string& what, proto::Reject why);
+  void set_all(const fw::Config& c);  // configure without the calibration mode around it
   std::optional<proto::Reject> rejection_of(std::uint16_t id, std::uint64_t since) const;
   void control(std::uint8_t op);
 

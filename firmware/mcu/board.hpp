@@ -17,6 +17,7 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "firmware/core.hpp"
 #include "protocols/rig.hpp"
 
 #ifndef ORNI_MCU_LINK_SERIAL
@@ -79,6 +80,11 @@ std::uint32_t serial_tx_dropped();
 bool can_read(proto::Frame& f);
 bool can_send(const proto::Frame& f);
 std::uint32_t can_tx_dropped();
+
+// This board's hard ceilings (firmware/core.hpp): no frame can set a pulse outside
+// 500..2500 us, a slew limit above 20,000 us/s (a fast hobby servo is ~6,000), a force limit
+// above 100 N per axis (the stand's load cell) or a watchdog longer than 5 s.
+inline constexpr fw::Ceilings kBoardCeilings{500, 2500, 20000, 100000, 5000};
 
 // True when no received data waits (main may sleep).
 bool rx_idle();

@@ -68,7 +68,7 @@ int main() {
                 hal_rx_lost};
   // Function-local statics: in .bss, constructed here (no guard code with
   // -fno-threadsafe-statics; trivially destructible, so no atexit).
-  static Core core(hal, Identity{ORNI_RIG_ID, 1000});
+  static Core core(hal, Identity{ORNI_RIG_ID, 1000}, mcu::kBoardCeilings);
 
   send_ready();
 

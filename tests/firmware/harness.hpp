@@ -129,12 +129,19 @@ inline Config standard_config() {
   return c;
 }
 
+// The test board's ceilings: wide enough for every configuration the tests draw (slew limits
+// up to 400 us a 1 ms tick); tests of the ceilings themselves pass their own.
+inline constexpr Ceilings kTestCeilings{500, 2500, 400000, 100000, 5000};
+
 class Rig {
  public:
   explicit Rig(Identity id = {42, 1000}, std::uint32_t start_us = 0,
                std::optional<std::array<std::uint16_t, 3>> feedback = std::nullopt,
-               std::optional<std::vector<std::uint8_t>> storage = std::nullopt)
-      : fake_(make_fake(feedback, std::move(storage))), core_(make(fake_), id), tick_(id.tick_us) {
+               std::optional<std::vector<std::uint8_t>> storage = std::nullopt,
+               const Ceilings& ceilings = kTestCeilings)
+      : fake_(make_fake(feedback, std::move(storage))),
+        core_(make(fake_), id, ceilings),
+        tick_(id.tick_us) {
     fake_.core = &core_;
     fake_.now = start_us;
   }
@@ -212,8 +219,16 @@ class Rig {
     send(m);
     return *last<msg::config_value>();
   }
-  // Sets every key of `c`; commits with the last one. Returns the commit's result.
+  // Sets every key of `c` in calibration mode (entered first, left after: a host's calibration
+  // or limits upload); commits with the last one. Returns the commit's result.
   Reject configure(const Config& c = standard_config()) {
+    control(4);
+    const Reject r = configure_as_is(c);
+    control(5);
+    return r;
+  }
+  // The same without entering calibration mode.
+  Reject configure_as_is(const Config& c) {
     using K = proto::ConfigKey;
     for (std::uint8_t ch = 0; ch < 3; ++ch) {
       set(K::channel_min_pulse_us, ch, c.channel[ch].min_pulse_us);

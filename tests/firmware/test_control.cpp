@@ -130,7 +130,7 @@ TEST(FirmwareControl, OutOfRangeOpIsRejectedByTheCodec) {
   Rig rig;
   rig.ready();
   const std::size_t m = rig.mark();
-  rig.control(4);
+  rig.control(6);
   EXPECT_EQ(rig.last_reject(m), Reject::out_of_range);
   rig.control(0);
   EXPECT_EQ(rig.last_reject(m), Reject::out_of_range);

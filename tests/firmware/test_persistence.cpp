@@ -31,7 +31,7 @@ TEST(Persistence, TheImageLayoutIsAsDocumented) {
                             static_cast<std::uint32_t>(img[111]) << 24;
   EXPECT_EQ(crc, Rig::bitwise_crc32(Image(img.begin(), img.begin() + 108)));
   Config back;
-  ASSERT_TRUE(decode_config_image(img.data(), img.size(), {42, 1000}, back));
+  ASSERT_TRUE(decode_config_image(img.data(), img.size(), {42, 1000}, back, kTestCeilings));
   for (int ch = 0; ch < 3; ++ch) EXPECT_EQ(back.channel[ch], standard_config().channel[ch]);
   EXPECT_EQ(back.gain_uN_per_count[2], -500);
   EXPECT_EQ(back.sample_rate_hz, 1000);
@@ -116,8 +116,8 @@ TEST(Persistence, ACommitWhileArmedIsStoredOnlyOnceDisarmed) {
   armed(rig);  // committed idle and stored by the tick before arming
   EXPECT_EQ(rig.fake().stores, 1);
   rig.fake().stores = 0;
-  rig.set(ConfigKey::watchdog_timeout_ms, 0, 300, true);  // same limits: allowed while armed
-  EXPECT_EQ(rig.core().active_config().watchdog_timeout_ms, 300);
+  rig.set(ConfigKey::watchdog_timeout_ms, 0, 150, true);  // a tightening: allowed while armed
+  EXPECT_EQ(rig.core().active_config().watchdog_timeout_ms, 150);
   tick_hb(rig, 20);
   EXPECT_EQ(rig.fake().stores, 0);
   EXPECT_TRUE(rig.core().store_pending());
@@ -125,8 +125,9 @@ TEST(Persistence, ACommitWhileArmedIsStoredOnlyOnceDisarmed) {
   rig.tick();
   EXPECT_EQ(rig.fake().stores, 1);
   Config back;
-  ASSERT_TRUE(decode_config_image(rig.fake().storage->data(), 112, {42, 1000}, back));
-  EXPECT_EQ(back.watchdog_timeout_ms, 300);
+  ASSERT_TRUE(
+      decode_config_image(rig.fake().storage->data(), 112, {42, 1000}, back, kTestCeilings));
+  EXPECT_EQ(back.watchdog_timeout_ms, 150);
 }
 
 TEST(Persistence, TheSameConfigurationCommittedAgainIsNotWrittenAgain) {

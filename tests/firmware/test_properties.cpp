@@ -48,7 +48,7 @@ Config draw_config(std::uint32_t tick_us) {
   for (std::int32_t r : {1, 2, 5, 10, 20, 25, 50, 100, 125, 200, 250, 500, 1000, 2000}) {
     Config t = c;
     t.sample_rate_hz = r;
-    if (validate_config(t, tick_us) == Reject::ok) rates.push_back(r);
+    if (validate_config(t, tick_us, kTestCeilings) == Reject::ok) rates.push_back(r);
   }
   c.sample_rate_hz = *gen::elementOf(rates);
   return c;
@@ -96,7 +96,7 @@ proto::Frame draw_message(std::uint32_t tick_us, bool allow_config) {
     }
     case 1: {
       msg::control m;
-      m.op = *gen::inRange<std::uint8_t>(0, 5);
+      m.op = *gen::inRange<std::uint8_t>(0, 7);
       m.key = *gen::weightedOneOf<std::uint8_t>(
           {{4, gen::just(std::uint8_t{proto::kControlKey})}, {1, gen::arbitrary<std::uint8_t>()}});
       return proto::encode(m);

@@ -128,6 +128,7 @@ TEST(FirmwareResume, LimitsThatLeaveALimpServoOutsideAreRefusedUntilItIsInside) 
   rig.control(3);
   ASSERT_EQ(rig.core().state(), State::idle);
   // Channel 2's max below where it stands (1700): its next pulse could only be a jump.
+  rig.control(4);
   EXPECT_EQ(rig.set(K::channel_max_pulse_us, 2, 1650, true).result,
             static_cast<std::uint8_t>(Reject::outside_limits));
   EXPECT_EQ(rig.core().active_config().channel[2].max_pulse_us, 2100);
@@ -140,6 +141,7 @@ TEST(FirmwareResume, LimitsThatLeaveALimpServoOutsideAreRefusedUntilItIsInside) 
   ASSERT_EQ(rig.core().output_pulse_us(2), 1500);
   rig.control(2);
   rig.tick();
+  rig.control(4);
   EXPECT_EQ(rig.set(K::channel_max_pulse_us, 2, 1650, true).result, 0);
   EXPECT_EQ(rig.core().active_config().channel[2].max_pulse_us, 1650);
 }

@@ -390,9 +390,9 @@ TEST(Rejects, NamedOutOfRangeFields) {
 
   msg::control c{.op = 0, .key = kControlKey};
   EXPECT_EQ(decode(encode(c), c), Reject::out_of_range);
-  c.op = 4;
+  c.op = 6;
   EXPECT_EQ(decode(encode(c), c), Reject::out_of_range);
-  c.op = 3;
+  c.op = 5;  // leave calibration mode, the highest op
   EXPECT_EQ(decode(encode(c), c), Reject::ok);
 
   msg::jog j{.channel = 3, .target_pulse_us = 1500, .speed_us_per_s = 100};

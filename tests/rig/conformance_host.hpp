@@ -195,8 +195,14 @@ class Host {
     return request_value(proto::encode(m), key, index, "config_value answering a set");
   }
 
-  // Every key of c set, the last with commit; throws unless every answer is ok.
+  // Every key of c set in calibration mode (control op 4 before, op 5 after: frames are taken
+  // in order), the last with commit; throws unless every answer is ok.
   void configure(const fw::Config& c) {
+    control(4);
+    struct Leave {
+      Host* h;
+      ~Leave() { h->control(5); }
+    } leave{this};
     for (std::size_t i = 0; i < fw::kConfigItemCount; ++i) {
       const fw::ConfigItem& it = fw::kConfigItems.item[i];
       const std::int32_t want = fw::config_value(c, it);

@@ -111,7 +111,14 @@ class LockstepHost {
     f.sample_rate_hz = 1000;
     return f;
   }
+  // Every key of c set in calibration mode (entered before, left after), the last with commit.
   proto::Reject configure(const fw::Config& c) {
+    control(4);
+    const proto::Reject r = configure_as_is(c);
+    control(5);
+    return r;
+  }
+  proto::Reject configure_as_is(const fw::Config& c) {
     using K = proto::ConfigKey;
     for (std::uint8_t ch = 0; ch < 3; ++ch) {
       set(K::channel_min_pulse_us, ch, c.channel[ch].min_pulse_us);

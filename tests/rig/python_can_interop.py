@@ -6,8 +6,9 @@ python-can's candump log reader loads the rig's session log and canmatrix decode
 What it checks, in order:
   1. python-can opens the pty (it sends C, S6, O, O and ignores the replies) and receives status
      frames: state idle, our protocol version.
-  2. It sends a heartbeat and the whole configuration (config_set ... commit), each answered by a
-     config_value read-back with result 0 (ok) and the value sent.
+  2. It sends a heartbeat, enters calibration mode (control op 4, seen as status flag bit 6), and
+     sends the whole configuration (config_set ... commit), each answered by a config_value
+     read-back with result 0 (ok) and the value sent; then leaves the mode (op 5).
   3. The load-cell stream starts (100 Hz); its force on z is the ornithopter's weight (-0.050 kg * 9.81:
      -490 mN, the simulated cell's true offsets and gain being the configured ones).
   4. SIGINT stops rig-sim with exit 0; the candump log loads with can.CanutilsLogReader, every
@@ -132,6 +133,9 @@ def main():
         # 100 Hz: python-can 4.1's slcan reader takes one byte per read() call, too slow for the
         # 1 kHz stream on a loaded machine; interop, not throughput, is what is tested here.
         config += [(20, 0, 500), (21, 0, 100)]
+        bus.send(dbc.encode("control", op=4, key=0xA5))
+        receive_until(lambda n, v: v if n == "status" and int(v["flags"]) & 64 else None, 1.0,
+                      "status in calibration mode")
         for i, (key, index, value) in enumerate(config):
             commit = 1 if i == len(config) - 1 else 0
             bus.send(dbc.encode("config_set", key=key, index=index, value=value, commit=commit))
@@ -142,6 +146,7 @@ def main():
                 fail(f"config_set key {key}[{index}]={value}: read back {cv}")
             if i % 5 == 0:
                 heartbeat()
+        bus.send(dbc.encode("control", op=5, key=0xA5))
 
         # 3. The stream: the weight on z.
         forces = []
@@ -181,7 +186,7 @@ def main():
     # Every line carries its direction (python-can's R/T marker, read into is_rx): the rig
     # received (R) what the host sent and transmitted (T) the rest, whatever the ids say.
     names = []
-    host_sent = {"heartbeat", "config_set"}
+    host_sent = {"heartbeat", "config_set", "control"}
     for msg in can.CanutilsLogReader(log_path):
         name, _ = dbc.decode(msg)
         if name is None:

@@ -290,6 +290,11 @@ TEST_P(Conformance, VersionHandshake) {
 TEST_P(Conformance, ConfigurationReadsBackEveryKey) {
   Host& h = host();
   const fw::Config c = standard_config();
+  // Every change below is a calibration: in calibration mode, entered at rest.
+  std::size_t mode_from = h.mark();
+  h.control(4);
+  EXPECT_TRUE(h.wait_for<msg::status>(
+      mode_from, [](const msg::status& s) { return (s.flags & 64) != 0; }));
   // Before any commit every key reads 0; a set answers with the pending value and leaves the
   // active one alone.
   for (const fw::ConfigItem& it : fw::kConfigItems.item) {
@@ -865,12 +870,23 @@ TEST_P(Conformance, FaultsLatchAndClearOnlyOnceTheCauseIsGone) {
   EXPECT_EQ(h.control_and_wait(1, State::armed), Reject::faulted) << "arm while faulted";
   EXPECT_EQ(h.control_and_wait(3, State::idle), Reject::ok);
 
-  // Over-force: an offset a million counts away reads as ~1000 N on x (limit 100 N). Clear is
-  // refused while it reads so, taken once the offset is back.
+  // Over-force: an offset a million counts away reads as ~1000 N on x (limit 100 N). An offset
+  // is calibration: refused armed, taken at rest in calibration mode; armed with it, the rig
+  // trips. Clear is refused while it reads so, taken once the offset is back.
   h.arm();
-  from = h.mark();
+  EXPECT_EQ(h.set(ConfigKey::loadcell_offset_counts, 0, -1000000, true).result,
+            static_cast<std::uint8_t>(Reject::wrong_state))
+      << "an offset commit is refused armed";
+  h.set(ConfigKey::loadcell_offset_counts, 0, c.offset_counts[0]);
+  ASSERT_EQ(h.control_and_wait(2, State::idle), Reject::ok);
+  h.expect<msg::servo>(
+      h.mark(), [](const msg::servo& m) { return m.pulse0_us == 0; }, "limp servo frame");
+  h.control(4);
   EXPECT_EQ(h.set(ConfigKey::loadcell_offset_counts, 0, -1000000, true).result, 0)
-      << "an offset commit is allowed armed";
+      << "an offset commit is taken at rest in calibration mode";
+  h.control(5);
+  from = h.mark();
+  h.arm();
   f = h.expect<msg::fault>(
       from, [](const msg::fault&) { return true; }, "over-force fault");
   EXPECT_EQ(f.code, static_cast<std::uint8_t>(FaultCode::over_force));
@@ -878,8 +894,13 @@ TEST_P(Conformance, FaultsLatchAndClearOnlyOnceTheCauseIsGone) {
   EXPECT_GT(f.value, c.force_limit_mN[0]);
   EXPECT_EQ(h.control_and_wait(3, State::idle), Reject::faulted);
   EXPECT_EQ(h.fresh_status().fault_code, static_cast<std::uint8_t>(FaultCode::over_force));
+  // Once the park has let the servos go limp, calibration mode may be entered in fault.
+  h.expect<msg::servo>(
+      h.mark(), [](const msg::servo& m) { return m.pulse0_us == 0; }, "limp servo frame");
+  h.control(4);
   EXPECT_EQ(h.set(ConfigKey::loadcell_offset_counts, 0, c.offset_counts[0], true).result, 0)
-      << "a commit is allowed in fault";
+      << "a commit is allowed in fault, at rest, in calibration mode";
+  h.control(5);
   h.expect<msg::servo>(
       h.mark(), [](const msg::servo&) { return true; }, "servo frame");
   EXPECT_EQ(h.control_and_wait(3, State::idle), Reject::ok);
@@ -978,7 +999,7 @@ TEST_P(Conformance, MalformedFramesAndGarbageChangeNothing) {
   reserved.data[5] = 0x80;
   bad.push_back({reserved, Reject::reserved_bits});
   bad.push_back({proto::encode(msg::control{0, proto::kControlKey}), Reject::out_of_range});
-  bad.push_back({proto::encode(msg::control{4, proto::kControlKey}), Reject::out_of_range});
+  bad.push_back({proto::encode(msg::control{6, proto::kControlKey}), Reject::out_of_range});
   bad.push_back({proto::encode(msg::jog{3, 1900, 1000}), Reject::out_of_range});
   bad.push_back({proto::encode(msg::jog{0, 2600, 1000}), Reject::out_of_range});
   bad.push_back({proto::encode(msg::run{0, 0, 0}), Reject::out_of_range});
