@@ -110,6 +110,9 @@ std::vector<Setting> make_settings() {
       [](auto& c) -> auto& { return c.faults.drop_every; }, 0, 1e9);
   num("faults.stuck_loadcell_at_s", "load cell repeats its counts from then on (-1 never)",
       [](auto& c) -> auto& { return c.faults.stuck_loadcell_at_s; }, -1, 1e9);
+  num("faults.stuck_loadcell_into_run_s",
+      "load cell repeats its counts from this long after the first run starts (-1 never)",
+      [](auto& c) -> auto& { return c.faults.stuck_loadcell_into_run_s; }, -1, 1e9);
   num("faults.dead_loadcell_at_s", "load cell stops sampling from then on (-1 never)",
       [](auto& c) -> auto& { return c.faults.dead_loadcell_at_s; }, -1, 1e9);
   num("faults.cut_link_at_s", "the link is cut then (-1 never)",
@@ -523,6 +526,14 @@ void SimRig::tick() {
   const double t = time_s();
   const FaultPlan& fp = config_.faults;
   if (fp.stuck_loadcell_at_s >= 0 && t >= fp.stuck_loadcell_at_s) adc_stuck_ = true;
+  if (first_run_us_ < 0 && core_->state() == proto::State::running) {
+    first_run_us_ = static_cast<std::int64_t>(t_us_);
+  }
+  if (fp.stuck_loadcell_into_run_s >= 0 && first_run_us_ >= 0 &&
+      static_cast<double>(static_cast<std::int64_t>(t_us_) - first_run_us_) * 1e-6 >=
+          fp.stuck_loadcell_into_run_s) {
+    adc_stuck_ = true;
+  }
   if (fp.dead_loadcell_at_s >= 0 && t >= fp.dead_loadcell_at_s) adc_dead_ = true;
   if (fp.estop_at_s >= 0 && t >= fp.estop_at_s) estop_ = true;
   if (fp.cut_link_at_s >= 0 && t >= fp.cut_link_at_s) cut_link();

@@ -65,6 +65,9 @@ struct LoadCellSim {
 struct FaultPlan {
   std::uint32_t drop_every = 0;     // drop every nth frame, each direction (0 none, 1 all)
   double stuck_loadcell_at_s = -1;  // from then on the same counts, sample after sample
+  // The same, this long after the first run starts (the player enters running): a cell that
+  // sticks in the middle of a trial, whenever that trial comes.
+  double stuck_loadcell_into_run_s = -1;
   double dead_loadcell_at_s = -1;   // from then on no samples at all
   double cut_link_at_s = -1;        // the link is cut for good
   double estop_at_s = -1;           // the e-stop input is pressed (and stays pressed)
@@ -233,6 +236,7 @@ class SimRig {
   double adc_acc_s_ = 0;
   bool adc_ready_ = false;
   bool adc_stuck_ = false;
+  std::int64_t first_run_us_ = -1;  // when the core first entered running
   bool adc_dead_ = false;
   std::array<std::int32_t, 3> last_counts_ = {0, 0, 0};
   std::uint64_t rx_seen_ = 0;

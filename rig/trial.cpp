@@ -215,6 +215,37 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
     ++cyc_n[c];
     ++r.samples_measured;
   }
+  // A stuck cell in the measured window: a run of identical samples that starts there, followed
+  // past its end (a cell that sticks in the last measured samples shows it in the ramp-out).
+  {
+    std::size_t run = 0, longest = 0;
+    std::uint32_t longest_at = 0, run_at = 0;
+    const RigSample* prev = nullptr;
+    for (const RigSample& x : r.samples) {
+      if (x.index < begin) continue;
+      if (prev != nullptr && x.force_mN == prev->force_mN && x.index == prev->index + 1) {
+        ++run;
+      } else {
+        if (x.index >= end) break;  // a run that starts after the window does not count
+        run = 1;
+        run_at = x.index;
+      }
+      if (run > longest) {
+        longest = run;
+        longest_at = run_at;
+      }
+      prev = &x;
+    }
+    if (spec.stuck_samples > 0 && longest >= static_cast<std::size_t>(spec.stuck_samples)) {
+      r.pause_run = true;
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    "the load cell is stuck: %zu identical samples from %.3f s into the measured "
+                    "window; the trial is not scored",
+                    longest, (longest_at - begin) / static_cast<double>(sample_rate_hz));
+      return finish(TrialOutcome::aborted, buf);
+    }
+  }
   const std::size_t want = static_cast<std::size_t>(spec.measure_cycles) * spc;
   if (r.samples_measured == 0 ||
       static_cast<double>(want - r.samples_measured) > spec.max_lost_fraction * static_cast<double>(want)) {

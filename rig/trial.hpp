@@ -9,7 +9,9 @@
 //   4. when the player is done (back to armed), disarm; a fault, a lost link or a timeout on the
 //      way aborts the trial (the firmware has already stopped or parked the servos);
 //   5. score: the cycle-averaged vertical force over the measured cycles, minus the baseline,
-//      with the spread over cycles, the peaks and the samples lost;
+//      with the spread over cycles, the peaks and the samples lost; a cell that sticks in the
+//      measured window (a run of identical samples starting there) or loses too many samples
+//      aborts the trial instead: nothing measured on a faulty cell is ever scored;
 //   6. cool down, longer the harder the servos worked.
 #pragma once
 
@@ -32,6 +34,10 @@ struct TrialSpec {
   double tare_drift_limit_N = 0.25;  // |baseline| beyond this on any axis stops the run
   double lateral_penalty = 0;        // fitness -= this x mean lateral force magnitude (N)
   double max_lost_fraction = 0.05;   // more samples lost in the measured window: aborted
+  // A run of this many identical samples (all three axes) that starts in the measured window
+  // (it is followed into the ramp-out) is a stuck cell: the trial is aborted, never scored, and
+  // the run pauses. A live 24-bit cell never repeats itself 20 times.
+  int stuck_samples = 20;
   // Cool-down after a trial: cooldown_per_duty_s x duty x trial seconds, clamped, where duty is
   // the mean commanded servo speed over the trial as a fraction of the slew limit.
   double cooldown_per_duty_s = 1.0;

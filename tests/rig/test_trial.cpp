@@ -101,6 +101,32 @@ TEST(Trial, AStuckLoadCellPausesTheRun) {
   EXPECT_NE(t.reason.find("the load cell is stuck"), std::string::npos) << t.reason;
 }
 
+// The campaign's counterexample: a cell stuck in the middle of a trial was scored (-0.451 N
+// where the genome measures 0.051 N), and only the next trial's baseline noticed. Stuck 0.7 s
+// into the run (ramp-in 0.2 s, settle 0.2 s: 0.3 s into the 0.6 s measured window), and stuck
+// 0.99 s in (the last ten measured samples, and on into the ramp-out): aborted, never scored.
+TEST(Trial, ALoadCellStuckInTheMeasuredWindowIsNeverScored) {
+  for (double at : {0.7, 0.99}) {
+    SCOPED_TRACE(at);
+    SimRigConfig c = sim_cfg();
+    c.faults.stuck_loadcell_into_run_s = at;
+    Ready r(c, test::LockstepHost::config_for(c));
+    const auto lim = limits_of(r.cfg);
+    const TrialResult t = run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
+    EXPECT_EQ(t.outcome, TrialOutcome::aborted);
+    EXPECT_TRUE(t.pause_run);
+    EXPECT_NE(t.reason.find("the load cell is stuck"), std::string::npos) << t.reason;
+    EXPECT_NE(t.reason.find("measured window"), std::string::npos) << t.reason;
+  }
+  // Stuck only after the measured window (in the ramp-out): the score was taken on a live cell.
+  SimRigConfig c = sim_cfg();
+  c.faults.stuck_loadcell_into_run_s = 1.05;
+  Ready r(c, test::LockstepHost::config_for(c));
+  const auto lim = limits_of(r.cfg);
+  const TrialResult t = run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
+  EXPECT_EQ(t.outcome, TrialOutcome::scored) << t.reason;
+}
+
 TEST(Trial, TareDriftPausesTheRun) {
   const SimRigConfig c = sim_cfg();
   Ready r(c, test::LockstepHost::config_for(c));
