@@ -142,7 +142,10 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     fs::create_directories(run.dir, ec);
     if (ec) throw UsageError("--out " + run.dir + ": cannot create it: " + ec.message());
     try {
-      run.journal.emplace(evolve::Journal::create(db, config_pairs(p), a.seed));
+      // The backend goes in with the config, in the same atomic creation: a rig run killed
+      // before its evaluator stored its settings must not resume as a simulation.
+      run.journal.emplace(evolve::Journal::create(db, config_pairs(p), a.seed,
+                                                  {{"backend", run.rig ? "rig" : "sim"}}));
     } catch (const evolve::JournalError& e) {
       throw UsageError(e.what());
     }

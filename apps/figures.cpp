@@ -2,6 +2,7 @@
 
 #include <cairo-svg.h>
 #include <cairo.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -14,6 +15,8 @@
 #include <memory>
 #include <numbers>
 #include <stdexcept>
+
+#include "evolve/atomic_file.hpp"
 
 namespace orni::app {
 
@@ -85,12 +88,14 @@ struct Scratch {
   throw std::runtime_error("cannot write figure file '" + path + "': " + why);
 }
 
-// A .tmp file this write created: removed unless handed over by a successful rename. Only a file
-// we created is removed (never something already at that path, e.g. a directory).
+// A temporary file this write created beside the figure (a new hidden file with an unguessable
+// name, created O_EXCL | O_NOFOLLOW by evolve::create_unique_file, so that nothing planted at a
+// predictable name is ever followed): removed unless handed over by a successful rename. Only a
+// file we created is removed.
 struct TmpFile {
   std::string path;
   bool created = false;
-  explicit TmpFile(std::string p) : path(std::move(p)) {}
+  TmpFile() = default;
   TmpFile(const TmpFile&) = delete;
   TmpFile& operator=(const TmpFile&) = delete;
   ~TmpFile() {
@@ -120,10 +125,21 @@ cairo_status_t write_to_sink(void* closure, const unsigned char* data, unsigned 
 using DrawFn = std::function<void(cairo_t*)>;
 
 std::unique_ptr<std::FILE, FileCloser> open_tmp(TmpFile& tmp, const std::string& final_path) {
-  errno = 0;
-  std::unique_ptr<std::FILE, FileCloser> f(std::fopen(tmp.path.c_str(), "wb"));
-  if (!f) fail_write(final_path, std::strerror(errno != 0 ? errno : EIO));
+  const std::filesystem::path target(final_path);
+  const std::string dir = target.has_parent_path() ? target.parent_path().string() : ".";
+  int fd = -1;
+  try {
+    fd = evolve::create_unique_file(dir, "." + target.filename().string() + ".tmp-", tmp.path);
+  } catch (const std::exception& e) {
+    fail_write(final_path, e.what());
+  }
   tmp.created = true;
+  errno = 0;
+  std::unique_ptr<std::FILE, FileCloser> f(::fdopen(fd, "wb"));
+  if (!f) {
+    ::close(fd);
+    fail_write(final_path, std::strerror(errno != 0 ? errno : EIO));
+  }
   return f;
 }
 
@@ -180,7 +196,7 @@ void render_png(int w, int h, const DrawFn& draw, TmpFile& tmp, const std::strin
 // Renders both files to .tmp, then renames both into place.
 void write_svg_and_png(int w, int h, const DrawFn& draw, const std::string& stem) {
   const std::string svg = stem + ".svg", png = stem + ".png";
-  TmpFile svg_tmp(svg + ".tmp"), png_tmp(png + ".tmp");
+  TmpFile svg_tmp, png_tmp;
   render_svg(w, h, draw, svg_tmp, svg);
   render_png(w, h, draw, png_tmp, png);
   for (auto* p : {&svg_tmp, &png_tmp}) {

@@ -5,7 +5,10 @@
 #include <cairo.h>
 #include <gtest/gtest.h>
 
+#include <sys/resource.h>
+
 #include <cmath>
+#include <csignal>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -348,6 +351,18 @@ TEST_F(Figures, UnwritablePathThrowsOneLine) {
 }
 
 // Root ignores permissions, so a failure is made by a directory squatting on a .tmp name.
+// Entries of `dir` whose name starts with `prefix` (the hidden temporaries of a figure).
+std::vector<std::string> entries_starting(const fs::path& dir, const std::string& prefix) {
+  std::vector<std::string> out;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    const std::string n = e.path().filename().string();
+    if (n.rfind(prefix, 0) == 0) out.push_back(n);
+  }
+  return out;
+}
+
+// A write that fails (the file-size limit, which binds root too, stops the SVG or only the PNG)
+// leaves both old files as they were and no temporary behind.
 TEST_F(Figures, FailedWriteKeepsOldFilesAndLeavesNoTmp) {
   Figure fig;
   fig.title = "old";
@@ -360,21 +375,45 @@ TEST_F(Figures, FailedWriteKeepsOldFilesAndLeavesNoTmp) {
   s.x = {0, 1};
   s.y = {0, 1};
   fig.series.push_back(s);
-  for (const char* blocked : {".svg.tmp", ".png.tmp"}) {
-    fs::create_directory(stem("f") + blocked);
-    EXPECT_THROW(orni::app::write_figure(fig, stem("f")), std::runtime_error) << blocked;
-    EXPECT_EQ(slurp(stem("f") + ".svg"), old_svg) << blocked;
-    EXPECT_EQ(slurp(stem("f") + ".png"), old_png) << blocked;
-    EXPECT_TRUE(fs::is_directory(stem("f") + blocked));  // not ours: left alone
-    fs::remove(stem("f") + blocked);
-    EXPECT_FALSE(fs::exists(stem("f") + ".svg.tmp")) << blocked;
-    EXPECT_FALSE(fs::exists(stem("f") + ".png.tmp")) << blocked;
+  orni::app::write_figure(fig, stem("probe"));
+  const auto svg_size = fs::file_size(stem("probe") + ".svg");
+  const auto png_size = fs::file_size(stem("probe") + ".png");
+  std::vector<rlim_t> limits = {64};  // the SVG fails
+  if (svg_size < png_size) limits.push_back((svg_size + png_size) / 2);  // only the PNG fails
+  struct rlimit was {};
+  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &was), 0);
+  std::signal(SIGXFSZ, SIG_IGN);
+  for (rlim_t limit : limits) {
+    SCOPED_TRACE(limit);
+    struct rlimit small = was;
+    small.rlim_cur = limit;
+    ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &small), 0);
+    EXPECT_THROW(orni::app::write_figure(fig, stem("f")), std::runtime_error);
+    ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &was), 0);
+    EXPECT_EQ(slurp(stem("f") + ".svg"), old_svg);
+    EXPECT_EQ(slurp(stem("f") + ".png"), old_png);
+    EXPECT_TRUE(entries_starting(dir_, ".f.").empty());
   }
+  std::signal(SIGXFSZ, SIG_DFL);
   orni::app::write_figure(fig, stem("f"));
   EXPECT_NE(slurp(stem("f") + ".svg"), old_svg);
   EXPECT_NE(slurp(stem("f") + ".png"), old_png);
-  EXPECT_FALSE(fs::exists(stem("f") + ".svg.tmp"));
-  EXPECT_FALSE(fs::exists(stem("f") + ".png.tmp"));
+  EXPECT_TRUE(entries_starting(dir_, ".f.").empty());
+}
+
+// A symlink planted at the names the writer once used (f.svg.tmp, f.png.tmp) is never followed:
+// its target stays as it was.
+TEST_F(Figures, APlantedSymlinkAtAnOldTemporaryNameIsNeverFollowed) {
+  const std::string victim = stem("victim.txt");
+  { std::ofstream(victim) << "keep me"; }
+  fs::create_symlink(victim, stem("f") + ".svg.tmp");
+  fs::create_symlink(victim, stem("f") + ".png.tmp");
+  Figure fig;
+  fig.title = "t";
+  orni::app::write_figure(fig, stem("f"));
+  EXPECT_EQ(slurp(victim), "keep me");
+  EXPECT_NE(slurp(stem("f") + ".svg").find("<svg"), std::string::npos);
+  EXPECT_TRUE(fs::is_symlink(stem("f") + ".svg.tmp"));  // not ours: left alone
 }
 
 // A square wing of 0.4 m flapping about the x axis through the origin.
