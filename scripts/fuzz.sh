@@ -29,7 +29,8 @@ cmake --build "$build" -j "$jobs"
 
 mapfile -t targets < <(grep -v '^$' "$build/fuzz_targets.txt")
 corpus=$build/corpus
-mkdir -p "$build/artifacts" "$corpus/fuzz_packet_decoder" "$corpus/fuzz_codec"
+mkdir -p "$build/artifacts"
+for t in "${targets[@]}"; do mkdir -p "$corpus/$t"; done
 "$build/fuzz_seeds" "$corpus/fuzz_packet_decoder" "$corpus/fuzz_codec"
 
 status=0

@@ -76,6 +76,14 @@ else()
   message(STATUS "protocols/codec.cpp not there yet: no fuzz_codec")
 endif()
 
+# The firmware core under sequences of frames and ticks, its safety invariants checked on every
+# pulse (built freestanding-style: no exceptions, no RTTI).
+if(EXISTS ${ORNI_ROOT}/firmware/core.cpp)
+  orni_fuzz_library(orni_fuzz_core ${ORNI_ROOT}/firmware/core.cpp ${ORNI_ROOT}/protocols/codec.cpp
+                                   ${ORNI_ROOT}/protocols/crc.cpp)
+  orni_fuzz_target(fuzz_core_sequence orni_fuzz_core)
+endif()
+
 # Seed corpora, generated from the code rather than committed: golden-like packets and one
 # frame per catalogue message. Not instrumented; run by scripts/fuzz.sh before fuzzing.
 add_executable(fuzz_seeds fuzz_seeds.cpp ${ORNI_ROOT}/protocols/crc.cpp
