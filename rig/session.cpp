@@ -396,10 +396,18 @@ fw::Config Session::read_config() {
   return c;
 }
 
-void Session::upload(const Table& t, std::uint8_t channels, std::uint8_t table_id) {
+void Session::upload(const Table& t, std::uint8_t channels, std::uint8_t table_id,
+                     std::uint32_t sample_tick_us) {
   if (t.size() < 2 || t.size() > fw::kMaxTableSamples) {
     throw SessionError("a table has 2.." + std::to_string(fw::kMaxTableSamples) +
                        " samples, not " + std::to_string(t.size()));
+  }
+  const std::uint32_t rig_tick = tick_us_ == 0 ? 1000 : tick_us_;
+  const std::uint32_t tick = sample_tick_us == 0 ? rig_tick : sample_tick_us;
+  if (tick > 65535 || tick % rig_tick != 0) {
+    throw SessionError("a table's sample period of " + std::to_string(tick) +
+                       " us is not a whole number of the rig's " + std::to_string(rig_tick) +
+                       " us ticks up to 65535 us");
   }
   const auto crc = fw::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
                                    static_cast<std::uint16_t>(t.size()), channels);
@@ -416,7 +424,7 @@ void Session::upload(const Table& t, std::uint8_t channels, std::uint8_t table_i
     msg::table_begin b;
     b.samples = static_cast<std::uint16_t>(t.size());
     b.channels = channels;
-    b.tick_us = static_cast<std::uint16_t>(tick_us_ == 0 ? 1000 : tick_us_);
+    b.tick_us = static_cast<std::uint16_t>(tick);
     b.table_id = table_id;
     send_msg(b);
     for (std::size_t k = 0; k < t.size(); ++k) {

@@ -133,9 +133,11 @@ class Session {
   void calibration_mode(bool on);
   fw::Config read_config();
 
-  // Uploads a table of `channels` channels at the rig's tick; throws SessionError with the rig's
-  // verdict (reason, channel, index) when it refuses it.
-  void upload(const Table& t, std::uint8_t channels = 3, std::uint8_t table_id = 1);
+  // Uploads a table of `channels` channels, one sample every `sample_tick_us` (a whole number of
+  // the rig's ticks; 0: the rig's tick); throws SessionError with the rig's verdict (reason,
+  // channel, index) when it refuses it.
+  void upload(const Table& t, std::uint8_t channels = 3, std::uint8_t table_id = 1,
+              std::uint32_t sample_tick_us = 0);
 
   void arm();                   // waits for armed; throws with the refusal's reason
   void disarm();                // waits for idle

@@ -142,7 +142,9 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
     }
 
     // 2-3. Upload, arm, run.
-    session.upload(table.table, 3);
+    // At the table's own sample period: a table built at 2 ms a sample played at the rig's 1 ms
+    // tick would run twice too fast (and its slew checked against the wrong step time).
+    session.upload(table.table, 3, 1, table.sample_tick_us);
     session.arm();
     session.capture(true);
     const int cycles = spec.settle_cycles + spec.measure_cycles;

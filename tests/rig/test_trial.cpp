@@ -75,6 +75,45 @@ TEST(Trial, AScoredTrialMeasuresWholeCyclesAfterTheSettle) {
   EXPECT_GT(std::abs(big.peak_force_N[2]), std::abs(t.peak_force_N[2]));
 }
 
+// A table built at 2 ms a sample plays at 2 ms a sample: the period the rig plays is the
+// pattern's (Session::upload used to send the rig's own 1 ms tick, so such a table ran twice
+// too fast). Counted on the commanded pulses: three downward crossings of rest (mid-cycle) in
+// the three measured cycles, not six.
+TEST(Trial, ATableIsPlayedAtItsOwnSamplePeriod) {
+  const SimRigConfig c = sim_cfg();
+  Ready r(c, test::LockstepHost::config_for(c));
+  const auto lim = limits_of(r.cfg);
+  TableBuild b;
+  b.sample_tick_us = 2000;
+  for (int k = 0; k < 100; ++k) {
+    const double a = std::sin(2 * M_PI * (k + 0.5) / 100.0);
+    b.table.push_back({static_cast<std::uint16_t>(std::lround(1500 + 60 * a)), 1500, 1500});
+  }
+  b.period_s = 0.2;
+  b.pattern_period_s = 0.2;
+  ASSERT_EQ(check_table_against(b.table, lim, 2000), "");
+  const TrialResult t = run_trial(r.rig.session(), b, TrialSpec{}, 1000, lim, false);
+  ASSERT_EQ(t.outcome, TrialOutcome::scored) << t.reason;
+  EXPECT_EQ(t.samples_measured, 3u * 200u);
+  std::int64_t steady = -1;
+  for (const RigEvent& e : t.events) {
+    if (e.code == proto::EventCode::phase && e.arg == 1) {
+      steady = e.sample_index;
+      break;
+    }
+  }
+  ASSERT_GE(steady, 0);
+  const std::uint32_t begin = static_cast<std::uint32_t>(steady + 1) + 200;  // after the settle
+  int down = 0;
+  std::uint16_t prev = 0;
+  for (const RigSample& x : t.samples) {
+    if (x.index < begin || x.index >= begin + 600 || x.commanded_us[0] == 0) continue;
+    if (prev != 0 && prev >= 1500 && x.commanded_us[0] < 1500) ++down;
+    prev = x.commanded_us[0];
+  }
+  EXPECT_EQ(down, 3);
+}
+
 TEST(Trial, ARefusedTableNeverReachesTheRig) {
   const SimRigConfig c = sim_cfg();
   Ready r(c, test::LockstepHost::config_for(c));
