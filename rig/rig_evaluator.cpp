@@ -230,6 +230,9 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
             res.ok = false;
             res.outcome = "failed";
             res.reason = "over-force again on the same genome: " + t.reason;
+            // The run goes on with the next genome: the over-force latched by this one is
+            // cleared once the firmware allows it (the park has taken the force away).
+            clear_over_force(t.reason);
             return res;
           }
         }
@@ -243,6 +246,25 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
     }
     if (log_) log_("rig: running individual " + std::to_string(id) + " again");
   }
+}
+
+void RigEvaluator::clear_over_force(const std::string& why) {
+  const double scale = session_->options().time_scale > 0 ? session_->options().time_scale : 1.0;
+  std::string last;
+  // The firmware refuses the clear while the force still reads over the limit or the park is
+  // pressing on: up to 5 s of rig time.
+  for (int attempt = 0; attempt < 50; ++attempt) {
+    try {
+      session_->clear_fault();
+      if (log_) log_("rig: cleared the over-force fault; the run goes on");
+      return;
+    } catch (const SessionError& e) {
+      last = e.what();
+    }
+    std::this_thread::sleep_for(std::chrono::duration<double>(0.1 / scale));
+  }
+  throw RigPause("over-force again on the same genome (" + why +
+                 "), and the rig's fault cannot be cleared: " + last);
 }
 
 std::vector<evolve::Result> RigEvaluator::evaluate(std::span<const evolve::Genome> batch) {

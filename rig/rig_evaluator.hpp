@@ -80,6 +80,9 @@ class RigEvaluator : public evolve::Evaluator {
 
  private:
   evolve::Result evaluate_one(const evolve::Genome& g, std::int64_t id);
+  // After a genome scored failed for a second over-force: clears the latched fault so that the
+  // run goes on, retrying while the firmware refuses; RigPause if it never allows it.
+  void clear_over_force(const std::string& why);
   void ensure_session();
   void record(std::int64_t id, const TrialResult& t, const TableBuild& b);
 

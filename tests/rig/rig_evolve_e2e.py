@@ -238,6 +238,10 @@ def main():
     failed = con.execute("SELECT reason FROM individuals WHERE outcome = 'failed'").fetchall()
     if not failed or "over-force again on the same genome" not in failed[0][0]:
         fail(f"over-force on resume: exit {r2.returncode}, failed {failed}, stderr:\n{r2.stderr}")
+    # The run went on: the fault the failed genome latched was cleared, so the next genome was
+    # tried (and, on this stiff stop, tripped in its turn) rather than refused by a latched fault.
+    if "cleared the over-force fault" not in r2.stderr or "latched fault" in r2.stderr:
+        fail(f"over-force on resume: the run did not go on past the failed genome:\n{r2.stderr}")
     print("over-force: paused, then scored failed on resume:", failed[0][0])
     return 0
 
