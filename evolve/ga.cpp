@@ -1,7 +1,8 @@
 // The paper's elitist GA (section 2.2.2): rank by fitness, the top parent_fraction mate
 // ("chosen randomly and evenly", always two different parents, two offspring per mating) to
 // replace the bottom replaced_fraction; the rest survive unchanged. Two-point crossover at
-// crossover_rate, additive low-end-weighted exponential mutations, on average
+// crossover_rate (two distinct interior cut points, so every crossover exchanges a non-empty
+// proper section), additive low-end-weighted exponential mutations, on average
 // mutations_per_genome per offspring genome, genes clamped to [-1, 1].
 //
 // Everything is a pure function of (config, evaluated generation, seed): the random stream of
@@ -14,10 +15,11 @@
 //   2. parent shuffles: ceil(n_replaced / n_parents) Fisher-Yates shuffles of the parent ranks
 //      0..n_parents-1, each from the last position down: for i = n-1 .. 1, swap(p[i],
 //      p[below(i + 1)]).
-//   3. per pair, in slot order: chance(crossover_rate); if crossover, below(n_genes + 1) twice
-//      (cut points); then child 1's genes in order, then child 2's genes in order, each gene
-//      chance(p) and, only when it mutates, chance(0.5) for the sign then one uniform() for the
-//      magnitude.
+//   3. per pair, in slot order: chance(crossover_rate); if crossover, the cut points
+//      (crossover_cuts: x = 1 + below(n_genes - 1), y = 1 + below(n_genes - 2), y += 1 if
+//      y >= x, section [min, max)); then child 1's genes in order, then child 2's genes in
+//      order, each gene chance(p) and, only when it mutates, chance(0.5) for the sign then one
+//      uniform() for the magnitude.
 #include "evolve/ga.hpp"
 
 #include <algorithm>
@@ -176,6 +178,19 @@ void validate(const GaConfig& config) {
   check_positive("mutation_scale", config.mutation_scale);
 }
 
+std::pair<std::size_t, std::size_t> crossover_cuts(std::size_t genes, Rng& rng) {
+  if (genes < 3)
+    throw std::invalid_argument("two-point crossover needs at least 3 genes, got " +
+                                std::to_string(genes));
+  // An ordered pair of distinct interior positions, uniform over all (genes-1)(genes-2) of them:
+  // x uniform on 1..genes-1, then y uniform on the genes-2 others. Sorted, each unordered pair
+  // comes from exactly two ordered ones, so it has probability 2 / ((genes-1)(genes-2)).
+  const auto x = static_cast<std::size_t>(1 + rng.below(genes - 1));
+  auto y = static_cast<std::size_t>(1 + rng.below(genes - 2));
+  if (y >= x) ++y;
+  return x < y ? std::pair{x, y} : std::pair{y, x};
+}
+
 double mutation_magnitude(const GaConfig& config, Rng& rng) {
   // Truncated exponential on [0, R] by inversion of its CDF
   // F(m) = (1 - exp(-m/s)) / (1 - exp(-R/s)):  m = -s ln(1 - u (1 - exp(-R/s))),
@@ -212,6 +227,11 @@ std::vector<Individual> next_generation(const GaConfig& config,
   const int gen = evaluated.front().generation;
   const std::size_t n_genes = evaluated.front().genome.genes.size();
   const Counts c = counts(config);
+  if (c.replaced > 0 && config.crossover_rate > 0.0 && n_genes < 3)
+    throw std::invalid_argument(
+        "next_generation: two-point crossover needs at least 3 genes, "
+        "the genomes have " +
+        std::to_string(n_genes) + " (set crossover_rate to 0)");
   const int n = config.population;
   const int n_survivors = n - c.replaced;
 
@@ -250,10 +270,8 @@ std::vector<Individual> next_generation(const GaConfig& config,
     Individual& c1 = next[static_cast<std::size_t>(n_survivors) + k];
     Individual& c2 = next[static_cast<std::size_t>(n_survivors) + k + 1];
     if (rng.chance(config.crossover_rate)) {
-      // Two-point crossover: the section [i, j) is exchanged (i == j: plain copies).
-      auto i = static_cast<std::size_t>(rng.below(n_genes + 1));
-      auto j = static_cast<std::size_t>(rng.below(n_genes + 1));
-      if (i > j) std::swap(i, j);
+      // Two-point crossover: the section [i, j), 1 <= i < j <= n_genes - 1, is exchanged.
+      const auto [i, j] = crossover_cuts(n_genes, rng);
       c1.genome = a.genome;
       c2.genome = b.genome;
       for (std::size_t g = i; g < j; ++g) {

@@ -2,7 +2,9 @@
 // generation to the next: no hidden state, so a run resumed from its journal continues exactly.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "evolve/individual.hpp"
@@ -12,12 +14,12 @@ namespace orni::evolve {
 
 struct GaConfig {
   int population = 100;
-  double parent_fraction = 0.4;     // top fraction that mates
-  double replaced_fraction = 0.4;   // bottom fraction replaced by offspring
-  double crossover_rate = 0.8;      // two-point crossover, else copies
+  double parent_fraction = 0.4;       // top fraction that mates
+  double replaced_fraction = 0.4;     // bottom fraction replaced by offspring
+  double crossover_rate = 0.8;        // matings that exchange a section (two-point), else copies
   double mutations_per_genome = 1.0;  // mean number of mutated genes per offspring
-  double mutation_range = 2.0;      // largest additive mutation (gene units)
-  double mutation_scale = 0.2;      // exponential scale, as a fraction of mutation_range
+  double mutation_range = 2.0;        // largest additive mutation (gene units)
+  double mutation_scale = 0.2;        // exponential scale, as a fraction of mutation_range
   bool reevaluate_survivors = false;  // for noisy evaluators
 };
 
@@ -32,7 +34,9 @@ std::vector<Individual> initial_population(const GaConfig& config, std::size_t g
 // The next generation from an evaluated one (every result set). Survivors keep their genome
 // and result (unless reevaluate_survivors) but get new ids, generation + 1, origin survivor and
 // parent_a = the id they were copied from. The random stream is derived from (seed,
-// generation), never carried over.
+// generation), never carried over. Throws std::invalid_argument for an inconsistent generation,
+// and for genomes of fewer than 3 genes when crossover_rate > 0 (two distinct interior cut
+// points need at least two interior positions).
 std::vector<Individual> next_generation(const GaConfig& config,
                                         const std::vector<Individual>& evaluated,
                                         std::uint64_t seed, std::int64_t first_id);
@@ -40,5 +44,13 @@ std::vector<Individual> next_generation(const GaConfig& config,
 // Magnitude of one mutation: exponential with scale mutation_scale * range, truncated to
 // [0, range] (low-end weighted: mostly small, occasionally large). Exposed for tests.
 double mutation_magnitude(const GaConfig& config, Rng& rng);
+
+// The section [first, second) a crossover exchanges, for genomes of `genes` >= 3 genes: two
+// distinct interior cut points, uniform over the (genes - 1)(genes - 2) / 2 pairs
+// 1 <= first < second <= genes - 1. So the section is never empty and never the whole genome;
+// the first and the last gene are never in it (each child keeps its own parent's two ends, the
+// middle section coming from the other parent). Draws below(genes - 1), then below(genes - 2).
+// Exposed for tests.
+std::pair<std::size_t, std::size_t> crossover_cuts(std::size_t genes, Rng& rng);
 
 }  // namespace orni::evolve

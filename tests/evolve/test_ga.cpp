@@ -499,7 +499,7 @@ TEST(Crossover, RateOneIsTwoPointWithComplementaryChildren) {
   c.crossover_rate = 1;
   c.mutations_per_genome = 0;
   constexpr std::size_t kGenes = 7;
-  int pairs = 0, interior = 0, copies = 0;
+  int pairs = 0;
   double swapped = 0.0;
   for (std::uint64_t seed = 0; seed < 200; ++seed) {
     const auto gen0 = evaluated_generation(c, kGenes, seed);
@@ -528,15 +528,171 @@ TEST(Crossover, RateOneIsTwoPointWithComplementaryChildren) {
       const auto j = after - from_b.begin();
       ++pairs;
       swapped += static_cast<double>(j - i);
-      if (i == j) ++copies;
-      if (i > 0 && j < static_cast<long>(kGenes) && i < j) ++interior;
+      // Two distinct interior cut points: never empty, never touching either end.
+      EXPECT_GE(i, 1);
+      EXPECT_LT(i, j);
+      EXPECT_LE(j, static_cast<long>(kGenes) - 1);
     }
   }
-  // Cut points i, j uniform on {0..n}: E|i - j| = n (n + 2) / (3 (n + 1)) = 2.625 for n = 7,
-  // P(i == j) = 1 / (n + 1).
-  EXPECT_NEAR(swapped / pairs, 7.0 * 9.0 / 24.0, 0.15);
-  EXPECT_NEAR(static_cast<double>(copies) / pairs, 1.0 / 8.0, 0.03);
-  EXPECT_GT(interior, pairs / 4);  // genuinely two-point, not one-point
+  // Cut points uniform over the pairs 1 <= i < j <= n - 1: E[j - i] = n / 3 = 2.333 for n = 7.
+  EXPECT_NEAR(swapped / pairs, 7.0 / 3.0, 0.1);
+}
+
+// The measured fault this guards against: with cut points drawn independently on 0..n, a
+// "crossover" exchanged nothing (i == j) or everything (0, n) in 1/8 + 1/32 of matings for 7
+// genes, so only 67.5 % of matings (77.3 % for 31 genes) really exchanged a section at the 80 %
+// rate, while the origin labels still said 80 %. Here genes are compared position by position,
+// with parents that differ in every gene, and every mating counts.
+struct Exchanges {
+  long matings = 0;
+  long exchanged = 0;  // matings whose children hold a non-empty section of the other parent
+};
+
+Exchanges count_exchanges(const GaConfig& c, std::size_t genes, int seeds) {
+  Exchanges e;
+  for (int seed = 0; seed < seeds; ++seed) {
+    // Every gene of every individual distinct, so two parents differ at every position.
+    std::vector<Individual> gen(static_cast<std::size_t>(c.population));
+    for (int s = 0; s < c.population; ++s) {
+      gen[s].id = s;
+      gen[s].slot = s;
+      for (std::size_t k = 0; k < genes; ++k) {
+        const auto serial = static_cast<double>(static_cast<std::size_t>(s) * genes + k + 1);
+        const auto all = static_cast<double>(static_cast<std::size_t>(c.population) * genes);
+        gen[s].genome.genes.push_back(-1.0 + 2.0 * serial / (all + 1.0));
+      }
+      gen[s].result = ok_result(std::sin(0.7 * s + seed));  // a different ranking per seed
+    }
+    const auto next = next_generation(c, gen, static_cast<std::uint64_t>(seed), c.population);
+    const int first =
+        c.population - static_cast<int>(std::lround(c.replaced_fraction * c.population));
+    for (int s = first; s + 1 < c.population; s += 2) {
+      const Individual& c1 = next[s];
+      const Individual& c2 = next[s + 1];
+      const auto& a = gen[c1.parent_a].genome.genes;  // ids are slots
+      const auto& b = gen[c2.parent_a].genome.genes;
+      std::vector<std::size_t> taken;  // positions where child 1 holds b's gene
+      for (std::size_t k = 0; k < genes; ++k) {
+        EXPECT_NE(a[k], b[k]);
+        if (c1.genome.genes[k] == b[k]) {
+          taken.push_back(k);
+          EXPECT_EQ(c2.genome.genes[k], a[k]) << "children not complementary at " << k;
+        } else {
+          EXPECT_EQ(c1.genome.genes[k], a[k]) << "gene " << k << " from neither parent";
+          EXPECT_EQ(c2.genome.genes[k], b[k]) << "children not complementary at " << k;
+        }
+      }
+      ++e.matings;
+      if (taken.empty()) {
+        EXPECT_EQ(c1.origin, Origin::copy) << "a crossover exchanged nothing";
+        continue;
+      }
+      ++e.exchanged;
+      EXPECT_EQ(c1.origin, Origin::crossover);
+      EXPECT_EQ(c2.origin, Origin::crossover);
+      // One contiguous proper section, between two interior cut points.
+      EXPECT_LT(taken.size(), genes) << "a crossover exchanged the whole genome";
+      EXPECT_EQ(taken.back() - taken.front() + 1, taken.size()) << "not one section";
+      EXPECT_GE(taken.front(), 1U);
+      EXPECT_LE(taken.back(), genes - 2);
+    }
+  }
+  return e;
+}
+
+TEST(Crossover, EightyPercentOfMatingsExchangeANonEmptyProperSection) {
+  GaConfig c;  // the paper's crossover_rate 0.8
+  c.mutations_per_genome = 0;
+  for (std::size_t genes : {7U, 31U}) {
+    const Exchanges e = count_exchanges(c, genes, 500);  // 500 x 20 matings
+    ASSERT_EQ(e.matings, 10000);
+    // Each mating exchanges a section with probability 0.8, independently: the count is
+    // binomial(N, 0.8), sigma = sqrt(0.8 * 0.2 / N) = 0.004 for N = 10000. Accept 4 sigma
+    // (0.016): a false alarm once in ~16000 seeds, and the old 0.675 / 0.773 fail it.
+    const double n = static_cast<double>(e.matings);
+    const double fraction = static_cast<double>(e.exchanged) / n;
+    const double sigma = std::sqrt(0.8 * 0.2 / n);
+    ::testing::Test::RecordProperty("exchanged_fraction_" + std::to_string(genes) + "_genes",
+                                    std::to_string(fraction));
+    EXPECT_NEAR(fraction, 0.8, 4 * sigma) << genes << " genes: " << e.exchanged << " of "
+                                          << e.matings << " matings exchanged a section";
+  }
+}
+
+TEST(Crossover, EveryMatingAtRateOneExchangesAndAtRateZeroNone) {
+  GaConfig c;
+  c.mutations_per_genome = 0;
+  c.crossover_rate = 1;
+  for (std::size_t genes : {3U, 7U, 31U}) {
+    const Exchanges e = count_exchanges(c, genes, 50);
+    EXPECT_EQ(e.exchanged, e.matings) << genes << " genes";
+  }
+  c.crossover_rate = 0;
+  EXPECT_EQ(count_exchanges(c, 7, 50).exchanged, 0);
+}
+
+// Chi-square threshold for `df` degrees of freedom at upper tail ~1e-4 (z = 3.719), by the
+// Wilson-Hilferty cube-root approximation (exact quantiles: 25.74, 42.58, 552.21 for df = 5,
+// 14, 434; this gives 26.32, 42.92, 552.26, a little above, so a little lenient).
+double chi_square_limit(double df) {
+  const double z = 3.719;
+  const double t = 1.0 - 2.0 / (9.0 * df) + z * std::sqrt(2.0 / (9.0 * df));
+  return df * t * t * t;
+}
+
+TEST(CrossoverCuts, UniformOverPairsOfDistinctInteriorCutPoints) {
+  for (std::size_t genes : {5U, 7U, 31U}) {
+    const std::size_t m = genes - 1;                  // interior positions 1..m
+    const std::size_t cells = m * (m - 1) / 2;        // pairs i < j
+    const long per_cell = genes == 31 ? 200 : 10000;  // expected count per pair
+    const long draws = per_cell * static_cast<long>(cells);
+    std::map<std::pair<std::size_t, std::size_t>, long> seen;
+    double length = 0;
+    Rng rng(2024, genes);
+    for (long d = 0; d < draws; ++d) {
+      const auto [i, j] = crossover_cuts(genes, rng);
+      ASSERT_GE(i, 1U);
+      ASSERT_LT(i, j);
+      ASSERT_LE(j, genes - 1);
+      ++seen[{i, j}];
+      length += static_cast<double>(j - i);
+    }
+    ASSERT_EQ(seen.size(), cells) << "some pair never drawn, " << genes << " genes";
+    double chi2 = 0;
+    for (const auto& [pair, count] : seen) {
+      const double dev = static_cast<double>(count - per_cell);
+      chi2 += dev * dev / static_cast<double>(per_cell);
+    }
+    const double df = static_cast<double>(cells - 1);
+    EXPECT_LT(chi2, chi_square_limit(df)) << genes << " genes, df " << df;
+    EXPECT_GT(chi2, 0.0);
+    // E[j - i] = genes / 3 for a uniform pair of distinct points of 1..genes-1.
+    const double mean = length / static_cast<double>(draws);
+    EXPECT_NEAR(mean, static_cast<double>(genes) / 3.0, 0.02 * static_cast<double>(genes))
+        << genes << " genes";
+  }
+  Rng rng(1, 1);
+  for (int d = 0; d < 100; ++d) {  // three genes: one interior pair, the middle gene
+    EXPECT_EQ(crossover_cuts(3, rng), (std::pair<std::size_t, std::size_t>{1, 2}));
+  }
+}
+
+TEST(CrossoverCuts, FewerThanThreeGenesHaveNoTwoInteriorCutPoints) {
+  Rng rng(1, 1);
+  for (std::size_t genes : {0U, 1U, 2U}) {
+    EXPECT_THROW(crossover_cuts(genes, rng), std::invalid_argument) << genes;
+  }
+  GaConfig c = small_config(4, 0.5, 0.5);
+  std::vector<Individual> gen = initial_population(c, 2, 1, 0);
+  for (auto& ind : gen) ind.result = ok_result(ind.slot);
+  try {
+    next_generation(c, gen, 1, 10);
+    FAIL() << "two genes accepted for two-point crossover";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("at least 3 genes"), std::string::npos) << e.what();
+  }
+  c.crossover_rate = 0;  // copies need no cut points
+  EXPECT_NO_THROW(next_generation(c, gen, 1, 10));
 }
 
 // ---------------------------------------------------------------- mutation
@@ -650,7 +806,7 @@ TEST(Mutation, MagnitudeIsTruncatedExponentialLowEndWeighted) {
 
 TEST(Mutation, GenesAreClampedToTheGeneRange) {
   GaConfig c = small_config(10, 0.4, 0.4);
-  c.mutations_per_genome = 7;  // every gene of every offspring mutates
+  c.mutations_per_genome = 7;               // every gene of every offspring mutates
   c.mutation_range = 2;
   int at_bound = 0;
   for (std::uint64_t seed = 0; seed < 50; ++seed) {
@@ -694,9 +850,11 @@ TEST(DrawOrder, MatchesTheDocumentedSequence) {
     int perm[2] = {0, 1};
     std::swap(perm[1], perm[r.below(2)]);
     ASSERT_TRUE(r.chance(c.crossover_rate));
-    auto i = static_cast<std::size_t>(r.below(kGenes + 1));
-    auto j = static_cast<std::size_t>(r.below(kGenes + 1));
-    if (i > j) std::swap(i, j);
+    // Two distinct interior cut points: x on 1..n-1, y on the n-2 others.
+    const auto x = static_cast<std::size_t>(1 + r.below(kGenes - 1));
+    auto y = static_cast<std::size_t>(1 + r.below(kGenes - 2));
+    if (y >= x) ++y;
+    const std::size_t i = std::min(x, y), j = std::max(x, y);
     const Individual& a = gen[3 - perm[0]];  // rank 0 is slot 3
     const Individual& b = gen[3 - perm[1]];
     std::vector<double> c1 = a.genome.genes, c2 = b.genome.genes;
