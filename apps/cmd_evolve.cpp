@@ -83,7 +83,9 @@ PreparedRun prepare_run(const EvolveArgs& a) {
   if (a.backend != "sim" && a.backend != "rig") {
     throw UsageError("--backend " + a.backend + " is not sim or rig");
   }
-  if (a.backend != "rig" && (!a.link.empty() || !a.limits.empty() || !a.seed_from.empty() ||
+  // Resuming, the backend is the journal's: its rig flags are checked once it is open.
+  if (a.resume.empty() && a.backend != "rig" &&
+      (!a.link.empty() || !a.limits.empty() || !a.seed_from.empty() ||
                              !a.table_policy.empty() || a.time_scale != 0 || a.repeats != 0 ||
                              a.measure_cycles != 0)) {
     throw UsageError("--link, --limits, --seed-from, --table-policy, --time-scale, --repeats and "
@@ -116,6 +118,16 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     }
     run.resuming = true;
     run.rig = meta_or(*run.journal, "backend", "sim") == "rig";
+    if (!run.rig && (!a.link.empty() || !a.limits.empty() || !a.seed_from.empty() ||
+                     !a.table_policy.empty() || a.time_scale != 0 || a.repeats != 0 ||
+                     a.measure_cycles != 0)) {
+      throw UsageError(a.resume + " is a simulation run: --link, --limits, --seed-from, "
+                       "--table-policy, --time-scale, --repeats and --measure-cycles are for "
+                       "rig runs");
+    }
+    if (!a.seed_from.empty()) {
+      throw UsageError("--seed-from seeds a new run; " + a.resume + " has its population");
+    }
     if (a.mpi && run.rig) {
       throw UsageError(a.resume + " is a rig run (one stand): resume it without --mpi");
     }
@@ -137,6 +149,12 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     if (fs::exists(fs::symlink_status(db))) {
       throw UsageError(db + " exists: continue it with --resume " + db +
                        ", or choose another --out");
+    }
+    // The seeds are read before the journal exists: a seeding that fails (another pattern, no
+    // complete generation) leaves no run.db holding a config nobody asked for.
+    if (run.rig && !a.seed_from.empty()) {
+      run.initial_genomes =
+          best_of(a.seed_from, static_cast<std::size_t>(p.evolution.ga.population), p);
     }
     std::error_code ec;
     fs::create_directories(run.dir, ec);
@@ -169,7 +187,12 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
   drivers::LinkSpec spec;
   try {
     spec = drivers::parse_link_spec(rc.link_spec);
-    rc.limits = rig::load_limits(rc.limits_path);
+    // Resuming without --limits: the limits the run was made with, as the journal holds them
+    // (from any directory, and whatever became of the file since); --limits names a new file.
+    const std::string stored = meta_or(journal, "rig.limits_toml", "");
+    rc.limits = run.resuming && a.limits.empty() && !stored.empty()
+                    ? rig::parse_limits(stored, "the journal's copy of " + rc.limits_path)
+                    : rig::load_limits(rc.limits_path);
     rc.policy = rig::table_policy_from_string(
         !a.table_policy.empty() ? a.table_policy : meta_or(journal, "rig.table_policy", "refuse"));
   } catch (const std::invalid_argument& e) {
@@ -217,11 +240,7 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
   journal.set_meta("rig.table_policy", std::string(rig::to_string(rc.policy)));
   journal.set_meta("rig.time_scale", std::to_string(scale));
   journal.set_meta("rig.limits_toml", rig::format_limits(rc.limits));
-  if (!a.seed_from.empty() && !run.resuming) {
-    run.initial_genomes =
-        best_of(a.seed_from, static_cast<std::size_t>(p.evolution.ga.population), p);
-    journal.set_meta("rig.seed_from", a.seed_from);
-  }
+  if (!a.seed_from.empty() && !run.resuming) journal.set_meta("rig.seed_from", a.seed_from);
   return std::make_unique<rig::RigEvaluator>(
       rc, &journal, [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
 }
@@ -278,6 +297,22 @@ int drive_run(PreparedRun& run, evolve::Evaluator& evaluator, int batch) {
   std::printf("run finished: %lld evaluations in %s\n",
               static_cast<long long>(journal.evaluations()), journal.path().c_str());
   for (const auto& f : files) std::printf("  %s\n", f.c_str());
+  if (run.rig) {
+    // A stand run that measured nothing is no result: say so, and exit non-zero.
+    std::size_t scored = 0, refused = 0;
+    std::string first_refusal;
+    for (const evolve::TrialRecord& t : journal.trials()) {
+      if (t.outcome == "scored") ++scored;
+      if (t.outcome == "refused") {
+        if (refused++ == 0) first_refusal = t.reason;
+      }
+    }
+    if (scored == 0) {
+      std::fprintf(stderr, "orni: no trial was scored: %zu tables refused%s%s\n", refused,
+                   refused > 0 ? ", the first: " : "", first_refusal.c_str());
+      return 4;
+    }
+  }
   return 0;
 }
 

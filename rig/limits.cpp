@@ -150,6 +150,10 @@ fw::Config Limits::apply_to(fw::Config base) const {
   return base;
 }
 
+namespace {
+Limits limits_from(const toml::table& doc, const std::string& path);
+}  // namespace
+
 Limits load_limits(const std::string& path) {
   // Looked at before it is opened: a FIFO or a device would block the read, or never end.
   struct stat st {};
@@ -163,6 +167,24 @@ Limits load_limits(const std::string& path) {
     msg << "line " << e.source().begin.line << ": " << e.description();
     bad(path, msg.str());
   }
+  return limits_from(doc, path);
+}
+
+Limits parse_limits(const std::string& text, const std::string& name) {
+  toml::table doc;
+  try {
+    doc = toml::parse(text, name);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream msg;
+    msg << "line " << e.source().begin.line << ": " << e.description();
+    bad(name, msg.str());
+  }
+  return limits_from(doc, name);
+}
+
+namespace {
+
+Limits limits_from(const toml::table& doc, const std::string& path) {
   Limits l;
   only_keys(doc, {"rig", "channel", "loadcell"}, path, "");
   const toml::table* rig = doc.get_as<toml::table>("rig");
@@ -237,6 +259,8 @@ Limits load_limits(const std::string& path) {
   }
   return l;
 }
+
+}  // namespace
 
 std::string format_limits(const Limits& l) {
   std::ostringstream o;

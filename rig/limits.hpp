@@ -74,6 +74,9 @@ struct Limits {
 // number, inside its range: margin_us 0..2000, speed_fraction (0, 1], measured speed 0..1e7,
 // mass_g 0.001..1e6), a limit the firmware would refuse, a CRC that does not match the values.
 Limits load_limits(const std::string& path);
+// The same checks on TOML text (a journal's stored copy of the limits file); `name` stands for
+// the file in messages.
+Limits parse_limits(const std::string& text, const std::string& name);
 // TOML text of a limits file (with its CRC). Every string value is written by toml++'s own
 // serializer, so whatever it holds (quotes, newlines, backslashes, brackets, any Unicode) reads
 // back as exactly that string and never as more keys or tables; a string that is not UTF-8

@@ -117,7 +117,7 @@ TEST_F(Cli, BadGenomeFilesAreNamedWithWhatIsWrong) {
   write("short.json", "{\"genes\": [0.1, 0.2]}");
   expect_usage_error("simulate --genome " + path("short.json"), "2 genes, pattern needs 7");
   write("range.json", "{\"genes\": [0, 0, 0, 1.5, 0, 0, 0]}");
-  expect_usage_error("simulate --genome " + path("range.json"), "gene 3 is 1.5");
+  expect_usage_error("simulate --preset cable-sine --genome " + path("range.json"), "gene 3 is 1.5");
   write("text.json", "{\"genes\": [0, 0, \"x\", 0, 0, 0, 0]}");
   expect_usage_error("simulate --genome " + path("text.json"), "gene 2 is not a number");
   write("kind.json", "{\"pattern\": \"bezier\", \"genes\": [0, 0, 0, 0, 0, 0, 0]}");
@@ -807,5 +807,59 @@ TEST_F(Cli, AResumeNeverFollowsAJournalsNetworkLinkAndShowsTheLinkItUses) {
                             "@1000000 (stored in the journal)\n",
                         0),
             0u)
+      << r.err;
+}
+
+// The stand journeys that broke at the seam (docs/rig.md): `--resume DIR/run.db --link X` was
+// refused as needing --backend rig; a resume from another directory failed on the journal's
+// relative limits path although the journal holds the file's content; a seeding that failed on
+// a pattern mismatch left a run.db with the wrong config behind.
+TEST_F(Cli, RigResumeTakesLinkAndStoredLimitsAndAFailedSeedingLeavesNoJournal) {
+  Result r = run("evolve --population 4 --generations 1 --set flight.duration_s=0.05 --threads 1"
+                 " --out " + path("run"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string db = path("run/run.db");
+  {
+    auto j = orni::evolve::Journal::open(db);
+    j.set_meta("backend", "rig");
+    j.set_meta("rig.link", "serial:" + path("gone-tty") + "@1000000");
+    j.set_meta("rig.limits", "limits-beside-the-run.toml");  // relative: not in this directory
+    j.set_meta("rig.limits_toml", orni::rig::format_limits(limits_for(1)));
+  }
+  // --link on resume is taken, and said first; the limits come from the journal's copy.
+  const std::string tty = "serial:" + path("other-tty") + "@1000000";
+  r = run("--bounded-by-timeout evolve --resume " + db + " --link " + tty);
+  EXPECT_EQ(r.err.rfind("orni: rig link " + tty + " (from --link)\n", 0), 0u) << r.err;
+  EXPECT_EQ(r.err.find("need --backend rig"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("limits-beside-the-run.toml: "), std::string::npos) << r.err;
+  // A simulation run's journal takes no rig flags on resume.
+  Result s = run("evolve --population 4 --generations 1 --set flight.duration_s=0.05 --threads 1"
+                 " --out " + path("sim"));
+  ASSERT_EQ(s.status, 0) << s.err;
+  expect_usage_error("evolve --resume " + path("sim/run.db") + " --link " + tty,
+                     "is a simulation run: --link");
+  // Seeding a cable-Bezier stand run from a direct-sine run: refused, and no journal is left.
+  orni::rig::save_limits(path("l.toml"), limits_for(1));
+  expect_usage_error("evolve --backend rig --preset cable-bezier --link " + tty + " --limits " +
+                         path("l.toml") + " --seed-from " + path("sim/run.db") + " --out " +
+                         path("seeded"),
+                     "evolved sine patterns, this run needs bezier");
+  EXPECT_FALSE(fs::exists(path("seeded/run.db")));
+}
+
+// A stand run in which every table was refused measured nothing: one line, exit 4 (it used to
+// say "run finished" with best 0 and exit 0).
+TEST_F(Cli, ARigRunWhoseEveryTableWasRefusedExitsNonZero) {
+  RigSimProcess rig(dir_, "--rig rig.id=1");
+  // Limits 1490..1510 us: no random direct-sine pattern's table fits them.
+  orni::rig::Limits l = limits_for(1);
+  for (auto& c : l.channel) c.limits = {1490, 1510, 1500, 4000};
+  orni::rig::save_limits(path("narrow.toml"), l);
+  const Result r = run("evolve --backend rig --link " + rig.link() + " --limits " +
+                       path("narrow.toml") + " --table-policy refuse --population 4"
+                       " --generations 1 --time-scale 4 --out " + path("refused"));
+  EXPECT_EQ(r.status, 4) << r.err;
+  EXPECT_NE(r.err.find("orni: no trial was scored: 4 tables refused, the first: "),
+            std::string::npos)
       << r.err;
 }
