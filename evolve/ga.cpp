@@ -3,7 +3,8 @@
 // replace the bottom replaced_fraction; the rest survive unchanged. Two-point crossover at
 // crossover_rate (two distinct interior cut points, so every crossover exchanges a non-empty
 // proper section), additive low-end-weighted exponential mutations, on average
-// mutations_per_genome per offspring genome, genes clamped to [-1, 1].
+// mutations_per_genome per offspring genome, genes then clamped to [-gene_limit, gene_limit]
+// (the cable models' +-1; the direct model's genes are not clamped).
 //
 // Everything is a pure function of (config, evaluated generation, seed): the random stream of
 // generation g -> g + 1 is Rng(seed, g + 1) (generation 0 uses stream 0), so a run resumed from
@@ -113,12 +114,14 @@ std::vector<int> mating_list(int n_parents, int n_replaced, Rng& rng) {
   return list;
 }
 
-// Mutates every gene independently with probability p (see the draw order at the top).
+// Mutates every gene independently with probability p (see the draw order at the top): an
+// additive step of random sign, then the gene limit (a no-op for kNoGeneLimit).
 void mutate(const GaConfig& config, double p, Genome& genome, Rng& rng) {
+  const double limit = config.gene_limit;
   for (double& g : genome.genes) {
     if (!rng.chance(p)) continue;
     const double sign = rng.chance(0.5) ? 1.0 : -1.0;
-    g = std::clamp(g + sign * mutation_magnitude(config, rng), kGeneMin, kGeneMax);
+    g = std::clamp(g + sign * mutation_magnitude(config, rng), -limit, limit);
   }
 }
 
@@ -176,6 +179,9 @@ void validate(const GaConfig& config) {
                                 num(config.mutations_per_genome) + ", must be finite and >= 0");
   check_positive("mutation_range", config.mutation_range);
   check_positive("mutation_scale", config.mutation_scale);
+  if (!valid_gene_limit(config.gene_limit))
+    throw std::invalid_argument("GA config: gene_limit is " + num(config.gene_limit) +
+                                ", must be >= 1 (or infinite: no limit)");
 }
 
 std::pair<std::size_t, std::size_t> crossover_cuts(std::size_t genes, Rng& rng) {

@@ -20,11 +20,16 @@ struct GaConfig {
   double mutations_per_genome = 1.0;  // mean number of mutated genes per offspring
   double mutation_range = 2.0;        // largest additive mutation (gene units)
   double mutation_scale = 0.2;        // exponential scale, as a fraction of mutation_range
+  // Offspring genes are clamped to [-gene_limit, gene_limit] after mutation: 1 for the cable
+  // models ("the gene range was limited to +-1", paper 2.2.2), kNoGeneLimit for the direct
+  // model (not clamped: a gene may leave [-1, 1]; the decoder reflects it back, see
+  // evolve/pattern.hpp). >= 1; must agree with PatternRanges::gene_limit (the presets set both).
+  double gene_limit = 1.0;
   bool reevaluate_survivors = false;  // for noisy evaluators
 };
 
 // Throws std::invalid_argument with a one-line reason for an inconsistent config (population
-// < 2, fractions outside [0,1] or summing over 1, odd offspring count, ...).
+// < 2, fractions outside [0,1] or summing over 1, odd offspring count, gene_limit < 1, ...).
 void validate(const GaConfig& config);
 
 // Generation 0: `population` genomes of `genes` uniform genes in [-1, 1], ids first_id...

@@ -17,7 +17,11 @@ std::string format_gene(double value) {
 
 }  // namespace
 
-std::string validate(const Genome& genome, std::size_t expected) {
+bool valid_gene_limit(double limit) {
+  return limit >= kGeneMax;  // false for NaN; true for kNoGeneLimit
+}
+
+std::string validate(const Genome& genome, std::size_t expected, double limit) {
   const std::size_t n = genome.genes.size();
   if (n != expected) {
     return "genome has " + std::to_string(n) + (n == 1 ? " gene" : " genes") + ", pattern needs " +
@@ -26,9 +30,9 @@ std::string validate(const Genome& genome, std::size_t expected) {
   for (std::size_t i = 0; i < n; ++i) {
     const double g = genome.genes[i];
     if (!std::isfinite(g)) return "gene " + std::to_string(i) + " is not finite";
-    if (g < kGeneMin || g > kGeneMax) {
+    if (g < -limit || g > limit) {
       return "gene " + std::to_string(i) + " is " + format_gene(g) + ", outside [" +
-             format_gene(kGeneMin) + ", " + format_gene(kGeneMax) + "]";
+             format_gene(-limit) + ", " + format_gene(limit) + "]";
     }
   }
   return "";

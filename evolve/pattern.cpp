@@ -66,8 +66,22 @@ std::size_t gene_count(PatternKind kind) {
   return kind == PatternKind::sine ? kSineGenes : kBezierGenes;
 }
 
+double reflect_gene(double g) {
+  if (g >= -1.0 && g <= 1.0) return g;
+  double r = std::fmod(g + 1.0, 4.0);  // in (-4, 4)
+  if (r < 0.0) r += 4.0;               // in [0, 4]
+  return r <= 2.0 ? r - 1.0 : 3.0 - r;
+}
+
+double wrap_gene(double g) {
+  if (g >= -1.0 && g <= 1.0) return g;
+  return std::remainder(g, 2.0);  // g - 2 n, n the nearest integer to g / 2: exact
+}
+
 Pattern Pattern::decode(PatternKind kind, const Genome& genome, const PatternRanges& ranges) {
-  if (const std::string why = validate(genome, gene_count(kind)); !why.empty()) {
+  if (!valid_gene_limit(ranges.gene_limit))
+    throw std::invalid_argument("pattern ranges: gene_limit must be >= 1 (or no limit)");
+  if (const std::string why = validate(genome, gene_count(kind), ranges.gene_limit); !why.empty()) {
     throw std::invalid_argument(why);
   }
   check_ranges(kind, ranges);
@@ -76,27 +90,27 @@ Pattern Pattern::decode(PatternKind kind, const Genome& genome, const PatternRan
   p.kind_ = kind;
 
   if (kind == PatternKind::sine) {
-    // genes[2c]   -> amplitude A_c = amplitude_max * s(g), in [0, amplitude_max].
-    // genes[2c+1] -> phase phi_c = pi * g, in [-pi, pi] rad.
-    // genes[6]    -> frequency f = freq_min + s(g) * (freq_max - freq_min); period = 1 / f.
+    // genes[2c]   -> amplitude A_c = amplitude_max * s(reflect(g)), in [0, amplitude_max].
+    // genes[2c+1] -> phase phi_c = pi * wrap(g), in [-pi, pi] rad.
+    // genes[6]    -> frequency f = freq_min + s(reflect(g)) * (freq_max - freq_min); period 1/f.
     for (std::size_t c = 0; c < kChannels; ++c) {
-      p.amplitude_[c] = ranges.amplitude_max * unit(g[2 * c]);
-      p.phase_rad_[c] = std::numbers::pi * g[2 * c + 1];
+      p.amplitude_[c] = ranges.amplitude_max * unit(reflect_gene(g[2 * c]));
+      p.phase_rad_[c] = std::numbers::pi * wrap_gene(g[2 * c + 1]);
     }
-    const double f =
-        ranges.freq_min_hz + unit(g[2 * kChannels]) * (ranges.freq_max_hz - ranges.freq_min_hz);
+    const double f = ranges.freq_min_hz + unit(reflect_gene(g[2 * kChannels])) *
+                                              (ranges.freq_max_hz - ranges.freq_min_hz);
     p.period_s_ = 1.0 / f;
     return p;
   }
 
-  // bezier: genes[10c + k] -> raw control point q_k = velocity_max * g (k = 0..9).
-  //         genes[30]      -> period T = period_min + s(g) * (period_max - period_min).
-  p.period_s_ = ranges.period_min_s +
-                unit(g[kBezierPoints * kChannels]) * (ranges.period_max_s - ranges.period_min_s);
+  // bezier: genes[10c + k] -> raw control point q_k = velocity_max * reflect(g) (k = 0..9).
+  //         genes[30]      -> period T = period_min + s(reflect(g)) * (period_max - period_min).
+  p.period_s_ = ranges.period_min_s + unit(reflect_gene(g[kBezierPoints * kChannels])) *
+                                          (ranges.period_max_s - ranges.period_min_s);
   for (std::size_t c = 0; c < kChannels; ++c) {
     std::array<double, kBezierPoints> q{};
     for (std::size_t k = 0; k < kBezierPoints; ++k) {
-      q[k] = ranges.velocity_max * g[kBezierPoints * c + k];
+      q[k] = ranges.velocity_max * reflect_gene(g[kBezierPoints * c + k]);
     }
     // Closure, so the repeated curve is continuous in value and slope at the period boundary:
     // B(0) = B(1) needs p0 = p9, B'(0) = B'(1) needs p1 - p0 = p9 - p8. Take p0 = p9 = mean of

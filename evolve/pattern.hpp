@@ -26,8 +26,16 @@ std::string_view to_string(PatternKind kind);
 // Throws std::invalid_argument naming the bad value.
 PatternKind pattern_kind_from_string(std::string_view name);
 
-// Physical ranges the genes are scaled to. Documented in docs/simulation.md.
+// Physical ranges the genes are scaled to, and the genes' own limit. Documented in
+// docs/simulation.md.
 struct PatternRanges {
+  // Genes decode() accepts: finite and within [-gene_limit, gene_limit]. 1 (the default) for
+  // the cable models, whose genes the paper limits to +-1; kNoGeneLimit for the direct model,
+  // whose genes it does not limit. Must agree with the GA's GaConfig::gene_limit (the presets
+  // set both). Whatever the limit, every decoded value stays in the ranges below: a gene
+  // outside [-1, 1] decodes as its reflection into [-1, 1] (phase genes: its wrap, the phase
+  // being an angle); see decode().
+  double gene_limit = 1.0;
   // sine: v_c(t) = A_c sin(2 pi f t + phi_c)
   double amplitude_max = 20.0;  // A_c in [0, amplitude_max], channel unit
   double freq_min_hz = 0.25;    // f in [freq_min_hz, freq_max_hz]
@@ -41,11 +49,28 @@ struct PatternRanges {
 // Genes a pattern needs: sine 3*2 + 1 = 7, bezier 3*10 + 1 = 31.
 std::size_t gene_count(PatternKind kind);
 
+// How decode() reads a gene outside [-1, 1] (both the identity inside it, bit for bit):
+// reflect_gene mirrors it into [-1, 1] at the bounds (a triangle wave of period 4), for
+// amplitude, frequency, period and control-point genes; wrap_gene shifts it by whole turns,
+// g - 2 round(g / 2), for phase genes. Anything that reads genes linearly (as A = amax (g+1)/2)
+// must apply these first.
+double reflect_gene(double g);
+double wrap_gene(double g);
+
 // A decoded pattern, in physical units. Cheap to copy; evaluation is allocation-free.
 class Pattern {
  public:
-  // Throws std::invalid_argument with a one-line reason for a wrong gene count or a gene that
-  // is not finite or outside [-1, 1].
+  // Throws std::invalid_argument with a one-line reason for a wrong gene count, a gene that is
+  // not finite or outside [-ranges.gene_limit, ranges.gene_limit], or unusable ranges.
+  //
+  // Genes inside [-1, 1] decode linearly (below, and docs/simulation.md). Any other finite gene
+  // (the direct model's genes are not limited) decodes as reflect(g), its mirror image into
+  // [-1, 1] at the bounds (a triangle wave of period 4: reflect(1.5) = 0.5, reflect(-1.5) =
+  // -0.5, reflect(3.2) = -0.8), except a phase gene, which decodes as wrap(g) = g - 2 round(g/2)
+  // (phi = pi g is an angle: pi * 1.5 is -pi/2). So every decoded amplitude, frequency, period
+  // and control point stays in its preset range, the map is continuous (a small mutation is a
+  // small change), every gene value counts (no flat region where mutations do nothing, as
+  // clamping in the decoder would make), and genomes inside [-1, 1] decode exactly as before.
   static Pattern decode(PatternKind kind, const Genome& genome, const PatternRanges& ranges);
 
   PatternKind kind() const { return kind_; }

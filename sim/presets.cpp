@@ -179,6 +179,7 @@ Preset direct_sine() {
   p.flight.dt_s = 0.002;
   p.evolution.ga.population = 100;
   p.evolution.ga.mutation_range = 2.0;
+  p.evolution.ga.gene_limit = p.ranges.gene_limit = evolve::kNoGeneLimit;  // paper 2.2.2
   p.evolution.generations = 200;
   // Demonstration: 1.2 Hz flapping at 5 rad/s peak starting mid-downstroke (phase -pi/2), no
   // sweep, pitch 4 rad/s in phase so the wing is flat on the downstroke and turned on the

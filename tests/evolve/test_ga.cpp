@@ -177,6 +177,11 @@ TEST(GaValidate, AcceptsTheDefaultsAndSmallConsistentConfigs) {
   EXPECT_NO_THROW(validate(small_config(10, 0.2, 0.4)));
   EXPECT_NO_THROW(validate(small_config(2, 1.0, 0.0)));  // no offspring: everyone survives
   EXPECT_NO_THROW(validate(small_config(4, 0.5, 0.5)));
+  GaConfig direct;
+  direct.gene_limit = kNoGeneLimit;  // the direct model's genes are not limited
+  EXPECT_NO_THROW(validate(direct));
+  direct.gene_limit = 3.0;
+  EXPECT_NO_THROW(validate(direct));
 }
 
 TEST(GaValidate, RejectsBadConfigsNamingTheField) {
@@ -222,6 +227,10 @@ TEST(GaValidate, RejectsBadConfigsNamingTheField) {
       {[nan](GaConfig& c) { c.mutation_range = nan; }, "mutation_range"},
       {[](GaConfig& c) { c.mutation_scale = 0; }, "mutation_scale"},
       {[inf](GaConfig& c) { c.mutation_scale = inf; }, "mutation_scale"},
+      {[](GaConfig& c) { c.gene_limit = 0.5; }, "gene_limit"},
+      {[](GaConfig& c) { c.gene_limit = 0; }, "gene_limit"},
+      {[inf](GaConfig& c) { c.gene_limit = -inf; }, "gene_limit"},
+      {[nan](GaConfig& c) { c.gene_limit = nan; }, "gene_limit"},
   };
   for (std::size_t i = 0; i < cases.size(); ++i) {
     GaConfig c;
@@ -804,8 +813,8 @@ TEST(Mutation, MagnitudeIsTruncatedExponentialLowEndWeighted) {
   EXPECT_LE(max, 2.0);
 }
 
-TEST(Mutation, GenesAreClampedToTheGeneRange) {
-  GaConfig c = small_config(10, 0.4, 0.4);
+TEST(Mutation, GenesAreClampedToTheGeneLimit) {
+  GaConfig c = small_config(10, 0.4, 0.4);  // gene_limit 1: the cable models' rule
   c.mutations_per_genome = 7;               // every gene of every offspring mutates
   c.mutation_range = 2;
   int at_bound = 0;
@@ -831,47 +840,153 @@ TEST(Mutation, GenesAreClampedToTheGeneRange) {
   EXPECT_GT(at_bound, 100);
 }
 
+// The paper's rule (2.2.2): "Mutations were additively applied at an average rate of one per
+// genome with a low end weighted exponential range between 0 and +-2 for the directly actuated
+// models, and 0 and +-1 for the cable actuated models (for which the gene range was limited to
+// +-1 ...)". Checked on what next_generation actually does to genes: the step each mutated gene
+// takes, per model.
+struct Steps {
+  std::vector<double> magnitudes;  // |child - parent| of every mutated gene
+  long positive = 0;
+  long genomes = 0;
+  long outside_unit = 0;  // child genes outside [-1, 1]
+  double largest_gene = 0;
+};
+
+// Parents' genes all `start`, so that (for a cable model starting at 0) no step is clamped.
+Steps mutation_steps(const GaConfig& c, std::size_t genes, double start, int seeds) {
+  Steps st;
+  for (int seed = 0; seed < seeds; ++seed) {
+    std::vector<Individual> gen(static_cast<std::size_t>(c.population));
+    for (int s = 0; s < c.population; ++s) {
+      gen[s].id = s;
+      gen[s].slot = s;
+      gen[s].genome.genes.assign(genes, start);
+      gen[s].result = ok_result(s);
+    }
+    const auto next = next_generation(c, gen, static_cast<std::uint64_t>(seed), c.population);
+    for (int s = 60; s < 100; ++s) {
+      EXPECT_EQ(next[s].origin, Origin::copy);
+      ++st.genomes;
+      for (double g : next[s].genome.genes) {
+        st.largest_gene = std::max(st.largest_gene, std::abs(g));
+        if (g < -1.0 || g > 1.0) ++st.outside_unit;
+        if (g == start) continue;
+        st.magnitudes.push_back(std::abs(g - start));
+        if (g > start) ++st.positive;
+      }
+    }
+  }
+  std::sort(st.magnitudes.begin(), st.magnitudes.end());
+  return st;
+}
+
+// The empirical distribution of the steps against the truncated exponential on [0, R] with
+// scale 0.2 R: by the Dvoretzky-Kiefer-Wolfowitz inequality, P(sup |F_n - F| > eps) <=
+// 2 exp(-2 n eps^2), so eps = sqrt(ln(2 / 1e-6) / (2 n)) is exceeded once in a million.
+void expect_truncated_exponential(const std::vector<double>& sorted, double range) {
+  const double n = static_cast<double>(sorted.size());
+  const double eps = std::sqrt(std::log(2.0 / 1e-6) / (2.0 * n));
+  for (double frac : {0.01, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9}) {
+    const double x = frac * range;
+    const double empirical =
+        static_cast<double>(std::lower_bound(sorted.begin(), sorted.end(), x) - sorted.begin()) / n;
+    EXPECT_NEAR(empirical, truncated_exponential_cdf(x, range, 0.2 * range), eps)
+        << "R " << range << " at " << x;
+  }
+  EXPECT_GT(sorted.front(), 0.0);
+  EXPECT_LE(sorted.back(), range * (1 + 1e-15));
+  EXPECT_GT(sorted.back(), 0.8 * range);  // "occasional large mutations"
+}
+
+TEST(Mutation, DirectModelStepsAreZeroToTwoAdditiveAndNotClamped) {
+  GaConfig c;  // the direct-sine preset's GA: range 2, genes not limited
+  c.crossover_rate = 0;
+  c.gene_limit = kNoGeneLimit;
+  // From 0.9, half the steps (the positive ones over 0.1) leave [-1, 1]: none is clamped.
+  const Steps st = mutation_steps(c, 7, 0.9, 500);
+  ASSERT_EQ(st.genomes, 20000);
+  const double n = static_cast<double>(st.magnitudes.size());
+  // Mutated genes per genome: binomial(7, 1/7) per genome, mean 1, variance 6/7: 4 sigma.
+  EXPECT_NEAR(n / static_cast<double>(st.genomes), 1.0,
+              4 * std::sqrt(6.0 / 7.0 / static_cast<double>(st.genomes)));
+  EXPECT_NEAR(static_cast<double>(st.positive) / n, 0.5, 4 * std::sqrt(0.25 / n));
+  expect_truncated_exponential(st.magnitudes, 2.0);
+  EXPECT_GT(st.outside_unit, 1000);
+  EXPECT_GT(st.largest_gene, 2.5);  // 0.9 + a step close to 2
+  EXPECT_LE(st.largest_gene, 2.9 + 1e-12);
+}
+
+TEST(Mutation, CableModelStepsAreZeroToOneAdditiveAndGenesStayInsideOne) {
+  GaConfig c;  // the cable presets' GA: range 1, genes limited to [-1, 1]
+  c.crossover_rate = 0;
+  c.mutation_range = 1;
+  c.gene_limit = 1;
+  {  // From 0 no step of at most 1 reaches past the limit: the rule itself.
+    const Steps st = mutation_steps(c, 31, 0.0, 500);
+    const double n = static_cast<double>(st.magnitudes.size());
+    EXPECT_NEAR(n / static_cast<double>(st.genomes), 1.0,
+                4 * std::sqrt(30.0 / 31.0 / static_cast<double>(st.genomes)));
+    EXPECT_NEAR(static_cast<double>(st.positive) / n, 0.5, 4 * std::sqrt(0.25 / n));
+    expect_truncated_exponential(st.magnitudes, 1.0);
+    EXPECT_EQ(st.outside_unit, 0);
+  }
+  {  // From 0.9 the limit clamps: genes end on it, never past it.
+    const Steps st = mutation_steps(c, 7, 0.9, 200);
+    EXPECT_EQ(st.outside_unit, 0);
+    EXPECT_EQ(st.largest_gene, 1.0);
+  }
+}
+
 // ---------------------------------------------------------------- the order of random draws
 
 // Replays next_generation's documented draw order with a bare Rng(seed, g + 1).
 TEST(DrawOrder, MatchesTheDocumentedSequence) {
-  GaConfig c = small_config(4, 0.5, 0.5);  // 2 parents, 2 offspring, 2 survivors
-  c.crossover_rate = 1;
-  c.mutations_per_genome = 5;  // p = 1: every gene mutates
-  constexpr std::size_t kGenes = 5;
-  for (std::uint64_t seed = 0; seed < 30; ++seed) {
-    auto gen = initial_population(c, kGenes, seed, 0);
-    for (auto& ind : gen) {
-      ind.generation = 3;
-      ind.result = ok_result(ind.slot);  // slot 3 best
-    }
-    const auto next = next_generation(c, gen, seed, 50);
-    Rng r(seed, 4);
-    int perm[2] = {0, 1};
-    std::swap(perm[1], perm[r.below(2)]);
-    ASSERT_TRUE(r.chance(c.crossover_rate));
-    // Two distinct interior cut points: x on 1..n-1, y on the n-2 others.
-    const auto x = static_cast<std::size_t>(1 + r.below(kGenes - 1));
-    auto y = static_cast<std::size_t>(1 + r.below(kGenes - 2));
-    if (y >= x) ++y;
-    const std::size_t i = std::min(x, y), j = std::max(x, y);
-    const Individual& a = gen[3 - perm[0]];  // rank 0 is slot 3
-    const Individual& b = gen[3 - perm[1]];
-    std::vector<double> c1 = a.genome.genes, c2 = b.genome.genes;
-    for (std::size_t k = i; k < j; ++k) std::swap(c1[k], c2[k]);
-    for (auto* child : {&c1, &c2})
-      for (double& g : *child) {
-        ASSERT_TRUE(r.chance(1.0));
-        const double sign = r.chance(0.5) ? 1.0 : -1.0;
-        g = std::clamp(g + sign * mutation_magnitude(c, r), -1.0, 1.0);
+  // Cable models (genes clamped to [-1, 1]) and the direct model (not clamped).
+  for (const double limit : {1.0, kNoGeneLimit}) {
+    GaConfig c = small_config(4, 0.5, 0.5);  // 2 parents, 2 offspring, 2 survivors
+    c.crossover_rate = 1;
+    c.mutations_per_genome = 5;  // p = 1: every gene mutates
+    c.gene_limit = limit;
+    constexpr std::size_t kGenes = 5;
+    bool left_unit = false;
+    for (std::uint64_t seed = 0; seed < 30; ++seed) {
+      auto gen = initial_population(c, kGenes, seed, 0);
+      for (auto& ind : gen) {
+        ind.generation = 3;
+        ind.result = ok_result(ind.slot);  // slot 3 best
       }
-    EXPECT_EQ(next[0].parent_a, gen[3].id);
-    EXPECT_EQ(next[1].parent_a, gen[2].id);
-    EXPECT_EQ(next[2].parent_a, a.id);
-    EXPECT_EQ(next[2].parent_b, b.id);
-    EXPECT_EQ(next[2].genome.genes, c1) << "seed " << seed;
-    EXPECT_EQ(next[3].genome.genes, c2) << "seed " << seed;
-    EXPECT_EQ(next[3].generation, 4);
+      const auto next = next_generation(c, gen, seed, 50);
+      Rng r(seed, 4);
+      int perm[2] = {0, 1};
+      std::swap(perm[1], perm[r.below(2)]);
+      ASSERT_TRUE(r.chance(c.crossover_rate));
+      // Two distinct interior cut points: x on 1..n-1, y on the n-2 others.
+      const auto x = static_cast<std::size_t>(1 + r.below(kGenes - 1));
+      auto y = static_cast<std::size_t>(1 + r.below(kGenes - 2));
+      if (y >= x) ++y;
+      const std::size_t i = std::min(x, y), j = std::max(x, y);
+      const Individual& a = gen[3 - perm[0]];  // rank 0 is slot 3
+      const Individual& b = gen[3 - perm[1]];
+      std::vector<double> c1 = a.genome.genes, c2 = b.genome.genes;
+      for (std::size_t k = i; k < j; ++k) std::swap(c1[k], c2[k]);
+      for (auto* child : {&c1, &c2})
+        for (double& g : *child) {
+          ASSERT_TRUE(r.chance(1.0));
+          const double sign = r.chance(0.5) ? 1.0 : -1.0;
+          g += sign * mutation_magnitude(c, r);
+          if (limit == 1.0) g = std::clamp(g, -1.0, 1.0);
+          left_unit = left_unit || g < -1.0 || g > 1.0;
+        }
+      EXPECT_EQ(next[0].parent_a, gen[3].id);
+      EXPECT_EQ(next[1].parent_a, gen[2].id);
+      EXPECT_EQ(next[2].parent_a, a.id);
+      EXPECT_EQ(next[2].parent_b, b.id);
+      EXPECT_EQ(next[2].genome.genes, c1) << "seed " << seed;
+      EXPECT_EQ(next[3].genome.genes, c2) << "seed " << seed;
+      EXPECT_EQ(next[3].generation, 4);
+    }
+    EXPECT_EQ(left_unit, limit != 1.0) << "limit " << limit;
   }
 }
 

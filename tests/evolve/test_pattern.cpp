@@ -107,6 +107,32 @@ TEST(PatternDecode, RejectsBadGenomes) {
   EXPECT_EQ(decode_error(PatternKind::bezier, b), "");
 }
 
+TEST(PatternDecode, RejectsGenesOutsideTheRangesGeneLimit) {
+  // The default (cable models): genes limited to [-1, 1].
+  Genome g{std::vector<double>(7, 0.0)};
+  g.genes[3] = -1.5;
+  EXPECT_EQ(decode_error(PatternKind::sine, g), "gene 3 is -1.5, outside [-1, 1]");
+  // A wider limit is honoured as such.
+  PatternRanges r;
+  r.gene_limit = 2.0;
+  EXPECT_EQ(decode_error(PatternKind::sine, g, r), "");
+  g.genes[3] = 2.25;
+  EXPECT_EQ(decode_error(PatternKind::sine, g, r), "gene 3 is 2.25, outside [-2, 2]");
+  // No limit (the direct model): any finite gene, never a non-finite one.
+  r.gene_limit = kNoGeneLimit;
+  g.genes[3] = -1e300;
+  EXPECT_EQ(decode_error(PatternKind::sine, g, r), "");
+  g.genes[3] = -std::numeric_limits<double>::infinity();
+  EXPECT_EQ(decode_error(PatternKind::sine, g, r), "gene 3 is not finite");
+  // A limit below 1 (generation 0 is uniform in [-1, 1]) or NaN is a bad range.
+  g.genes[3] = 0.0;
+  for (double bad : {0.5, std::numeric_limits<double>::quiet_NaN()}) {
+    r.gene_limit = bad;
+    EXPECT_EQ(decode_error(PatternKind::sine, g, r),
+              "pattern ranges: gene_limit must be >= 1 (or no limit)");
+  }
+}
+
 TEST(PatternDecode, RejectsRangesWithoutAPositivePeriod) {
   PatternRanges r;
   r.freq_min_hz = 0.0;
@@ -204,6 +230,174 @@ TEST(SinePattern, PeriodicInVelocityAndDisplacement) {
           EXPECT_NEAR(d0[c], d1[c], 1e-9);
         }
       }
+    }
+  }
+}
+
+// ---------------------------------------------------------------- genes beyond [-1, 1]
+
+// The decoder's reading of a gene outside [-1, 1], written independently: mirror at +-1 until
+// inside (amplitude, frequency, period and control-point genes) ...
+double mirrored(double g) {
+  while (g > 1.0 || g < -1.0) g = g > 1.0 ? 2.0 - g : -2.0 - g;
+  return g;
+}
+// ... or shift by whole turns (phase genes: pi g is an angle).
+double turned(double g) {
+  while (g > 1.0) g -= 2.0;
+  while (g < -1.0) g += 2.0;
+  return g;
+}
+
+PatternRanges unlimited() {
+  PatternRanges r;
+  r.gene_limit = kNoGeneLimit;
+  return r;
+}
+
+TEST(UnlimitedGenes, ReflectAndWrapByHand) {
+  for (double g : {-1.0, -0.5, -0.0, 0.0, 0.3, 1.0}) {  // the identity inside [-1, 1]
+    EXPECT_EQ(reflect_gene(g), g);
+    EXPECT_EQ(wrap_gene(g), g);
+  }
+  struct Case {
+    double g, reflected, wrapped;
+  };
+  for (const Case& c :
+       {Case{1.5, 0.5, -0.5}, Case{-1.5, -0.5, 0.5}, Case{2.0, 0.0, 0.0}, Case{3.0, -1.0, -1.0},
+        Case{3.25, -0.75, -0.75}, Case{-3.25, 0.75, 0.75}, Case{4.5, 0.5, 0.5}, Case{5.0, 1.0, 1.0},
+        Case{-6.5, 0.5, -0.5}, Case{1e6 + 0.5, 0.5, 0.5}}) {
+    EXPECT_DOUBLE_EQ(reflect_gene(c.g), c.reflected) << c.g;
+    EXPECT_DOUBLE_EQ(wrap_gene(c.g), c.wrapped) << c.g;
+  }
+  for (double g : {1e300, -1e300, std::numeric_limits<double>::max()}) {
+    EXPECT_LE(std::abs(reflect_gene(g)), 1.0) << g;
+    EXPECT_LE(std::abs(wrap_gene(g)), 1.0) << g;
+  }
+}
+
+// Genes in [-1, 1] decode as they always did (the hand-computed tests above), whatever the limit.
+TEST(UnlimitedGenes, InsideTheUnitRangeDecodeExactlyAsWithTheUnitLimit) {
+  std::mt19937 rng(5);
+  for (int i = 0; i < 50; ++i) {
+    const Genome s = random_genome(rng, 7), b = random_genome(rng, 31);
+    const Pattern s1 = Pattern::decode(PatternKind::sine, s, {});
+    const Pattern s2 = Pattern::decode(PatternKind::sine, s, unlimited());
+    EXPECT_EQ(s1.amplitude(), s2.amplitude());
+    EXPECT_EQ(s1.phase_rad(), s2.phase_rad());
+    EXPECT_EQ(s1.period_s(), s2.period_s());
+    const Pattern b1 = Pattern::decode(PatternKind::bezier, b, {});
+    const Pattern b2 = Pattern::decode(PatternKind::bezier, b, unlimited());
+    EXPECT_EQ(b1.control_points(), b2.control_points());
+    EXPECT_EQ(b1.period_s(), b2.period_s());
+  }
+}
+
+TEST(UnlimitedGenes, SineHandComputed) {
+  // amplitude genes 1.5 -> 0.5 -> 15; -1.5 -> -0.5 -> 5; 3.0 -> -1 -> 0.
+  // phase genes 1.5 -> -0.5 -> -pi/2; -1.25 -> 0.75 -> 3 pi/4; 4.5 -> 0.5 -> pi/2.
+  // frequency gene -2.0 -> 0 -> 2.125 Hz (default ranges 0.25..4 Hz).
+  const Pattern p = Pattern::decode(PatternKind::sine,
+                                    Genome{{1.5, 1.5, -1.5, -1.25, 3.0, 4.5, -2.0}}, unlimited());
+  EXPECT_DOUBLE_EQ(p.amplitude()[0], 15.0);
+  EXPECT_DOUBLE_EQ(p.amplitude()[1], 5.0);
+  EXPECT_DOUBLE_EQ(p.amplitude()[2], 0.0);
+  EXPECT_DOUBLE_EQ(p.phase_rad()[0], -kPi / 2);
+  EXPECT_DOUBLE_EQ(p.phase_rad()[1], 3 * kPi / 4);
+  EXPECT_DOUBLE_EQ(p.phase_rad()[2], kPi / 2);
+  EXPECT_DOUBLE_EQ(p.frequency_hz(), 2.125);
+  // The phase is an angle: pi * 1.5 and -pi/2 are the same velocity command.
+  for (double t : {0.0, 0.1, 0.37}) {
+    EXPECT_NEAR(p.velocity(t)[0], 15.0 * std::sin(2 * kPi * 2.125 * t + kPi * 1.5), 1e-12);
+  }
+}
+
+TEST(UnlimitedGenes, AnyFiniteGeneDecodesInsideThePhysicalRanges) {
+  std::mt19937 rng(99);
+  std::uniform_real_distribution<double> wide(-7.0, 7.0);
+  const double big = std::numeric_limits<double>::max();
+  const std::vector<double> extremes = {1.0 + 1e-15, -1.0 - 1e-15, 2.0,   -2.0, 3.0, -3.0,
+                                        1e6 + 0.3,   -1e15,        1e300, -big, big};
+  const PatternRanges r = unlimited();
+  for (int i = 0; i < 300; ++i) {
+    Genome s{std::vector<double>(7)}, b{std::vector<double>(31)};
+    for (double& g : s.genes) g = i < 11 ? extremes[i] : wide(rng);
+    for (double& g : b.genes) g = i < 11 ? extremes[i] : wide(rng);
+    const Pattern ps = Pattern::decode(PatternKind::sine, s, r);
+    for (std::size_t c = 0; c < kChannels; ++c) {
+      EXPECT_GE(ps.amplitude()[c], 0.0);
+      EXPECT_LE(ps.amplitude()[c], r.amplitude_max);
+      EXPECT_GE(ps.phase_rad()[c], -kPi);
+      EXPECT_LE(ps.phase_rad()[c], kPi);
+    }
+    EXPECT_GE(ps.frequency_hz(), r.freq_min_hz * (1 - 1e-15));
+    EXPECT_LE(ps.frequency_hz(), r.freq_max_hz * (1 + 1e-15));
+    EXPECT_TRUE(std::isfinite(ps.velocity(0.3)[0]));
+    const Pattern pb = Pattern::decode(PatternKind::bezier, b, r);
+    EXPECT_GE(pb.period_s(), r.period_min_s);
+    EXPECT_LE(pb.period_s(), r.period_max_s);
+    for (std::size_t c = 0; c < kChannels; ++c)
+      for (std::size_t k = 2; k < 8; ++k) {  // p1, p8 may exceed by the closure, as inside [-1, 1]
+        EXPECT_LE(std::abs(pb.control_points()[c][k]), r.velocity_max);
+      }
+    EXPECT_TRUE(std::isfinite(pb.velocity(0.3)[1]));
+  }
+}
+
+// Every gene decodes as its mirror image into [-1, 1] (its turn, for a phase): checked against
+// the decoding of that image, for moderately large genes where the repeated mirroring of
+// mirrored() is exact.
+TEST(UnlimitedGenes, DecodeAsTheirMirrorImage) {
+  std::mt19937 rng(123);
+  std::uniform_real_distribution<double> wide(-9.0, 9.0);
+  for (int i = 0; i < 200; ++i) {
+    Genome s{std::vector<double>(7)}, image_s{std::vector<double>(7)};
+    for (std::size_t k = 0; k < 7; ++k) {
+      s.genes[k] = wide(rng);
+      image_s.genes[k] = (k % 2 == 1 && k < 6) ? turned(s.genes[k]) : mirrored(s.genes[k]);
+    }
+    const Pattern p = Pattern::decode(PatternKind::sine, s, unlimited());
+    const Pattern q = Pattern::decode(PatternKind::sine, image_s, {});
+    for (std::size_t c = 0; c < kChannels; ++c) {
+      EXPECT_NEAR(p.amplitude()[c], q.amplitude()[c], 1e-12);
+      EXPECT_NEAR(p.phase_rad()[c], q.phase_rad()[c], 1e-12);
+    }
+    EXPECT_NEAR(p.period_s(), q.period_s(), 1e-12);
+
+    Genome b{std::vector<double>(31)}, image_b{std::vector<double>(31)};
+    for (std::size_t k = 0; k < 31; ++k) {
+      b.genes[k] = wide(rng);
+      image_b.genes[k] = mirrored(b.genes[k]);
+    }
+    const Pattern pb = Pattern::decode(PatternKind::bezier, b, unlimited());
+    const Pattern qb = Pattern::decode(PatternKind::bezier, image_b, {});
+    EXPECT_NEAR(pb.period_s(), qb.period_s(), 1e-12);
+    for (std::size_t c = 0; c < kChannels; ++c)
+      for (std::size_t k = 0; k < kBezierPoints; ++k)
+        EXPECT_NEAR(pb.control_points()[c][k], qb.control_points()[c][k], 1e-11);
+  }
+}
+
+// A small step of a gene is a small step of the pattern, across the bounds too (no jump where
+// the mirror folds, no flat region where a mutation would do nothing).
+TEST(UnlimitedGenes, DecodingIsContinuousAndNowhereFlat) {
+  const double h = 1e-6;
+  for (double g0 : {0.999, 1.0, 1.2, 2.9999, 3.0, -1.0, -1.7, -3.0, 5.0}) {
+    for (std::size_t k = 0; k < 7; ++k) {
+      Genome a{std::vector<double>(7, 0.1)}, b = a;
+      a.genes[k] = g0;
+      b.genes[k] = g0 + h;
+      const Pattern pa = Pattern::decode(PatternKind::sine, a, unlimited());
+      const Pattern pb = Pattern::decode(PatternKind::sine, b, unlimited());
+      for (std::size_t c = 0; c < kChannels; ++c) {
+        EXPECT_LT(std::abs(pa.velocity(0.05)[c] - pb.velocity(0.05)[c]), 1e-3)
+            << "gene " << k << " at " << g0;
+      }
+      const std::size_t c = std::min<std::size_t>(k / 2, kChannels - 1);
+      const double moved = k == 6       ? std::abs(pa.period_s() - pb.period_s())
+                           : k % 2 == 0 ? std::abs(pa.amplitude()[c] - pb.amplitude()[c])
+                                        : std::abs(pa.phase_rad()[c] - pb.phase_rad()[c]);
+      EXPECT_GT(moved, 0.0) << "gene " << k << " at " << g0 << " does nothing";
     }
   }
 }
