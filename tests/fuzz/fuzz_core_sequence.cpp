@@ -232,9 +232,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       case 6: {  // load-cell counts near the offsets, or anything
         const std::uint8_t k = in.u8();
         for (int a = 0; a < 3; ++a) {
+          // The offset may be any int32 (a hostile config_set): near it, saturated.
+          const std::int64_t near = std::int64_t{core.active_config().offset_counts[a]} +
+                                    static_cast<std::int8_t>(in.u8());
           rig.counts[a] = (k & 1) ? static_cast<std::int32_t>(in.u32())
-                                  : core.active_config().offset_counts[a] +
-                                        static_cast<std::int8_t>(in.u8());
+                                  : static_cast<std::int32_t>(
+                                        near > INT32_MAX ? INT32_MAX
+                                                         : (near < INT32_MIN ? INT32_MIN : near));
         }
         rig.sample = (k & 2) == 0;
         break;
