@@ -247,13 +247,17 @@ namespace {
 // A genome whose pattern is `f` times the original's (velocities scale linearly with the
 // amplitude genes: sine A = amax (g + 1) / 2, Bezier q = vmax g), for tables the scale policy
 // shrank.
+// Genes beyond [-1, 1] (direct models are not clamped) decode as their mirror image: scaled
+// from that, so the prediction is for the motion the genome really makes.
 evolve::Genome scaled_genome(evolve::PatternKind kind, evolve::Genome g, double f) {
   if (kind == evolve::PatternKind::sine) {
     for (std::size_t c = 0; c < 3 && 2 * c < g.genes.size(); ++c) {
-      g.genes[2 * c] = f * (g.genes[2 * c] + 1) - 1;
+      g.genes[2 * c] = f * (evolve::reflect_gene(g.genes[2 * c]) + 1) - 1;
     }
   } else {
-    for (std::size_t i = 0; i < 30 && i < g.genes.size(); ++i) g.genes[i] *= f;
+    for (std::size_t i = 0; i < 30 && i < g.genes.size(); ++i) {
+      g.genes[i] = f * evolve::reflect_gene(g.genes[i]);
+    }
   }
   return g;
 }
