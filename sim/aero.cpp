@@ -1,5 +1,6 @@
 #include "sim/aero.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
@@ -12,6 +13,45 @@ double mean_signed_square(double p, double q) {
     return std::copysign((p * p + q * q) / 3.0 - aq * aq * aq / (12.0 * ap), p);
   }
   return p * (6.0 * q * q + p * p) / (12.0 * aq);
+}
+
+namespace {
+
+// mean over gamma in [-1, 1] of (u + Q gamma)|u + Q gamma|, Q = |q| >= 0.
+double across_chord(double u, double Q) {
+  if (std::abs(u) >= Q) return std::copysign(u * u + Q * Q / 3.0, u);
+  return u * (3.0 * Q * Q + u * u) / (3.0 * Q);
+}
+
+}  // namespace
+
+double mean_signed_square(double d, double p, double q) {
+  const double Q = std::abs(q);
+  const double lo = std::min(d, d + p), hi = std::max(d, d + p);
+  const double width = hi - lo;
+  if (!(width > 0)) return across_chord(d, Q);
+  // Pieces of [lo, hi] between the breaks at -Q and Q; on each, across_chord is a cubic and
+  // 2-point Gauss-Legendre is exact. Weighted by the piece's share of the interval.
+  double cut[4] = {lo, std::clamp(-Q, lo, hi), std::clamp(Q, lo, hi), hi};
+  constexpr double kNode = 0.57735026918962576451;  // 1/sqrt(3)
+  double sum = 0;
+  for (int k = 0; k < 3; ++k) {
+    const double half = 0.5 * (cut[k + 1] - cut[k]);
+    if (!(half > 0)) continue;
+    const double mid = cut[k] + half;
+    sum += half * (across_chord(mid - kNode * half, Q) + across_chord(mid + kNode * half, Q));
+  }
+  return sum / width;
+}
+
+Vec3 paper_drag_world_N(const AeroSpec& aero, const WingPose& wing, const Vec3& root_vel_mps,
+                        const Vec3& omega_radps) {
+  const double a = omega_radps.dot(wing.span_dir.cross(wing.normal));
+  const double b = omega_radps.dot(wing.chord_dir.cross(wing.normal));
+  const double d = root_vel_mps.dot(wing.normal);
+  const double L = wing.span_m, C = wing.chord_m;
+  const double v2 = mean_signed_square(d, a * L, b * C / 2.0);
+  return (-0.5 * aero.air_density_kg_m3 * aero.drag_coefficient * L * C * v2) * wing.normal;
 }
 
 Vec3 paper_drag_N(const AeroSpec& aero, const WingPose& wing, const Vec3& omega_rel_radps) {

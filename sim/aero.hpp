@@ -24,8 +24,8 @@ struct WingPose {
   Vec3 centre() const { return root + 0.5 * span_m * span_dir; }
 };
 
-// Paper 2.1.1: |F| = 1/2 rho Cd A mean(v_perp^2), v_perp the normal velocity of the wing
-// relative to the body, the force at the wing centre along the normal, against the motion.
+// Paper 2.1.1: |F| = 1/2 rho Cd A mean(v_perp^2), v_perp the normal velocity of the wing, the
+// force at the wing centre along the normal, against the motion.
 // For a wing turning about its root at omega_rel (wing minus body angular velocity),
 // v_perp(s, c) = a s + b c with a = omega.(span x n), b = omega.(chord x n): linear over the
 // wing, so its averages are exact closed forms (see mean_signed_square).
@@ -40,7 +40,24 @@ struct WingPose {
 // with mean(v^2) = (p^2 + q^2)/3. Continuous, and free of cancellation in both branches.
 double mean_signed_square(double p, double q);
 
+// The same mean with an offset: v = d + p*sigma + q*gamma, d the normal velocity of the root
+// (the whole wing translating through still air). v|v| over gamma is a piecewise cubic in
+// u = d + p*sigma (breaks at u = +-|q|), so it is integrated over sigma exactly by 2-point
+// Gauss-Legendre on each piece: no differences of large terms, exact for every d, p, q.
+// Its sign is the sign of mean(v) = d + p/2 (v is symmetric about its mean over the wing and
+// v|v| is odd and increasing), which is why still-air drag never does positive work.
+double mean_signed_square(double d, double p, double q);
+
+// The body-relative reading (aero.frame=body, the paper's words taken literally): the wing
+// turning about its root at omega_rel (wing minus body angular velocity), no translation.
 Vec3 paper_drag_N(const AeroSpec& aero, const WingPose& wing, const Vec3& omega_rel_radps);
+
+// Still air (aero.frame=world, the default): the same formula with the wing's own world-frame
+// motion, v_perp(s, c) = (v_root + omega x (s span + c chord)) . n, v_root the world velocity
+// of the wing's root point and omega the wing's world angular velocity. The body's motion
+// (its climb, fall or spin) then meets the air like the wing's flapping does.
+Vec3 paper_drag_world_N(const AeroSpec& aero, const WingPose& wing, const Vec3& root_vel_mps,
+                        const Vec3& omega_radps);
 
 // Blade element: `strips` equal spanwise strips, each with the velocity of its centre relative
 // to still air (from the wing's centre velocity and angular velocity); the spanwise component

@@ -23,7 +23,6 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
   StepState s;
   s.body_pos_m = Vec3(0, 0, flight.start_height_m);
   ChannelValues last_rate{};
-  double positive_energy_J = 0;
   try {
     for (long step = 0; step < steps; ++step) {
       // The command of a step is the pattern at the start of the step.
@@ -32,6 +31,7 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
       s.aero_force_N = orn.apply(s.command);
       world.step(dt);
       ++m.steps;
+      orn.after_step(dt);
       orn.observe(s);
       ev.outcome = orn.check(flight, ev.reason);
       if (ev.outcome != Outcome::completed) break;
@@ -47,7 +47,6 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
       }
       last_rate = s.actuator_rate;
       m.peak_power_W = std::max(m.peak_power_W, s.power_W);
-      positive_energy_J += std::max(0.0, s.power_W) * dt;
       if (sink) sink->on_step(t + dt, s, orn);
     }
   } catch (const OdeError& e) {
@@ -56,7 +55,16 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
   }
   m.simulated_s = static_cast<double>(m.steps) * dt;
   m.final_height_m = s.body_pos_m.z() - flight.start_height_m;
-  if (m.simulated_s > 0) m.mean_power_W = positive_energy_J / m.simulated_s;
+  const EnergyLedger& e = orn.energy();
+  if (m.simulated_s > 0) m.mean_power_W = e.actuator_positive_J / m.simulated_s;
+  m.actuator_work_J = e.actuator_J;
+  m.actuator_positive_work_J = e.actuator_positive_J;
+  m.aero_work_J = e.aero_J;
+  m.gravity_work_J = e.gravity_J;
+  m.joint_work_J = e.joint_J;
+  m.kinetic_J = e.kinetic_J;
+  m.potential_J = e.potential_J;
+  m.energy_residual_J = e.residual_J();
   ev.fitness = ev.outcome == Outcome::completed ? m.final_height_m : kExplodedFitness;
   return ev;
 }

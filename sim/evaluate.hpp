@@ -21,6 +21,16 @@ struct Metrics {
   double final_height_m = 0;       // above the start
   double simulated_s = 0;          // time flown before the end or the explosion
   long steps = 0;
+  // The energy books of the flight (EnergyLedger, at its last step): kinetic + potential =
+  // actuator + aero + joint + residual.
+  double actuator_work_J = 0;           // net, drive and end stops
+  double actuator_positive_work_J = 0;  // the steps where the actuators drove
+  double aero_work_J = 0;               // <= 0 in still air
+  double gravity_work_J = 0;            // = -potential_J to O(dt)
+  double joint_work_J = 0;              // the passive joints' drift correction
+  double kinetic_J = 0;                 // at the end
+  double potential_J = 0;               // at the end, above the start
+  double energy_residual_J = 0;         // what the books do not explain
 };
 
 struct Evaluation {

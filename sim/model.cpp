@@ -18,6 +18,8 @@ std::string_view to_string(AeroModel a) {
   return a == AeroModel::paper ? "paper" : "blade-element";
 }
 
+std::string_view to_string(AeroFrame a) { return a == AeroFrame::world ? "world" : "body"; }
+
 Actuation actuation_from_string(std::string_view s) {
   if (s == "direct") return Actuation::direct;
   if (s == "cable") return Actuation::cable;
@@ -31,6 +33,13 @@ AeroModel aero_model_from_string(std::string_view s) {
   if (s == "blade-element") return AeroModel::blade_element;
   throw std::invalid_argument("unknown aerodynamics '" + std::string(s) +
                               "' (expected paper or blade-element)");
+}
+
+AeroFrame aero_frame_from_string(std::string_view s) {
+  if (s == "world") return AeroFrame::world;
+  if (s == "body") return AeroFrame::body;
+  throw std::invalid_argument("unknown aerodynamic frame '" + std::string(s) +
+                              "' (expected world or body)");
 }
 
 }  // namespace orni::sim

@@ -18,17 +18,27 @@ namespace orni::sim {
 enum class Actuation { direct, cable, cable_literal };
 
 // How the air acts on the wings.
-//  paper:         flat-plate drag on the whole wing, 1/2 rho Cd A mean(v_perp^2), v_perp
-//                 relative to the body, applied at the wing centre along the wing normal.
-//  blade_element: the wing cut into spanwise strips, each with its own velocity relative to
-//                 still air; flat-plate normal drag, or the robofly lift/drag fits.
+//  paper:         flat-plate drag on the whole wing, 1/2 rho Cd A mean(v_perp^2), applied at
+//                 the wing centre along the wing normal (paper 2.1.1).
+//  blade_element: the wing cut into spanwise strips, each with its own velocity; flat-plate
+//                 normal drag, or the robofly lift/drag fits.
 enum class AeroModel { paper, blade_element };
+
+// Which velocity the air sees (both models).
+//  world: the wing's velocity in the world frame, the air at rest: the machine's own climb,
+//         fall and spin meet the air (the default; "Air is still", BRIEF).
+//  body:  the wing's velocity relative to the body, the paper's words read literally; the
+//         body's motion meets no air, so a climbing machine gains energy from nowhere. Kept
+//         to compare against.
+enum class AeroFrame { world, body };
 
 std::string_view to_string(Actuation a);
 std::string_view to_string(AeroModel a);
+std::string_view to_string(AeroFrame a);
 // Throw std::invalid_argument naming the bad value.
 Actuation actuation_from_string(std::string_view s);
 AeroModel aero_model_from_string(std::string_view s);
+AeroFrame aero_frame_from_string(std::string_view s);
 
 struct BodySpec {
   double length_m = 0.30;  // along x
@@ -73,6 +83,7 @@ struct CableSpec {
 
 struct AeroSpec {
   AeroModel model = AeroModel::paper;
+  AeroFrame frame = AeroFrame::world;
   double air_density_kg_m3 = 1.2;
   double drag_coefficient = 1.28;  // flat plate normal to the flow
   int strips = 8;                  // blade_element only

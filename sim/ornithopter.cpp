@@ -83,6 +83,7 @@ Ornithopter::Ornithopter(World& world, const ModelSpec& spec, const Vec3& positi
     ball_[i] = dJointCreateBall(w, nullptr);
     dJointAttach(ball_[i], body_, wings_[i]);
     dJointSetBallAnchor(ball_[i], root.x(), root.y(), root.z());
+    dJointSetFeedback(ball_[i], &ball_fb_[i]);
   }
 
   switch (spec_.actuation) {
@@ -97,6 +98,53 @@ Ornithopter::Ornithopter(World& world, const ModelSpec& spec, const Vec3& positi
     dJointSetFixed(stand_);
     dJointSetFeedback(stand_, &stand_fb_);
   }
+
+  list_bodies();
+  for (int i = 0; i < kWings; ++i) {
+    add_books(ball_[i], &ball_fb_[i], false);
+    if (spec_.actuation == Actuation::cable_literal) {
+      for (int k = 0; k < 3; ++k) add_books(sliders_[i][k], &slider_fb_[i][k], true);
+      for (int k = 0; k < 6; ++k) add_books(strut_balls_[i][k], &strut_ball_fb_[i][k], false);
+    } else {
+      add_books(motor_[i], &motor_fb_[i], true);
+    }
+  }
+  if (stand_) add_books(stand_, &stand_fb_, false);
+}
+
+void Ornithopter::list_bodies() {
+  auto add = [&](dBodyID b) {
+    const int k = bodies_++;
+    body_list_[k] = b;
+    dMass m;
+    dBodyGetMass(b, &m);
+    mass_kg_[k] = m.mass;
+    inertia_body_[k] << m.I[0], m.I[1], m.I[2], m.I[4], m.I[5], m.I[6], m.I[8], m.I[9], m.I[10];
+    z_start_[k] = dBodyGetPosition(b)[2];
+    total_mass_kg_ += m.mass;
+  };
+  add(body_);
+  for (int i = 0; i < kWings; ++i) {
+    wing_index_[i] = bodies_;
+    add(wings_[i]);
+  }
+  if (spec_.actuation == Actuation::cable_literal) {
+    for (const auto& wing_struts : struts_) {
+      for (dBodyID b : wing_struts) add(b);
+    }
+  }
+}
+
+int Ornithopter::body_index(dBodyID b) const {
+  for (int k = 0; k < bodies_; ++k) {
+    if (body_list_[k] == b) return k;
+  }
+  return -1;  // the world
+}
+
+void Ornithopter::add_books(dJointID j, const dJointFeedback* fb, bool actuator) {
+  book_joint_[book_joints_++] = {j, fb, body_index(dJointGetBody(j, 0)),
+                                 body_index(dJointGetBody(j, 1)), actuator};
 }
 
 void Ornithopter::add_motor(dWorldID w, int i) {
@@ -156,9 +204,11 @@ void Ornithopter::build_cable_literal(dWorldID w) {
       dJointID to_wing = dJointCreateBall(w, nullptr);
       dJointAttach(to_wing, wings_[i], end_wing);
       dJointSetBallAnchor(to_wing, a.x(), a.y(), a.z());
+      dJointSetFeedback(to_wing, &strut_ball_fb_[i][2 * k]);
       dJointID to_base = dJointCreateBall(w, nullptr);
       dJointAttach(to_base, body_, end_base);
       dJointSetBallAnchor(to_base, base.x(), base.y(), base.z());
+      dJointSetFeedback(to_base, &strut_ball_fb_[i][2 * k + 1]);
       strut_balls_[i][2 * k] = to_wing;
       strut_balls_[i][2 * k + 1] = to_base;
 
@@ -254,23 +304,44 @@ WingPose Ornithopter::wing_pose(int i) const {
 Vec3 Ornithopter::add_aero(int i) {
   const WingPose pose = wing_pose(i);
   dBodyID wing = wings_[i];
+  const Vec3 com = vec(dBodyGetPosition(wing));
+  const Vec3 v = vec(dBodyGetLinearVel(wing));
+  const Vec3 w = vec(dBodyGetAngularVel(wing));
+  const bool still_air = spec_.aero.frame == AeroFrame::world;
+  Vec3 force = Vec3::Zero(), torque = Vec3::Zero();
   if (spec_.aero.model == AeroModel::paper) {
-    const Vec3 omega_rel = vec(dBodyGetAngularVel(wing)) - vec(dBodyGetAngularVel(body_));
-    const Vec3 f = paper_drag_N(spec_.aero, pose, omega_rel);
+    const Vec3 f =
+        still_air
+            ? paper_drag_world_N(spec_.aero, pose, v + w.cross(pose.root - com), w)
+            : paper_drag_N(spec_.aero, pose, w - vec(dBodyGetAngularVel(body_)));
     const Vec3 c = pose.centre();
     dBodyAddForceAtPos(wing, f.x(), f.y(), f.z(), c.x(), c.y(), c.z());
-    return f;
+    force = f;
+    torque = (c - com).cross(f);
+  } else {
+    // The wing's velocity field, in still air or relative to the body's (both rigid motions,
+    // so the difference is one too: a velocity at the centre and an angular velocity).
+    Vec3 centre_vel = v, omega = w;
+    if (!still_air) {
+      centre_vel -= point_vel(body_, pose.centre());
+      omega -= vec(dBodyGetAngularVel(body_));
+    }
+    blade_element_forces(spec_.aero, pose, centre_vel, omega, [&](const Vec3& p, const Vec3& f) {
+      dBodyAddForceAtPos(wing, f.x(), f.y(), f.z(), p.x(), p.y(), p.z());
+      force += f;
+      torque += (p - com).cross(f);
+    });
   }
-  Vec3 total = Vec3::Zero();
-  blade_element_forces(spec_.aero, pose, vec(dBodyGetLinearVel(wing)),
-                       vec(dBodyGetAngularVel(wing)), [&](const Vec3& p, const Vec3& f) {
-                         dBodyAddForceAtPos(wing, f.x(), f.y(), f.z(), p.x(), p.y(), p.z());
-                         total += f;
-                       });
-  return total;
+  aero_force_[i] = force;
+  aero_torque_[i] = torque;
+  return force;
 }
 
 Vec3 Ornithopter::apply(const ChannelValues& command) {
+  for (int k = 0; k < bodies_; ++k) {
+    v_before_[k] = vec(dBodyGetLinearVel(body_list_[k]));
+    w_before_[k] = vec(dBodyGetAngularVel(body_list_[k]));
+  }
   switch (spec_.actuation) {
     case Actuation::direct: {
       const DirectSpec& d = spec_.direct;
@@ -316,23 +387,68 @@ Vec3 Ornithopter::apply(const ChannelValues& command) {
   return total;
 }
 
-double Ornithopter::joint_power_W(dJointID j, const dJointFeedback& fb) const {
-  double p = 0;
-  for (int side = 0; side < 2; ++side) {
-    dBodyID b = dJointGetBody(j, side);
-    if (!b) continue;
-    const dReal* f = side == 0 ? fb.f1 : fb.f2;
-    const dReal* t = side == 0 ? fb.t1 : fb.t2;
-    p += vec(f).dot(vec(dBodyGetLinearVel(b))) + vec(t).dot(vec(dBodyGetAngularVel(b)));
+void Ornithopter::after_step(double dt_s) {
+  std::array<Vec3, kMaxBodies> v_mean, w_mean;
+  double gravity_power = 0;
+  for (int k = 0; k < bodies_; ++k) {
+    v_mean[k] = 0.5 * (v_before_[k] + vec(dBodyGetLinearVel(body_list_[k])));
+    w_mean[k] = 0.5 * (w_before_[k] + vec(dBodyGetAngularVel(body_list_[k])));
+    gravity_power -= mass_kg_[k] * spec_.gravity_mps2 * v_mean[k].z();
   }
-  return p;
+  double actuator_power = 0, joint_power = 0;
+  for (int n = 0; n < book_joints_; ++n) {
+    const BookJoint& j = book_joint_[n];
+    double p = 0;
+    if (j.b1 >= 0) p += vec(j.fb->f1).dot(v_mean[j.b1]) + vec(j.fb->t1).dot(w_mean[j.b1]);
+    if (j.b2 >= 0) p += vec(j.fb->f2).dot(v_mean[j.b2]) + vec(j.fb->t2).dot(w_mean[j.b2]);
+    (j.actuator ? actuator_power : joint_power) += p;
+  }
+  double aero_power = 0;
+  for (int i = 0; i < kWings; ++i) {
+    const int k = wing_index_[i];
+    aero_power += aero_force_[i].dot(v_mean[k]) + aero_torque_[i].dot(w_mean[k]);
+  }
+  step_power_W_ = actuator_power;
+  ledger_.actuator_J += actuator_power * dt_s;
+  ledger_.actuator_positive_J += std::max(0.0, actuator_power) * dt_s;
+  ledger_.joint_J += joint_power * dt_s;
+  ledger_.aero_J += aero_power * dt_s;
+  ledger_.gravity_J += gravity_power * dt_s;
+  ledger_.kinetic_J = kinetic_J();
+  ledger_.potential_J = potential_J();
+}
+
+double Ornithopter::kinetic_J() const {
+  double e = 0;
+  for (int k = 0; k < bodies_; ++k) {
+    const dBodyID b = body_list_[k];
+    const Vec3 v = vec(dBodyGetLinearVel(b));
+    const Vec3 w_body = rotation(b).transpose() * vec(dBodyGetAngularVel(b));
+    e += 0.5 * mass_kg_[k] * v.squaredNorm() + 0.5 * w_body.dot(inertia_body_[k] * w_body);
+  }
+  return e;
+}
+
+double Ornithopter::potential_J() const {
+  double e = 0;
+  for (int k = 0; k < bodies_; ++k) {
+    e += mass_kg_[k] * spec_.gravity_mps2 * (dBodyGetPosition(body_list_[k])[2] - z_start_[k]);
+  }
+  return e;
+}
+
+double Ornithopter::centre_of_mass_speed_mps() const {
+  Vec3 momentum = Vec3::Zero();
+  for (int k = 0; k < bodies_; ++k) {
+    momentum += mass_kg_[k] * vec(dBodyGetLinearVel(body_list_[k]));
+  }
+  return momentum.norm() / total_mass_kg_;
 }
 
 void Ornithopter::observe(StepState& out) const {
   out.body_pos_m = vec(dBodyGetPosition(body_));
   out.body_vel_mps = vec(dBodyGetLinearVel(body_));
   out.body_omega_radps = vec(dBodyGetAngularVel(body_));
-  double power = 0;
   switch (spec_.actuation) {
     case Actuation::direct: {
       const GimbalState gs = gimbal(0);
@@ -341,7 +457,6 @@ void Ornithopter::observe(StepState& out) const {
         out.actuator_pos[k] = gs.angle[k];
         out.actuator_rate[k] = gs.dual[k].dot(omega_rel);
       }
-      for (int i = 0; i < kWings; ++i) power += joint_power_W(motor_[i], motor_fb_[i]);
       break;
     }
     case Actuation::cable:
@@ -352,19 +467,16 @@ void Ornithopter::observe(StepState& out) const {
         out.actuator_pos[k] = length - rest_length_m_[k];
         out.actuator_rate[k] = (d / length).dot(point_vel(wings_[0], a) - point_vel(body_, a));
       }
-      for (int i = 0; i < kWings; ++i) power += joint_power_W(motor_[i], motor_fb_[i]);
       break;
     case Actuation::cable_literal:
       for (int k = 0; k < 3; ++k) {
         out.actuator_pos[k] = dJointGetSliderPosition(sliders_[0][k]);
         out.actuator_rate[k] = dJointGetSliderPositionRate(sliders_[0][k]);
       }
-      for (int i = 0; i < kWings; ++i) {
-        for (int k = 0; k < 3; ++k) power += joint_power_W(sliders_[i][k], slider_fb_[i][k]);
-      }
       break;
   }
-  out.power_W = power;
+  out.power_W = step_power_W_;
+  out.energy = ledger_;
 }
 
 int Ornithopter::body_count() const {
@@ -373,38 +485,26 @@ int Ornithopter::body_count() const {
 
 Outcome Ornithopter::check(const FlightSpec& flight, std::string& detail) const {
   const double max_v2 = flight.max_speed_mps * flight.max_speed_mps;
-  auto check_body = [&](dBodyID b) {
-    const dReal* p = dBodyGetPosition(b);
-    const dReal* v = dBodyGetLinearVel(b);
-    const dReal* w = dBodyGetAngularVel(b);
-    if (!finite(p, 3) || !finite(v, 3) || !finite(w, 3) || !finite(dBodyGetQuaternion(b), 4)) {
+  for (int k = 0; k < bodies_; ++k) {
+    const dBodyID b = body_list_[k];
+    if (!finite(dBodyGetPosition(b), 3) || !finite(dBodyGetLinearVel(b), 3) ||
+        !finite(dBodyGetAngularVel(b), 3) || !finite(dBodyGetQuaternion(b), 4)) {
+      detail = "a body's state is not finite";
       return Outcome::non_finite;
     }
-    if (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > max_v2) return Outcome::too_fast;
-    return Outcome::completed;
-  };
+  }
+  for (int k = 0; k < bodies_; ++k) {
+    if (vec(dBodyGetLinearVel(body_list_[k])).squaredNorm() > max_v2) {
+      detail = "a body moved faster than " + num(flight.max_speed_mps) + " m/s";
+      return Outcome::too_fast;
+    }
+  }
   auto gap = [](dJointID j) {
     dVector3 p1, p2;
     dJointGetBallAnchor(j, p1);
     dJointGetBallAnchor2(j, p2);
     return (vec(p1) - vec(p2)).norm();
   };
-
-  Outcome o = check_body(body_);
-  for (int i = 0; i < kWings && o == Outcome::completed; ++i) o = check_body(wings_[i]);
-  if (spec_.actuation == Actuation::cable_literal) {
-    for (int i = 0; i < kWings && o == Outcome::completed; ++i) {
-      for (dBodyID s : struts_[i]) {
-        if (o == Outcome::completed) o = check_body(s);
-      }
-    }
-  }
-  if (o != Outcome::completed) {
-    detail = o == Outcome::non_finite ? "a body's state is not finite"
-                                      : "a body moved faster than " +
-                                            num(flight.max_speed_mps) + " m/s";
-    return o;
-  }
   const double spin = vec(dBodyGetAngularVel(body_)).norm();
   if (spin > flight.max_body_spin_radps) {
     detail = "body spun at " + num(spin) + " rad/s";

@@ -26,6 +26,24 @@ inline constexpr int kWings = 4;
 enum class Outcome { completed, too_fast, body_spin, joint_separated, non_finite, ode_error };
 std::string_view to_string(Outcome o);
 
+// The energy books of a flight, joules, from its start (at rest) to the last step. The work of
+// a force over a step is F . (v_before + v_after)/2 dt (and torque . mean omega): in ODE's
+// semi-implicit step that is exactly the change of linear kinetic energy the force causes.
+// kinetic + potential = actuator + aero + joint + residual; gravity's own work is -potential to
+// O(dt) (the position update uses the new velocity). See docs/simulation.md, "Energy ledger".
+struct EnergyLedger {
+  double actuator_J = 0;   // net work of the actuators on wings and body (drive and end stops)
+  double actuator_positive_J = 0;  // the steps where they drove: what a servo would spend
+  double aero_J = 0;       // aerodynamic forces; <= 0 over a flight in still air
+  double gravity_J = 0;    // gravity
+  double joint_J = 0;      // constraint forces of the passive ball joints: zero for an ideal
+                           // joint, small from ODE's drift correction
+  double kinetic_J = 0;    // now (translation and rotation of every body)
+  double potential_J = 0;  // now, m g (z - z_start) summed over the bodies
+  // kinetic + potential - (actuator + aero + joint): what the books do not explain.
+  double residual_J() const { return kinetic_J + potential_J - (actuator_J + aero_J + joint_J); }
+};
+
 // What one step did, gathered after the step.
 struct StepState {
   Vec3 body_pos_m;
@@ -36,6 +54,7 @@ struct StepState {
   ChannelValues actuator_pos;  // wing 0: joint angles (rad) or extension from rest (m)
   ChannelValues actuator_rate;  // wing 0, per second
   double power_W = 0;          // mechanical power of all actuators (negative when braking)
+  EnergyLedger energy;         // the books so far (after_step keeps them)
 };
 
 class Ornithopter {
@@ -51,8 +70,14 @@ class Ornithopter {
   // wings) and add the aerodynamic forces of the current motion. Returns the total aero force.
   Vec3 apply(const ChannelValues& command);
 
+  // After a world step (dt_s: the step just taken): the energy books of the step, from the
+  // velocities apply() saw, the joint feedback and the forces it added. Once per step.
+  void after_step(double dt_s);
   // After a world step: the state, and the first explosion check that fails (or completed).
   void observe(StepState& out) const;
+  const EnergyLedger& energy() const { return ledger_; }
+  // Speed of the whole model's centre of mass (every body, struts included).
+  double centre_of_mass_speed_mps() const;
   Outcome check(const FlightSpec& flight, std::string& detail) const;
 
   // Force and torque the ornithopter exerts on the stand (world = stand frame), from the fixed
@@ -83,7 +108,11 @@ class Ornithopter {
   void set_row(int wing, int k, const Vec3& row, double rate, double max_force,
                double position, double half_range);
   Vec3 add_aero(int i);
-  double joint_power_W(dJointID j, const dJointFeedback& fb) const;
+  void list_bodies();
+  int body_index(dBodyID b) const;
+  void add_books(dJointID j, const dJointFeedback* fb, bool actuator);
+  double kinetic_J() const;
+  double potential_J() const;
 
   ModelSpec spec_;
   dBodyID body_ = nullptr;
@@ -104,6 +133,34 @@ class Ornithopter {
   std::array<std::array<dJointFeedback, 3>, kWings> slider_fb_{};
   dJointID stand_ = nullptr;
   dJointFeedback stand_fb_{};
+  std::array<dJointFeedback, kWings> ball_fb_{};
+  std::array<std::array<dJointFeedback, 6>, kWings> strut_ball_fb_{};
+
+  // The energy books. Every body (at most 1 + 4 wings + 24 strut halves) with its mass and
+  // body-frame inertia; the velocities apply() saw; each joint that can do work, with the
+  // indices of its two bodies (-1: the world); the aerodynamic force and torque (about the
+  // wing's centre of mass) apply() added to each wing.
+  static constexpr int kMaxBodies = 1 + kWings + kWings * 6;
+  static constexpr int kMaxBookJoints = kWings * 3 + kWings * 7 + 1;  // + the stand
+  struct BookJoint {
+    dJointID joint;
+    const dJointFeedback* fb;
+    int b1, b2;
+    bool actuator;
+  };
+  int bodies_ = 0;
+  std::array<dBodyID, kMaxBodies> body_list_{};
+  std::array<double, kMaxBodies> mass_kg_{};
+  std::array<Mat3, kMaxBodies> inertia_body_{};
+  std::array<Vec3, kMaxBodies> v_before_{}, w_before_{};
+  std::array<double, kMaxBodies> z_start_{};
+  double total_mass_kg_ = 0;
+  int book_joints_ = 0;
+  std::array<BookJoint, kMaxBookJoints> book_joint_{};
+  std::array<int, kWings> wing_index_{};
+  std::array<Vec3, kWings> aero_force_{}, aero_torque_{};
+  EnergyLedger ledger_;
+  double step_power_W_ = 0;
 };
 
 }  // namespace orni::sim

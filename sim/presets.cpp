@@ -15,7 +15,7 @@ using evolve::PatternKind;
 // flight without end (flight.duration_s=1e308 used to overflow the step count into a 0-step
 // "completed" flight).
 struct Field {
-  std::variant<double*, int*, bool*, Actuation*, AeroModel*, PatternKind*> ref;
+  std::variant<double*, int*, bool*, Actuation*, AeroModel*, AeroFrame*, PatternKind*> ref;
   double min = 0;
   bool exclusive = false;
   double max = 0;
@@ -61,6 +61,10 @@ void for_each_setting(Preset& p, F&& f) {
   f("cable.strut_mass_kg", "cable-literal: mass of each strut half, kg",
     pos(&m.cable.strut_mass_kg, 1e4));
   f("aero.model", "paper | blade-element", Field{&m.aero.model});
+  f("aero.frame",
+    "world | body: wing velocity in still air (world) or relative to the body (the paper's "
+    "words read literally: the body's own motion meets no air)",
+    Field{&m.aero.frame});
   f("aero.air_density_kg_m3", "air density, kg/m^3", nonneg(&m.aero.air_density_kg_m3, 1e4));
   f("aero.drag_coefficient", "flat-plate drag coefficient C_d",
     nonneg(&m.aero.drag_coefficient, 100));
@@ -156,6 +160,8 @@ void set_field(const Field& f, std::string_view key, std::string_view text) {
           *r = actuation_from_string(text);
         } else if constexpr (std::is_same_v<T, AeroModel>) {
           *r = aero_model_from_string(text);
+        } else if constexpr (std::is_same_v<T, AeroFrame>) {
+          *r = aero_frame_from_string(text);
         } else {
           *r = evolve::pattern_kind_from_string(text);
         }
@@ -181,10 +187,11 @@ Preset direct_sine() {
   p.evolution.ga.mutation_range = 2.0;
   p.evolution.ga.gene_limit = p.ranges.gene_limit = evolve::kNoGeneLimit;  // paper 2.2.2
   p.evolution.generations = 200;
-  // Demonstration: 1.2 Hz flapping at 5 rad/s peak starting mid-downstroke (phase -pi/2), no
-  // sweep, pitch 4 rad/s in phase so the wing is flat on the downstroke and turned on the
-  // upstroke: it climbs about 15 m in 10 s (see docs/simulation.md).
-  p.demo.genes = {-0.5, -0.5, -1.0, 0.0, -0.6, 0.0, -0.6};
+  // Demonstration: 2.625 Hz flapping at 20 rad/s peak (+-69 deg) starting mid-downstroke
+  // (phase -pi/2), no sweep, pitch 12 rad/s a quarter period behind, so the pitch angle runs
+  // from 0 (flat, mid-downstroke) to 83 deg (edge-on, mid-upstroke): it climbs about 29 m in
+  // 10 s in still air (see docs/simulation.md).
+  p.demo.genes = {1.0, -0.5, -1.0, 0.0, 0.2, 0.0, 0.0};
   return p;
 }
 
@@ -206,9 +213,10 @@ Preset cable_sine() {
   p.evolution.ga.population = 100;
   p.evolution.ga.mutation_range = 1.0;
   p.evolution.generations = 80;
-  // Demonstration: the best of 150 random genomes that completes its 4 s (most random cable-sine
-  // genomes saturate their 6 N actuators and tip the body over); it slows the fall, no more.
-  p.demo.genes = {0.63, -0.49, 0.68, 0.35, -0.83, -0.97, -0.97};
+  // Demonstration: the best of 300 random genomes that completes its 4 s (most random cable-sine
+  // genomes saturate their 6 N actuators and tip the body over); it falls 18 m, more than the
+  // still wings' 7.5 m at their terminal 1.95 m/s.
+  p.demo.genes = {0.19, -0.83, -0.24, -0.65, 0.21, 0.69, -0.99};
   return p;
 }
 
@@ -230,11 +238,11 @@ Preset cable_bezier() {
   p.evolution.ga.population = 100;
   p.evolution.ga.mutation_range = 1.0;
   p.evolution.generations = 73;
-  // Demonstration: the best of 80 random genomes (it completes and slows the fall to 23 m in
-  // 4 s against 78 m in free fall; flying is the GA's job).
-  p.demo.genes = {0.41,  0.36,  0.09,  -0.56, 0.95,  0.6,   0.03, -0.55, 0.3,  -0.21, 0.15,
-                  -0.36, 0.26,  -0.88, -0.4,  0.94,  0.75,  -0.39, 0.72, -0.38, 0.88, 0.49,
-                  -0.17, -0.5,  -0.98, 0.76,  -0.92, 0.64,  0.92,  0.14, -0.66};
+  // Demonstration: the best of 300 random genomes (it completes and climbs 1.7 m in 4 s;
+  // flying well is the GA's job).
+  p.demo.genes = {-0.01, 0.61,  0.8,  -0.6,  -0.35, -0.15, 0.26, -0.56, 0.29, 0.57, 0.27,
+                  0.43,  -0.51, -0.3, -0.77, -0.34, 0.43,  0.84, 0.89,  0.9,  0.95, 0.15,
+                  0.51,  -0.98, 0.58, -0.03, 0.23,  0.27,  0.82, 0.95,  -0.55};
   return p;
 }
 

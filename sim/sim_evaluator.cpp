@@ -33,7 +33,15 @@ std::vector<std::pair<std::string, double>> metric_pairs(const Metrics& m) {
           {"mean_power_W", m.mean_power_W},
           {"peak_power_W", m.peak_power_W},
           {"final_height_m", m.final_height_m},
-          {"simulated_s", m.simulated_s}};
+          {"simulated_s", m.simulated_s},
+          {"actuator_work_J", m.actuator_work_J},
+          {"actuator_positive_work_J", m.actuator_positive_work_J},
+          {"aero_work_J", m.aero_work_J},
+          {"gravity_work_J", m.gravity_work_J},
+          {"joint_work_J", m.joint_work_J},
+          {"kinetic_J", m.kinetic_J},
+          {"potential_J", m.potential_J},
+          {"energy_residual_J", m.energy_residual_J}};
 }
 
 evolve::Result SimEvaluator::evaluate_one(const evolve::Genome& genome) const {

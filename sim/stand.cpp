@@ -18,6 +18,7 @@ StandReading StandPlant::step(const ChannelValues& velocity) {
   last_.state.command = velocity;
   last_.state.aero_force_N = orn_.apply(velocity);
   world_.step(dt_s_);
+  orn_.after_step(dt_s_);
   t_s_ += dt_s_;
   orn_.observe(last_.state);
   last_.t_s = t_s_;

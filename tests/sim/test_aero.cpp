@@ -47,6 +47,36 @@ TEST(MeanSignedSquare, MatchesNumericalQuadratureAndIsContinuous) {
   EXPECT_NEAR(mean_signed_square(2.0, 2.0 + 1e-9), mean_signed_square(2.0, 2.0 - 1e-9), 1e-8);
 }
 
+TEST(MeanSignedSquare, WithAnOffsetMatchesQuadratureAndHasTheSignOfTheMean) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(-4, 4);
+  for (int trial = 0; trial < 200; ++trial) {
+    const double d = u(rng), p = u(rng), q = trial % 4 == 0 ? 0.0 : u(rng);
+    const int n = 400;
+    double sum = 0;
+    for (int i = 0; i < n; ++i) {
+      for (int j = 0; j < n; ++j) {
+        const double v = d + p * (i + 0.5) / n + q * (-1.0 + 2.0 * (j + 0.5) / n);
+        sum += v * std::abs(v);
+      }
+    }
+    const double m = mean_signed_square(d, p, q);
+    EXPECT_NEAR(m, sum / (n * n), 1e-4 * (d * d + p * p + q * q)) << d << " " << p << " " << q;
+    // v is symmetric about its mean d + p/2 and v|v| is odd and increasing, so the mean of v|v|
+    // has the sign of the mean of v: still-air drag always opposes the wing centre's motion.
+    EXPECT_GE(m * (d + p / 2), 0.0) << d << " " << p << " " << q;
+  }
+  // Without an offset it is the closed form of the body-relative reading.
+  for (double p : {-3.0, -0.5, 0.0, 2.0}) {
+    for (double q : {-2.0, 0.0, 0.7, 5.0}) {
+      EXPECT_NEAR(mean_signed_square(0.0, p, q), mean_signed_square(p, q), 1e-14) << p << " " << q;
+    }
+  }
+  // Pure translation: v|v|; translation and a symmetric spread: (d^2 + q^2/3) when |d| >= |q|.
+  EXPECT_DOUBLE_EQ(mean_signed_square(-1.5, 0.0, 0.0), -2.25);
+  EXPECT_NEAR(mean_signed_square(2.0, 0.0, 1.0), 4.0 + 1.0 / 3.0, 1e-14);
+}
+
 TEST(PaperDrag, WingTurningAboutItsRootGetsTheHandIntegratedForce) {
   AeroSpec aero;  // rho 1.2, Cd 1.28
   // Flapping up at 3 rad/s about the chord axis through the root: v_perp(s) = 3 s, so
@@ -58,6 +88,34 @@ TEST(PaperDrag, WingTurningAboutItsRootGetsTheHandIntegratedForce) {
   EXPECT_DOUBLE_EQ(f.y(), 0.0);
   // Flapping down gives the same force upwards.
   EXPECT_NEAR(paper_drag_N(aero, flat_wing(), Vec3(-3.0, 0, 0)).z(), 0.2370816, 1e-12);
+}
+
+// k = 1/2 rho Cd A = 0.5 * 1.2 * 1.28 * 0.21 = 0.16128 N s^2/m^2.
+constexpr double kHalfRhoCdA = 0.16128;
+
+TEST(PaperDrag, StillAirSeesTheRootsMotionTheBodyReadingDoesNot) {
+  AeroSpec aero;
+  const Vec3 flap(3.0, 0, 0);  // v_perp from the flapping alone: 3 s, s in [0, 0.7]
+  // Root at rest: both readings give the hand integral of the body-relative test above.
+  EXPECT_NEAR(paper_drag_world_N(aero, flat_wing(), Vec3::Zero(), flap).z(), -0.2370816, 1e-12);
+  // Root (the body) climbing at 1 m/s: v = 1 + 3 s > 0, mean(v^2) = 1 + 3 * 0.7 + 9 * 0.49 / 3
+  // = 4.57; F = 0.16128 * 4.57 = 0.7370496 N down. The body reading ignores the climb.
+  EXPECT_NEAR(paper_drag_world_N(aero, flat_wing(), Vec3(0, 0, 1.0), flap).z(),
+              -kHalfRhoCdA * 4.57, 1e-12);
+  EXPECT_NEAR(paper_drag_N(aero, flat_wing(), flap).z(), -0.2370816, 1e-12);
+  // Sinking at 1.05 m/s = half the tip speed: v = 3 (s - 0.35), antisymmetric about mid-span,
+  // no force at all in still air.
+  EXPECT_NEAR(paper_drag_world_N(aero, flat_wing(), Vec3(0, 0, -1.05), flap).z(), 0.0, 1e-12);
+  // Sinking at 0.7 m/s: v = 3 s - 0.7 changes sign at s = 0.7/3, and
+  // mean(v|v|) = [(3L - 0.7)^3 - 0.7^3] / (9 L) = (2.744 - 0.343) / 6.3 = 0.381111 m^2/s^2.
+  EXPECT_NEAR(paper_drag_world_N(aero, flat_wing(), Vec3(0, 0, -0.7), flap).z(),
+              -kHalfRhoCdA * 2.401 / 6.3, 1e-12);
+  // A wing falling flat at 2 m/s, not turning: the whole plate at 2 m/s, F = 0.16128 * 4 up.
+  EXPECT_NEAR(paper_drag_world_N(aero, flat_wing(), Vec3(0, 0, -2.0), Vec3::Zero()).z(),
+              kHalfRhoCdA * 4.0, 1e-12);
+  // In-plane motion meets no normal drag.
+  EXPECT_EQ(paper_drag_world_N(aero, flat_wing(), Vec3(3.0, -2.0, 0), Vec3(0, 0, 4.0)),
+            Vec3::Zero());
 }
 
 TEST(PaperDrag, NoRelativeMotionNoForceAndFeatheringNoForce) {

@@ -1,7 +1,9 @@
 // Whole flights: free fall, symmetry, explosions, determinism.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
+#include <random>
 #include <thread>
 #include <vector>
 
@@ -18,10 +20,11 @@ evolve::Pattern decode(const Preset& p, const std::vector<double>& genes) {
 // Amplitude genes at -1 give A = 0: the wings hold still.
 const std::vector<double> kStill = {-1, 0, -1, 0, -1, 0, 0};
 
-TEST(Flight, FreeFallMatchesHalfGTSquared) {
+TEST(Flight, FreeFallInVacuumMatchesHalfGTSquared) {
   for (const char* name : {"direct-sine", "cable-sine"}) {
     Preset p = preset(name);
     p.flight.duration_s = 4.0;
+    p.model.aero.air_density_kg_m3 = 0;  // no air: the body's fall meets nothing
     const Evaluation ev = evaluate(p.model, p.flight, decode(p, kStill));
     ASSERT_EQ(ev.outcome, Outcome::completed) << name << ": " << ev.reason;
     // 1/2 g t^2 = 78.48 m. Semi-implicit Euler falls 1/2 g t dt further (dt/t = 5e-4).
@@ -30,6 +33,112 @@ TEST(Flight, FreeFallMatchesHalfGTSquared) {
     EXPECT_NEAR(ev.metrics.max_lift_N, 0.0, 1e-12) << name;
     EXPECT_EQ(ev.metrics.steps, 2000);
   }
+}
+
+// The last step a flight reports to its sink.
+class LastStep : public StepSink {
+ public:
+  void on_step(double t_s, const StepState& s, const Ornithopter&) override {
+    t = t_s;
+    state = s;
+    ++steps;
+  }
+  double t = 0;
+  long steps = 0;
+  StepState state;
+};
+
+TEST(Flight, StillWingsFallAtTheHandComputedTerminalVelocity) {
+  // Still air (the default): wings held flat, the machine falls until the drag of its four
+  // wings, 1/2 rho Cd (4 A) v^2, carries its weight: v_t = sqrt(2 m g / (rho Cd 4 A)).
+  // direct-sine, 50 g: sqrt(0.981 / (1.2 * 1.28 * 0.84)) = 0.8720 m/s; cable-sine, 250 g:
+  // 1.9498 m/s. The body-relative reading has no such limit: the fall meets no air.
+  for (const char* name : {"direct-sine", "cable-sine"}) {
+    Preset p = preset(name);
+    p.flight.duration_s = 4.0;
+    const double m = p.model.total_mass_kg();
+    const double v_t = std::sqrt(2 * m * 9.81 / (1.2 * 1.28 * 4 * 0.70 * 0.30));
+    LastStep last;
+    const Evaluation ev = evaluate(p.model, p.flight, decode(p, kStill), &last);
+    ASSERT_EQ(ev.outcome, Outcome::completed) << name << ": " << ev.reason;
+    EXPECT_NEAR(last.state.body_vel_mps.z(), -v_t, 1e-3 * v_t) << name;
+    EXPECT_NEAR(ev.metrics.kinetic_J, 0.5 * m * v_t * v_t, 3e-3 * 0.5 * m * v_t * v_t) << name;
+
+    p.model.aero.frame = AeroFrame::body;
+    const Evaluation literal = evaluate(p.model, p.flight, decode(p, kStill));
+    EXPECT_NEAR(literal.fitness, -0.5 * 9.81 * 16.0, 0.1) << name;
+  }
+}
+
+// |residual| of the books against what went in and out.
+double books_error(const Metrics& m) {
+  const double flow = std::abs(m.actuator_work_J) + std::abs(m.aero_work_J) +
+                      std::abs(m.joint_work_J);
+  return std::abs(m.energy_residual_J) / flow;
+}
+
+TEST(Energy, BooksCloseOnAFlierAndOnAFaller) {
+  Preset p = preset("direct-sine");
+  // The demonstration climbs: the actuators' work goes into height, kinetic energy and air.
+  const Evaluation flier = evaluate(p.model, p.flight, decode(p, p.demo.genes));
+  ASSERT_EQ(flier.outcome, Outcome::completed) << flier.reason;
+  const Metrics& f = flier.metrics;
+  EXPECT_GT(f.potential_J, 1.0);
+  EXPECT_GT(f.actuator_work_J, f.potential_J);
+  EXPECT_LT(f.aero_work_J, 0.0);
+  EXPECT_LT(books_error(f), 0.01) << f.energy_residual_J;
+  // Gravity's work is the potential energy lost, to O(dt).
+  EXPECT_NEAR(f.gravity_work_J, -f.potential_J, 1e-3 * f.potential_J);
+  // The body's height gain times the whole mass, but for the wings' flap angle at the end.
+  EXPECT_NEAR(f.potential_J, p.model.total_mass_kg() * 9.81 * f.final_height_m,
+              4 * p.model.wing.mass_kg * 9.81 * p.model.wing.span_m / 2);
+  EXPECT_NEAR(f.mean_power_W, f.actuator_positive_work_J / f.simulated_s, 1e-12);
+
+  // Wings held still: the actuators do no work, the fall's energy goes into the air.
+  const Evaluation faller = evaluate(p.model, p.flight, decode(p, kStill));
+  ASSERT_EQ(faller.outcome, Outcome::completed) << faller.reason;
+  const Metrics& d = faller.metrics;
+  EXPECT_LT(d.potential_J, -1.0);
+  EXPECT_NEAR(d.actuator_work_J, 0.0, 1e-9);
+  EXPECT_NEAR(d.aero_work_J, d.potential_J + d.kinetic_J, 0.01 * std::abs(d.potential_J));
+  EXPECT_LT(books_error(d), 0.01) << d.energy_residual_J;
+}
+
+TEST(Energy, StillAirNeverDoesNetPositiveWork) {
+  // Random genomes of every preset under the default drag: the air takes energy, never gives
+  // it. The body-relative reading gives a climber energy from nowhere (the demonstration's
+  // climb meets no air, so the downstroke's drag pushes the body up for free).
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (const auto& name : preset_names()) {
+    Preset p = preset(name);
+    p.flight.duration_s = 1.0;
+    for (int k = 0; k < 12; ++k) {
+      evolve::Genome g;
+      for (std::size_t i = 0; i < evolve::gene_count(p.pattern); ++i) g.genes.push_back(u(rng));
+      const Evaluation ev = evaluate(p.model, p.flight, evolve::Pattern::decode(p.pattern, g,
+                                                                                p.ranges));
+      EXPECT_LE(ev.metrics.aero_work_J, 0.0) << name << " " << k;
+    }
+  }
+  Preset p = preset("direct-sine");
+  p.model.aero.frame = AeroFrame::body;
+  p.flight.duration_s = 0.5;
+  const Evaluation literal = evaluate(p.model, p.flight, decode(p, p.demo.genes));
+  EXPECT_GT(literal.metrics.aero_work_J, 1.0);
+  EXPECT_LT(books_error(literal.metrics), 0.01);
+}
+
+TEST(Energy, TheSinkSeesTheBooksStepByStep) {
+  Preset p = preset("direct-sine");
+  p.flight.duration_s = 1.0;
+  LastStep last;
+  const Evaluation ev = evaluate(p.model, p.flight, decode(p, p.demo.genes), &last);
+  EXPECT_EQ(last.steps, ev.metrics.steps);
+  EXPECT_EQ(last.state.energy.actuator_J, ev.metrics.actuator_work_J);
+  EXPECT_EQ(last.state.energy.aero_J, ev.metrics.aero_work_J);
+  EXPECT_EQ(last.state.energy.kinetic_J, ev.metrics.kinetic_J);
+  EXPECT_EQ(last.state.energy.residual_J(), ev.metrics.energy_residual_J);
 }
 
 TEST(Flight, MirrorSymmetricPatternGivesNoLateralForceOrYawOnTheStand) {
@@ -65,15 +174,15 @@ TEST(Flight, StandAtRestReadsTheWeight) {
 }
 
 TEST(Flight, DemoPatternClimbs) {
-  // The documented demonstration of direct-sine: flat downstroke, turned upstroke.
+  // The documented demonstration of direct-sine: flat downstroke, edge-on upstroke.
   Preset p = preset("direct-sine");
   const Evaluation ev = evaluate(p.model, p.flight, decode(p, p.demo.genes));
   ASSERT_EQ(ev.outcome, Outcome::completed) << ev.reason;
-  EXPECT_GT(ev.fitness, 1.0);
+  EXPECT_GT(ev.fitness, 10.0);
   EXPECT_GT(ev.metrics.max_lift_N, p.model.total_mass_kg() * 9.81);
-  EXPECT_NEAR(ev.metrics.flap_frequency_hz, 1.2, 1e-12);
+  EXPECT_NEAR(ev.metrics.flap_frequency_hz, 2.625, 1e-12);
   EXPECT_GT(ev.metrics.mean_power_W, 0.0);
-  EXPECT_LE(ev.metrics.peak_actuator_speed, 5.0 * 1.01);  // never beyond the command's peak
+  EXPECT_LE(ev.metrics.peak_actuator_speed, 20.0 * 1.01);  // never beyond the command's peak
 }
 
 TEST(Explosion, EachCriterionStopsTheFlightWithItsReason) {
@@ -94,8 +203,9 @@ TEST(Explosion, EachCriterionStopsTheFlightWithItsReason) {
   EXPECT_EQ(ev.outcome, Outcome::joint_separated);
   EXPECT_EQ(ev.metrics.steps, 1);
 
-  // Torque-saturated flapping with the paper's body-relative drag tips the light body over.
-  ev = evaluate(p.model, p.flight, decode(p, {0.5, 0.5, -1.0, 0.0, -0.4, 1.0, 0.0}));
+  // Flapping, sweeping and pitching out of step tips the light body over.
+  ev = evaluate(p.model, p.flight, decode(p, {0.498, -0.0838, -0.3876, -0.3565, -0.7737, -0.7613,
+                                             -0.8618}));
   EXPECT_EQ(ev.outcome, Outcome::body_spin);
   EXPECT_EQ(ev.fitness, 0.0);
   EXPECT_NE(ev.reason.find("rad/s"), std::string::npos);

@@ -12,24 +12,75 @@ namespace orni::sim {
 namespace {
 
 TEST(Direct, WingTurnedAtConstantRateGetsHandIntegratedDrag) {
-  Preset p = preset("direct-sine");
-  p.model.gravity_mps2 = 0;
-  StandPlant stand(p.model, p.flight.dt_s);
-  // Flap at 3 rad/s: each wing turns about its root, v_perp(s) = 3 s, so each gets
-  // 0.5 * 1.2 * 1.28 * 0.21 * 9 * 0.49 / 3 = 0.2370816 N along its normal whatever its angle;
-  // tilted by the flap angle, the four sum to 4 * 0.2370816 * cos(angle), straight down.
-  double angle = 0;
-  for (int k = 0; k < 150; ++k) {
-    const StandReading r = stand.step({3.0, 0, 0});
-    if (k >= 2) {  // the first step spins the wings up; the force is from the step's start
-      EXPECT_NEAR(r.state.actuator_rate[0], 3.0, 1e-6) << k;
-      EXPECT_NEAR(r.state.aero_force_N.z(), -4 * 0.2370816 * std::cos(angle), 1e-6) << k;
-      EXPECT_NEAR(r.state.aero_force_N.head<2>().norm(), 0.0, 1e-9) << k;
+  // On the stand the body is still, so both readings of the drag see the same velocities.
+  for (AeroFrame frame : {AeroFrame::body, AeroFrame::world}) {
+    Preset p = preset("direct-sine");
+    p.model.gravity_mps2 = 0;
+    p.model.aero.frame = frame;
+    StandPlant stand(p.model, p.flight.dt_s);
+    // Flap at 3 rad/s: each wing turns about its root, v_perp(s) = 3 s, so each gets
+    // 0.5 * 1.2 * 1.28 * 0.21 * 9 * 0.49 / 3 = 0.2370816 N along its normal whatever its
+    // angle; tilted by the flap angle, the four sum to 4 * 0.2370816 * cos(angle), straight
+    // down. In still air the root's drift velocity (ODE's correction of the ball joint's error,
+    // ~1e-4 m/s) counts too.
+    const double tol = frame == AeroFrame::body ? 1e-6 : 5e-4;
+    double angle = 0;
+    for (int k = 0; k < 150; ++k) {
+      const StandReading r = stand.step({3.0, 0, 0});
+      if (k >= 2) {  // the first step spins the wings up; the force is from the step's start
+        EXPECT_NEAR(r.state.actuator_rate[0], 3.0, 1e-6) << k;
+        EXPECT_NEAR(r.state.aero_force_N.z(), -4 * 0.2370816 * std::cos(angle), tol) << k;
+        EXPECT_NEAR(r.state.aero_force_N.head<2>().norm(), 0.0, 1e-9) << k;
+      }
+      angle = r.state.actuator_pos[0];
     }
-    angle = r.state.actuator_pos[0];
+    // 148 steps at 3 rad/s after the spin-up: about 0.89 rad up.
+    EXPECT_NEAR(stand.last().state.actuator_pos[0], 3.0 * 0.3, 0.02);
   }
-  // 148 steps at 3 rad/s after the spin-up: about 0.89 rad up.
-  EXPECT_NEAR(stand.last().state.actuator_pos[0], 3.0 * 0.3, 0.02);
+}
+
+TEST(Direct, WingSpunOnAClimbingBodyGetsTheHandIntegralInEachReading) {
+  // The body driven up at a constant 1 m/s (an ODE kinematic body: no force moves it), the
+  // wings flapping up at 3 rad/s about their roots. At flap angle a the root moves along the
+  // wing normal at cos(a) m/s, so in still air v_perp(s) = cos(a) + 3 s and each wing gets
+  // k mean(v^2) = k (cos^2 a + 3 * 0.7 cos a + 9 * 0.49 / 3), k = 0.5 * 1.2 * 1.28 * 0.21; the
+  // body reading sees the flapping only, k * 1.47. Four wings, each tilted by a: times 4 cos a.
+  constexpr double k = 0.16128;
+  for (AeroFrame frame : {AeroFrame::body, AeroFrame::world}) {
+    Preset p = preset("direct-sine");
+    p.model.gravity_mps2 = 0;
+    p.model.aero.frame = frame;
+    World world(0.0);
+    Ornithopter orn(world, p.model, Vec3(0, 0, 10), false);
+    dBodySetKinematic(orn.body());
+    dBodySetLinearVel(orn.body(), 0, 0, 1.0);
+    const double dt = p.flight.dt_s;
+    StepState s;
+    double angle = 0, worst = 0;
+    int checked = 0;
+    for (int step = 0; step < 150; ++step) {
+      s.aero_force_N = orn.apply({3.0, 0, 0});
+      world.step(dt);
+      orn.after_step(dt);
+      // The first steps bring the wings, at rest, up to the body's 1 m/s and the flap rate.
+      if (step >= 10) {
+        const double c = std::cos(angle);
+        const double mean_v2 = frame == AeroFrame::world ? c * c + 2.1 * c + 1.47 : 1.47;
+        const double expected = -4 * k * mean_v2 * c;
+        worst = std::max(worst, std::abs(s.aero_force_N.z() / expected - 1));
+        EXPECT_NEAR(s.aero_force_N.head<2>().norm(), 0.0, 1e-9) << step;
+        ++checked;
+      }
+      orn.observe(s);
+      EXPECT_NEAR(s.body_vel_mps.z(), 1.0, 1e-12);
+      if (step >= 2) {
+        EXPECT_NEAR(s.actuator_rate[0], 3.0, 1e-6) << step;
+      }
+      angle = s.actuator_pos[0];
+    }
+    EXPECT_EQ(checked, 140);
+    EXPECT_LT(worst, 1e-4) << to_string(frame);
+  }
 }
 
 TEST(Direct, EveryAxisStaysInsideItsLimit) {

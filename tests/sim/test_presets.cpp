@@ -20,6 +20,8 @@ TEST(Presets, CarryThePapersNumbers) {
   EXPECT_DOUBLE_EQ(d.model.wing.span_m, 0.70);
   EXPECT_DOUBLE_EQ(d.model.wing.chord_m, 0.30);
   EXPECT_EQ(d.model.actuation, Actuation::direct);
+  // The air is still in every preset (BRIEF, "Air is still").
+  for (const auto& n : preset_names()) EXPECT_EQ(preset(n).model.aero.frame, AeroFrame::world) << n;
 
   const Preset cs = preset("cable-sine");
   EXPECT_NEAR(cs.model.total_mass_kg(), 0.250, 1e-12);
@@ -65,12 +67,14 @@ TEST(Settings, OverrideEveryKindOfField) {
   apply_override(p, "aero.strips=12");
   apply_override(p, "aero.robofly=true");
   apply_override(p, "aero.model=blade-element");
+  apply_override(p, "aero.frame=body");
   apply_override(p, "model.actuation=cable-literal");
   apply_override(p, "flight.start_height_m=-3");
   EXPECT_DOUBLE_EQ(p.model.aero.drag_coefficient, 1.1);
   EXPECT_EQ(p.model.aero.strips, 12);
   EXPECT_TRUE(p.model.aero.robofly);
   EXPECT_EQ(p.model.aero.model, AeroModel::blade_element);
+  EXPECT_EQ(p.model.aero.frame, AeroFrame::body);
   EXPECT_EQ(p.model.actuation, Actuation::cable_literal);
   EXPECT_DOUBLE_EQ(p.flight.start_height_m, -3.0);
   // Listing reads back what was set, and every key has a doc line.
@@ -90,6 +94,7 @@ TEST(Settings, BadOverridesAreRejectedAndChangeNothing) {
                        "flight.dt_s=0",       "flight.dt_s=-0.1",
                        "aero.strips=0",       "aero.strips=2.5",
                        "aero.robofly=yes",    "model.actuation=rope",
+                       "aero.frame=air",      "aero.frame=",
                        "flight.dt_s",         "=3",
                        "flight.dt_s=nan",     "evolution.population=1"};
   for (const char* b : bad) {

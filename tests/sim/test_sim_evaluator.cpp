@@ -76,7 +76,7 @@ TEST(SimEvaluator, ResultsFollowTheBatchOrderAndCarryTheFlightMetrics) {
   EXPECT_EQ(r[1].outcome, "completed");
   ASSERT_FALSE(r[1].metrics.empty());
   EXPECT_EQ(r[1].metrics[2].first, "flap_frequency_hz");
-  EXPECT_NEAR(r[1].metrics[2].second, 1.2, 1e-12);
+  EXPECT_NEAR(r[1].metrics[2].second, 2.625, 1e-12);
   // A genome the decoder refuses is a failed result, not an exception.
   const auto bad = ev.evaluate(std::vector<evolve::Genome>{evolve::Genome{{0.1, 0.2}}});
   EXPECT_FALSE(bad[0].ok);
