@@ -107,7 +107,7 @@ struct FlightSpec {
   double duration_s = 10.0;
   double dt_s = 0.002;
   double start_height_m = 10.0;   // no ground: fitness is the height gained
-  double max_speed_mps = 100.0;   // any body
+  double max_speed_mps = 100.0;   // the whole model's centre of mass ("the model as a whole")
   double max_body_spin_radps = 20.0;  // the main body only; wings legitimately spin faster
   double max_joint_gap_m = 0.02;  // a ball joint visibly separated
 };

@@ -484,7 +484,9 @@ int Ornithopter::body_count() const {
 }
 
 Outcome Ornithopter::check(const FlightSpec& flight, std::string& detail) const {
-  const double max_v2 = flight.max_speed_mps * flight.max_speed_mps;
+  // Every body's state must be finite; the speed limit is the model's as a whole (paper 2.2.2:
+  // "the model as a whole moves faster than 100m/s"), its centre of mass: a wing tip flapping
+  // fast is not an explosion, nor is one wing's tip overtaking a body falling at 98 m/s.
   for (int k = 0; k < bodies_; ++k) {
     const dBodyID b = body_list_[k];
     if (!finite(dBodyGetPosition(b), 3) || !finite(dBodyGetLinearVel(b), 3) ||
@@ -493,11 +495,11 @@ Outcome Ornithopter::check(const FlightSpec& flight, std::string& detail) const 
       return Outcome::non_finite;
     }
   }
-  for (int k = 0; k < bodies_; ++k) {
-    if (vec(dBodyGetLinearVel(body_list_[k])).squaredNorm() > max_v2) {
-      detail = "a body moved faster than " + num(flight.max_speed_mps) + " m/s";
-      return Outcome::too_fast;
-    }
+  const double speed = centre_of_mass_speed_mps();
+  if (speed > flight.max_speed_mps) {
+    detail = "the centre of mass moved at " + num(speed) + " m/s, faster than " +
+             num(flight.max_speed_mps) + " m/s";
+    return Outcome::too_fast;
   }
   auto gap = [](dJointID j) {
     dVector3 p1, p2;

@@ -75,7 +75,7 @@ void for_each_setting(Preset& p, F&& f) {
   f("flight.dt_s", "time step, s", in(&p.flight.dt_s, 1e-5, 0.1));
   f("flight.start_height_m", "start height (there is no ground), m",
     in(&p.flight.start_height_m, -1e6, 1e6));
-  f("flight.max_speed_mps", "explosion: any body faster than this, m/s",
+  f("flight.max_speed_mps", "explosion: the whole model's centre of mass faster than this, m/s",
     pos(&p.flight.max_speed_mps, 1e6));
   f("flight.max_body_spin_radps", "explosion: body angular speed above this, rad/s",
     pos(&p.flight.max_body_spin_radps, 1e6));

@@ -218,6 +218,24 @@ TEST(Explosion, EachCriterionStopsTheFlightWithItsReason) {
   EXPECT_EQ(ev.fitness, 0.0);
 }
 
+TEST(Explosion, TheSpeedLimitIsTheWholeModelsNotAWingTips) {
+  // In vacuum nothing outside the machine pushes on it, so its centre of mass falls at exactly
+  // g t (v = g dt n after n steps) whatever the wings do: with a 10 m/s limit every pattern
+  // trips at step 510 (9.81 * 0.002 * 509 = 9.987 m/s, * 510 = 10.006 m/s), the flapping
+  // demonstration (wing tips 14 m/s faster than the body) as late as the still wings.
+  Preset p = preset("direct-sine");
+  p.model.aero.air_density_kg_m3 = 0;
+  p.flight.max_speed_mps = 10.0;
+  for (const auto& genes : {kStill, p.demo.genes}) {
+    const Evaluation ev = evaluate(p.model, p.flight, decode(p, genes));
+    EXPECT_EQ(ev.outcome, Outcome::too_fast);
+    EXPECT_EQ(ev.metrics.steps, 510);
+    EXPECT_NE(ev.reason.find("centre of mass moved at 10.01 m/s, faster than 10 m/s"),
+              std::string::npos)
+        << ev.reason;
+  }
+}
+
 bool same_bits(const Evaluation& a, const Evaluation& b) {
   return std::memcmp(&a.fitness, &b.fitness, sizeof a.fitness) == 0 &&
          std::memcmp(&a.metrics, &b.metrics, sizeof a.metrics) == 0 && a.outcome == b.outcome;
