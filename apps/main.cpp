@@ -119,9 +119,10 @@ int run_simulate(const SimulateArgs& a) {
     std::printf("peak actuator      %.4f %s/s, %.1f %s/s^2\n", m.peak_actuator_speed, u,
                 m.peak_actuator_accel, u);
     std::printf("power              %.4f W mean, %.4f W peak\n", m.mean_power_W, m.peak_power_W);
-    std::printf("energy             actuators %.4f J, air %.4f J, joints %.4f J = kinetic %.4f J"
-                " + potential %.4f J - residual %.4f J\n", m.actuator_work_J, m.aero_work_J,
-                m.joint_work_J, m.kinetic_J, m.potential_J, m.energy_residual_J);
+    std::printf("work               actuators %.4f J, air %.4f J, gravity %.4f J, joints %.4f J\n",
+                m.actuator_work_J, m.aero_work_J, m.gravity_work_J, m.joint_work_J);
+    std::printf("energy             kinetic %.4f J (residual %.4f J), potential %.4f J\n",
+                m.kinetic_J, m.energy_residual_J, m.potential_J);
     if (!a.trace.empty()) std::printf("trace              %s\n", a.trace.c_str());
   }
   return 0;

@@ -19,6 +19,7 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
 
   Evaluation ev;
   Metrics& m = ev.metrics;
+  m.actuation = model.actuation;
   m.flap_frequency_hz = pattern.frequency_hz();
   StepState s;
   s.body_pos_m = Vec3(0, 0, flight.start_height_m);
@@ -28,7 +29,7 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
       // The command of a step is the pattern at the start of the step.
       const double t = static_cast<double>(step) * dt;
       s.command = pattern.velocity(t);
-      s.aero_force_N = orn.apply(s.command);
+      s.aero_force_N = orn.apply(s.command, dt);
       world.step(dt);
       ++m.steps;
       orn.after_step(dt);
@@ -46,6 +47,11 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
         }
       }
       last_rate = s.actuator_rate;
+      for (int i = 0; i < kWings; ++i) {
+        for (double force : orn.actuator_force(i)) {
+          m.peak_actuator_force = std::max(m.peak_actuator_force, std::abs(force));
+        }
+      }
       m.peak_power_W = std::max(m.peak_power_W, s.power_W);
       if (sink) sink->on_step(t + dt, s, orn);
     }

@@ -14,15 +14,18 @@ struct Metrics {
   double max_lift_N = 0;           // largest total vertical aerodynamic force on the four wings
   double max_up_velocity_mps = 0;  // largest upward body velocity
   double flap_frequency_hz = 0;    // of the pattern (1 / period)
-  double peak_actuator_speed = 0;  // largest |actuator rate|, rad/s (direct) or m/s (cable)
-  double peak_actuator_accel = 0;  // largest |change of actuator rate| / dt, per second squared
+  // The actuators' own: wing 0's hinges (rad/s, rad/s^2, N m: direct) or struts (m/s, m/s^2,
+  // N: cable), measured; in metric_pairs their names carry the unit.
+  double peak_actuator_speed = 0;  // largest |actuator rate|
+  double peak_actuator_accel = 0;  // largest |change of actuator rate| / dt
+  double peak_actuator_force = 0;  // largest |actuator torque or force|, any wing; <= rating
   double mean_power_W = 0;         // time mean of the actuators' positive mechanical power
   double peak_power_W = 0;         // largest total actuator power
   double final_height_m = 0;       // above the start
   double simulated_s = 0;          // time flown before the end or the explosion
   long steps = 0;
-  // The energy books of the flight (EnergyLedger, at its last step): kinetic + potential =
-  // actuator + aero + joint + residual.
+  // The energy books of the flight (EnergyLedger, at its last step): kinetic = actuator + aero +
+  // gravity + joint + residual, and gravity = -potential to O(dt).
   double actuator_work_J = 0;           // net, drive and end stops
   double actuator_positive_work_J = 0;  // the steps where the actuators drove
   double aero_work_J = 0;               // <= 0 in still air
@@ -31,6 +34,7 @@ struct Metrics {
   double kinetic_J = 0;                 // at the end
   double potential_J = 0;               // at the end, above the start
   double energy_residual_J = 0;         // what the books do not explain
+  Actuation actuation = Actuation::direct;  // which units the actuator metrics are in
 };
 
 struct Evaluation {

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <numbers>
+#include <string>
 
 namespace orni::sim {
 namespace {
@@ -31,6 +33,36 @@ bool finite(const dReal* p, int n) {
   return true;
 }
 
+// The commanded rate of an actuator at `position` in its range +-half_range, limited like a
+// servo's end of travel: it slows down before the end no faster than `decel` allows (the
+// stopping distance v^2 / 2 decel stays within the travel left), moves at most to the end in a
+// step of dt_s, and comes back at once from beyond it. It then holds its end of travel with
+// its own force limit: an ODE stop would take any force (16x the rating, measured) and do work
+// that nobody pays for.
+double within_travel(double rate, double position, double half_range, double dt_s,
+                     double decel) {
+  if (position >= half_range) {
+    return std::min(rate, dt_s > 0 ? (half_range - position) / dt_s : 0.0);
+  }
+  if (position <= -half_range) {
+    return std::max(rate, dt_s > 0 ? (-half_range - position) / dt_s : 0.0);
+  }
+  double hi = std::sqrt(2 * decel * (half_range - position));
+  double lo = -std::sqrt(2 * decel * (position + half_range));
+  if (dt_s > 0) {
+    hi = std::min(hi, (half_range - position) / dt_s);
+    lo = std::max(lo, (-half_range - position) / dt_s);
+  }
+  return std::clamp(rate, lo, hi);
+}
+
+// How hard an actuator may brake towards its end of travel: half of its rating over its
+// inertia on the wing alone, the other half left for the air and the other actuators.
+double braking_decel(double max_force, const Vec3& alone, const Mat3& root_inertia) {
+  const double inertia = alone.dot(root_inertia * alone);
+  return inertia > 0 ? 0.5 * max_force / inertia : 0.0;
+}
+
 // Parameter of AMotor axis k (ODE numbers the axes' parameter groups 0, 1, 2).
 int axis_param(int param, int k) { return param + k * dParamGroup; }
 
@@ -49,6 +81,7 @@ std::string_view to_string(Outcome o) {
     case Outcome::too_fast: return "too-fast";
     case Outcome::body_spin: return "body-spin";
     case Outcome::joint_separated: return "joint-separated";
+    case Outcome::gimbal_lock: return "gimbal-lock";
     case Outcome::non_finite: return "non-finite";
     case Outcome::ode_error: return "ode-error";
   }
@@ -217,9 +250,7 @@ void Ornithopter::build_cable_literal(dWorldID w) {
       dJointID s = dJointCreateSlider(w, nullptr);
       dJointAttach(s, end_wing, end_base);
       dJointSetSliderAxis(s, axis.x(), axis.y(), axis.z());
-      dJointSetSliderParam(s, dParamFMax, cs.max_force_N);
-      dJointSetSliderParam(s, dParamLoStop, -cs.range_m / 2);
-      dJointSetSliderParam(s, dParamHiStop, cs.range_m / 2);
+      dJointSetSliderParam(s, dParamFMax, cs.max_force_N);  // no ODE stops: see apply()
       dJointSetFeedback(s, &slider_fb_[i][k]);
       sliders_[i][k] = s;
     }
@@ -250,6 +281,7 @@ Ornithopter::GimbalState Ornithopter::gimbal(int i, const Mat3& Rb) const {
   const Vec3 e0 = sy * Rb.col(0);
   const Vec3 e2 = sx * Rw.col(1);
   const Vec3 e1 = e2.cross(e0).normalized();
+  s.hinge = {e0, e1, e2};
   const double det = e0.dot(e1.cross(e2));
   s.dual[0] = e1.cross(e2) / det;
   s.dual[1] = e2.cross(e0) / det;
@@ -257,36 +289,32 @@ Ornithopter::GimbalState Ornithopter::gimbal(int i, const Mat3& Rb) const {
   return s;
 }
 
-void Ornithopter::set_row(int wing, int k, const Vec3& row, double rate, double max_force,
-                          double position, double half_range) {
+void Ornithopter::set_row(int wing, int k, const Vec3& row, const Vec3& alone,
+                          const Mat3& root_inertia, double rate, double max_force,
+                          double position, double half_range, double dt_s) {
   // ODE normalises AMotor axes, so a row `row` constraining row.omega_rel = rate becomes the
-  // unit row with rate/|row|; a generalised force Q along it is Q|row| in its units, and so is
-  // its position for the stops.
+  // unit row with rate/|row|; a generalised force Q along it is Q|row| in its units.
   const dJointID j = motor_[wing];
+  rows_[wing][k] = row;
   const double scale = row.norm();
   if (!(scale > 1e-12)) {  // degenerate (a strut through the wing root): leave it free
     dJointSetAMotorParam(j, axis_param(dParamFMax, k), 0.0);
     return;
   }
   const Vec3 axis = row / scale;
+  const double decel = braking_decel(max_force, alone, root_inertia);
   dJointSetAMotorAxis(j, k, 0, axis.x(), axis.y(), axis.z());
-  dJointSetAMotorParam(j, axis_param(dParamVel, k), rate / scale);
+  dJointSetAMotorParam(j, axis_param(dParamVel, k),
+                       within_travel(rate, position, half_range, dt_s, decel) / scale);
   dJointSetAMotorParam(j, axis_param(dParamFMax, k), max_force * scale);
-  // ODE engages a stop only when the step starts at or beyond it, so strictly inside the range
-  // the stops may as well be open; they are set (with the position) only when they can act.
-  bool& on = stops_on_[wing][k];
-  if (position > -half_range && position < half_range) {
-    if (on) {
-      dJointSetAMotorParam(j, axis_param(dParamLoStop, k), -dInfinity);
-      dJointSetAMotorParam(j, axis_param(dParamHiStop, k), dInfinity);
-      on = false;
-    }
-    return;
-  }
-  dJointSetAMotorAngle(j, k, position / scale);
-  dJointSetAMotorParam(j, axis_param(dParamLoStop, k), -half_range / scale);
-  dJointSetAMotorParam(j, axis_param(dParamHiStop, k), half_range / scale);
-  on = true;
+}
+
+Mat3 Ornithopter::root_inertia(int i) const {
+  const int b = wing_index_[i];
+  const Mat3 R = rotation(wings_[i]);
+  const Vec3 r = 0.5 * spec_.wing.span_m * sy_[i] * R.col(1);  // root to centre of mass
+  return R * inertia_body_[b] * R.transpose() +
+         mass_kg_[b] * (r.squaredNorm() * Mat3::Identity() - r * r.transpose());
 }
 
 WingPose Ornithopter::wing_pose(int i) const {
@@ -337,7 +365,7 @@ Vec3 Ornithopter::add_aero(int i) {
   return force;
 }
 
-Vec3 Ornithopter::apply(const ChannelValues& command) {
+Vec3 Ornithopter::apply(const ChannelValues& command, double dt_s) {
   for (int k = 0; k < bodies_; ++k) {
     v_before_[k] = vec(dBodyGetLinearVel(body_list_[k]));
     w_before_[k] = vec(dBodyGetAngularVel(body_list_[k]));
@@ -348,9 +376,10 @@ Vec3 Ornithopter::apply(const ChannelValues& command) {
       const Mat3 Rb = rotation(body_);
       for (int i = 0; i < kWings; ++i) {
         const GimbalState gs = gimbal(i, Rb);
+        const Mat3 J = root_inertia(i);
         for (int k = 0; k < 3; ++k) {
-          set_row(i, k, gs.dual[k], command[k], d.max_torque_Nm, gs.angle[k],
-                  d.angle_limit_rad);
+          set_row(i, k, gs.dual[k], gs.hinge[k], J, command[k], d.max_torque_Nm, gs.angle[k],
+                  d.angle_limit_rad, dt_s);
         }
       }
       break;
@@ -364,23 +393,43 @@ Vec3 Ornithopter::apply(const ChannelValues& command) {
       const CableSpec& cs = spec_.cable;
       for (int i = 0; i < kWings; ++i) {
         const Vec3 r = rel_point(body_, root_body_[i]);
+        std::array<Vec3, 3> n;
+        std::array<double, 3> extension;
         for (int k = 0; k < 3; ++k) {
           const Vec3 a = rel_point(wings_[i], att_wing_[i][k]);
           const Vec3 d = a - rel_point(body_, att_body_[i][k]);
           const double length = d.norm();
-          const Vec3 n = (a - r).cross(d / length);
+          n[k] = (a - r).cross(d / length);
+          extension[k] = length - rest_length_m_[k];
+        }
+        // Strut k moving alone (the other two held) turns the wing by the dual vector c_k,
+        // n_j . c_k = delta_jk.
+        const double det = n[0].dot(n[1].cross(n[2]));
+        const Mat3 J = root_inertia(i);
+        for (int k = 0; k < 3; ++k) {
+          const Vec3 alone = std::abs(det) > 1e-300
+                                 ? Vec3(n[(k + 1) % 3].cross(n[(k + 2) % 3]) / det)
+                                 : Vec3::Zero();
           // The strut's length rate is n.omega_rel: one row along n, scaled by |n|.
-          set_row(i, k, n, command[k], cs.max_force_N, length - rest_length_m_[k],
-                  cs.range_m / 2);
+          set_row(i, k, n[k], alone, J, command[k], cs.max_force_N, extension[k],
+                  cs.range_m / 2, dt_s);
         }
       }
       break;
     }
-    case Actuation::cable_literal:
+    case Actuation::cable_literal: {
+      const double half_range = spec_.cable.range_m / 2;
       for (int i = 0; i < kWings; ++i) {
-        for (int k = 0; k < 3; ++k) dJointSetSliderParam(sliders_[i][k], dParamVel, command[k]);
+        for (int k = 0; k < 3; ++k) {
+          const dJointID s = sliders_[i][k];
+          // The reference model stops within a step, without braking ahead.
+          dJointSetSliderParam(s, dParamVel,
+                               within_travel(command[k], dJointGetSliderPosition(s), half_range,
+                                             dt_s, dInfinity));
+        }
       }
       break;
+    }
   }
   Vec3 total = Vec3::Zero();
   for (int i = 0; i < kWings; ++i) total += add_aero(i);
@@ -418,6 +467,31 @@ void Ornithopter::after_step(double dt_s) {
   ledger_.potential_J = potential_J();
 }
 
+ChannelValues Ornithopter::actuator_force(int i) const {
+  ChannelValues f{};
+  if (spec_.actuation == Actuation::cable_literal) {
+    for (int k = 0; k < 3; ++k) {
+      // The slider pushes its wing-side half (body 1) along the axis to lengthen the strut.
+      dVector3 axis;
+      dJointGetSliderAxis(sliders_[i][k], axis);
+      f[k] = vec(slider_fb_[i][k].f1).dot(vec(axis));
+    }
+    return f;
+  }
+  // The AMotor's torque on the wing (body 1) is sum F_k rows_k: solve for F by the inverse
+  // whose rows are the cross products of the other two rows over the determinant (for the
+  // direct model the rows are the dual basis of the hinge axes, so F_k = hinge_k . t).
+  const auto& r = rows_[i];
+  const Vec3 c0 = r[1].cross(r[2]), c1 = r[2].cross(r[0]), c2 = r[0].cross(r[1]);
+  const double det = r[0].dot(c0);
+  if (!(std::abs(det) > 1e-300)) return f;  // a degenerate row: no force along it either
+  const Vec3 t = vec(motor_fb_[i].t1);
+  f[0] = c0.dot(t) / det;
+  f[1] = c1.dot(t) / det;
+  f[2] = c2.dot(t) / det;
+  return f;
+}
+
 double Ornithopter::kinetic_J() const {
   double e = 0;
   for (int k = 0; k < bodies_; ++k) {
@@ -435,6 +509,11 @@ double Ornithopter::potential_J() const {
     e += mass_kg_[k] * spec_.gravity_mps2 * (dBodyGetPosition(body_list_[k])[2] - z_start_[k]);
   }
   return e;
+}
+
+double Ornithopter::gimbal_lock_rad() const {
+  constexpr double kRight = std::numbers::pi / 2;
+  return std::min(0.5 * (spec_.direct.angle_limit_rad + kRight), kRight - 0.01);
 }
 
 double Ornithopter::centre_of_mass_speed_mps() const {
@@ -511,6 +590,18 @@ Outcome Ornithopter::check(const FlightSpec& flight, std::string& detail) const 
   if (spin > flight.max_body_spin_radps) {
     detail = "body spun at " + num(spin) + " rad/s";
     return Outcome::body_spin;
+  }
+  if (spec_.actuation == Actuation::direct) {
+    const Mat3 Rb = rotation(body_);
+    for (int i = 0; i < kWings; ++i) {
+      const double sweep = gimbal(i, Rb).angle[1];
+      if (std::abs(sweep) > gimbal_lock_rad()) {
+        detail = "wing " + std::to_string(i) + "'s sweep was pushed to " +
+                 num(sweep * 180 / std::numbers::pi) +
+                 " deg, past its end of travel: its flap and pitch hinges align (gimbal lock)";
+        return Outcome::gimbal_lock;
+      }
+    }
   }
   double worst = 0;
   for (int i = 0; i < kWings; ++i) {

@@ -23,14 +23,25 @@ using evolve::ChannelValues;
 inline constexpr int kWings = 4;
 
 // Why a flight stopped early (paper 2.2.2: the model "explodes").
-enum class Outcome { completed, too_fast, body_spin, joint_separated, non_finite, ode_error };
+// gimbal_lock: a direct wing's sweep was pushed past its end of travel towards 90 deg, where its
+// flap and pitch hinges align and the hinge rates are no longer the wing's motion.
+enum class Outcome {
+  completed,
+  too_fast,
+  body_spin,
+  joint_separated,
+  gimbal_lock,
+  non_finite,
+  ode_error
+};
 std::string_view to_string(Outcome o);
 
 // The energy books of a flight, joules, from its start (at rest) to the last step. The work of
 // a force over a step is F . (v_before + v_after)/2 dt (and torque . mean omega): in ODE's
 // semi-implicit step that is exactly the change of linear kinetic energy the force causes.
-// kinetic + potential = actuator + aero + joint + residual; gravity's own work is -potential to
-// O(dt) (the position update uses the new velocity). See docs/simulation.md, "Energy ledger".
+// kinetic = actuator + aero + gravity + joint + residual (the work-energy theorem); gravity's
+// work is -potential to O(dt) (the position update uses the new velocity, so they differ by
+// g dt/2 times the z momentum). See docs/simulation.md, "Energy ledger".
 struct EnergyLedger {
   double actuator_J = 0;   // net work of the actuators on wings and body (drive and end stops)
   double actuator_positive_J = 0;  // the steps where they drove: what a servo would spend
@@ -40,8 +51,10 @@ struct EnergyLedger {
                            // joint, small from ODE's drift correction
   double kinetic_J = 0;    // now (translation and rotation of every body)
   double potential_J = 0;  // now, m g (z - z_start) summed over the bodies
-  // kinetic + potential - (actuator + aero + joint): what the books do not explain.
-  double residual_J() const { return kinetic_J + potential_J - (actuator_J + aero_J + joint_J); }
+  // kinetic - (actuator + aero + gravity + joint): what the books do not explain.
+  double residual_J() const {
+    return kinetic_J - (actuator_J + aero_J + gravity_J + joint_J);
+  }
 };
 
 // What one step did, gathered after the step.
@@ -66,9 +79,13 @@ class Ornithopter {
   Ornithopter(const Ornithopter&) = delete;  // joint feedback lives at fixed addresses
   Ornithopter& operator=(const Ornithopter&) = delete;
 
-  // Before a world step: set the actuators to the channel velocities (the same for all four
-  // wings) and add the aerodynamic forces of the current motion. Returns the total aero force.
-  Vec3 apply(const ChannelValues& command);
+  // Before a world step of dt_s: set the actuators to the channel velocities (the same for all
+  // four wings) and add the aerodynamic forces of the current motion. Returns the total aero
+  // force. An actuator's end of travel is its own: within its force rating it moves at most to
+  // the end in this step and pushes back from beyond it (no ODE stop, whose force is
+  // unlimited). dt_s = 0: it stops only once a step has started at or beyond the end.
+  Vec3 apply(const ChannelValues& command, double dt_s);
+  Vec3 apply(const ChannelValues& command) { return apply(command, 0.0); }
 
   // After a world step (dt_s: the step just taken): the energy books of the step, from the
   // velocities apply() saw, the joint feedback and the forces it added. Once per step.
@@ -76,8 +93,15 @@ class Ornithopter {
   // After a world step: the state, and the first explosion check that fails (or completed).
   void observe(StepState& out) const;
   const EnergyLedger& energy() const { return ledger_; }
+  // Each actuator's force over the last step, from the joint feedback, in its unit: hinge torque
+  // (N m, direct) or strut force (N, cable; positive pushes the strut longer). Never above
+  // the rating: the end of travel is the actuator's own.
+  ChannelValues actuator_force(int wing) const;
   // Speed of the whole model's centre of mass (every body, struts included).
   double centre_of_mass_speed_mps() const;
+  // Direct model: the |sweep| beyond which a flight ends in gimbal lock, halfway from the end of
+  // travel to 90 deg (89 deg for the paper's 88), and at most 89.4 deg.
+  double gimbal_lock_rad() const;
   Outcome check(const FlightSpec& flight, std::string& detail) const;
 
   // Force and torque the ornithopter exerts on the stand (world = stand frame), from the fixed
@@ -102,11 +126,17 @@ class Ornithopter {
   struct GimbalState {
     ChannelValues angle;        // flap, sweep, pitch (rad)
     std::array<Vec3, 3> dual;   // rate_k = dual[k] . omega_rel
+    std::array<Vec3, 3> hinge;  // the hinge axes: omega_rel = sum rate_k hinge[k]
   };
   GimbalState gimbal(int wing) const;
   GimbalState gimbal(int wing, const Mat3& body_rotation) const;
-  void set_row(int wing, int k, const Vec3& row, double rate, double max_force,
-               double position, double half_range);
+  // One actuator of one wing as an AMotor row: `row` . omega_rel is its rate, and the wing turns
+  // by `alone` per unit of that rate when it moves alone (the others held); so its inertia on
+  // the wing alone is alone . J_root alone, which sets how hard it can brake before its end.
+  void set_row(int wing, int k, const Vec3& row, const Vec3& alone, const Mat3& root_inertia,
+               double rate, double max_force, double position, double half_range, double dt_s);
+  // The wing's inertia about its root, world frame.
+  Mat3 root_inertia(int wing) const;
   Vec3 add_aero(int i);
   void list_bodies();
   int body_index(dBodyID b) const;
@@ -122,7 +152,9 @@ class Ornithopter {
   std::array<dJointID, kWings> ball_{};   // wing root joints
   std::array<dJointID, kWings> motor_{};  // direct and cable: one AMotor per wing
   std::array<dJointFeedback, kWings> motor_fb_{};
-  std::array<std::array<bool, 3>, kWings> stops_on_{};  // AMotor stops currently set
+  // The rows apply() set (direct: the dual hinge vectors d_k; cable: the strut rows n_k), so
+  // that the feedback torque t = sum F_k row_k gives each actuator's own force F_k.
+  std::array<std::array<Vec3, 3>, kWings> rows_{};
   // cable models: attachment points, in wing and body frames, per wing and actuator
   std::array<std::array<Vec3, 3>, kWings> att_wing_{}, att_body_{};
   std::array<double, 3> rest_length_m_{};

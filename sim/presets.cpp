@@ -213,10 +213,10 @@ Preset cable_sine() {
   p.evolution.ga.population = 100;
   p.evolution.ga.mutation_range = 1.0;
   p.evolution.generations = 80;
-  // Demonstration: the best of 300 random genomes that completes its 4 s (most random cable-sine
-  // genomes saturate their 6 N actuators and tip the body over); it falls 18 m, more than the
-  // still wings' 7.5 m at their terminal 1.95 m/s.
-  p.demo.genes = {0.19, -0.83, -0.24, -0.65, 0.21, 0.69, -0.99};
+  // Demonstration: the best of 150 random genomes that completes its 4 s (a third of random
+  // cable-sine genomes saturate their 6 N actuators and tip the body over); it falls 10.9 m,
+  // more than the still wings' 7.5 m at their terminal 1.95 m/s.
+  p.demo.genes = {0.71, -0.83, -0.88, 0.83, -0.91, 0.17, -0.7};
   return p;
 }
 
@@ -238,11 +238,11 @@ Preset cable_bezier() {
   p.evolution.ga.population = 100;
   p.evolution.ga.mutation_range = 1.0;
   p.evolution.generations = 73;
-  // Demonstration: the best of 300 random genomes (it completes and climbs 1.7 m in 4 s;
-  // flying well is the GA's job).
-  p.demo.genes = {-0.01, 0.61,  0.8,  -0.6,  -0.35, -0.15, 0.26, -0.56, 0.29, 0.57, 0.27,
-                  0.43,  -0.51, -0.3, -0.77, -0.34, 0.43,  0.84, 0.89,  0.9,  0.95, 0.15,
-                  0.51,  -0.98, 0.58, -0.03, 0.23,  0.27,  0.82, 0.95,  -0.55};
+  // Demonstration: the best of 150 random genomes (it completes and falls 2.3 m in 4 s;
+  // flying is the GA's job).
+  p.demo.genes = {-0.66, -0.28, -0.03, 0.11,  0.11,  0.74, -0.52, -0.79, -0.09, 0.39, -0.99,
+                  -0.96, -0.2,  -0.65, -0.8,  0.12,  -0.54, 0.75, -0.81, 0.99,  0.36, -0.02,
+                  0.12,  -0.2,  -0.4,  0.35,  0.69,  0.57,  0.08, -0.77, -0.99};
   return p;
 }
 

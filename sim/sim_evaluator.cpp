@@ -25,11 +25,15 @@ std::string SimEvaluator::describe() const {
 }
 
 std::vector<std::pair<std::string, double>> metric_pairs(const Metrics& m) {
+  // Hinges turn (direct), struts extend (cable): the actuator metrics' names carry their unit.
+  const bool hinges = m.actuation == Actuation::direct;
   return {{"max_lift_N", m.max_lift_N},
           {"max_up_velocity_mps", m.max_up_velocity_mps},
           {"flap_frequency_hz", m.flap_frequency_hz},
-          {"peak_actuator_speed", m.peak_actuator_speed},
-          {"peak_actuator_accel", m.peak_actuator_accel},
+          {hinges ? "peak_actuator_speed_radps" : "peak_actuator_speed_mps", m.peak_actuator_speed},
+          {hinges ? "peak_actuator_accel_radps2" : "peak_actuator_accel_mps2",
+           m.peak_actuator_accel},
+          {hinges ? "peak_actuator_torque_Nm" : "peak_actuator_force_N", m.peak_actuator_force},
           {"mean_power_W", m.mean_power_W},
           {"peak_power_W", m.peak_power_W},
           {"final_height_m", m.final_height_m},

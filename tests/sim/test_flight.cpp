@@ -9,6 +9,7 @@
 
 #include "sim/evaluate.hpp"
 #include "sim/presets.hpp"
+#include "sim/sim_evaluator.hpp"
 #include "sim/stand.hpp"
 
 namespace orni::sim {
@@ -70,10 +71,10 @@ TEST(Flight, StillWingsFallAtTheHandComputedTerminalVelocity) {
   }
 }
 
-// |residual| of the books against what went in and out.
+// |residual| of the books against the work that was done.
 double books_error(const Metrics& m) {
   const double flow = std::abs(m.actuator_work_J) + std::abs(m.aero_work_J) +
-                      std::abs(m.joint_work_J);
+                      std::abs(m.gravity_work_J) + std::abs(m.joint_work_J);
   return std::abs(m.energy_residual_J) / flow;
 }
 
@@ -94,7 +95,7 @@ TEST(Energy, BooksCloseOnAFlierAndOnAFaller) {
               4 * p.model.wing.mass_kg * 9.81 * p.model.wing.span_m / 2);
   EXPECT_NEAR(f.mean_power_W, f.actuator_positive_work_J / f.simulated_s, 1e-12);
 
-  // Wings held still: the actuators do no work, the fall's energy goes into the air.
+  // Wings held still: the actuators do no work, gravity's goes into the air and the fall.
   const Evaluation faller = evaluate(p.model, p.flight, decode(p, kStill));
   ASSERT_EQ(faller.outcome, Outcome::completed) << faller.reason;
   const Metrics& d = faller.metrics;
@@ -237,8 +238,15 @@ TEST(Explosion, TheSpeedLimitIsTheWholeModelsNotAWingTips) {
 }
 
 bool same_bits(const Evaluation& a, const Evaluation& b) {
-  return std::memcmp(&a.fitness, &b.fitness, sizeof a.fitness) == 0 &&
-         std::memcmp(&a.metrics, &b.metrics, sizeof a.metrics) == 0 && a.outcome == b.outcome;
+  // Metric by metric (Metrics ends with an enum, so memcmp would read its padding).
+  const auto ma = metric_pairs(a.metrics), mb = metric_pairs(b.metrics);
+  bool same = ma.size() == mb.size() && a.metrics.steps == b.metrics.steps;
+  for (std::size_t i = 0; same && i < ma.size(); ++i) {
+    same = ma[i].first == mb[i].first &&
+           std::memcmp(&ma[i].second, &mb[i].second, sizeof(double)) == 0;
+  }
+  return same && std::memcmp(&a.fitness, &b.fitness, sizeof a.fitness) == 0 &&
+         a.outcome == b.outcome;
 }
 
 TEST(Determinism, SameGenomeBitIdenticalInOneAndManyThreads) {

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "sim/evaluate.hpp"
 #include "sim/presets.hpp"
@@ -95,10 +96,81 @@ TEST(Direct, EveryAxisStaysInsideItsLimit) {
       for (int k = 0; k < 500; ++k) {
         extreme = std::max(extreme, std::abs(stand.step(cmd).state.actuator_pos[axis]));
       }
-      EXPECT_LT(extreme, p.model.direct.angle_limit_rad + 0.02) << axis << " " << sign;
-      EXPECT_GT(extreme, p.model.direct.angle_limit_rad - 0.02) << axis << " " << sign;
+      // The hinge brakes ahead of its end of travel within its rating and stops at it.
+      EXPECT_LT(extreme, p.model.direct.angle_limit_rad + 1e-3) << axis << " " << sign;
+      EXPECT_GT(extreme, p.model.direct.angle_limit_rad - 1e-3) << axis << " " << sign;
     }
   }
+}
+
+// The largest |actuator force| of any wing over the last step, in units of the rating.
+double worst_force_ratio(const Ornithopter& o, double rating) {
+  double worst = 0;
+  for (int i = 0; i < kWings; ++i) {
+    for (double f : o.actuator_force(i)) worst = std::max(worst, std::abs(f) / rating);
+  }
+  return worst;
+}
+
+TEST(Direct, AnOverloadedEndStopYieldsAtItsRatingAndComesBack) {
+  // Wing 0 flapped up into its 88 deg end of travel, then pushed further by 1.5 N m for
+  // 10 steps: a 1 N m servo cannot hold that, so the wing goes past its end (an ODE stop
+  // would have held it with whatever torque it took), its hinge pushing back at exactly its
+  // rating; once the load goes it brings the wing back to 88 deg.
+  Preset p = preset("direct-sine");
+  p.model.gravity_mps2 = 0;
+  World world(0.0);
+  Ornithopter orn(world, p.model, Vec3(0, 0, 1), /*clamp_to_stand=*/true);
+  const double dt = p.flight.dt_s, limit = p.model.direct.angle_limit_rad;
+  StepState s;
+  double worst = 0, beyond = 0, pushing_back = 0;
+  for (int k = 0; k < 400; ++k) {
+    orn.apply({20.0, 0, 0}, dt);
+    const bool loaded = k >= 200 && k < 210;
+    if (loaded) dBodyAddTorque(orn.wing(0), 1.5, 0, 0);  // about +x: lifts wing 0's tip
+    world.step(dt);
+    orn.after_step(dt);
+    orn.observe(s);
+    worst = std::max(worst, worst_force_ratio(orn, 1.0));
+    beyond = std::max(beyond, s.actuator_pos[0] - limit);
+    if (loaded) pushing_back = std::min(pushing_back, orn.actuator_force(0)[0]);
+    if (k == 199) {
+      EXPECT_NEAR(s.actuator_pos[0], limit, 1e-3);  // held at the end unloaded
+    }
+  }
+  EXPECT_LE(worst, 1.0 + 1e-9);
+  EXPECT_GT(beyond, 0.01);  // it yielded
+  EXPECT_NEAR(pushing_back, -1.0, 1e-6);  // against the load, with all it has
+  EXPECT_NEAR(s.actuator_pos[0], limit, 1e-3);  // and came back
+}
+
+TEST(Direct, ASweepPushedPastItsEndEndsTheFlightInGimbalLock) {
+  // Near 90 deg of sweep the flap and pitch hinges align and their rates stop meaning the
+  // wing's motion (hinge rates of 100-140 rad/s against commands of 20 were measured): a sweep
+  // overpowered past 89 deg ends the flight with a reason.
+  Preset p = preset("direct-sine");
+  World world(0.0);
+  Ornithopter orn(world, p.model, Vec3(0, 0, 1), /*clamp_to_stand=*/true);
+  const double dt = p.flight.dt_s;
+  std::string reason;
+  Outcome out = Outcome::completed;
+  StepState s;
+  int k = 0;
+  for (; k < 400 && out == Outcome::completed; ++k) {
+    orn.apply({0, 20.0, 0}, dt);
+    if (k >= 100) dBodyAddTorque(orn.wing(0), 0, 0, -1.2);  // along wing 0's sweep hinge
+    world.step(dt);
+    orn.after_step(dt);
+    orn.observe(s);
+    if (k < 100) {
+      EXPECT_LT(s.actuator_pos[1], p.model.direct.angle_limit_rad + 1e-3);
+    }
+    out = orn.check(p.flight, reason);
+  }
+  EXPECT_EQ(out, Outcome::gimbal_lock);
+  EXPECT_GT(k, 100);
+  EXPECT_NE(reason.find("wing 0's sweep was pushed to 89"), std::string::npos) << reason;
+  EXPECT_NEAR(orn.gimbal_lock_rad(), 89.0 * M_PI / 180, 1e-4);
 }
 
 TEST(Direct, TorqueLimitBoundsTheSpinUp) {
@@ -125,8 +197,8 @@ TEST(Cable, ExtensionStaysInsideTheRange) {
       }
     }
     for (int a = 0; a < 3; ++a) {
-      EXPECT_LT(extreme[a], 0.03 + 0.002) << a;
-      EXPECT_GT(extreme[a], 0.03 - 0.002) << a;
+      EXPECT_LT(extreme[a], 0.03 + 1e-4) << a;
+      EXPECT_GT(extreme[a], 0.03 - 1e-4) << a;
     }
   }
 }
@@ -145,6 +217,49 @@ TEST(Cable, ForceLimitBoundsTheSpinUp) {
   }
   EXPECT_LT(rate[1], 100.0);
   EXPECT_NEAR(rate[1] / rate[0], 50.0 / 6.0, 0.05 * 50.0 / 6.0);
+}
+
+// Checks every step of a flight: each actuator of each wing within its rating.
+class RatingCheck : public StepSink {
+ public:
+  explicit RatingCheck(double rating) : rating_(rating) {}
+  void on_step(double, const StepState&, const Ornithopter& orn) override {
+    worst = std::max(worst, worst_force_ratio(orn, rating_));
+  }
+  double worst = 0;
+
+ private:
+  double rating_;
+};
+
+TEST(Actuators, NoEndStopEverExceedsTheRatingInViolentFlights) {
+  // Random genomes of every preset: the cable-sine ones drive their 6 N struts at up to 50 m/s
+  // into their ends, where ODE stops took up to 16x the rating. Every actuator of every wing,
+  // every step, within its rating; the books close as well.
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (const auto& name : preset_names()) {
+    Preset p = preset(name);
+    p.flight.duration_s = 1.0;
+    const double rating = p.model.actuation == Actuation::direct ? p.model.direct.max_torque_Nm
+                                                                 : p.model.cable.max_force_N;
+    double at_rating = 0;
+    for (int k = 0; k < 8; ++k) {
+      evolve::Genome g;
+      for (std::size_t i = 0; i < evolve::gene_count(p.pattern); ++i) g.genes.push_back(u(rng));
+      RatingCheck check(rating);
+      const Evaluation ev =
+          evaluate(p.model, p.flight, evolve::Pattern::decode(p.pattern, g, p.ranges), &check);
+      EXPECT_LE(check.worst, 1.0 + 1e-9) << name << " " << k;
+      EXPECT_NEAR(ev.metrics.peak_actuator_force / rating, check.worst, 1e-12) << name;
+      at_rating = std::max(at_rating, check.worst);
+      const Metrics& m = ev.metrics;
+      const double flow = std::abs(m.actuator_work_J) + std::abs(m.aero_work_J) +
+                          std::abs(m.gravity_work_J) + std::abs(m.joint_work_J);
+      EXPECT_LT(std::abs(m.energy_residual_J), 0.01 * flow) << name << " " << k;
+    }
+    EXPECT_GT(at_rating, 0.999) << name;  // these flights do drive their actuators to the limit
+  }
 }
 
 TEST(Cable, BodyCounts) {

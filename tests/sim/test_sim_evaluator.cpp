@@ -77,6 +77,18 @@ TEST(SimEvaluator, ResultsFollowTheBatchOrderAndCarryTheFlightMetrics) {
   ASSERT_FALSE(r[1].metrics.empty());
   EXPECT_EQ(r[1].metrics[2].first, "flap_frequency_hz");
   EXPECT_NEAR(r[1].metrics[2].second, 2.625, 1e-12);
+  // The actuator metrics carry their unit: hinges in rad/s and N m.
+  EXPECT_EQ(r[1].metrics[3].first, "peak_actuator_speed_radps");
+  EXPECT_EQ(r[1].metrics[4].first, "peak_actuator_accel_radps2");
+  EXPECT_EQ(r[1].metrics[5].first, "peak_actuator_torque_Nm");
+  EXPECT_LE(r[1].metrics[5].second, p.model.direct.max_torque_Nm * (1 + 1e-9));
+  Preset c = preset("cable-sine");
+  c.flight.duration_s = 0.2;
+  SimEvaluator cable(c, 1);
+  const auto rc = cable.evaluate(std::vector<evolve::Genome>{c.demo});
+  EXPECT_EQ(rc[0].metrics[3].first, "peak_actuator_speed_mps");
+  EXPECT_EQ(rc[0].metrics[4].first, "peak_actuator_accel_mps2");
+  EXPECT_EQ(rc[0].metrics[5].first, "peak_actuator_force_N");
   // A genome the decoder refuses is a failed result, not an exception.
   const auto bad = ev.evaluate(std::vector<evolve::Genome>{evolve::Genome{{0.1, 0.2}}});
   EXPECT_FALSE(bad[0].ok);
