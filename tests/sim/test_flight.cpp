@@ -237,6 +237,63 @@ TEST(Explosion, TheSpeedLimitIsTheWholeModelsNotAWingTips) {
   }
 }
 
+// A free flight at step dt_s with the body given a roll rate `seed_radps` at the start: when it
+// explodes (or -1), why, and the body's height at `probe_s`.
+struct SpinOut {
+  double t_s = -1;
+  double z_at_probe_m = 0;
+  std::string reason;
+};
+SpinOut fly_seeded(const Preset& p, const evolve::Pattern& pattern, double dt_s,
+                   double seed_radps, double probe_s) {
+  World world(p.model.gravity_mps2);
+  Ornithopter orn(world, p.model, Vec3(0, 0, p.flight.start_height_m), false);
+  dBodySetAngularVel(orn.body(), seed_radps, 0, 0);
+  SpinOut out;
+  const long steps = std::lround(p.flight.duration_s / dt_s);
+  for (long k = 0; k < steps; ++k) {
+    orn.apply(pattern.velocity(static_cast<double>(k) * dt_s), dt_s);
+    world.step(dt_s);
+    orn.after_step(dt_s);
+    const double t = static_cast<double>(k + 1) * dt_s;
+    if (std::abs(t - probe_s) < dt_s / 2) out.z_at_probe_m = dBodyGetPosition(orn.body())[2];
+    if (orn.check(p.flight, out.reason) != Outcome::completed) {
+      out.t_s = t;
+      break;
+    }
+  }
+  return out;
+}
+
+TEST(Instability, CableSpinOutAppearsAtEveryDtButItsMomentIsNotConverged) {
+  // A cable-sine genome whose mirror-symmetric flight is unstable. Its symmetric motion
+  // converges as dt shrinks (the height at 0.5 s, while the body has not turned by 1e-6
+  // rad/s yet, agrees to 1.5 mm from 1 ms down to 0.125 ms), and at every dt the symmetry
+  // breaks into a body spin within 4 s. But the moment it spins out is no converged quantity:
+  // the asymmetry starts from round-off and from end-of-travel and force-limit events that a
+  // step resolves only to within dt, on the two sides at slightly different times; measured
+  // 2.32, 3.61, 2.80, 2.95, 2.14 s at 2, 1, 0.5, 0.25, 0.125 ms (the docs used to say it did not
+  // depend on dt).
+  Preset p = preset("cable-sine");
+  const evolve::Pattern pat = decode(p, {0.35, -0.92, -0.55, 0.35, -0.82, -0.81, -0.74});
+  std::vector<SpinOut> runs;
+  for (double dt : {0.002, 0.001, 0.0005, 0.00025, 0.000125}) {
+    runs.push_back(fly_seeded(p, pat, dt, 0.0, 0.5));
+  }
+  double lo = 1e9, hi = -1e9;
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    EXPECT_GT(runs[i].t_s, 1.0) << i;  // well after the probe: still symmetric at 0.5 s
+    EXPECT_NE(runs[i].reason.find("body spun"), std::string::npos) << i << ": " << runs[i].reason;
+    RecordProperty("spin_out_s_" + std::to_string(i), std::to_string(runs[i].t_s));
+    if (i >= 1) {
+      lo = std::min(lo, runs[i].z_at_probe_m);
+      hi = std::max(hi, runs[i].z_at_probe_m);
+    }
+  }
+  EXPECT_LT(hi - lo, 1.5e-3);
+  EXPECT_NEAR(runs[0].z_at_probe_m, runs[4].z_at_probe_m, 3e-3);  // 2 ms: within 3 mm
+}
+
 bool same_bits(const Evaluation& a, const Evaluation& b) {
   // Metric by metric (Metrics ends with an enum, so memcmp would read its padding).
   const auto ma = metric_pairs(a.metrics), mb = metric_pairs(b.metrics);
