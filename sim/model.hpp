@@ -71,12 +71,18 @@ struct ActuatorGeometry {
 struct CableSpec {
   double max_force_N = 6.0;  // per actuator
   double range_m = 0.06;     // total travel, centred on the rest length
-  // Centre actuator pulls along the chord (sweep); the two off-centre ones flap together and
-  // pitch the wing when they differ. Chosen so the three torque axes are well independent.
+  // Paper 2.1.3. Actuator 0 on the wing's centre line close to the root, its strut parallel to
+  // the wing (0 deg), running along the chord to a point on the body's side over its middle: it
+  // sweeps. Actuators 1 and 2 symmetric off the centre line, at the chord's edges, slightly
+  // further out, their struts at a slight angle with the wing (20 deg) to one point above the
+  // body: together they flap, against each other they pitch. The smallest angle and the
+  // attachment nearest the root (most range of motion) for which the whole 6 cm stroke is well
+  // conditioned: one attitude per set of lengths, the rows' condition number at most 3.6
+  // (tests/sim/test_cable_geometry.cpp; docs/simulation.md, "Cable actuation").
   std::array<ActuatorGeometry, 3> actuators{{
-      {{0.05, 0.00, 0.0}, {0.00, 0.12, 0.02}},
-      {{0.08, 0.06, 0.0}, {-0.03, 0.10, 0.10}},
-      {{0.08, -0.06, 0.0}, {-0.03, -0.10, 0.10}},
+      {{0.15, 0.00, 0.0}, {-0.02, -0.15, 0.0}},
+      {{0.17, 0.15, 0.0}, {-0.02, 0.00, 0.088}},
+      {{0.17, -0.15, 0.0}, {-0.02, 0.00, 0.088}},
   }};
   double strut_mass_kg = 0.0005;  // cable_literal only: each of the two strut halves
 };

@@ -2,6 +2,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <string>
 #include <stdexcept>
 #include <variant>
 
@@ -19,6 +20,46 @@ struct Field {
   double min = 0;
   bool exclusive = false;
   double max = 0;
+};
+
+// The names and doc lines of the 18 cable attachment coordinates,
+// cable.actuatorK.{wing,base}_{s,c,h}_m, built once.
+struct CableGeometryKeys {
+  std::string key[3][2][3];
+  std::string doc[3][2][3];
+  CableGeometryKeys() {
+    const char* end_name[2] = {"wing", "base"};
+    const char* axis_name[3] = {"s", "c", "h"};
+    const char* axis_doc[3] = {"s, out along the span from the root", "c, along the chord away from "
+                               "the body's middle", "h, up"};
+    // Why each default (paper 2.1.3: centre actuator on the centre line near the root, strut
+    // parallel to the wing; the other two symmetric off the line, slightly further out, struts
+    // at slight angles; the other ends at a point above the body).
+    const char* why[3][2][3] = {
+        {{"0.15: near the root, the nearest at which the whole stroke stays well conditioned",
+          "0: on the wing's centre line", "0: in the wing's plane"},
+         {"-0.02: over the body's side", "-0.15: over the body's middle, so the strut runs along "
+          "the chord (it sweeps)", "0: the strut parallel to the wing"}},
+        {{"0.17: slightly further out than actuator 0",
+          "0.15: off the centre line, at the chord's edge (the pitch lever)",
+          "0: on the wing's plane"},
+         {"-0.02: over the body's side", "0: one point for actuators 1 and 2",
+          "0.088: 20 deg with the wing, a slight angle (less leaves the up-stroke singular)"}},
+        {{"0.17: mirror of actuator 1", "-0.15: mirror of actuator 1", "0: on the wing's plane"},
+         {"-0.02: the point of actuator 1", "0: the point of actuator 1",
+          "0.088: the point of actuator 1"}}};
+    for (int k = 0; k < 3; ++k) {
+      for (int e = 0; e < 2; ++e) {
+        for (int a = 0; a < 3; ++a) {
+          key[k][e][a] = "cable.actuator" + std::to_string(k) + "." + end_name[e] + "_" +
+                         axis_name[a] + "_m";
+          doc[k][e][a] = std::string("cable: actuator ") + std::to_string(k) + "'s point on the " +
+                         (e == 0 ? "wing" : "body") + ", " + axis_doc[a] + ", m (default " +
+                         why[k][e][a] + ")";
+        }
+      }
+    }
+  }
 };
 
 // Walks every setting of `p` in a stable order. The one table behind listing, documenting
@@ -60,6 +101,17 @@ void for_each_setting(Preset& p, F&& f) {
     pos(&m.cable.range_m, 100));
   f("cable.strut_mass_kg", "cable-literal: mass of each strut half, kg",
     pos(&m.cable.strut_mass_kg, 1e4));
+  // Every attachment point and lever of the three actuators (the same on the four wings, in
+  // each wing's mirrored root frame). The why of each default is in its doc line.
+  static const CableGeometryKeys keys;
+  for (int k = 0; k < 3; ++k) {
+    for (int end = 0; end < 2; ++end) {
+      auto& point = end == 0 ? m.cable.actuators[k].wing_sch_m : m.cable.actuators[k].base_sch_m;
+      for (int axis = 0; axis < 3; ++axis) {
+        f(keys.key[k][end][axis], keys.doc[k][end][axis], in(&point[axis], -1.0, 1.0));
+      }
+    }
+  }
   f("aero.model", "paper | blade-element", Field{&m.aero.model});
   f("aero.frame",
     "world | body: wing velocity in still air (world) or relative to the body (the paper's "
@@ -204,8 +256,15 @@ Preset cable_sine() {
   p.ranges.freq_min_hz = 0.5;
   p.ranges.freq_max_hz = 20.0;
   p.model.actuation = Actuation::cable;
-  p.model.body.mass_kg = 0.190;  // + 4 x 15 g wings = 250 g
-  p.model.wing.mass_kg = 0.015;
+  // The paper's 250 g: "a lightweight balsa wood body frame, set of light servos and controller
+  // chip". It gives 15 g wings only for the Bezier run, whose mass "was increased to 310 grams
+  // total, including 15-gram wings" to be more realistic: 310 - 250 = 60 = 4 x 15, so this run's
+  // wings weighed next to nothing. Massless wings cannot be integrated (explicit drag on a wing
+  // of inertia I is stable at 2 ms only while I > ~c w dt), so the lightest wing of this size
+  // the paper's numbers admit: the direct run's 5 g (its whole model weighs 50 g). 230 g + 4 x
+  // 5 g = the paper's 250 g. See docs/simulation.md, "Cable actuation".
+  p.model.body.mass_kg = 0.230;
+  p.model.wing.mass_kg = 0.005;
   p.model.cable.max_force_N = 6.0;
   p.model.cable.range_m = 0.06;
   p.flight.duration_s = 4.0;
@@ -213,10 +272,9 @@ Preset cable_sine() {
   p.evolution.ga.population = 100;
   p.evolution.ga.mutation_range = 1.0;
   p.evolution.generations = 80;
-  // Demonstration: the best of 150 random genomes that completes its 4 s (a third of random
-  // cable-sine genomes saturate their 6 N actuators and tip the body over); it falls 10.9 m,
-  // more than the still wings' 7.5 m at their terminal 1.95 m/s.
-  p.demo.genes = {0.71, -0.83, -0.88, 0.83, -0.91, 0.17, -0.7};
+  // Demonstration: the best of 150 random genomes: 4.8 Hz, it holds its altitude for 4 s
+  // (+0.18 m), like the paper's best ("barely able to maintain its altitude").
+  p.demo.genes = {-0.36, -0.08, -0.8, -0.96, -0.12, 0.37, -0.56};
   return p;
 }
 
@@ -238,11 +296,11 @@ Preset cable_bezier() {
   p.evolution.ga.population = 100;
   p.evolution.ga.mutation_range = 1.0;
   p.evolution.generations = 73;
-  // Demonstration: the best of 150 random genomes (it completes and falls 2.3 m in 4 s;
+  // Demonstration: the best of 150 random genomes (it completes and falls 1.7 m in 4 s;
   // flying is the GA's job).
-  p.demo.genes = {-0.66, -0.28, -0.03, 0.11,  0.11,  0.74, -0.52, -0.79, -0.09, 0.39, -0.99,
-                  -0.96, -0.2,  -0.65, -0.8,  0.12,  -0.54, 0.75, -0.81, 0.99,  0.36, -0.02,
-                  0.12,  -0.2,  -0.4,  0.35,  0.69,  0.57,  0.08, -0.77, -0.99};
+  p.demo.genes = {-0.05, 0.87,  0.94,  -0.55, -0.57, 0.28,  -0.21, -0.37, 0.81, -0.61, -0.42,
+                  0.66,  -0.56, 0.72,  0.99,  0.63,  0.8,   -0.46, 0.4,   -0.47, 0.02, 0.89,
+                  -0.7,  -0.97, 0.19,  0.1,   -0.09, 0.67,  0.96,  0.52,  -0.99};
   return p;
 }
 

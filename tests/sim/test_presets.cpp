@@ -25,6 +25,7 @@ TEST(Presets, CarryThePapersNumbers) {
 
   const Preset cs = preset("cable-sine");
   EXPECT_NEAR(cs.model.total_mass_kg(), 0.250, 1e-12);
+  EXPECT_DOUBLE_EQ(cs.model.wing.mass_kg, 0.005);  // the paper gives 15 g wings to Bezier only
   EXPECT_DOUBLE_EQ(cs.model.cable.max_force_N, 6.0);
   EXPECT_DOUBLE_EQ(cs.model.cable.range_m, 0.06);
   EXPECT_DOUBLE_EQ(cs.flight.duration_s, 4.0);
