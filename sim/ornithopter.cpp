@@ -161,6 +161,12 @@ void Ornithopter::list_bodies() {
     wing_index_[i] = bodies_;
     add(wings_[i]);
   }
+  // A wing about its root: its principal inertias about the centre plus m (L/2)^2 on the two
+  // axes across the span (the box's axes are principal, the root on the span axis).
+  const int w0 = wing_index_[0];
+  const double shift = mass_kg_[w0] * 0.25 * spec_.wing.span_m * spec_.wing.span_m;
+  root_inertia_max_ = std::max({inertia_body_[w0](0, 0) + shift, inertia_body_[w0](1, 1),
+                                inertia_body_[w0](2, 2) + shift});
   if (spec_.actuation == Actuation::cable_literal) {
     for (const auto& wing_struts : struts_) {
       for (dBodyID b : wing_struts) add(b);
@@ -290,7 +296,7 @@ Ornithopter::GimbalState Ornithopter::gimbal(int i, const Mat3& Rb) const {
 }
 
 void Ornithopter::set_row(int wing, int k, const Vec3& row, const Vec3& alone,
-                          const Mat3& root_inertia, double rate, double max_force,
+                          std::optional<Mat3>& root_inertia, double rate, double max_force,
                           double position, double half_range, double dt_s) {
   // ODE normalises AMotor axes, so a row `row` constraining row.omega_rel = rate becomes the
   // unit row with rate/|row|; a generalised force Q along it is Q|row| in its units.
@@ -302,7 +308,16 @@ void Ornithopter::set_row(int wing, int k, const Vec3& row, const Vec3& alone,
     return;
   }
   const Vec3 axis = row / scale;
-  const double decel = braking_decel(max_force, alone, root_inertia);
+  // The braking limit binds only near an end of travel. With the largest inertia the wing can
+  // present, the decel is a floor: where even the floor lets the command through, the exact
+  // decel would too, and J_root is not needed.
+  const double floor_inertia = root_inertia_max_ * alone.squaredNorm();
+  double decel = floor_inertia > 0 ? 0.5 * max_force / floor_inertia : 0.0;
+  const double travel_left = rate >= 0 ? half_range - position : position + half_range;
+  if (rate * rate > 2 * decel * travel_left) {
+    if (!root_inertia) root_inertia = this->root_inertia(wing);
+    decel = braking_decel(max_force, alone, *root_inertia);
+  }
   dJointSetAMotorAxis(j, k, 0, axis.x(), axis.y(), axis.z());
   dJointSetAMotorParam(j, axis_param(dParamVel, k),
                        within_travel(rate, position, half_range, dt_s, decel) / scale);
@@ -376,7 +391,7 @@ Vec3 Ornithopter::apply(const ChannelValues& command, double dt_s) {
       const Mat3 Rb = rotation(body_);
       for (int i = 0; i < kWings; ++i) {
         const GimbalState gs = gimbal(i, Rb);
-        const Mat3 J = root_inertia(i);
+        std::optional<Mat3> J;
         for (int k = 0; k < 3; ++k) {
           set_row(i, k, gs.dual[k], gs.hinge[k], J, command[k], d.max_torque_Nm, gs.angle[k],
                   d.angle_limit_rad, dt_s);
@@ -405,7 +420,7 @@ Vec3 Ornithopter::apply(const ChannelValues& command, double dt_s) {
         // Strut k moving alone (the other two held) turns the wing by the dual vector c_k,
         // n_j . c_k = delta_jk.
         const double det = n[0].dot(n[1].cross(n[2]));
-        const Mat3 J = root_inertia(i);
+        std::optional<Mat3> J;
         for (int k = 0; k < 3; ++k) {
           const Vec3 alone = std::abs(det) > 1e-300
                                  ? Vec3(n[(k + 1) % 3].cross(n[(k + 2) % 3]) / det)
@@ -592,10 +607,15 @@ Outcome Ornithopter::check(const FlightSpec& flight, std::string& detail) const 
     return Outcome::body_spin;
   }
   if (spec_.actuation == Actuation::direct) {
-    const Mat3 Rb = rotation(body_);
+    // The sweep as gimbal() takes it, asin(R(0, 2)) with R(0, 2) = sy sx Rb.col(0) . Rw.col(1),
+    // compared through its sine: no decomposition and no asin unless it locked.
+    const dReal* Rb = dBodyGetRotation(body_);
+    const double limit = std::sin(gimbal_lock_rad());
     for (int i = 0; i < kWings; ++i) {
-      const double sweep = gimbal(i, Rb).angle[1];
-      if (std::abs(sweep) > gimbal_lock_rad()) {
+      const dReal* Rw = dBodyGetRotation(wings_[i]);
+      const double s = sy_[i] * sx_[i] * (Rb[0] * Rw[1] + Rb[4] * Rw[5] + Rb[8] * Rw[9]);
+      if (std::abs(s) > limit) {
+        const double sweep = std::asin(std::clamp(s, -1.0, 1.0));
         detail = "wing " + std::to_string(i) + "'s sweep was pushed to " +
                  num(sweep * 180 / std::numbers::pi) +
                  " deg, past its end of travel: its flap and pitch hinges align (gimbal lock)";

@@ -10,6 +10,7 @@
 #include <ode/ode.h>
 
 #include <array>
+#include <optional>
 #include <string>
 
 #include "evolve/pattern.hpp"
@@ -133,8 +134,10 @@ class Ornithopter {
   // One actuator of one wing as an AMotor row: `row` . omega_rel is its rate, and the wing turns
   // by `alone` per unit of that rate when it moves alone (the others held); so its inertia on
   // the wing alone is alone . J_root alone, which sets how hard it can brake before its end.
-  void set_row(int wing, int k, const Vec3& row, const Vec3& alone, const Mat3& root_inertia,
-               double rate, double max_force, double position, double half_range, double dt_s);
+  // J_root is computed into `root_inertia` on first need (only near an end of travel).
+  void set_row(int wing, int k, const Vec3& row, const Vec3& alone,
+               std::optional<Mat3>& root_inertia, double rate, double max_force,
+               double position, double half_range, double dt_s);
   // The wing's inertia about its root, world frame.
   Mat3 root_inertia(int wing) const;
   Vec3 add_aero(int i);
@@ -190,6 +193,7 @@ class Ornithopter {
   int book_joints_ = 0;
   std::array<BookJoint, kMaxBookJoints> book_joint_{};
   std::array<int, kWings> wing_index_{};
+  double root_inertia_max_ = 0;  // largest principal inertia of a wing about its root
   std::array<Vec3, kWings> aero_force_{}, aero_torque_{};
   EnergyLedger ledger_;
   double step_power_W_ = 0;
