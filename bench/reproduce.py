@@ -49,7 +49,7 @@ def analyse(out):
     return {
         "first_positive": first_positive, "converged": converged, "final_best": hi,
         "max_lift": m.get("max_lift_N"), "max_up": m.get("max_up_velocity_mps"),
-        "freq": m.get("flap_frequency_hz"), "peak_speed": m.get("peak_actuator_speed"),
+        "freq": m.get("flap_frequency_hz"), "peak_speed": m.get("peak_actuator_speed_mps", m.get("peak_actuator_speed_radps")),
         "wall": wall,
     }
 
