@@ -6,7 +6,10 @@ add_dependencies(test_cli orni)
 if(TARGET orni_mcu_image)
   add_dependencies(test_cli orni_mcu_image)  # orni rig-sim --firmware qemu boots it
 endif()
-gtest_discover_tests(test_cli)
+# Real time: many of these run orni rig-sim as a process on a pty at 4x real time and wait for it
+# (with deadlines, never a sleep that decides an outcome); serialised with the other real-time
+# suites so a busy core cannot starve a rig-sim of its ticks.
+gtest_discover_tests(test_cli PROPERTIES RESOURCE_LOCK realtime LABELS realtime)
 
 add_executable(test_cli_evolve test_cli_evolve.cpp)
 target_link_libraries(test_cli_evolve PRIVATE nlohmann_json::nlohmann_json orni_warnings

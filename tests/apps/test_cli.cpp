@@ -736,7 +736,17 @@ TEST_F(Cli, TheSessionLogMarksEveryFrameWithItsDirection) {
     auto link = orni::drivers::open_link(sim.link());
     // A host frame with a rig-side id (0x420 servo): the rig ignores it; the log says host -> rig.
     link->send(orni::proto::Frame{0x420, 8, {0, 0, 0xDC, 0x05, 0xDC, 0x05, 0xDC, 0x05}});
-    usleep(300000);
+    // A barrier, not a sleep: the rig takes frames in order, so once a config_get sent after
+    // the forged frame is answered, the forged frame has been taken (and logged).
+    orni::proto::msg::config_get q;
+    q.key = static_cast<std::uint8_t>(orni::proto::ConfigKey::tick_us);
+    link->send(orni::proto::encode(q));
+    bool answered = false;
+    for (int i = 0; i < 200 && !answered; ++i) {
+      const auto f = link->receive(std::chrono::milliseconds(50));
+      answered = f && f->id == static_cast<std::uint16_t>(orni::proto::MessageId::config_value);
+    }
+    ASSERT_TRUE(answered) << "the rig never answered the barrier";
   }
   sim.stop();
   const std::string log = slurp(path("s.log"));
@@ -750,7 +760,11 @@ TEST_F(Cli, TheSessionLogMarksEveryFrameWithItsDirection) {
       EXPECT_EQ(mark, " R") << line;
       ++forged;
     }
-    if (line.find(" orni0 110#") != std::string::npos && mark == " T") ++from_rig;
+    // The rig's answer to the barrier (config_value, 0x220) is the rig's own: marked T.
+    if (line.find(" orni0 220#") != std::string::npos) {
+      EXPECT_EQ(mark, " T") << line;
+      ++from_rig;
+    }
   }
   EXPECT_EQ(forged, 1) << log;
   EXPECT_GE(from_rig, 1) << log;

@@ -771,7 +771,10 @@ TEST_F(Integrity, CreationKilledAtRandomMomentsLeavesNoJournalOrOneThatOpens) {
   { Journal::create(file("timing.db"), kConfig, 1); }
   const auto create_us = std::chrono::duration_cast<std::chrono::microseconds>(clock::now() - t0);
   fs::remove(file("timing.db"));
-  const unsigned seed = std::random_device{}();
+  // A fixed seed: the kill moments still vary with the machine's speed (this is a real-time
+  // stress; its assertion, absent or whole, holds at any moment), but not from run to run by
+  // design. CreationKilledAtEachStepLeavesNoJournalOrOneThatOpens covers every step exactly.
+  const unsigned seed = 20261218;
   SCOPED_TRACE("random seed " + std::to_string(seed));
   std::mt19937 rng(seed);
   int absent = 0, whole = 0;

@@ -129,12 +129,18 @@ TEST(Trial, ARefusedTableNeverReachesTheRig) {
   EXPECT_FALSE(r.rig.sim().core().table_valid());
 }
 
-TEST(Trial, AStuckLoadCellPausesTheRun) {
+// One small-flap trial on a fresh simulated rig whose faults are set by `faults`.
+template <class F>
+TrialResult flap_trial_with(F faults) {
   SimRigConfig c = sim_cfg();
-  c.faults.stuck_loadcell_at_s = 0.0;
+  faults(c.faults);
   Ready r(c, test::LockstepHost::config_for(c));
   const auto lim = limits_of(r.cfg);
-  const TrialResult t = run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
+  return run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
+}
+
+TEST(Trial, AStuckLoadCellPausesTheRun) {
+  const TrialResult t = flap_trial_with([](FaultPlan& f) { f.stuck_loadcell_at_s = 0.0; });
   EXPECT_EQ(t.outcome, TrialOutcome::aborted);
   EXPECT_TRUE(t.pause_run);
   EXPECT_NE(t.reason.find("the load cell is stuck"), std::string::npos) << t.reason;
@@ -147,22 +153,15 @@ TEST(Trial, AStuckLoadCellPausesTheRun) {
 TEST(Trial, ALoadCellStuckInTheMeasuredWindowIsNeverScored) {
   for (double at : {0.7, 0.99}) {
     SCOPED_TRACE(at);
-    SimRigConfig c = sim_cfg();
-    c.faults.stuck_loadcell_into_run_s = at;
-    Ready r(c, test::LockstepHost::config_for(c));
-    const auto lim = limits_of(r.cfg);
-    const TrialResult t = run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
+    const TrialResult t =
+        flap_trial_with([at](FaultPlan& f) { f.stuck_loadcell_into_run_s = at; });
     EXPECT_EQ(t.outcome, TrialOutcome::aborted);
     EXPECT_TRUE(t.pause_run);
     EXPECT_NE(t.reason.find("the load cell is stuck"), std::string::npos) << t.reason;
     EXPECT_NE(t.reason.find("measured window"), std::string::npos) << t.reason;
   }
   // Stuck only after the measured window (in the ramp-out): the score was taken on a live cell.
-  SimRigConfig c = sim_cfg();
-  c.faults.stuck_loadcell_into_run_s = 1.05;
-  Ready r(c, test::LockstepHost::config_for(c));
-  const auto lim = limits_of(r.cfg);
-  const TrialResult t = run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
+  const TrialResult t = flap_trial_with([](FaultPlan& f) { f.stuck_loadcell_into_run_s = 1.05; });
   EXPECT_EQ(t.outcome, TrialOutcome::scored) << t.reason;
 }
 
