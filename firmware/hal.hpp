@@ -13,6 +13,9 @@
 
 namespace orni::fw {
 
+struct ClockCheck;
+struct BoardDiagnostics;
+
 struct Hal {
   void* ctx = nullptr;
   // Servo output of one channel (0..2). pulse_us 0 means "no pulse": the output is held low
@@ -45,6 +48,34 @@ struct Hal {
   // UART or CAN overrun): reported as status flag bit 5 and read-only config key rx_lost.
   // Null: the board cannot tell, and reports none.
   std::uint32_t (*rx_lost)(void* ctx) = nullptr;
+  // The board's check of its running core clock against an independent reference (HSI against
+  // a timer, HSE against LSI, ...), made once at boot before the core is constructed. Called
+  // from the Core constructor; fills `out` and returns true when a check was made. Null, or
+  // false: nothing was checked (the host, the simulated rig), and the clock is trusted.
+  // out->ok false: the crystal does not match the board definition; the core latches fault
+  // clock_mismatch, which never clears, and refuses to arm.
+  bool (*clock_check)(void* ctx, ClockCheck* out) = nullptr;
+  // Board-side figures for the diagnostics message (all since boot), read when the host asks
+  // for diagnostics. Null: the board has none, and the message carries zeros (source unknown).
+  void (*board_diagnostics)(void* ctx, BoardDiagnostics* out) = nullptr;
+};
+
+// Where the core clock comes from, as the board reports it.
+enum class ClockSource : std::uint8_t { unknown = 0, hsi = 1, hse = 2, hse_pll = 3, hsi_pll = 4 };
+
+struct ClockCheck {
+  ClockSource source = ClockSource::unknown;
+  std::uint32_t expected_hz = 0;  // SYSCLK the board definition promises
+  std::uint32_t measured_hz = 0;  // SYSCLK as measured against the reference
+  bool ok = true;                 // |measured - expected| within the board's tolerance
+};
+
+struct BoardDiagnostics {
+  std::uint32_t step_cycles_max = 0;  // worst Core::step() in core clock cycles (DWT CYCCNT)
+  std::uint32_t serial_overruns = 0;  // frames or bytes the serial link lost (UART ORE, ring full)
+  std::uint32_t can_overruns = 0;     // frames the CAN link lost (FIFO overrun, ring full)
+  ClockSource clock_source = ClockSource::unknown;
+  std::uint32_t clock_hz = 0;         // the core clock as measured at boot
 };
 
 // What this rig is; fixed at construction.
