@@ -2,6 +2,12 @@ cmake_minimum_required(VERSION 3.25)
 project(orni VERSION 0.1.0 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 20)
+# ccache where the machine has it (developer machines, worktrees sharing one cache); CI builds
+# once from clean and gains nothing, so setup does not install it.
+find_program(ORNI_CCACHE ccache)
+if(ORNI_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER "${ORNI_CCACHE}")
+endif()
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 if(NOT CMAKE_BUILD_TYPE)
