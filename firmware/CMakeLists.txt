@@ -12,7 +12,7 @@ endif()
 # The MCU image itself (scripts/build_mcu.sh into <build>/mcu), rebuilt when a source of it
 # changes: what rig::QemuBoard boots in QEMU for the conformance tests and
 # `orni rig-sim --firmware qemu`. Without the ARM toolchain there is no such target and the
-# default image is build-arm/orni_rig.elf (from scripts/check_arm.sh); ORNI_MCU_IMAGE (the
+# default image is build-arm/emulated/orni_rig.elf (from scripts/check_arm.sh); ORNI_MCU_IMAGE (the
 # environment variable) overrides either at run time.
 find_program(ORNI_ARM_CXX arm-none-eabi-g++)
 if(ORNI_ARM_CXX)
@@ -22,7 +22,8 @@ if(ORNI_ARM_CXX)
     ${PROJECT_SOURCE_DIR}/protocols/*.cpp ${PROJECT_SOURCE_DIR}/protocols/*.hpp
     ${PROJECT_SOURCE_DIR}/protocols/*.def ${PROJECT_SOURCE_DIR}/firmware/*.cpp
     ${PROJECT_SOURCE_DIR}/firmware/*.hpp ${PROJECT_SOURCE_DIR}/firmware/mcu/*.cpp
-    ${PROJECT_SOURCE_DIR}/firmware/mcu/*.hpp ${PROJECT_SOURCE_DIR}/firmware/mcu/*.ld)
+    ${PROJECT_SOURCE_DIR}/firmware/mcu/*.hpp ${PROJECT_SOURCE_DIR}/firmware/mcu/*.ld
+    ${PROJECT_SOURCE_DIR}/firmware/mcu/boards/*.hpp)
   add_custom_command(
     OUTPUT ${ORNI_MCU_IMAGE}
     COMMAND ${CMAKE_COMMAND} -E env ARM_BUILD_DIR=${ORNI_MCU_BUILD_DIR} ARM_CXX=${ORNI_ARM_CXX}
@@ -32,5 +33,5 @@ if(ORNI_ARM_CXX)
     VERBATIM)
   add_custom_target(orni_mcu_image ALL DEPENDS ${ORNI_MCU_IMAGE})
 else()
-  set(ORNI_MCU_IMAGE ${PROJECT_SOURCE_DIR}/build-arm/orni_rig.elf CACHE INTERNAL "the MCU image")
+  set(ORNI_MCU_IMAGE ${PROJECT_SOURCE_DIR}/build-arm/emulated/orni_rig.elf CACHE INTERNAL "the MCU image")
 endif()

@@ -18,7 +18,7 @@
 #include <vector>
 
 #ifndef ORNI_MCU_IMAGE_DEFAULT
-#define ORNI_MCU_IMAGE_DEFAULT "build-arm/orni_rig.elf"
+#define ORNI_MCU_IMAGE_DEFAULT "build-arm/emulated/orni_rig.elf"
 #endif
 
 namespace orni::rig {

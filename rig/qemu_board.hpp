@@ -42,7 +42,7 @@ struct QemuBoardOptions {
 class QemuBoard {
  public:
   // The image to boot when none is named: $ORNI_MCU_IMAGE if set, else the path the build
-  // compiled in (the orni_mcu_image target's output, or build-arm/orni_rig.elf without an ARM
+  // compiled in (the orni_mcu_image target's output, or build-arm/emulated/orni_rig.elf without an ARM
   // toolchain).
   static std::string default_image();
 

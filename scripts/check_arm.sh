@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Cross-compiles the freestanding layers (protocols/, firmware/) for the rig's Cortex-M4F with
-# warnings as errors, and prints their flash and RAM use. Proves they stay freestanding: any
+# warnings as errors, and prints their flash and RAM use; then builds the MCU image of every
+# board and prints each one's flash and RAM. Proves they stay freestanding: any
 # heap, exception, RTTI or hosted-library dependency fails here.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,5 +31,14 @@ if [ -n "$undef" ]; then
   exit 1
 fi
 
-# The MCU image itself: link, vector-table check, flash/RAM against the 64 KiB / 16 KiB budget.
-scripts/build_mcu.sh
+# The MCU image of every board (firmware/mcu/boards/), each into $out/BOARD: link, vector-table
+# and board-record checks, flash/RAM against the 64 KiB / 16 KiB budget; then one line each.
+summary=()
+for board in $(scripts/build_mcu.sh --list); do
+  log=$(ARM_BUILD_DIR="$out/$board" scripts/build_mcu.sh "$board") || { echo "$log"; exit 1; }
+  echo "$log" | grep '^mcu:'
+  flash=$(echo "$log" | sed -n 's/^mcu: flash \([0-9]*\) bytes.*/\1/p')
+  ram=$(echo "$log" | sed -n 's/^mcu: RAM \([0-9]*\) bytes.*/\1/p')
+  summary+=("$(printf 'arm: board %-14s flash %6s B  RAM %6s B  (%s)' "$board" "$flash" "$ram" "$out/$board/orni_rig.elf")")
+done
+printf '%s\n' "${summary[@]}"

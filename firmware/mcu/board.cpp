@@ -1,11 +1,12 @@
-// The Orni rig board on an STM32F405, register-level. See board.hpp for pins and links.
+// The Orni rig board on an STM32F405, register-level, for the board of board_select.hpp. See
+// board.hpp for what it does and boards/*.hpp for each board's pins and clocks.
 //
 // Shared state between ISRs and the main loop is in single-producer/single-consumer rings with
-// volatile indices; the one read-modify-write both sides do (USART1 CR1.TXEIE) happens with
-// interrupts masked. Nothing here has a constructor: all state is constant-initialised .bss.
-// Received serial bytes are decoded into frames in the USART interrupt itself, so that both
-// links hand the main loop frames through a FrameRing (firmware/frame_ring.hpp), whose full
-// ring never drops an e-stop, a stop or a disarm.
+// volatile indices; the one read-modify-write both sides do (the link USART's CR1.TXEIE)
+// happens with interrupts masked. Nothing here has a constructor: all state is
+// constant-initialised .bss. Received serial bytes are decoded into frames in the USART
+// interrupt itself, so that both links hand the main loop frames through a FrameRing
+// (firmware/frame_ring.hpp), whose full ring never drops an e-stop, a stop or a disarm.
 #include "firmware/mcu/board.hpp"
 
 #include "firmware/frame_ring.hpp"
@@ -14,6 +15,14 @@
 
 namespace orni::mcu {
 namespace {
+
+namespace bd = boards;
+constexpr const bd::Clock& kClk = kBoard.clock;
+
+static_assert(!ORNI_MCU_LINK_SERIAL || kBoard.serial.tx.present(),
+              "ORNI_MCU_LINK_SERIAL=1 on a board whose table has no serial pins");
+static_assert(!ORNI_MCU_LINK_CAN || kBoard.can.rx.present(),
+              "ORNI_MCU_LINK_CAN=1 on a board whose table has no CAN pins");
 
 // Bounded waits for RCC ready bits: on silicon HSE starts in ~2 ms and the PLL in ~0.1 ms;
 // 200000 polls at 16 MHz HSI are well over 25 ms. QEMU never sets them (issue 8).
@@ -26,21 +35,177 @@ bool wait_set(std::uint32_t addr, std::uint32_t mask, std::uint32_t want) {
 }
 
 Clocks g_clocks{};
+// Zero-initialised (.bss): not checked until clock_init says otherwise.
+ClockVerdict g_verdict{false, {fw::ClockSource::unknown, 0, 0, false}, 0};
 volatile std::uint32_t g_ms = 0;
 std::uint32_t g_ticks_per_us = 16;
 std::uint32_t g_systick_load = 15999;
 
+// ---- pins (RM0090 §8) -------------------------------------------------------------------------
+
+constexpr std::uint32_t port_of(bd::Pin p) { return gpio::port_base(static_cast<unsigned>(p.port)); }
+constexpr std::uint32_t bit_of(bd::Pin p) { return 1u << p.pin; }
+
+// GPIOxEN bits of every port the board uses.
+constexpr std::uint32_t used_ports_mask() {
+  const bd::PinList l = bd::used_pins(kBoard);
+  std::uint32_t m = 0;
+  for (int i = 0; i < l.count; ++i) m |= 1u << static_cast<unsigned>(l.pins[i].port);
+  return m;
+}
+
+void pin_mode(bd::Pin p, std::uint32_t mode) {
+  modify(port_of(p) + gpio::MODER, 3u << (2 * p.pin), mode << (2 * p.pin));
+}
+void pin_af(bd::Pin p, std::uint32_t af) {
+  const std::uint32_t addr = port_of(p) + (p.pin < 8 ? gpio::AFRL : gpio::AFRH);
+  modify(addr, 0xFu << (4 * (p.pin % 8)), af << (4 * (p.pin % 8)));
+  modify(port_of(p) + gpio::OSPEEDR, 3u << (2 * p.pin), 2u << (2 * p.pin));  // fast
+  pin_mode(p, gpio::kModeAf);
+}
+void pin_pull(bd::Pin p, std::uint32_t pull) {
+  modify(port_of(p) + gpio::PUPDR, 3u << (2 * p.pin), pull << (2 * p.pin));
+}
+void pin_write(bd::Pin p, bool high) {
+  reg(port_of(p) + gpio::BSRR) = high ? bit_of(p) : bit_of(p) << 16;
+}
+bool pin_read(bd::Pin p) { return (reg(port_of(p) + gpio::IDR) & bit_of(p)) != 0; }
+
+// ---- clock check: HSE against HSI, before the PLL ---------------------------------------------
+//
+// At boot the core runs on HSI (16 MHz, factory-trimmed) and APB2 is undivided, so TIM11 counts
+// HSI cycles. TIM11_OR.TI1_RMP = 10 connects its CH1 input to HSE_RTC = HSE / RTCPRE (RM0090
+// §7.3.3 RCC_CFGR, §19.5 TIM11_OR); input capture with the /8 prescaler latches the counter on
+// every 8th rising edge, i.e. every 8 x 31 = 248 HSE cycles (31 us at 8 MHz: 496 HSI ticks).
+// 64 such intervals (2 ms at 8 MHz) give HSE = 16 MHz x 248 x 64 / ticks, to 1 part in ~30000.
+// Every wait is bounded: no capture within kCapturePolls polls (HSE stopped, TIM11 absent)
+// fails the measurement, it never hangs the boot.
+constexpr std::uint32_t kRtcPre = 31;      // HSE_RTC = HSE / 31: at most 839 kHz (26 MHz HSE)
+constexpr std::uint32_t kIcPrescale = 8;   // IC1PSC = /8
+constexpr std::uint32_t kIntervals = 64;
+constexpr std::uint32_t kCapturePolls = 20000;  // a capture comes every <= ~1000 HSI ticks
+// HSE in kHz = kHsiKhz x kRtcPre x kIcPrescale x kIntervals / ticks; the numerator fits 32 bits.
+constexpr std::uint32_t kMeasureNumKhz = (bd::kHsiHz / 1000) * kRtcPre * kIcPrescale * kIntervals;
+static_assert(kMeasureNumKhz == 253952000u);
+
+bool wait_capture() {
+  for (std::uint32_t i = 0; i < kCapturePolls; ++i)
+    if ((reg(tim11::kBase + tim::SR) & tim::SR_CC1IF) != 0) return true;
+  return false;
+}
+
+// HSE in kHz as measured against HSI; 0 when no measurement could be made.
+std::uint32_t measure_hse_khz() {
+  const std::uint32_t t = tim11::kBase;
+  modify(rcc::CFGR, rcc::CFGR_RTCPRE_Msk, kRtcPre << rcc::CFGR_RTCPRE_Pos);
+  set_bits(rcc::APB2ENR, rcc::APB2ENR_TIM11EN);
+  read_back(rcc::APB2ENR);
+  reg(tim11::OR) = tim11::OR_TI1_RMP_HSE_RTC;
+  reg(t + tim::PSC) = 0;
+  reg(t + tim::ARR) = 0xFFFF;
+  reg(t + tim::CCMR1) = tim::CCMR1_CC1S_TI1 | tim::CCMR1_IC1PSC_DIV8;
+  reg(t + tim::CCER) = 1u;  // CC1E, rising edge
+  reg(t + tim::EGR) = 1u;   // UG: load PSC
+  reg(t + tim::SR) = 0;
+  reg(t + tim::CR1) = 1u;   // CEN
+  std::uint32_t ticks = 0;
+  bool ok = wait_capture();
+  std::uint32_t prev = reg(t + tim::CCR1);  // reading CCR1 clears CC1IF
+  reg(t + tim::SR) = 0;                     // and any overcapture before the first interval
+  for (std::uint32_t i = 0; ok && i < kIntervals; ++i) {
+    ok = wait_capture();
+    const std::uint32_t now = reg(t + tim::CCR1);
+    ticks += (now - prev) & 0xFFFFu;
+    prev = now;
+  }
+  // A missed capture (CC1OF) would hide an interval: the measurement is void then.
+  if ((reg(t + tim::SR) & tim::SR_CC1OF) != 0) ok = false;
+  reg(t + tim::CR1) = 0;
+  reg(t + tim::CCER) = 0;
+  reg(tim11::OR) = 0;
+  clear_bits(rcc::APB2ENR, rcc::APB2ENR_TIM11EN);
+  modify(rcc::CFGR, rcc::CFGR_RTCPRE_Msk, 0);
+  if (!ok || ticks == 0) return 0;
+  return (kMeasureNumKhz + ticks / 2) / ticks;
+}
+
+// The SYSCLK the board's PLL gives from a crystal of `hse_khz`.
+constexpr std::uint32_t sysclk_from_hse_khz(std::uint32_t hse_khz) {
+  return hse_khz * kClk.plln / kClk.pllm / kClk.pllp * 1000u;
+}
+static_assert(sysclk_from_hse_khz(kClk.hse_hz / 1000) == bd::sysclk_hz(kClk));
+
+constexpr bool hse_matches(std::uint32_t hse_khz) {
+  const std::uint32_t want = kClk.hse_hz / 1000;
+  const std::uint32_t diff = hse_khz > want ? hse_khz - want : want - hse_khz;
+  return hse_khz != 0 && diff * 100 <= want * kClockTolerancePercent;
+}
+// The case of issue 19: a 12 MHz crystal on a board defined for 8 MHz, and the reverse.
+static_assert(kClk.hse_hz != 8000000 || !hse_matches(12000));
+static_assert(kClk.hse_hz != 12000000 || !hse_matches(8000));
+static_assert(hse_matches(kClk.hse_hz / 1000) && hse_matches(kClk.hse_hz / 1000 * 104 / 100));
+
+void verdict(bool ok, ClockSource running, std::uint32_t measured_sysclk_hz) {
+  g_verdict.checked = true;
+  g_verdict.check.expected_hz = bd::sysclk_hz(kClk);
+  g_verdict.check.measured_hz = measured_sysclk_hz;
+  g_verdict.check.ok = ok;
+  g_verdict.check.source =
+      running == ClockSource::hse_pll ? fw::ClockSource::hse_pll
+      : running == ClockSource::hsi   ? fw::ClockSource::hsi
+                                      : fw::ClockSource::unknown;
+}
+
 // ---- clock tree (RM0090 §6 clocks, §7.3 RCC registers) ---------------------------------------
+
+constexpr Clocks kHsiClocks{ClockSource::hsi, bd::kHsiHz, bd::kHsiHz, bd::kHsiHz, bd::kHsiHz, true,
+                            false};
+constexpr Clocks kPllClocks{ClockSource::hse_pll, bd::sysclk_hz(kClk), bd::apb1_hz(kClk),
+                            bd::apb2_hz(kClk),    bd::apb1_timer_hz(kClk), true, false};
+
+// PLL from HSE with the board's factors, flash wait states, bus prescalers, switch. False (and
+// back on HSI) when the PLL does not lock or the switch does not happen.
+bool start_pll() {
+  clear_bits(rcc::CR, rcc::CR_PLLON);
+  reg(rcc::PLLCFGR) = (kClk.pllm << rcc::PLLCFGR_PLLM_Pos) | (kClk.plln << rcc::PLLCFGR_PLLN_Pos) |
+                      ((kClk.pllp / 2 - 1) << rcc::PLLCFGR_PLLP_Pos) | rcc::PLLCFGR_PLLSRC_HSE |
+                      (kClk.pllq << rcc::PLLCFGR_PLLQ_Pos);
+  set_bits(rcc::CR, rcc::CR_PLLON);
+  if (!wait_set(rcc::CR, rcc::CR_PLLRDY, rcc::CR_PLLRDY)) {
+    clear_bits(rcc::CR, rcc::CR_PLLON | rcc::CR_HSEON);
+    return false;
+  }
+  // Flash wait states before the clock goes up (§3.5.1), then the bus prescalers, then switch.
+  reg(flash::ACR) = bd::flash_wait_states(bd::ahb_hz(kClk)) | flash::ACR_PRFTEN | flash::ACR_ICEN |
+                    flash::ACR_DCEN;
+  read_back(flash::ACR);
+  modify(rcc::CFGR, rcc::CFGR_HPRE_Msk | rcc::CFGR_PPRE1_Msk | rcc::CFGR_PPRE2_Msk,
+         (bd::hpre_bits(kClk.ahb_div) << rcc::CFGR_HPRE_Pos) |
+             (bd::ppre_bits(kClk.apb1_div) << rcc::CFGR_PPRE1_Pos) |
+             (bd::ppre_bits(kClk.apb2_div) << rcc::CFGR_PPRE2_Pos));
+  modify(rcc::CFGR, rcc::CFGR_SW_Msk, rcc::CFGR_SW_PLL);
+  if (!wait_set(rcc::CFGR, rcc::CFGR_SWS_Msk, rcc::CFGR_SWS_PLL)) {
+    modify(rcc::CFGR, rcc::CFGR_SW_Msk | rcc::CFGR_HPRE_Msk | rcc::CFGR_PPRE1_Msk | rcc::CFGR_PPRE2_Msk,
+           rcc::CFGR_SW_HSI);
+    clear_bits(rcc::CR, rcc::CR_PLLON | rcc::CR_HSEON);
+    return false;
+  }
+  return true;
+}
 
 void clock_init() {
   Clocks& c = g_clocks;
   if (reg(rcc::CR) == 0) {
     // At reset HSION and HSIRDY read 1 on silicon (RM0090 §7.3.1 reset value 0x0000 XX83);
-    // all-zero is QEMU's dummy RCC. Its CPU and SysTick clock is a fixed 168 MHz.
-    c = Clocks{ClockSource::emulated, 168000000, 42000000, 84000000, 84000000, true, false};
+    // all-zero is QEMU's dummy RCC. Its CPU and SysTick clock is a fixed 168 MHz. The emulated
+    // board says so in its table (nothing checked); any other board's image in an emulator is
+    // not the board it was built for, and the check fails.
+    c = Clocks{ClockSource::emulated, 168000000, bd::apb1_hz(kClk), bd::apb2_hz(kClk),
+               bd::apb1_timer_hz(kClk), true, false};
+    if (kBoard.clock_check != bd::ClockCheckMethod::none_emulated) verdict(false, c.source, 0);
     return;
   }
-  c = Clocks{ClockSource::hsi, 16000000, 16000000, 16000000, 16000000, true, false};
+  c = kHsiClocks;
 
   // Voltage scale 1 for 168 MHz (§5.4.1).
   set_bits(rcc::APB1ENR, rcc::APB1ENR_PWREN);
@@ -49,32 +214,24 @@ void clock_init() {
   set_bits(rcc::CR, rcc::CR_HSEON);
   if (!wait_set(rcc::CR, rcc::CR_HSERDY, rcc::CR_HSERDY)) {
     clear_bits(rcc::CR, rcc::CR_HSEON);
-    return;  // stay on HSI 16 MHz
-  }
-  // PLL: 8 MHz / M 8 = 1 MHz, x N 336 = 336 MHz VCO, / P 2 = 168 MHz SYSCLK, / Q 7 = 48 MHz.
-  clear_bits(rcc::CR, rcc::CR_PLLON);
-  reg(rcc::PLLCFGR) = (8u << rcc::PLLCFGR_PLLM_Pos) | (336u << rcc::PLLCFGR_PLLN_Pos) |
-                      (0u << rcc::PLLCFGR_PLLP_Pos) | rcc::PLLCFGR_PLLSRC_HSE |
-                      (7u << rcc::PLLCFGR_PLLQ_Pos);
-  set_bits(rcc::CR, rcc::CR_PLLON);
-  if (!wait_set(rcc::CR, rcc::CR_PLLRDY, rcc::CR_PLLRDY)) {
-    clear_bits(rcc::CR, rcc::CR_PLLON | rcc::CR_HSEON);
+    verdict(false, ClockSource::hsi, 0);  // no crystal: stay on HSI 16 MHz
     return;
   }
-  // Flash wait states before the clock goes up (§3.5.1), then AHB /1, APB1 /4 (42 MHz),
-  // APB2 /2 (84 MHz), then switch.
-  reg(flash::ACR) = flash::ACR_LATENCY_5WS | flash::ACR_PRFTEN | flash::ACR_ICEN | flash::ACR_DCEN;
-  read_back(flash::ACR);
-  modify(rcc::CFGR, rcc::CFGR_HPRE_Msk | rcc::CFGR_PPRE1_Msk | rcc::CFGR_PPRE2_Msk,
-         rcc::CFGR_PPRE1_DIV4 | rcc::CFGR_PPRE2_DIV2);
-  modify(rcc::CFGR, rcc::CFGR_SW_Msk, rcc::CFGR_SW_PLL);
-  if (!wait_set(rcc::CFGR, rcc::CFGR_SWS_Msk, rcc::CFGR_SWS_PLL)) {
-    modify(rcc::CFGR, rcc::CFGR_SW_Msk | rcc::CFGR_PPRE1_Msk | rcc::CFGR_PPRE2_Msk,
-           rcc::CFGR_SW_HSI);
-    clear_bits(rcc::CR, rcc::CR_PLLON | rcc::CR_HSEON);
+  const std::uint32_t hse_khz = measure_hse_khz();
+  g_verdict.hse_measured_hz = hse_khz * 1000u;
+  if (!hse_matches(hse_khz)) {
+    // Not the board's crystal: the PLL factors would put the VCO or SYSCLK out of range (12 MHz
+    // on an 8 MHz definition: VCO 504 MHz, SYSCLK 252). Stay on HSI; the core refuses to arm.
+    clear_bits(rcc::CR, rcc::CR_HSEON);
+    verdict(false, ClockSource::hsi, sysclk_from_hse_khz(hse_khz));
     return;
   }
-  c = Clocks{ClockSource::hse_pll, 168000000, 42000000, 84000000, 84000000, true, false};
+  if (!start_pll()) {
+    verdict(false, ClockSource::hsi, bd::kHsiHz);
+    return;
+  }
+  c = kPllClocks;
+  verdict(true, ClockSource::hse_pll, sysclk_from_hse_khz(hse_khz));
 }
 
 void systick_init() {
@@ -85,7 +242,7 @@ void systick_init() {
   reg(systick::CTRL) = systick::CTRL_CLKSOURCE_CPU | systick::CTRL_TICKINT | systick::CTRL_ENABLE;
 }
 
-// ---- DWT cycle counter: the time base of the short bit-bang delays ---------------------------
+// ---- DWT cycle counter: the time base of the short bit-bang delays and of step timing --------
 
 void cycle_counter_init() {
   set_bits(dwt::DEMCR, dwt::DEMCR_TRCENA);
@@ -107,73 +264,104 @@ void delay_cycles(std::uint32_t cycles) {
 // Core clock cycles in at least `ns` nanoseconds.
 std::uint32_t cycles_of_ns(std::uint32_t ns) { return (g_ticks_per_us * ns + 999u) / 1000u; }
 
-// ---- GPIO (RM0090 §8) -----------------------------------------------------------------------
-
-void pin_mode(std::uint32_t port, unsigned pin, std::uint32_t mode) {
-  modify(port + gpio::MODER, 3u << (2 * pin), mode << (2 * pin));
-}
-void pin_af(std::uint32_t port, unsigned pin, std::uint32_t af) {
-  const std::uint32_t addr = port + (pin < 8 ? gpio::AFRL : gpio::AFRH);
-  modify(addr, 0xFu << (4 * (pin % 8)), af << (4 * (pin % 8)));
-  modify(port + gpio::OSPEEDR, 3u << (2 * pin), 2u << (2 * pin));  // fast
-  pin_mode(port, pin, gpio::kModeAf);
-}
-void pin_pullup(std::uint32_t port, unsigned pin) {
-  modify(port + gpio::PUPDR, 3u << (2 * pin), gpio::kPullUp << (2 * pin));
-}
-
-// Servo pins PA6, PA7, PB0 (TIM3 CH1..3); serial PA9/PA10; CAN PB8/PB9; load cell PC0..PC3;
-// e-stop PC13.
-constexpr std::uint32_t kLcPort = gpio::kPortC;
-constexpr unsigned kLcSck = 0;
-constexpr unsigned kLcDout[3] = {1, 2, 3};
-constexpr std::uint32_t kEstopPort = gpio::kPortC;
-constexpr unsigned kEstopPin = 13;
+// ---- GPIO ------------------------------------------------------------------------------------
 
 void gpio_init() {
-  set_bits(rcc::AHB1ENR, rcc::AHB1ENR_GPIOAEN | rcc::AHB1ENR_GPIOBEN | rcc::AHB1ENR_GPIOCEN);
+  set_bits(rcc::AHB1ENR, used_ports_mask());
   read_back(rcc::AHB1ENR);  // RM0090 §7.3: a read-back delays the first access after enable
-  pin_af(gpio::kPortA, 6, gpio::kAfTim3);
-  pin_af(gpio::kPortA, 7, gpio::kAfTim3);
-  pin_af(gpio::kPortB, 0, gpio::kAfTim3);
-  // QEMU's GPIO is a dummy that reads 0: then the e-stop line would read "pressed" forever and
-  // the load-cell lines "ready, all zeros". Detect it by reading MODER back.
-  g_clocks.gpio_present =
-      ((reg(gpio::kPortA + gpio::MODER) >> (2 * 6)) & 3u) == gpio::kModeAf;
+  for (const bd::Servo& s : kBoard.servos) pin_af(s.pin, s.af);
+  // QEMU's GPIO is a dummy that reads 0: then the load-cell lines would read "ready, all
+  // zeros". Detect it by reading MODER back (the first servo pin was just set to AF).
+  const bd::Pin probe = kBoard.servos[0].pin;
+  g_clocks.gpio_present = ((reg(port_of(probe) + gpio::MODER) >> (2 * probe.pin)) & 3u) == gpio::kModeAf;
 
-  pin_mode(kLcPort, kLcSck, gpio::kModeOutput);
-  reg(kLcPort + gpio::BSRR) = 1u << (kLcSck + 16);  // SCK low: HX711 powered up
-  for (unsigned p : kLcDout) {
-    pin_mode(kLcPort, p, gpio::kModeInput);
-    pin_pullup(kLcPort, p);
+  for (const bd::LoadCellAxis& a : kBoard.loadcell) {
+    pin_mode(a.sck, gpio::kModeOutput);
+    pin_write(a.sck, false);  // SCK low: HX711 powered up
+    pin_mode(a.dout, gpio::kModeInput);
+    pin_pull(a.dout, gpio::kPullUp);
   }
-  pin_mode(kEstopPort, kEstopPin, gpio::kModeInput);
-  pin_pullup(kEstopPort, kEstopPin);
+  // E-stop: an NC contact; the pull goes towards "open circuit", so a cut wire reads as stop.
+  pin_mode(kBoard.estop.pin, gpio::kModeInput);
+  pin_pull(kBoard.estop.pin, kBoard.estop.wiring == bd::EstopWiring::nc_to_ground_pullup
+                                 ? gpio::kPullUp
+                                 : gpio::kPullDown);
+  if constexpr (kBoard.led.pin.present()) {
+    pin_write(kBoard.led.pin, !kBoard.led.active_high);  // off
+    pin_mode(kBoard.led.pin, gpio::kModeOutput);
+  }
 }
 
-// ---- TIM3 servo PWM (RM0090 §18.3.9 PWM mode) -------------------------------------------------
+// ---- servo PWM on TIM2..TIM5 (RM0090 §18.3.9 PWM mode) ----------------------------------------
 
 constexpr std::uint32_t kServoPeriodUs = 20000;  // 50 Hz
 
-void pwm_init() {
-  set_bits(rcc::APB1ENR, rcc::APB1ENR_TIM3EN);
-  read_back(rcc::APB1ENR);
-  reg(tim3::CR1) = 0;
-  reg(tim3::PSC) = g_clocks.apb1_timer_hz / 1000000u - 1u;  // 1 MHz count: 1 us per count
-  reg(tim3::ARR) = kServoPeriodUs - 1u;
-  reg(tim3::CCMR1) = tim3::CCMR_OC1M_PWM1 | tim3::CCMR_OC1PE | tim3::CCMR_OC2M_PWM1 |
-                     tim3::CCMR_OC2PE;
-  reg(tim3::CCMR2) = tim3::CCMR_OC1M_PWM1 | tim3::CCMR_OC1PE;  // CH3 uses the CH1 layout
-  for (std::uint32_t ch = 0; ch < 3; ++ch) reg(tim3::CCR1 + 4 * ch) = 0;  // no pulse
-  reg(tim3::CCER) = tim3::CCER_CC1E | tim3::CCER_CC2E | tim3::CCER_CC3E;
-  reg(tim3::CR1) = tim3::CR1_ARPE;
-  reg(tim3::EGR) = tim3::EGR_UG;  // load PSC/ARR/CCR preloads
-  reg(tim3::CR1) = tim3::CR1_ARPE | tim3::CR1_CEN;
+constexpr std::uint32_t timer_base(bd::Timer t) { return tim::base(static_cast<unsigned>(t)); }
+constexpr std::uint32_t ccr_of(const bd::Servo& s) {
+  return timer_base(s.timer) + tim::CCR1 + 4u * (s.channel - 1u);
+}
+// The timers the servos use, as APB1ENR bits (TIMxEN = bit x - 2).
+constexpr std::uint32_t servo_timers_mask() {
+  std::uint32_t m = 0;
+  for (const bd::Servo& s : kBoard.servos) m |= 1u << (static_cast<unsigned>(s.timer) - 2u);
+  return m;
 }
 
-// ---- USART1 (RM0090 §30) ----------------------------------------------------------------------
+void timer_pwm_init(bd::Timer t) {
+  const std::uint32_t b = timer_base(t);
+  reg(b + tim::CR1) = 0;
+  reg(b + tim::PSC) = g_clocks.apb1_timer_hz / 1000000u - 1u;  // 1 MHz count: 1 us per count
+  reg(b + tim::ARR) = kServoPeriodUs - 1u;
+  std::uint32_t ccmr1 = 0, ccmr2 = 0, ccer = 0;
+  for (const bd::Servo& s : kBoard.servos) {
+    if (s.timer != t) continue;
+    // OCxM = 110 (PWM mode 1) and OCxPE, 8 bits per channel within CCMR1 (1, 2) / CCMR2 (3, 4)
+    const std::uint32_t oc = (tim3::CCMR_OC1M_PWM1 | tim3::CCMR_OC1PE) << (8u * ((s.channel - 1u) % 2u));
+    (s.channel <= 2 ? ccmr1 : ccmr2) |= oc;
+    ccer |= 1u << (4u * (s.channel - 1u));  // CCxE
+    reg(ccr_of(s)) = 0;                     // no pulse
+  }
+  reg(b + tim::CCMR1) = ccmr1;
+  reg(b + tim::CCMR2) = ccmr2;
+  reg(b + tim::CCER) = ccer;
+  reg(b + tim::CR1) = tim3::CR1_ARPE;
+  reg(b + tim::EGR) = tim3::EGR_UG;  // load PSC/ARR/CCR preloads
+  reg(b + tim::CR1) = tim3::CR1_ARPE | tim3::CR1_CEN;
+}
+
+void pwm_init() {
+  set_bits(rcc::APB1ENR, servo_timers_mask());
+  read_back(rcc::APB1ENR);
+  for (unsigned n = 2; n <= 5; ++n)
+    if ((servo_timers_mask() & (1u << (n - 2))) != 0) timer_pwm_init(static_cast<bd::Timer>(n));
+}
+
+// ---- the link USART (RM0090 §30) --------------------------------------------------------------
+
+struct UartInfo {
+  std::uint32_t base;
+  bool apb2;            // on APB2 (USART1, 6) or APB1 (USART2, 3)
+  std::uint32_t enable;  // its bit in APB2ENR / APB1ENR
+  unsigned irq;
+};
+constexpr UartInfo uart_info(bd::Uart u) {
+  switch (u) {
+    case bd::Uart::usart1: return {0x40011000, true, rcc::APB2ENR_USART1EN, uart_irq(u)};
+    case bd::Uart::usart2: return {0x40004400, false, rcc::APB1ENR_USART2EN, uart_irq(u)};
+    case bd::Uart::usart3: return {0x40004800, false, rcc::APB1ENR_USART3EN, uart_irq(u)};
+    case bd::Uart::usart6: return {0x40011400, true, rcc::APB2ENR_USART6EN, uart_irq(u)};
+  }
+  return {0, false, 0, 0};
+}
+constexpr UartInfo kUart = uart_info(kBoard.serial.uart);
+constexpr std::uint32_t U_SR = kUart.base + usart::SR, U_DR = kUart.base + usart::DR,
+                        U_BRR = kUart.base + usart::BRR, U_CR1 = kUart.base + usart::CR1,
+                        U_CR2 = kUart.base + usart::CR2, U_CR3 = kUart.base + usart::CR3;
+static_assert(kUart.base != 0);
 
 constexpr std::uint32_t kBaud = 1000000;
+// Oversampling 16 needs BRR >= 16 (USARTDIV >= 1): the bus clock at least 16 x the baud rate.
+static_assert((kUart.apb2 ? bd::apb2_hz(kClk) : bd::apb1_hz(kClk)) >= 16 * kBaud);
 constexpr std::uint32_t kRingSize = 256;  // power of two
 static_assert((kRingSize & (kRingSize - 1)) == 0);
 
@@ -191,19 +379,22 @@ volatile std::uint32_t g_rx_overruns = 0;  // bytes the USART lost (ORE)
 std::uint32_t g_tx_dropped = 0;
 
 void usart_init() {
-  set_bits(rcc::APB2ENR, rcc::APB2ENR_USART1EN);
-  read_back(rcc::APB2ENR);
-  pin_af(gpio::kPortA, 9, gpio::kAfUsart1);
-  pin_af(gpio::kPortA, 10, gpio::kAfUsart1);
-  pin_pullup(gpio::kPortA, 10);
-  reg(usart1::CR1) = 0;
-  reg(usart1::CR2) = 0;  // 1 stop bit
-  reg(usart1::CR3) = 0;  // no flow control, no DMA
-  // Oversampling 16: BRR = f_APB2 / baud (§30.3.4): 84 MHz -> 84 = 5.25 exact, 16 MHz -> 16.
-  reg(usart1::BRR) = (g_clocks.apb2_hz + kBaud / 2) / kBaud;
-  nvic::set_priority(kIrqUsart1, 1);
-  nvic::enable(kIrqUsart1);
-  reg(usart1::CR1) = usart1::CR1_UE | usart1::CR1_TE | usart1::CR1_RE | usart1::CR1_RXNEIE;
+  const std::uint32_t enr = kUart.apb2 ? rcc::APB2ENR : rcc::APB1ENR;
+  set_bits(enr, kUart.enable);
+  read_back(enr);
+  pin_af(kBoard.serial.tx, kBoard.serial.af);
+  pin_af(kBoard.serial.rx, kBoard.serial.af);
+  pin_pull(kBoard.serial.rx, gpio::kPullUp);
+  reg(U_CR1) = 0;
+  reg(U_CR2) = 0;  // 1 stop bit
+  reg(U_CR3) = 0;  // no flow control, no DMA
+  // Oversampling 16: BRR = f_APB / baud (§30.3.4): 84 MHz -> 84 = 5.25 exact, 42 MHz -> 42 =
+  // 2.625 exact, 16 MHz -> 16.
+  const std::uint32_t apb = kUart.apb2 ? g_clocks.apb2_hz : g_clocks.apb1_hz;
+  reg(U_BRR) = (apb + kBaud / 2) / kBaud;
+  nvic::set_priority(kUart.irq, 1);
+  nvic::enable(kUart.irq);
+  reg(U_CR1) = usart1::CR1_UE | usart1::CR1_TE | usart1::CR1_RE | usart1::CR1_RXNEIE;
 }
 
 // Moves one queued TX byte to DR if the USART can take it. Call with interrupts masked or from
@@ -211,8 +402,8 @@ void usart_init() {
 bool tx_pump_one() {
   const std::uint32_t tail = g_tx.tail;
   if (tail == g_tx.head) return false;
-  if ((reg(usart1::SR) & usart1::SR_TXE) == 0) return false;
-  reg(usart1::DR) = g_tx.buf[tail];
+  if ((reg(U_SR) & usart1::SR_TXE) == 0) return false;
+  reg(U_DR) = g_tx.buf[tail];
   g_tx.tail = (tail + 1) & (kRingSize - 1);
   return true;
 }
@@ -221,24 +412,29 @@ bool tx_pump_one() {
 
 fw::FrameRing<16> g_can_rx{};
 std::uint32_t g_can_tx_dropped = 0;
+volatile std::uint32_t g_can_fifo_overruns = 0;  // FOVR0: a frame came with FIFO0 full
+
+constexpr bd::CanTiming kCanFast = bd::can_timing(bd::apb1_hz(kClk), kBoard.can.bitrate);
+constexpr bd::CanTiming kCanHsi = bd::can_timing(bd::kHsiHz, kBoard.can.bitrate);
+static_assert(!ORNI_MCU_LINK_CAN || (kCanFast.ok && kCanHsi.ok),
+              "no exact CAN bit time from APB1 (board clock) or HSI");
 
 void can_init() {
   set_bits(rcc::APB1ENR, rcc::APB1ENR_CAN1EN);
   read_back(rcc::APB1ENR);
-  pin_af(gpio::kPortB, 8, gpio::kAfCan1);
-  pin_af(gpio::kPortB, 9, gpio::kAfCan1);
-  pin_pullup(gpio::kPortB, 8);
+  pin_af(kBoard.can.rx, kBoard.can.af);
+  pin_af(kBoard.can.tx, kBoard.can.af);
+  pin_pull(kBoard.can.rx, gpio::kPullUp);
   // Leave sleep, request initialisation; wait (bounded: QEMU's CAN is a dummy) for INAK.
   modify(can1::MCR, can1::MCR_SLEEP, can1::MCR_INRQ);
   if (!wait_set(can1::MSR, can1::MSR_INAK, can1::MSR_INAK)) return;
   reg(can1::MCR) = can1::MCR_INRQ | can1::MCR_ABOM | can1::MCR_TXFP;
-  // 1 Mbit/s from APB1 42 MHz: prescaler 3 -> 14 MHz tq clock, 14 tq per bit:
-  // sync 1 + TS1 11 + TS2 2, sample point 85.7 %, SJW 1 (§32.7.7; fields hold value - 1).
-  // HSI fallback (APB1 16 MHz): prescaler 1, 16 tq: 1 + 13 + 2, sample point 87.5 %.
-  const bool fast = g_clocks.apb1_hz == 42000000u;
-  const std::uint32_t brp = fast ? 2u : 0u, ts1 = fast ? 10u : 12u, ts2 = 1u;
-  reg(can1::BTR) = (brp << can1::BTR_BRP_Pos) | (ts1 << can1::BTR_TS1_Pos) |
-                   (ts2 << can1::BTR_TS2_Pos) | (0u << can1::BTR_SJW_Pos);
+  // Bit time from the APB1 clock in use (boards/board_table.hpp can_timing): at 42 MHz and
+  // 1 Mbit/s prescaler 3, 14 tq: sync 1 + TS1 11 + TS2 2, sample point 85.7 %; on the HSI
+  // fallback (16 MHz) prescaler 1, 16 tq: 1 + 13 + 2, 87.5 %. SJW 1; fields hold value - 1.
+  const bd::CanTiming& tm = g_clocks.apb1_hz == bd::apb1_hz(kClk) ? kCanFast : kCanHsi;
+  reg(can1::BTR) = ((tm.brp - 1) << can1::BTR_BRP_Pos) | ((tm.ts1 - 1) << can1::BTR_TS1_Pos) |
+                   ((tm.ts2 - 1) << can1::BTR_TS2_Pos) | (0u << can1::BTR_SJW_Pos);
   // Filter bank 0: 32-bit mask mode, mask 0 (accept all), to FIFO0 (§32.7.4).
   set_bits(can1::FMR, can1::FMR_FINIT);
   clear_bits(can1::FA1R, 1u);
@@ -262,21 +458,25 @@ void can_init() {
 
 extern "C" void SysTick_Handler() { g_ms = g_ms + 1; }
 
-extern "C" void USART1_IRQHandler() {
-  const std::uint32_t sr = reg(usart1::SR);
+extern "C" void LinkUart_IRQHandler() {
+  const std::uint32_t sr = reg(U_SR);
   if ((sr & (usart1::SR_RXNE | usart1::SR_ORE)) != 0) {
     // Reading DR after SR clears RXNE and ORE (§30.6.1).
-    const auto byte = static_cast<std::uint8_t>(reg(usart1::DR));
+    const auto byte = static_cast<std::uint8_t>(reg(U_DR));
     if ((sr & usart1::SR_ORE) != 0) g_rx_overruns = g_rx_overruns + 1;
     const proto::FeedResult r = g_rx_decoder.feed(byte);
     if (r.status == proto::FeedStatus::frame) g_rx.push(r.frame);
   }
-  if ((reg(usart1::CR1) & usart1::CR1_TXEIE) != 0 && (sr & usart1::SR_TXE) != 0) {
-    if (!tx_pump_one()) clear_bits(usart1::CR1, usart1::CR1_TXEIE);
+  if ((reg(U_CR1) & usart1::CR1_TXEIE) != 0 && (sr & usart1::SR_TXE) != 0) {
+    if (!tx_pump_one()) clear_bits(U_CR1, usart1::CR1_TXEIE);
   }
 }
 
 extern "C" void CAN1_RX0_IRQHandler() {
+  if ((reg(can1::RF0R) & can1::RF0R_FOVR0) != 0) {
+    g_can_fifo_overruns = g_can_fifo_overruns + 1;
+    reg(can1::RF0R) = can1::RF0R_FOVR0;  // rc_w1
+  }
   while ((reg(can1::RF0R) & can1::RF0R_FMP0_Msk) != 0) {
     const std::uint32_t ir = reg(can1::RI0R);
     const std::uint32_t dt = reg(can1::RDT0R);
@@ -310,6 +510,18 @@ void board_init() {
 }
 
 const Clocks& clocks() { return g_clocks; }
+const ClockVerdict& clock_verdict() { return g_verdict; }
+std::uint32_t cycles() { return reg(dwt::CYCCNT); }
+
+void led_update(std::uint32_t ms) {
+  if constexpr (kBoard.led.pin.present()) {
+    const bool failed = g_verdict.checked && !g_verdict.check.ok;
+    const bool lit = !failed || (ms / 250u) % 2u == 0;  // 2 Hz blink after a failed check
+    pin_write(kBoard.led.pin, lit == kBoard.led.active_high);
+  } else {
+    (void)ms;
+  }
+}
 
 std::uint32_t millis() { return g_ms; }
 
@@ -329,7 +541,11 @@ void servo_set_pulse_us(int channel, std::uint16_t pulse_us) {
   // PWM mode 1: output high while CNT < CCR, so CCR = pulse width in us; 0 holds it low.
   std::uint32_t ccr = pulse_us;
   if (ccr >= kServoPeriodUs) ccr = kServoPeriodUs - 1;
-  reg(tim3::CCR1 + 4 * static_cast<std::uint32_t>(channel)) = ccr;  // preloaded: next period
+  reg(ccr_of(kBoard.servos[channel])) = ccr;  // preloaded: next period
+}
+
+void servo_all_off() {
+  for (const bd::Servo& s : kBoard.servos) reg(ccr_of(s)) = 0;
 }
 
 namespace {
@@ -339,6 +555,31 @@ namespace {
 // a rising edge. 0.5 us each way: 2.5 times the minimum, for the edges of a low-speed output.
 constexpr std::uint32_t kSckHighNs = 500;
 constexpr std::uint32_t kSckLowNs = 500;
+
+constexpr const bd::LoadCellAxis (&kLc)[3] = kBoard.loadcell;
+constexpr bool kLcSharedSck = kLc[0].sck == kLc[1].sck && kLc[1].sck == kLc[2].sck;
+constexpr bool kLcDoutOnePort =
+    kLc[0].dout.port == kLc[1].dout.port && kLc[1].dout.port == kLc[2].dout.port;
+
+// Every load-cell clock line high or low (one store when the three share it).
+inline void lc_sck(bool high) {
+  if constexpr (kLcSharedSck) {
+    pin_write(kLc[0].sck, high);
+  } else {
+    for (const bd::LoadCellAxis& a : kLc) pin_write(a.sck, high);
+  }
+}
+// The three DOUT levels as bits 0 (x), 1 (y), 2 (z); one load when they share a port.
+inline std::uint32_t lc_douts() {
+  if constexpr (kLcDoutOnePort) {
+    const std::uint32_t idr = reg(port_of(kLc[0].dout) + gpio::IDR);
+    return ((idr >> kLc[0].dout.pin) & 1u) | (((idr >> kLc[1].dout.pin) & 1u) << 1) |
+           (((idr >> kLc[2].dout.pin) & 1u) << 2);
+  } else {
+    return (pin_read(kLc[0].dout) ? 1u : 0u) | (pin_read(kLc[1].dout) ? 2u : 0u) |
+           (pin_read(kLc[2].dout) ? 4u : 0u);
+  }
+}
 }  // namespace
 
 bool loadcell_read(std::int32_t counts[3]) {
@@ -348,9 +589,7 @@ bool loadcell_read(std::int32_t counts[3]) {
     counts[0] = counts[1] = counts[2] = 0;
     return true;
   }
-  const std::uint32_t idr = reg(kLcPort + gpio::IDR);
-  for (unsigned p : kLcDout)
-    if ((idr & (1u << p)) != 0) return false;  // DOUT high: conversion not ready
+  if (lc_douts() != 0) return false;  // a DOUT high: that conversion is not ready
   const std::uint32_t high = cycles_of_ns(kSckHighNs);
   const std::uint32_t low = cycles_of_ns(kSckLowNs);
   std::uint32_t raw[3] = {0, 0, 0};
@@ -363,13 +602,13 @@ bool loadcell_read(std::int32_t counts[3]) {
   for (int bit = 0; bit < 25; ++bit) {
     delay_cycles(low);
     irq_disable();
-    reg(kLcPort + gpio::BSRR) = 1u << kLcSck;
+    lc_sck(true);
     delay_cycles(high);
-    const std::uint32_t in = reg(kLcPort + gpio::IDR);
-    reg(kLcPort + gpio::BSRR) = 1u << (kLcSck + 16);
+    const std::uint32_t in = lc_douts();
+    lc_sck(false);
     irq_enable();
     if (bit < 24)
-      for (unsigned a = 0; a < 3; ++a) raw[a] = (raw[a] << 1) | ((in >> kLcDout[a]) & 1u);
+      for (unsigned a = 0; a < 3; ++a) raw[a] = (raw[a] << 1) | ((in >> a) & 1u);
   }
   for (unsigned a = 0; a < 3; ++a) {
     // two's complement 24-bit -> int32
@@ -379,9 +618,10 @@ bool loadcell_read(std::int32_t counts[3]) {
   return true;
 }
 
-bool estop_pressed() {
-  if (!g_clocks.gpio_present) return false;  // dummy GPIO (QEMU): no e-stop wired
-  return (reg(kEstopPort + gpio::IDR) & (1u << kEstopPin)) == 0;
+bool estop_open() {
+  // The same read on silicon and in QEMU, whose dummy GPIO reads 0: with the NC-to-GND wiring
+  // that is a closed circuit, "run" (boards/emulated.hpp).
+  return bd::estop_demanded(kBoard.estop.wiring, pin_read(kBoard.estop.pin));
 }
 
 bool serial_read(proto::Frame& f) { return g_rx.pop(f); }
@@ -408,7 +648,7 @@ bool serial_send_bytes(const std::uint8_t* packet, std::size_t n) {
   g_tx.head = h;
   irq_disable();
   tx_pump_one();
-  set_bits(usart1::CR1, usart1::CR1_TXEIE);
+  set_bits(U_CR1, usart1::CR1_TXEIE);
   irq_enable();
   return true;
 }
@@ -423,7 +663,9 @@ void serial_poll_tx() {
 }
 
 std::uint32_t serial_rx_overruns() { return g_rx_overruns; }
-std::uint32_t rx_lost() { return g_rx_overruns + g_rx.lost() + g_can_rx.lost(); }
+std::uint32_t serial_lost() { return g_rx_overruns + g_rx.lost(); }
+std::uint32_t can_lost() { return g_can_fifo_overruns + g_can_rx.lost(); }
+std::uint32_t rx_lost() { return serial_lost() + can_lost(); }
 std::uint32_t serial_tx_dropped() { return g_tx_dropped; }
 
 bool can_read(proto::Frame& f) { return g_can_rx.pop(f); }

@@ -35,8 +35,41 @@ void hal_transmit(void*, const proto::Frame& frame) {
   if (ORNI_MCU_LINK_SERIAL) mcu::serial_send(frame);
   if (ORNI_MCU_LINK_CAN) mcu::can_send(frame);
 }
-bool hal_estop_input(void*) { return mcu::estop_pressed(); }
+bool hal_estop_input(void*) { return mcu::estop_open(); }
 std::uint32_t hal_rx_lost(void*) { return mcu::rx_lost(); }
+
+// Worst Core::step() since boot in DWT cycles, interrupts served during it included (they are
+// part of how late the next step can be). Stays 0 where CYCCNT does not count (QEMU 7.2).
+std::uint32_t g_step_cycles_max = 0;
+
+bool hal_clock_check(void*, orni::fw::ClockCheck* out) {
+  const mcu::ClockVerdict& v = mcu::clock_verdict();
+  if (!v.checked) return false;  // the emulator: nothing measured, not checked
+  *out = v.check;
+  return true;
+}
+void hal_board_diagnostics(void*, orni::fw::BoardDiagnostics* out) {
+  const mcu::ClockVerdict& v = mcu::clock_verdict();
+  out->step_cycles_max = g_step_cycles_max;
+  out->serial_overruns = mcu::serial_lost();
+  out->can_overruns = mcu::can_lost();
+  // The clock that runs: the checked PLL (its measured SYSCLK), HSI after a fallback (nominal,
+  // it is the reference), nothing in the emulator (nothing measured).
+  switch (mcu::clocks().source) {
+    case mcu::ClockSource::hse_pll:
+      out->clock_source = orni::fw::ClockSource::hse_pll;
+      out->clock_hz = v.check.measured_hz;
+      break;
+    case mcu::ClockSource::hsi:
+      out->clock_source = orni::fw::ClockSource::hsi;
+      out->clock_hz = mcu::clocks().sysclk_hz;
+      break;
+    case mcu::ClockSource::emulated:
+      out->clock_source = orni::fw::ClockSource::unknown;
+      out->clock_hz = 0;
+      break;
+  }
+}
 bool hal_load_config(void*, std::uint8_t* image, std::size_t size) {
   return mcu::flash_store_load(image, size);
 }
@@ -63,9 +96,16 @@ void send_ready() {
 int main() {
   mcu::board_init();
 
-  const Hal hal{nullptr,         hal_set_pulse_us, hal_read_loadcell, hal_transmit,
-                hal_estop_input, nullptr,          hal_load_config,   hal_store_config,
-                hal_rx_lost};
+  Hal hal{};
+  hal.set_pulse_us = hal_set_pulse_us;
+  hal.read_loadcell = hal_read_loadcell;
+  hal.transmit = hal_transmit;
+  hal.estop_input = hal_estop_input;
+  hal.load_config = hal_load_config;
+  hal.store_config = hal_store_config;
+  hal.rx_lost = hal_rx_lost;
+  hal.clock_check = hal_clock_check;
+  hal.board_diagnostics = hal_board_diagnostics;
   // Function-local statics: in .bss, constructed here (no guard code with
   // -fno-threadsafe-statics; trivially destructible, so no atexit).
   static Core core(hal, Identity{ORNI_RIG_ID, 1000}, mcu::kBoardCeilings);
@@ -78,7 +118,11 @@ int main() {
     if (ms != last_ms) {
       // One step per tick; if ticks were missed the core sees the longer interval from now_us.
       last_ms = ms;
+      const std::uint32_t t0 = mcu::cycles();
       core.step(mcu::micros());
+      const std::uint32_t dt = mcu::cycles() - t0;
+      if (dt > g_step_cycles_max) g_step_cycles_max = dt;
+      mcu::led_update(ms);
     }
     proto::Frame frame;
     while (mcu::serial_read(frame)) core.ingest(frame, mcu::micros());

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Boots the MCU image in QEMU (netduinoplus2) and checks it talks on USART1.
 
-    python3 firmware/mcu/qemu_smoke.py [build-arm/orni_rig.elf]
+    python3 firmware/mcu/qemu_smoke.py [build-arm/emulated/orni_rig.elf]
 
 USART1 is bound to a TCP socket with wait=on, so nothing is lost before we connect. Checks:
 the ready packet (a status frame, state idle, protocol version 1) arrives; config_get of
@@ -56,7 +56,7 @@ def packet(fid, data):
 
 
 def main():
-    elf = sys.argv[1] if len(sys.argv) > 1 else 'build-arm/orni_rig.elf'
+    elf = sys.argv[1] if len(sys.argv) > 1 else 'build-arm/emulated/orni_rig.elf'
     with socket.socket() as probe:
         probe.bind(('127.0.0.1', 0))
         port = probe.getsockname()[1]

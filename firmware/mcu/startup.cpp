@@ -4,6 +4,7 @@
 // constructors (there should be none; the hook costs a few bytes) and calls main.
 #include <cstdint>
 
+#include "firmware/mcu/board.hpp"
 #include "firmware/mcu/stm32f405.hpp"
 
 extern "C" {
@@ -26,7 +27,7 @@ void DebugMon_Handler() __attribute__((weak, alias("Default_Handler")));
 void PendSV_Handler() __attribute__((weak, alias("Default_Handler")));
 void SysTick_Handler() __attribute__((weak, alias("Default_Handler")));
 void CAN1_RX0_IRQHandler() __attribute__((weak, alias("Default_Handler")));
-void USART1_IRQHandler() __attribute__((weak, alias("Default_Handler")));
+void LinkUart_IRQHandler() __attribute__((weak, alias("Default_Handler")));
 }
 
 namespace {
@@ -40,63 +41,57 @@ union Vector {
 
 constexpr unsigned kCoreVectors = 16;
 
+// The vector table, built at compile time: every IRQ goes to Default_Handler except SysTick,
+// CAN1 RX0 and the board's link USART (its IRQ number from the board table, board.cpp).
+struct VectorTable {
+  Vector v[kCoreVectors + orni::mcu::kIrqCount];
+};
+
+constexpr VectorTable make_vectors() {
+  VectorTable t{};
+  for (auto& e : t.v) e.handler = Default_Handler;
+  t.v[0].sp = &_estack;
+  t.v[1].handler = Reset_Handler;
+  t.v[2].handler = NMI_Handler;
+  t.v[3].handler = HardFault_Handler;
+  t.v[4].handler = MemManage_Handler;
+  t.v[5].handler = BusFault_Handler;
+  t.v[6].handler = UsageFault_Handler;
+  constexpr unsigned kReserved[] = {7, 8, 9, 10, 13};
+  for (unsigned i : kReserved) t.v[i].handler = nullptr;
+  t.v[11].handler = SVC_Handler;
+  t.v[12].handler = DebugMon_Handler;
+  t.v[14].handler = PendSV_Handler;
+  t.v[15].handler = SysTick_Handler;
+  t.v[kCoreVectors + orni::mcu::kIrqCan1Rx0].handler = CAN1_RX0_IRQHandler;
+  t.v[kCoreVectors + orni::mcu::kLinkUartIrq].handler = LinkUart_IRQHandler;
+  return t;
+}
+
+// The board this image was built for, as a fixed record right after the vector table
+// (stm32f405.ld: section .orni_board at 0x08000188, offset 392 of the .bin), so that
+// scripts/flash_mcu.sh can refuse an image built for another board before writing anything:
+// "ORNI-BOARD:" then the board's name, NUL-padded to 32 bytes.
+struct BoardRecord {
+  char text[32];
+};
+constexpr BoardRecord make_board_record() {
+  BoardRecord r{};
+  const char magic[] = "ORNI-BOARD:";
+  unsigned n = 0;
+  for (unsigned i = 0; magic[i] != 0; ++i) r.text[n++] = magic[i];
+  for (const char* p = orni::mcu::kBoard.name; *p != 0 && n < sizeof r.text - 1; ++p) r.text[n++] = *p;
+  return r;
+}
+
 }  // namespace
 
 // Placed at 0x08000000 by the linker script (.isr_vector); scripts/build_mcu.sh checks it.
 extern "C" __attribute__((section(".isr_vector"), used))
-const Vector g_vectors[kCoreVectors + orni::mcu::kIrqCount] = {
-    {.sp = &_estack},
-    {.handler = Reset_Handler},
-    {.handler = NMI_Handler},
-    {.handler = HardFault_Handler},
-    {.handler = MemManage_Handler},
-    {.handler = BusFault_Handler},
-    {.handler = UsageFault_Handler},
-    {.handler = nullptr},
-    {.handler = nullptr},
-    {.handler = nullptr},
-    {.handler = nullptr},
-    {.handler = SVC_Handler},
-    {.handler = DebugMon_Handler},
-    {.handler = nullptr},
-    {.handler = PendSV_Handler},
-    {.handler = SysTick_Handler},
-    // IRQ 0..19: WWDG .. CAN1_TX
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler},
-    // IRQ 20: CAN1_RX0
-    {.handler = CAN1_RX0_IRQHandler},
-    // IRQ 21..36: CAN1_RX1 .. SPI2
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler},
-    // IRQ 37: USART1
-    {.handler = USART1_IRQHandler},
-    // IRQ 38..81: USART2 .. FPU
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler}, {.handler = Default_Handler},
-    {.handler = Default_Handler}, {.handler = Default_Handler},
-};
+constinit const VectorTable g_vectors = make_vectors();
+
+extern "C" __attribute__((section(".orni_board"), used))
+constinit const BoardRecord g_orni_board = make_board_record();
 
 extern "C" [[noreturn]] void Reset_Handler() {
   // .data: initial values from flash; .bss: zero. Word loops, no library calls before .data.
@@ -114,11 +109,11 @@ extern "C" [[noreturn]] void Reset_Handler() {
   for (;;) orni::mcu::wait_for_interrupt();
 }
 
-// Anything unexpected: cut the servo pulses (compare 0 on TIM3 CH1..3) and stop here. A hobby
-// servo without pulses goes limp, which is the safe state of this rig.
+// Anything unexpected: cut the servo pulses (compare 0 on every servo channel of the board) and
+// stop here. A hobby servo without pulses goes limp, which is the safe state of this rig.
 extern "C" void HardFault_Handler() {
   orni::mcu::irq_disable();
-  for (std::uint32_t ch = 0; ch < 3; ++ch) orni::mcu::reg(orni::mcu::tim3::CCR1 + 4 * ch) = 0;
+  orni::mcu::servo_all_off();
   for (;;) {
   }
 }

@@ -59,16 +59,25 @@ inline constexpr std::uint32_t CFGR_PPRE1_Msk = 7u << 10;
 inline constexpr std::uint32_t CFGR_PPRE1_DIV4 = 5u << 10;  // 101: /4
 inline constexpr std::uint32_t CFGR_PPRE2_Msk = 7u << 13;
 inline constexpr std::uint32_t CFGR_PPRE2_DIV2 = 4u << 13;  // 100: /2
+inline constexpr unsigned CFGR_HPRE_Pos = 4, CFGR_PPRE1_Pos = 10, CFGR_PPRE2_Pos = 13;
+// RTCPRE[20:16]: HSE division factor for HSE_RTC, 2..31 (0 and 1: no clock)
+inline constexpr unsigned CFGR_RTCPRE_Pos = 16;
+inline constexpr std::uint32_t CFGR_RTCPRE_Msk = 0x1Fu << 16;
 // AHB1ENR (§7.3.10)
 inline constexpr std::uint32_t AHB1ENR_GPIOAEN = 1u << 0;
 inline constexpr std::uint32_t AHB1ENR_GPIOBEN = 1u << 1;
-inline constexpr std::uint32_t AHB1ENR_GPIOCEN = 1u << 2;
+inline constexpr std::uint32_t AHB1ENR_GPIOCEN = 1u << 2;  // GPIOxEN = bit x (A = 0 .. I = 8)
 // APB1ENR (§7.3.13)
+inline constexpr std::uint32_t APB1ENR_TIM2EN = 1u << 0;  // TIM2..TIM5: bits 0..3
 inline constexpr std::uint32_t APB1ENR_TIM3EN = 1u << 1;
+inline constexpr std::uint32_t APB1ENR_USART2EN = 1u << 17;
+inline constexpr std::uint32_t APB1ENR_USART3EN = 1u << 18;
 inline constexpr std::uint32_t APB1ENR_CAN1EN = 1u << 25;
 inline constexpr std::uint32_t APB1ENR_PWREN = 1u << 28;
 // APB2ENR (§7.3.14)
 inline constexpr std::uint32_t APB2ENR_USART1EN = 1u << 4;
+inline constexpr std::uint32_t APB2ENR_USART6EN = 1u << 5;
+inline constexpr std::uint32_t APB2ENR_TIM11EN = 1u << 18;
 }  // namespace rcc
 
 // ---- PWR: power control (RM0090 §5.4.1) -------------------------------------------------------
@@ -104,6 +113,7 @@ namespace gpio {
 inline constexpr std::uint32_t kPortA = 0x40020000;
 inline constexpr std::uint32_t kPortB = 0x40020400;
 inline constexpr std::uint32_t kPortC = 0x40020800;
+inline constexpr std::uint32_t port_base(unsigned index) { return kPortA + 0x400u * index; }
 inline constexpr std::uint32_t MODER = 0x00;    // §8.4.1: 2 bits/pin, 00 in, 01 out, 10 AF
 inline constexpr std::uint32_t OTYPER = 0x04;   // §8.4.2
 inline constexpr std::uint32_t OSPEEDR = 0x08;  // §8.4.3: 2 bits/pin
@@ -114,7 +124,7 @@ inline constexpr std::uint32_t BSRR = 0x18;     // §8.4.7: set bit n, reset bit
 inline constexpr std::uint32_t AFRL = 0x20;     // §8.4.9: 4 bits/pin, pins 0..7
 inline constexpr std::uint32_t AFRH = 0x24;     // §8.4.10: pins 8..15
 inline constexpr std::uint32_t kModeInput = 0, kModeOutput = 1, kModeAf = 2;
-inline constexpr std::uint32_t kPullUp = 1;
+inline constexpr std::uint32_t kPullUp = 1, kPullDown = 2;
 // Alternate functions (datasheet DS8626 table 9): AF2 TIM3, AF7 USART1, AF9 CAN1
 inline constexpr std::uint32_t kAfTim3 = 2, kAfUsart1 = 7, kAfCan1 = 9;
 }  // namespace gpio
@@ -141,6 +151,25 @@ inline constexpr std::uint32_t CCMR_OC2M_PWM1 = 6u << 12;
 inline constexpr std::uint32_t CCER_CC1E = 1u << 0, CCER_CC2E = 1u << 4, CCER_CC3E = 1u << 8;
 }  // namespace tim3
 
+// ---- TIM2..TIM5 and TIM11 share this register layout (RM0090 §18.4, §19.5) -----------------
+namespace tim {
+inline constexpr std::uint32_t base(unsigned n) {  // TIM2..5 on APB1 (§2.3 table 10)
+  return 0x40000000u + 0x400u * (n - 2);
+}
+inline constexpr std::uint32_t CR1 = 0x00, SR = 0x10, EGR = 0x14, CCMR1 = 0x18, CCMR2 = 0x1C,
+                               CCER = 0x20, CNT = 0x24, PSC = 0x28, ARR = 0x2C, CCR1 = 0x34;
+inline constexpr std::uint32_t SR_CC1IF = 1u << 1, SR_CC1OF = 1u << 9;
+// CCMR1 input capture (RM0090 §19.5, TIMx_CCMR1): CC1S[1:0] 01 = IC1 on TI1; IC1PSC[3:2] 11 = every 8 events
+inline constexpr std::uint32_t CCMR1_CC1S_TI1 = 1u << 0, CCMR1_IC1PSC_DIV8 = 3u << 2;
+}  // namespace tim
+// TIM11 (RM0090 §19.5; base §2.3 table 10): TIM11_OR, TI1_RMP[1:0] = 10 connects
+// CH1's input to HSE_RTC, the HSE divided by RCC_CFGR.RTCPRE.
+namespace tim11 {
+inline constexpr std::uint32_t kBase = 0x40014800;
+inline constexpr std::uint32_t OR = kBase + 0x50;
+inline constexpr std::uint32_t OR_TI1_RMP_HSE_RTC = 2u << 0;
+}  // namespace tim11
+
 // ---- USART1 (RM0090 §30.6; base §2.3 table 10) -----------------------------------------------
 namespace usart1 {
 inline constexpr std::uint32_t kBase = 0x40011000;
@@ -159,6 +188,11 @@ inline constexpr std::uint32_t CR1_RXNEIE = 1u << 5;
 inline constexpr std::uint32_t CR1_TXEIE = 1u << 7;
 inline constexpr std::uint32_t CR1_UE = 1u << 13;
 }  // namespace usart1
+// The other USARTs: same layout as USART1 (§30.6), bases from §2.3 table 10.
+namespace usart {
+inline constexpr std::uint32_t SR = 0x00, DR = 0x04, BRR = 0x08, CR1 = 0x0C, CR2 = 0x10,
+                               CR3 = 0x14;
+}  // namespace usart
 
 // ---- bxCAN1 (RM0090 §32.9; base §2.3 table 10) -----------------------------------------------
 namespace can1 {
@@ -193,6 +227,7 @@ inline constexpr std::uint32_t MCR_ABOM = 1u << 6;  // automatic bus-off recover
 inline constexpr std::uint32_t MSR_INAK = 1u << 0;
 inline constexpr std::uint32_t TSR_TME0 = 1u << 26;  // TME1 27, TME2 28
 inline constexpr std::uint32_t RF0R_FMP0_Msk = 3u << 0;
+inline constexpr std::uint32_t RF0R_FOVR0 = 1u << 4;  // FIFO 0 overrun (rc_w1)
 inline constexpr std::uint32_t RF0R_RFOM0 = 1u << 5;
 inline constexpr std::uint32_t IER_FMPIE0 = 1u << 1;
 inline constexpr unsigned BTR_BRP_Pos = 0, BTR_TS1_Pos = 16, BTR_TS2_Pos = 20, BTR_SJW_Pos = 24;
@@ -237,6 +272,9 @@ inline void set_priority(unsigned irq, std::uint8_t prio) {
 inline constexpr unsigned kIrqCan1Rx0 = 20;
 inline constexpr unsigned kIrqTim3 = 29;
 inline constexpr unsigned kIrqUsart1 = 37;
+inline constexpr unsigned kIrqUsart2 = 38;
+inline constexpr unsigned kIrqUsart3 = 39;
+inline constexpr unsigned kIrqUsart6 = 71;
 inline constexpr unsigned kIrqCount = 82;  // STM32F405: positions 0..81
 
 inline void irq_disable() { __asm volatile("cpsid i" ::: "memory"); }

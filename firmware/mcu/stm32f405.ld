@@ -19,6 +19,13 @@ SECTIONS
     KEEP(*(.isr_vector))
   } > FLASH
 
+  /* The board record (startup.cpp): 32 bytes "ORNI-BOARD:<name>" right after the 98-entry
+     vector table, at 0x08000188 (offset 392 of the .bin), read by scripts/flash_mcu.sh. */
+  .orni_board :
+  {
+    KEEP(*(.orni_board))
+  } > FLASH
+
   .text :
   {
     . = ALIGN(4);
