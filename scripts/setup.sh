@@ -23,6 +23,7 @@ packages=(
   gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib  # the rig's MCU
   python3-can         # interop peer: python-can's slcan client and candump log reader
   qemu-system-arm     # the MCU image booted on an emulated STM32F405 (netduinoplus2)
+  dfu-util stlink-tools openocd  # flashing a board (scripts/flash_mcu.sh): ROM DFU, ST-LINK
   qemu-system-x86 busybox-static cpio  # a small VM with vcan0 for the SocketCAN tests
 )
 

@@ -21,3 +21,34 @@ set_tests_properties(vcan_vm_harness PROPERTIES TIMEOUT 180 LABELS vm)
 add_test(NAME board_rules_refuse_bad_boards
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_board_rules.sh ${CMAKE_CXX_COMPILER}
           ${PROJECT_SOURCE_DIR})
+
+# Every board's MCU image (scripts/build_mcu.sh BOARD into <build>/mcu-boards/BOARD), for the
+# flashing dry-runs: each board's tools and exact commands, and a wrong image refused.
+find_program(ORNI_ARM_CXX arm-none-eabi-g++)
+if(ORNI_ARM_CXX)
+  execute_process(COMMAND ${PROJECT_SOURCE_DIR}/scripts/build_mcu.sh --list
+    OUTPUT_VARIABLE orni_boards OUTPUT_STRIP_TRAILING_WHITESPACE COMMAND_ERROR_IS_FATAL ANY)
+  string(REPLACE "\n" ";" orni_boards "${orni_boards}")
+  file(GLOB orni_board_image_sources CONFIGURE_DEPENDS
+    ${PROJECT_SOURCE_DIR}/protocols/*.cpp ${PROJECT_SOURCE_DIR}/protocols/*.hpp
+    ${PROJECT_SOURCE_DIR}/protocols/*.def ${PROJECT_SOURCE_DIR}/firmware/*.cpp
+    ${PROJECT_SOURCE_DIR}/firmware/*.hpp ${PROJECT_SOURCE_DIR}/firmware/mcu/*.cpp
+    ${PROJECT_SOURCE_DIR}/firmware/mcu/*.hpp ${PROJECT_SOURCE_DIR}/firmware/mcu/*.ld
+    ${PROJECT_SOURCE_DIR}/firmware/mcu/boards/*.hpp)
+  set(orni_board_images)
+  foreach(board IN LISTS orni_boards)
+    set(dir ${CMAKE_BINARY_DIR}/mcu-boards/${board})
+    add_custom_command(
+      OUTPUT ${dir}/orni_rig.elf ${dir}/orni_rig.bin
+      COMMAND ${CMAKE_COMMAND} -E env ARM_BUILD_DIR=${dir} ARM_CXX=${ORNI_ARM_CXX}
+              ${PROJECT_SOURCE_DIR}/scripts/build_mcu.sh ${board}
+      DEPENDS ${orni_board_image_sources} ${PROJECT_SOURCE_DIR}/scripts/build_mcu.sh
+      COMMENT "MCU image for board ${board}"
+      VERBATIM)
+    list(APPEND orni_board_images ${dir}/orni_rig.elf)
+  endforeach()
+  add_custom_target(orni_mcu_boards ALL DEPENDS ${orni_board_images})
+  add_test(NAME flash_dry_runs_every_board
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_flash_mcu.sh
+            ${CMAKE_BINARY_DIR}/mcu-boards ${PROJECT_SOURCE_DIR})
+endif()
