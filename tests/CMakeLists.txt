@@ -52,3 +52,8 @@ if(ORNI_ARM_CXX)
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_flash_mcu.sh
             ${CMAKE_BINARY_DIR}/mcu-boards ${PROJECT_SOURCE_DIR})
 endif()
+
+# docs/figures/wiring-BOARD.svg match the board tables (tools/wiring_svg; regen_wiring rewrites).
+add_test(NAME wiring_svg_matches_boards
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_wiring_svg.sh $<TARGET_FILE:wiring_svg>
+          ${PROJECT_SOURCE_DIR})

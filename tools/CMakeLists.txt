@@ -16,3 +16,17 @@ add_custom_target(regen_dbc
   DEPENDS gen_dbc
   COMMENT "Regenerating protocols/rig.dbc and docs/protocol.md's tables from protocols/catalogue.def"
   VERBATIM)
+
+# Wiring diagrams drawn from the board tables (firmware/mcu/boards/):
+#   wiring_svg            prints the SVG of one board (--list names them)
+#   target regen_wiring   rewrites docs/figures/wiring-BOARD.svg for every board
+# The CTest test wiring_svg_matches_boards fails when a committed figure drifts from its table.
+add_executable(wiring_svg wiring_svg/wiring_svg.cpp)
+target_include_directories(wiring_svg PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(wiring_svg PRIVATE orni_warnings)
+add_custom_target(regen_wiring
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/wiring_svg/regen.sh $<TARGET_FILE:wiring_svg>
+          ${PROJECT_SOURCE_DIR}
+  DEPENDS wiring_svg
+  COMMENT "Rewriting docs/figures/wiring-*.svg from firmware/mcu/boards/"
+  VERBATIM)
