@@ -57,9 +57,7 @@ bool rig_has_config(Session& s) {
     return true;
   } catch (const SessionError& e) {
     // no_limits: nothing committed yet; anything else (no answer) is a real error.
-    if (std::string(e.what()).find(proto::to_string(proto::Reject::no_limits)) != std::string::npos) {
-      return false;
-    }
+    if (e.reject == proto::Reject::no_limits) return false;
     throw;
   }
 }

@@ -23,6 +23,17 @@ std::array<fw::ChannelLimits, 3> channel_limits(const Limits& l) {
   return {l.channel[0].limits, l.channel[1].limits, l.channel[2].limits};
 }
 
+// A journaled trial aborted by an over-force trip of its own (the first fault the rig reported
+// during it; not one latched before it started).
+bool tripped_over_force(const evolve::TrialRecord& p) {
+  const auto j = nlohmann::json::parse(p.summary_json, nullptr, false);
+  if (!j.is_object() || !j.contains("faults") || !j["faults"].is_array() || j["faults"].empty()) {
+    return false;
+  }
+  const auto& first = j["faults"][0];
+  return first.is_object() && first.value("code", std::string()) == to_string(proto::FaultCode::over_force);
+}
+
 }  // namespace
 
 fw::Config default_trial_base() {
@@ -226,7 +237,7 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
     if (t.pause_run) {
       if (t.fault == proto::FaultCode::over_force) {
         for (const auto& p : prior) {
-          if (p.outcome == "aborted" && p.reason.rfind("rig fault over_force", 0) == 0) {
+          if (p.outcome == "aborted" && tripped_over_force(p)) {
             res.ok = false;
             res.outcome = "failed";
             res.reason = "over-force again on the same genome: " + t.reason;

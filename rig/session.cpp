@@ -203,14 +203,12 @@ void Session::handle(const proto::Frame& f) {
         last_seq_ = m.seq;
         samples_.push_back(s);
       }
-      latest_ = s;
       break;
     }
     case MessageId::servo: {
       msg::servo m{};
       if (!decode_as(f, m)) break;
       const std::array<std::uint16_t, 3> p = {m.pulse0_us, m.pulse1_us, m.pulse2_us};
-      if (latest_ && latest_->seq == m.seq) latest_->commanded_us = p;
       if (capturing_ && !samples_.empty() && samples_.back().seq == m.seq) {
         samples_.back().commanded_us = p;
       }
@@ -256,7 +254,7 @@ std::optional<Reject> Session::rejection_of(std::uint16_t id, std::uint64_t sinc
 }
 
 void Session::refused(const std::string& what, Reject why) {
-  throw SessionError("rig refused " + what + ": " + proto::to_string(why));
+  throw SessionError("rig refused " + what + ": " + proto::to_string(why), why);
 }
 
 void Session::connect(std::chrono::milliseconds timeout) {
@@ -452,7 +450,8 @@ void Session::upload(const Table& t, std::uint8_t channels, std::uint8_t table_i
     if (why == Reject::incomplete_table || why == Reject::crc_mismatch) continue;  // lost frames
     throw SessionError(std::string("rig refused the table: ") + proto::to_string(why) +
                        " (channel " + std::to_string(a.channel) + ", sample " +
-                       std::to_string(a.index) + ")");
+                       std::to_string(a.index) + ")",
+                       why);
   }
   throw SessionError("no valid table_ack from the rig after " +
                      std::to_string(options_.attempts) + " uploads");
@@ -523,23 +522,6 @@ void Session::clear_fault() {
   std::lock_guard lock(mu_);
   if (auto why = rejection_of(id, since)) refused("to clear the fault", *why);
   if (!ok) throw SessionError("the rig did not clear its fault");
-}
-
-std::optional<RigEvent> Session::wait_event(EventCode code, std::chrono::milliseconds timeout) {
-  std::unique_lock lock(mu_);
-  const std::uint64_t since = event_no_;
-  std::optional<RigEvent> found;
-  cv_.wait_for(lock, host_time(timeout), [&] {
-    for (std::size_t i = recent_events_.size(); i-- > 0;) {
-      if (recent_event_no_[i] <= since) break;
-      if (recent_events_[i].code == code) {
-        found = recent_events_[i];
-        return true;
-      }
-    }
-    return stop_.load();
-  });
-  return found;
 }
 
 void Session::tare(std::uint16_t samples) {
@@ -692,11 +674,6 @@ std::vector<RigSample> Session::take_samples() {
     out.pop_back();
   }
   return out;
-}
-
-std::optional<RigSample> Session::latest_sample() const {
-  std::lock_guard lock(mu_);
-  return latest_;
 }
 
 std::optional<std::array<std::uint16_t, 3>> Session::measured_us() const {

@@ -11,7 +11,7 @@
 // figures divided by it, so the rig sees the same heartbeat rate and the host waits as long in rig
 // time whatever the speed.
 //
-// Threading: one control thread calls the blocking methods; status(), stats(), latest_sample()
+// Threading: one control thread calls the blocking methods; status(), stats(), measured_us()
 // and link_up() may be called from any thread.
 #pragma once
 
@@ -41,7 +41,11 @@ namespace msg = proto::msg;
 using Table = std::vector<std::array<std::uint16_t, 3>>;
 
 struct SessionError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+  explicit SessionError(const std::string& what, std::optional<proto::Reject> why = std::nullopt)
+      : std::runtime_error(what), reject(why) {}
+  // The rig's reason when it refused the request; nullopt when it did not answer, the link went
+  // down or a read-back differed.
+  std::optional<proto::Reject> reject;
 };
 
 struct SessionOptions {
@@ -62,9 +66,9 @@ struct RigSample {
   std::array<std::uint16_t, 3> measured_us = {0, 0, 0};
 };
 
-// RigStatus::flags bits (the status message's flags field).
-inline constexpr std::uint8_t kStatusLimitsValid = 1, kStatusTableValid = 2, kStatusTared = 4,
-                              kStatusEStop = 8, kStatusTaring = 16, kStatusRxLost = 32,
+// RigStatus::flags bits the host reads (the status message's flags field; docs/protocol.md
+// lists them all).
+inline constexpr std::uint8_t kStatusTared = 4, kStatusTaring = 16, kStatusRxLost = 32,
                               kStatusCalibrating = 64;
 
 struct RigStatus {
@@ -152,8 +156,6 @@ class Session {
   void estop(std::uint8_t reason);
   // Waits until the rig reports state `s` (in a status or state_changed event).
   bool wait_state(proto::State s, std::chrono::milliseconds timeout);
-  // Waits for an event of `code` arriving after this call; nullopt on timeout.
-  std::optional<RigEvent> wait_event(proto::EventCode code, std::chrono::milliseconds timeout);
 
   RigStatus status() const;
   // Faults and events since the last take.
@@ -165,7 +167,6 @@ class Session {
   // servo_measured frames; after capture(false) it returns them all.
   void capture(bool on);
   std::vector<RigSample> take_samples();
-  std::optional<RigSample> latest_sample() const;
   std::optional<std::array<std::uint16_t, 3>> measured_us() const;  // latest feedback, 0: none
   // Waits until `n` samples have arrived since the call (or timeout); false on timeout or a
   // lost link.
@@ -216,7 +217,6 @@ class Session {
   std::uint64_t ack_no_ = 0;
   bool capturing_ = false;
   std::vector<RigSample> samples_;
-  std::optional<RigSample> latest_;
   std::optional<std::array<std::uint16_t, 3>> measured_;
   std::optional<std::uint16_t> last_seq_;
   std::uint32_t capture_index_ = 0;

@@ -52,11 +52,6 @@ enum class TrialOutcome {
 };
 std::string_view to_string(TrialOutcome o);
 
-// Why a run cannot go on (the rig or the stand needs a person): the caller pauses the run.
-struct RigStop : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
-
 struct TrialResult {
   TrialOutcome outcome = TrialOutcome::aborted;
   std::string reason;             // refused / aborted: why (one line)
