@@ -6,8 +6,6 @@
 namespace orni::mcu {
 namespace {
 
-constexpr std::uint32_t kSlots = kStoreBytes / kStoreSlotBytes;
-constexpr std::uint32_t kErased = 0xFFFFFFFFu;
 constexpr std::uint32_t kErrors = flash::SR_OPERR | flash::SR_WRPERR | flash::SR_PGAERR |
                                   flash::SR_PGPERR | flash::SR_PGSERR;
 // Bounds on the waits, twice the datasheet maxima (DS8626 table 40, x32): sector erase 2 s,
@@ -16,9 +14,6 @@ constexpr std::uint32_t kEraseTimeoutMs = 4000;
 constexpr std::uint32_t kProgramTimeoutUs = 200;
 
 std::uint32_t g_last_error = 0;
-
-std::uint32_t slot_addr(std::uint32_t slot) { return kStoreBase + slot * kStoreSlotBytes; }
-std::uint32_t read_word(std::uint32_t addr) { return reg(addr); }
 
 // Waits for FLASH_SR.BSY to clear, at most `cycles` core clock cycles (CYCCNT), and at most as
 // many passes should the counter not run (each pass takes more than a cycle).
@@ -83,69 +78,35 @@ bool program_word(std::uint32_t addr, std::uint32_t word) {
   return done && check_errors();
 }
 
-std::uint32_t word_of(const std::uint8_t* image, std::size_t size, std::size_t i) {
-  std::uint32_t w = 0;
-  for (std::size_t b = 0; b < 4; ++b) {
-    const std::size_t k = 4 * i + b;
-    w |= std::uint32_t{k < size ? image[k] : std::uint8_t{0xFF}} << (8 * b);
+// The STM32F405's flash controller, for the slot log (flash_store.hpp).
+struct Stm32Flash {
+  std::uint32_t read_word(std::uint32_t addr) const { return reg(addr); }
+  bool begin() {
+    g_last_error = 0;
+    if (!wait_not_busy(cycles_per_ms()) || !unlock()) {
+      lock();
+      return false;
+    }
+    reg(flash::SR) = kErrors | flash::SR_EOP;  // stale flags from an earlier operation
+    return true;
   }
-  return w;
-}
-
-bool slot_erased(std::uint32_t slot, std::size_t words) {
-  for (std::size_t i = 0; i < words; ++i) {
-    if (read_word(slot_addr(slot) + 4 * i) != kErased) return false;
+  bool erase() { return erase_sector(); }
+  bool program_word(std::uint32_t addr, std::uint32_t word) { return mcu::program_word(addr, word); }
+  void end() {
+    lock();
+    flush_data_cache();
   }
-  return true;
-}
-
-// The first slot whose first word is erased: slots are written in order.
-std::uint32_t first_free_slot() {
-  std::uint32_t s = 0;
-  while (s < kSlots && read_word(slot_addr(s)) != kErased) ++s;
-  return s;
-}
+};
 
 }  // namespace
 
 bool flash_store_load(std::uint8_t* image, std::size_t size) {
-  if (size > kStoreSlotBytes) return false;
-  const std::uint32_t free = first_free_slot();
-  if (free == 0) return false;
-  const std::uint32_t addr = slot_addr(free - 1);
-  for (std::size_t k = 0; k < size; ++k) {
-    image[k] = static_cast<std::uint8_t>(read_word(addr + (k & ~std::size_t{3})) >> (8 * (k & 3)));
-  }
-  return true;
+  return flash_log_load(Stm32Flash{}, image, size);
 }
 
 bool flash_store_save(const std::uint8_t* image, std::size_t size) {
-  if (size == 0 || size > kStoreSlotBytes) return false;
-  const std::size_t words = (size + 3) / 4;
-  g_last_error = 0;
-  if (!wait_not_busy(cycles_per_ms()) || !unlock()) {
-    lock();
-    return false;
-  }
-  reg(flash::SR) = kErrors | flash::SR_EOP;  // stale flags from an earlier operation
-  // The next slot that is wholly erased (one torn by a power loss is skipped); erase the
-  // sector when none is left.
-  std::uint32_t slot = first_free_slot();
-  while (slot < kSlots && !slot_erased(slot, words)) ++slot;
-  bool ok = true;
-  if (slot >= kSlots) {
-    ok = erase_sector();
-    slot = 0;
-  }
-  for (std::size_t i = 0; ok && i < words; ++i) {
-    ok = program_word(slot_addr(slot) + 4 * i, word_of(image, size, i));
-  }
-  lock();
-  flush_data_cache();
-  for (std::size_t i = 0; ok && i < words; ++i) {
-    ok = read_word(slot_addr(slot) + 4 * i) == word_of(image, size, i);
-  }
-  return ok;
+  Stm32Flash f;
+  return flash_log_save(f, image, size);
 }
 
 std::uint32_t flash_store_last_error() { return g_last_error; }
