@@ -255,7 +255,7 @@ class ServoRun {
     // 2. The search, channel by channel, up then down.
     std::array<End, 3> lo, hi;
     for (std::size_t ch = 0; ch < 3; ++ch) {
-      const auto t0 = std::chrono::steady_clock::now();
+      const auto t0 = s_.clock().now();
       hi[ch] = search_end(ch, +1);
       lo[ch] = search_end(ch, -1);
       channel_s_[ch] = rig_seconds_since(t0);
@@ -271,7 +271,7 @@ class ServoRun {
     s_.arm();
     std::array<double, 3> speed = {0, 0, 0};
     for (std::size_t ch = 0; ch < 3; ++ch) {
-      const auto t0 = std::chrono::steady_clock::now();
+      const auto t0 = s_.clock().now();
       speed[ch] = feedback_[ch] ? measure_speed(ch, lo[ch].limit_us, hi[ch].limit_us)
                                 : p_.given_speed_us_per_s[ch];
       channel_s_[ch] += rig_seconds_since(t0);
@@ -321,8 +321,8 @@ class ServoRun {
     return l;
   }
 
-  double rig_seconds_since(std::chrono::steady_clock::time_point t0) const {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() *
+  double rig_seconds_since(Clock::time_point t0) const {
+    return std::chrono::duration<double>(s_.clock().now() - t0).count() *
            s_.options().time_scale;
   }
 

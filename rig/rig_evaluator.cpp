@@ -2,7 +2,6 @@
 
 #include <cmath>
 #include <nlohmann/json.hpp>
-#include <thread>
 
 #include "drivers/link.hpp"
 
@@ -87,9 +86,13 @@ void RigEvaluator::ensure_session() {
   }
   std::string last;
   for (std::size_t attempt = 0; attempt <= cfg_.backoff.size(); ++attempt) {
-    if (attempt > 0) std::this_thread::sleep_for(cfg_.backoff[attempt - 1]);
+    if (attempt > 0) {
+      (cfg_.session.clock != nullptr ? *cfg_.session.clock : wall_clock())
+          .sleep_for(cfg_.backoff[attempt - 1]);
+    }
     try {
-      auto s = std::make_unique<Session>(drivers::open_link(cfg_.link_spec), cfg_.session);
+      auto link = cfg_.open_link ? cfg_.open_link() : drivers::open_link(cfg_.link_spec);
+      auto s = std::make_unique<Session>(std::move(link), cfg_.session);
       s->connect();
       try {
         check_limits_match(cfg_.limits, cfg_.limits_path, s->rig_id(), s->tick_us());
@@ -272,7 +275,7 @@ void RigEvaluator::clear_over_force(const std::string& why) {
     } catch (const SessionError& e) {
       last = e.what();
     }
-    std::this_thread::sleep_for(std::chrono::duration<double>(0.1 / scale));
+    session_->idle(std::chrono::microseconds(std::llround(1e5 / scale)));
   }
   throw RigPause("over-force again on the same genome (" + why +
                  "), and the rig's fault cannot be cleared: " + last);

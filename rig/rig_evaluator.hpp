@@ -36,6 +36,8 @@ struct RigPause : std::runtime_error {
 
 struct RigEvaluatorConfig {
   std::string link_spec;                 // drivers::open_link
+  // Opens the link (each connect and reconnect); empty: drivers::open_link(link_spec).
+  std::function<std::unique_ptr<drivers::Link>()> open_link;
   evolve::PatternKind pattern = evolve::PatternKind::sine;
   evolve::PatternRanges ranges;
   ChannelMap map;
@@ -44,7 +46,7 @@ struct RigEvaluatorConfig {
   Limits limits;
   std::string limits_path;               // for messages
   fw::Config base;                       // force limits, watchdog, sample rate (limits on top)
-  SessionOptions session;
+  SessionOptions session;                // its clock also times the back-off
   int attempts = 3;                      // transient aborts per evaluation before pausing
   int repeats = 1;                       // scored trials per genome; the fitness is their mean
   std::vector<std::chrono::milliseconds> backoff = {std::chrono::milliseconds(200),

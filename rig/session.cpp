@@ -8,7 +8,6 @@
 namespace orni::rig {
 
 namespace {
-using Clock = std::chrono::steady_clock;
 using proto::ConfigKey;
 using proto::EventCode;
 using proto::MessageId;
@@ -50,8 +49,14 @@ const char* to_string(proto::FaultCode f) {
 }
 
 Session::Session(std::unique_ptr<drivers::Link> link, SessionOptions options)
-    : link_(std::move(link)), options_(options) {
+    : link_(std::move(link)), options_(options),
+      clock_(options.clock != nullptr ? options.clock : &wall_clock()) {
   if (!(options_.time_scale > 0)) throw std::invalid_argument("session time_scale must be > 0");
+  if (options_.poll_period.count() <= 0) throw std::invalid_argument("session poll_period must be > 0");
+  if (clock_->stepped()) {
+    hb_next_ = clock_->now();  // the first heartbeat goes with the first poll
+    return;
+  }
   receiver_ = std::thread([this] { receive_loop(); });
   heartbeat_ = std::thread([this] { heartbeat_loop(); });
 }
@@ -77,36 +82,71 @@ void Session::send(const proto::Frame& f) {
   link_->send(f);
 }
 
+void Session::send_heartbeat() {
+  msg::heartbeat h;
+  h.protocol_version = proto::kProtocolVersion;
+  h.counter = hb_counter_++;
+  h.host_time_ms = static_cast<std::uint32_t>(
+      std::chrono::duration_cast<std::chrono::milliseconds>(clock_->now().time_since_epoch())
+          .count());
+  send_msg(h);
+  const auto now = clock_->now();
+  {
+    std::lock_guard lock(mu_);
+    ++stats_.heartbeats_sent;
+    if (hb_sent_) {
+      stats_.longest_heartbeat_gap = std::max(
+          stats_.longest_heartbeat_gap,
+          std::chrono::duration_cast<std::chrono::microseconds>(now - hb_last_));
+    }
+  }
+  hb_sent_ = true;
+  hb_last_ = now;
+}
+
 void Session::heartbeat_loop() {
   const auto period = host_time(options_.heartbeat_period);
-  std::uint8_t counter = 0;
-  auto last = Clock::now();
-  bool first = true;
-  auto next = Clock::now();
+  hb_next_ = clock_->now();
   while (!stop_.load()) {
-    msg::heartbeat h;
-    h.protocol_version = proto::kProtocolVersion;
-    h.counter = counter++;
-    h.host_time_ms = static_cast<std::uint32_t>(
-        std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now().time_since_epoch())
-            .count());
-    send_msg(h);
-    const auto now = Clock::now();
-    {
-      std::lock_guard lock(mu_);
-      ++stats_.heartbeats_sent;
-      if (!first) {
-        stats_.longest_heartbeat_gap = std::max(
-            stats_.longest_heartbeat_gap,
-            std::chrono::duration_cast<std::chrono::microseconds>(now - last));
-      }
-    }
-    first = false;
-    last = now;
-    next += period;
+    send_heartbeat();
+    hb_next_ += period;
     std::unique_lock lock(mu_);
-    stop_cv_.wait_until(lock, next, [this] { return stop_.load(); });
+    stop_cv_.wait_until(lock, hb_next_, [this] { return stop_.load(); });
   }
+}
+
+void Session::poll() {
+  while (auto f = link_->receive(std::chrono::microseconds{0})) handle(*f);
+  const auto now = clock_->now();
+  if (now < hb_next_) return;
+  send_heartbeat();
+  const auto period = host_time(options_.heartbeat_period);
+  while (hb_next_ <= now) hb_next_ += period;
+}
+
+template <class Pred>
+bool Session::wait_until(std::unique_lock<std::mutex>& lock, Clock::time_point deadline,
+                         Pred pred) {
+  if (!clock_->stepped()) return cv_.wait_until(lock, deadline, pred);
+  const auto step = host_time(options_.poll_period);
+  for (;;) {
+    if (pred()) return true;
+    const auto now = clock_->now();
+    if (now >= deadline) return false;
+    lock.unlock();
+    clock_->sleep_until(std::min({deadline, hb_next_, now + step}));
+    poll();
+    lock.lock();
+  }
+}
+
+void Session::idle(std::chrono::microseconds host) {
+  if (!clock_->stepped()) {
+    clock_->sleep_for(host);
+    return;
+  }
+  std::unique_lock lock(mu_);
+  wait_until(lock, clock_->now() + host, [this] { return stop_.load(); });
 }
 
 void Session::receive_loop() {
@@ -137,7 +177,8 @@ void Session::handle(const proto::Frame& f) {
       status_.flags = m.flags;
       status_.rx_frames = m.rx_frames;
       status_.rx_errors = m.rx_errors;
-      status_.at = Clock::now();
+      status_.at = clock_->now();
+      ++status_no_;
       if (m.protocol_version != proto::kProtocolVersion) status_.valid = false;
       break;
     }
@@ -239,7 +280,7 @@ bool Session::request(const proto::Frame& f, const std::function<bool()>& done,
     }
     send(f);
     std::unique_lock lock(mu_);
-    if (cv_.wait_for(lock, wait, [&] { return done() || stop_.load(); })) return done();
+    if (wait_until(lock, clock_->now() + wait, [&] { return done() || stop_.load(); })) return done();
     if (!link_->up()) return false;
   }
   return false;
@@ -260,10 +301,10 @@ void Session::refused(const std::string& what, Reject why) {
 void Session::connect(std::chrono::milliseconds timeout) {
   {
     std::unique_lock lock(mu_);
-    const bool got = cv_.wait_for(lock, host_time(timeout), [this] {
-      return status_.at != Clock::time_point{} || stop_.load();
+    const bool got = wait_until(lock, clock_->now() + host_time(timeout), [this] {
+      return status_no_ > 0 || stop_.load();
     });
-    if (!got || status_.at == Clock::time_point{}) {
+    if (!got || status_no_ == 0) {
       throw SessionError("no status from the rig on " + link_->describe() + " within " +
                          std::to_string(timeout.count()) + " ms");
     }
@@ -438,8 +479,8 @@ void Session::upload(const Table& t, std::uint8_t channels, std::uint8_t table_i
     e.crc32 = crc;
     send_msg(e);
     std::unique_lock lock(mu_);
-    const bool got = cv_.wait_for(lock, host_time(options_.reply_timeout),
-                                  [&] { return ack_no_ > since || stop_.load(); });
+    const bool got = wait_until(lock, clock_->now() + host_time(options_.reply_timeout),
+                                [&] { return ack_no_ > since || stop_.load(); });
     if (!got || ack_no_ <= since) {
       if (!link_->up()) break;
       continue;  // lost frames: upload again from the start
@@ -489,8 +530,9 @@ void Session::arm() {
     // Wait for a heartbeat period and a few samples, then try again.
     if (why == Reject::not_ready && attempt + 1 < options_.attempts) {
       std::unique_lock lock(mu_);
-      stop_cv_.wait_for(lock, host_time(options_.heartbeat_period) + std::chrono::milliseconds(5),
-                        [this] { return stop_.load(); });
+      wait_until(lock,
+                 clock_->now() + host_time(options_.heartbeat_period) + std::chrono::milliseconds(5),
+                 [this] { return stop_.load(); });
       lock.unlock();
       if (wait_samples(3, options_.reply_timeout)) continue;
     }
@@ -552,8 +594,8 @@ void Session::tare(std::uint16_t samples) {
   // A retry may have crossed the first try's tared event and started the averaging again:
   // return only once a status sent after the retry reached the rig says no tare is running
   // (a status period after now; the firmware carries on a repeated tare, never restarts it).
-  const auto after = Clock::now() + host_time(std::chrono::milliseconds(150));
-  const bool settled = cv_.wait_until(lock, after + host_time(per_try * options_.attempts), [&] {
+  const auto after = clock_->now() + host_time(std::chrono::milliseconds(150));
+  const bool settled = wait_until(lock, after + host_time(per_try * options_.attempts), [&] {
     return stop_.load() ||
            (status_.at >= after && (status_.flags & kStatusTaring) == 0);
   });
@@ -577,7 +619,7 @@ bool Session::jog(std::uint8_t channel, std::uint16_t target_us, std::uint16_t s
   send_msg(m);
   std::unique_lock lock(mu_);
   bool done = false;
-  cv_.wait_for(lock, host_time(timeout), [&] {
+  wait_until(lock, clock_->now() + host_time(timeout), [&] {
     for (std::size_t i = recent_events_.size(); i-- > 0;) {
       if (recent_event_no_[i] <= since) break;
       if (recent_events_[i].code == EventCode::jog_done && recent_events_[i].arg == channel) {
@@ -605,7 +647,7 @@ void Session::run(std::uint16_t cycles, std::uint8_t ramp_in, std::uint8_t ramp_
   const auto id = static_cast<std::uint16_t>(MessageId::run);
   send_msg(m);
   std::unique_lock lock(mu_);
-  const bool ok = cv_.wait_for(lock, host_time(options_.reply_timeout * options_.attempts), [&] {
+  const bool ok = wait_until(lock, clock_->now() + host_time(options_.reply_timeout * options_.attempts), [&] {
     return status_.state == State::running || rejection_of(id, since).has_value() ||
            stop_.load();
   });
@@ -629,8 +671,8 @@ void Session::estop(std::uint8_t reason) {
 
 bool Session::wait_state(State s, std::chrono::milliseconds timeout) {
   std::unique_lock lock(mu_);
-  return cv_.wait_for(lock, host_time(timeout),
-                      [&] { return status_.state == s || stop_.load(); }) &&
+  return wait_until(lock, clock_->now() + host_time(timeout),
+                    [&] { return status_.state == s || stop_.load(); }) &&
          status_.state == s;
 }
 
@@ -684,7 +726,7 @@ std::optional<std::array<std::uint16_t, 3>> Session::measured_us() const {
 bool Session::wait_samples(std::size_t n, std::chrono::milliseconds timeout) {
   std::unique_lock lock(mu_);
   const std::uint64_t target = sample_no_ + n;
-  return cv_.wait_for(lock, host_time(timeout), [&] {
+  return wait_until(lock, clock_->now() + host_time(timeout), [&] {
            return sample_no_ >= target || !link_->up() || stop_.load();
          }) &&
          sample_no_ >= target;

@@ -11,6 +11,11 @@
 // figures divided by it, so the rig sees the same heartbeat rate and the host waits as long in rig
 // time whatever the speed.
 //
+// Clock: SessionOptions::clock (null: the wall clock). With a stepped clock (tests) the session
+// has no threads: its blocking calls poll the link every poll_period of rig time and send the
+// heartbeats that fall due, sleeping on the clock in between, and time passes only inside them
+// (or in idle()).
+//
 // Threading: one control thread calls the blocking methods; status(), stats(), measured_us()
 // and link_up() may be called from any thread.
 #pragma once
@@ -33,6 +38,7 @@
 #include "drivers/link.hpp"
 #include "firmware/core.hpp"
 #include "protocols/codec.hpp"
+#include "rig/clock.hpp"
 
 namespace orni::rig {
 
@@ -53,6 +59,9 @@ struct SessionOptions {
   std::chrono::milliseconds reply_timeout{250};
   int attempts = 3;         // tries of an idempotent request before giving up
   double time_scale = 1.0;  // rig seconds per host second
+  Clock* clock = nullptr;   // host time; null: wall_clock(). Must outlive the session.
+  // With a stepped clock: the rig time between two looks at the link (one rig tick).
+  std::chrono::microseconds poll_period{1000};
 };
 
 // One streamed load-cell sample with the commanded pulses of the same tick.
@@ -78,7 +87,7 @@ struct RigStatus {
   std::uint8_t flags = 0;
   std::uint16_t rx_frames = 0;
   std::uint16_t rx_errors = 0;
-  std::chrono::steady_clock::time_point at{};
+  Clock::time_point at{};  // host time of the last status frame
 };
 
 struct RigFault {
@@ -178,10 +187,21 @@ class Session {
   const SessionOptions& options() const { return options_; }
   // A host-time duration for a rig-time one (divided by time_scale).
   std::chrono::microseconds host_time(std::chrono::microseconds rig) const;
+  Clock& clock() const { return *clock_; }
+  // Lets `host` of host time pass, the session receiving and heartbeating all along (a
+  // cool-down, a pause between retries).
+  void idle(std::chrono::microseconds host);
 
  private:
   void receive_loop();
   void heartbeat_loop();
+  void send_heartbeat();  // one heartbeat, counted in stats_
+  // Stepped clock: every frame waiting on the link handled, a heartbeat sent if one is due.
+  void poll();
+  // Waits (lock held on mu_) until pred() or host time `deadline`; returns pred(). On the wall
+  // clock a condition-variable wait on frames arriving; on a stepped clock poll() and sleep.
+  template <class Pred>
+  bool wait_until(std::unique_lock<std::mutex>& lock, Clock::time_point deadline, Pred pred);
   void handle(const proto::Frame& f);
   void send(const proto::Frame& f);
   template <class M>
@@ -198,6 +218,7 @@ class Session {
 
   std::unique_ptr<drivers::Link> link_;
   SessionOptions options_;
+  Clock* clock_;
   std::uint32_t rig_id_ = 0;
   std::uint32_t tick_us_ = 0;
 
@@ -205,6 +226,7 @@ class Session {
   std::condition_variable cv_;       // frames arrived (receiver -> waiting requests)
   std::condition_variable stop_cv_;  // stop_ set (wakes the heartbeat thread)
   RigStatus status_;
+  std::uint64_t status_no_ = 0;  // status frames received
   std::deque<RigFault> faults_;
   std::deque<RigEvent> events_;
   std::vector<RigEvent> recent_events_;  // every event with its arrival number, for waits
@@ -222,6 +244,12 @@ class Session {
   std::uint32_t capture_index_ = 0;
   std::uint64_t sample_no_ = 0;
   SessionStats stats_;
+
+  // The heartbeat's (its thread's, or poll()'s with a stepped clock).
+  std::uint8_t hb_counter_ = 0;
+  bool hb_sent_ = false;
+  Clock::time_point hb_last_{};
+  Clock::time_point hb_next_{};
 
   std::mutex send_mu_;
   std::atomic<bool> stop_{false};

@@ -4,14 +4,12 @@
 #include <chrono>
 #include <cmath>
 #include <nlohmann/json.hpp>
-#include <thread>
 
 namespace orni::rig {
 
 namespace {
 
 using namespace std::chrono_literals;
-using Clock = std::chrono::steady_clock;
 using proto::FaultCode;
 using proto::State;
 
@@ -81,11 +79,12 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
                       std::uint32_t sample_rate_hz, const std::array<fw::ChannelLimits, 3>& limits,
                       bool sleep_cooldown) {
   TrialResult r;
-  const auto started = Clock::now();
+  Clock& clock = session.clock();
+  const auto started = clock.now();
   auto finish = [&](TrialOutcome o, std::string why) {
     r.outcome = o;
     r.reason = std::move(why);
-    r.duration_s = std::chrono::duration<double>(Clock::now() - started).count();
+    r.duration_s = std::chrono::duration<double>(clock.now() - started).count();
     return r;
   };
   if (table.refused) return finish(TrialOutcome::refused, table.reason);
@@ -284,11 +283,12 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
   }
   r.duty = std::min(1.0, duty);
   r.outcome = TrialOutcome::scored;
-  r.duration_s = std::chrono::duration<double>(Clock::now() - started).count();
+  r.duration_s = std::chrono::duration<double>(clock.now() - started).count();
   r.cooldown_s = std::clamp(spec.cooldown_per_duty_s * r.duty * r.duration_s, spec.cooldown_min_s,
                             spec.cooldown_max_s);
   if (sleep_cooldown && r.cooldown_s > 0) {
-    std::this_thread::sleep_for(std::chrono::duration<double>(r.cooldown_s / session.options().time_scale));
+    session.idle(std::chrono::microseconds(
+        std::llround(r.cooldown_s * 1e6 / session.options().time_scale)));
   }
   return r;
 }

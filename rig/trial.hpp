@@ -69,7 +69,7 @@ struct TrialResult {
   std::size_t samples_measured = 0;
   double duty = 0;
   double cooldown_s = 0;
-  double duration_s = 0;          // wall time of the trial, cool-down excluded
+  double duration_s = 0;          // host time of the trial (the session's clock), cool-down excluded
   std::vector<RigSample> samples; // everything captured
   std::vector<RigEvent> events;
   std::vector<RigFault> faults;

@@ -1,17 +1,16 @@
-// Calibration against the simulated rig, in its own thread at kSpeed times real time over the
-// in-process loopback (the session's time_scale matches): random hidden end stops found from
+// Calibration against the simulated rig in lockstep with the host, over the in-process
+// loopback (tests/rig/lockstep_rig.hpp): random hidden end stops found from
 // inside, the servo's speed from below, every anomaly aborting with the servos at rest, the
 // load cell's gains and zero, limits files checked against the rig, tables refused by host and
 // firmware.
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <mutex>
-#include <thread>
 
 #include "rig/calibrate.hpp"
 #include "rig/sim_rig.hpp"
 #include "tests/rig/lockstep_host.hpp"
+#include "tests/rig/lockstep_rig.hpp"
 
 namespace orni::rig {
 namespace {
@@ -20,89 +19,20 @@ using namespace std::chrono_literals;
 using proto::FaultCode;
 using proto::State;
 
-// Rig seconds per wall second. The plant (ODE) costs ~0.1 ms per tick, so 4x leaves room on a
-// loaded two-core machine; the session scales every timeout and its heartbeat by the same.
-constexpr double kSpeed = 4.0;
-
-// The simulated rig in its own thread and a session to it. A load for the stand (a calibration
-// mass) is handed to the rig's thread and applied between two ticks.
-class CalRig {
+// The simulated rig in lockstep with a connected session (tests/rig/lockstep_rig.hpp).
+class CalRig : public test::LockstepRig {
  public:
-  explicit CalRig(SimRigConfig cfg, double speed = kSpeed) {
-    auto [h, r] = drivers::make_loopback_pair();
-    rig_end_ = std::move(r);
-    sim_ = std::make_unique<SimRig>(std::move(cfg), *rig_end_);
-    sim_->set_link_cutter([this] { rig_end_->cut(); });
-    runner_ = std::thread([this, speed] {
-      sim_->run(speed, 0, [this](const SimRig&) {
-        std::lock_guard lock(mu_);
-        if (load_) {
-          sim_->set_external_load_N(*load_);
-          load_.reset();
-        }
-      });
-    });
-    SessionOptions opt;
-    opt.time_scale = speed;
-    // A loaded machine can hold the rig's thread back: its time then runs slower than the
-    // session assumes. Generous reply timeouts keep that from looking like a lost rig.
-    opt.reply_timeout = std::chrono::milliseconds(2000);
-    opt.attempts = 5;
-    session_ = std::make_unique<Session>(std::move(h), opt);
-    try {
-      session_->connect(std::chrono::milliseconds(20000));
-    } catch (...) {
-      session_.reset();
-      halt();
-      throw;
-    }
-  }
-  ~CalRig() {
-    session_.reset();
-    halt();
-  }
-  Session& session() { return *session_; }
-  // The rig's state may be read once it is halted.
-  SimRig& sim() { return *sim_; }
-  void load(const sim::Vec3& f) {
-    std::lock_guard lock(mu_);
-    load_ = f;
-  }
-  void halt() {
-    if (runner_.joinable()) {
-      sim_->request_stop();
-      runner_.join();
-    }
-  }
-  // Lets `rig_s` of rig time pass (however slowly the rig's thread is running).
+  explicit CalRig(SimRigConfig cfg) : LockstepRig(std::move(cfg)) { session().connect(); }
+  // A load on the stand (a calibration mass) from the next tick on.
+  void load(const sim::Vec3& f) { sim().set_external_load_N(f); }
+  // Lets `rig_s` of rig time pass, the session heartbeating all along.
   void wait_rig(double rig_s) {
-    const std::uint64_t until = sim_->time_us() + static_cast<std::uint64_t>(rig_s * 1e6);
-    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-    while (sim_->time_us() < until && std::chrono::steady_clock::now() < give_up) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
+    session().idle(std::chrono::microseconds(std::llround(rig_s * 1e6)));
   }
-
- private:
-  std::unique_ptr<drivers::LoopbackLink> rig_end_;
-  std::unique_ptr<SimRig> sim_;
-  std::thread runner_;
-  std::unique_ptr<Session> session_;
-  std::mutex mu_;
-  std::optional<sim::Vec3> load_;
 };
 
-// The default plan, with timeouts that survive a rig thread held back by a loaded machine:
-// the rig's time then runs slower than kSpeed, and a timeout (host time divided by kSpeed)
-// would see a rig that does not answer. Only the timeouts differ; the watchdog is the one a
-// rig without configuration gets (the plan's), here the firmware's longest.
-CalibrationPlan test_plan() {
-  CalibrationPlan p;
-  p.sample_timeout_ms = 20000;
-  p.timeout_slack_ms = 20000;
-  p.watchdog_timeout_ms = 5000;
-  return p;
-}
+// The default plan: in lockstep no timeout needs slack for a loaded machine.
+CalibrationPlan test_plan() { return CalibrationPlan{}; }
 
 SimRigConfig stops_rig(std::uint64_t seed) {
   SimRigConfig c = default_sim_rig("direct-sine");
@@ -112,13 +42,12 @@ SimRigConfig stops_rig(std::uint64_t seed) {
   return c;
 }
 
-// The servos are at rest and no longer driven (or held at rest).
+// The servos are at rest and no longer driven (disarmed or parked: no pulse).
 void expect_at_rest(SimRig& sim, const CalibrationPlan& p) {
   for (int ch = 0; ch < 3; ++ch) {
     SCOPED_TRACE(ch);
     EXPECT_NEAR(sim.servo_position_us(ch), p.rest_us[static_cast<std::size_t>(ch)], 3.0);
-    const std::uint16_t cmd = sim.commanded_pulse_us(ch);
-    EXPECT_TRUE(cmd == 0 || cmd == p.rest_us[static_cast<std::size_t>(ch)]) << cmd;
+    EXPECT_EQ(sim.commanded_pulse_us(ch), 0);
   }
 }
 
@@ -165,8 +94,7 @@ TEST(CalibrateServos, RandomHiddenStopsAreFoundFromInsideAndTheSpeedFromBelow) {
     // The rig enforces exactly what was found, and is left idle.
     EXPECT_EQ(static_cast<std::uint32_t>(r.session().get(proto::ConfigKey::limits_crc32).value),
               l.crc32());
-    r.halt();
-    for (std::size_t ch = 0; ch < 3; ++ch) {
+      for (std::size_t ch = 0; ch < 3; ++ch) {
       EXPECT_EQ(r.sim().core().active_config().channel[ch], l.channel[ch].limits);
     }
     EXPECT_EQ(r.sim().core().state(), State::idle);
@@ -231,7 +159,6 @@ TEST(CalibrateServos, AChannelWithoutFeedbackOrAGivenSpeedIsRefusedBeforeAnythin
         << e.what();
     EXPECT_NE(std::string(e.what()).find("--speed"), std::string::npos) << e.what();
   }
-  r.halt();
   EXPECT_EQ(r.sim().core().state(), State::idle);
   for (int ch = 0; ch < 3; ++ch) EXPECT_EQ(r.sim().commanded_pulse_us(ch), 0);
 }
@@ -256,14 +183,9 @@ TEST(CalibrateServos, AStuckLoadCellAbortsWithTheServosBackAtRest) {
   const CalibrationPlan plan = test_plan();
   CalRig r(cfg);
   const Aborted a = abort_with(r, plan);
-  // Stuck while the plant pushes on the stand mid-jog, the frozen reading can sit above the
-  // force ceiling, which then aborts first (seen on a loaded machine): either way calibration
-  // stops at once and the servos go back to rest.
-  EXPECT_TRUE(a.what.find("calibration aborted: the load cell is stuck") != std::string::npos ||
-              a.what.find("above the ceiling") != std::string::npos)
-      << a.what;
+  // Stuck at 1.2 s, during channel 0's search, at the tared zero: 200 ms of the same reading.
+  EXPECT_EQ(a.what, "calibration aborted: the load cell is stuck: the same reading (0, 0, 0 mN) for 200 ms");
   EXPECT_EQ(a.what.find('\n'), std::string::npos);
-  r.halt();
   EXPECT_GT(r.sim().time_s(), 1.2);
   EXPECT_EQ(r.sim().core().state(), State::idle);  // jogged back to rest, then disarmed
   expect_at_rest(r.sim(), plan);
@@ -277,7 +199,6 @@ TEST(CalibrateServos, ADeadLoadCellAbortsAndTheFirmwareParksTheServos) {
   const Aborted a = abort_with(r, plan);
   EXPECT_NE(a.what.find("stale_loadcell"), std::string::npos) << a.what;
   r.wait_rig(1.0);  // park: slew to rest, hold it 250 ms, stop pulsing
-  r.halt();
   EXPECT_EQ(r.sim().core().fault_code(), FaultCode::stale_loadcell);
   expect_at_rest(r.sim(), plan);
   for (int ch = 0; ch < 3; ++ch) EXPECT_EQ(r.sim().commanded_pulse_us(ch), 0);
@@ -293,7 +214,6 @@ TEST(CalibrateServos, ACutLinkAbortsAndTheWatchdogParksTheServos) {
   EXPECT_NE(a.what.find("calibration aborted"), std::string::npos) << a.what;
   EXPECT_NE(a.what.find("link"), std::string::npos) << a.what;
   r.wait_rig(2.5);  // the watchdog (1 s), then the park
-  r.halt();
   EXPECT_EQ(r.sim().core().fault_code(), FaultCode::watchdog);
   expect_at_rest(r.sim(), plan);
   for (int ch = 0; ch < 3; ++ch) EXPECT_EQ(r.sim().commanded_pulse_us(ch), 0);
@@ -306,12 +226,11 @@ TEST(CalibrateServos, AStopTooStiffForTheForceCeilingAbortsSafely) {
   const CalibrationPlan plan = test_plan();
   CalRig r(cfg);
   const Aborted a = abort_with(r, plan);
-  // The firmware's trip (the ceiling is its force limit) or the host's check, whichever first.
-  EXPECT_TRUE(a.what.find("over_force") != std::string::npos ||
-              a.what.find("above the ceiling") != std::string::npos)
-      << a.what;
+  // The host's check of a settled reading comes first: 1 us into the stop is 2 N, under the
+  // firmware's 5 N search trip.
+  EXPECT_EQ(a.what, "calibration aborted: channel 0 up: force 2.00 N at 1860 us is above the ceiling 1.00 N");
+  EXPECT_EQ(r.sim().core().fault_code(), FaultCode::none);
   r.wait_rig(1.0);
-  r.halt();
   expect_at_rest(r.sim(), plan);
 }
 
@@ -363,7 +282,6 @@ TEST(UploadLimits, AFileForThisRigIsEnforcedAndOneForAnotherRigRefused) {
   upload_limits(r.session(), sample_limits(5), "mine.toml");
   EXPECT_EQ(static_cast<std::uint32_t>(r.session().get(proto::ConfigKey::limits_crc32).value),
             sample_limits(5).crc32());
-  r.halt();
   EXPECT_EQ(r.sim().core().active_config().channel[2], sample_limits(5).channel[2].limits);
 }
 
@@ -382,11 +300,10 @@ LoadcellPlan quick_loadcell_plan() {
   p.mass_g = 200;
   p.settle_ms = 100;  // the simulated mass does not swing
   p.average_ms = 300;
-  p.sample_timeout_ms = 20000;  // see test_plan
   return p;
 }
 
-// An operator who does what is asked, through the rig's thread.
+// An operator who does what is asked.
 Operator operator_for(CalRig& r, bool removes = true, bool places = true) {
   return [&r, removes, places](int axis, int sign, LoadStep step, double mass_g) {
     sim::Vec3 f = sim::Vec3::Zero();
@@ -405,7 +322,6 @@ TEST(CalibrateLoadcell, FindsTheGainsAndTheZeroOfEveryAxis) {
       calibrate_loadcell(r.session(), quick_loadcell_plan(), operator_for(r),
                          [&](const std::string& s) { lines.push_back(s); });
   const fw::Config back = r.session().read_config();
-  r.halt();
   const sim::Vec3 rest_N = r.sim().true_force_N();  // the ornithopter's weight, at rest
   for (std::size_t a = 0; a < 3; ++a) {
     SCOPED_TRACE("axis " + std::to_string(a));

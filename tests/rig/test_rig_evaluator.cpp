@@ -1,16 +1,16 @@
-// The rig evaluator in-process: the simulated rig on a real pty in a thread, a journal on disk.
-// Repeats averaged, every trial journaled before its result, refusals without a trial, and a
-// limits file for another rig refused before anything moves.
+// The rig evaluator in-process: the simulated rig in lockstep with the host over the in-process
+// loopback (tests/rig/lockstep_rig.hpp), a journal on disk. Repeats averaged, every trial
+// journaled before its result, refusals without a trial, and a limits file for another rig
+// refused before anything moves.
 #include <gtest/gtest.h>
 
 #include <filesystem>
 #include <nlohmann/json.hpp>
-#include <thread>
 
 #include "evolve/ga.hpp"
-#include "rig/pty_endpoint.hpp"
 #include "rig/rig_evaluator.hpp"
 #include "rig/sim_rig.hpp"
+#include "tests/rig/lockstep_rig.hpp"
 
 namespace orni::rig {
 namespace {
@@ -25,18 +25,26 @@ class RigEvaluatorTest : public ::testing::Test {
            ("orni_rigeval_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
-    endpoint_ = PtyEndpoint::open(PtyFraming::cobs);
-    sim_ = std::make_unique<SimRig>(default_sim_rig("direct-sine"), *endpoint_);
-    runner_ = std::thread([this] { sim_->run(kSpeed); });
   }
   void TearDown() override {
-    sim_->request_stop();
-    runner_.join();
+    clock_.attach(nullptr);
     fs::remove_all(dir_);
+  }
+  // The evaluator's link: each open a rig (re)started, stepped by the session's clock.
+  std::unique_ptr<drivers::Link> open_rig() {
+    auto [h, r] = drivers::make_loopback_pair();
+    clock_.attach(nullptr);
+    sim_.reset();
+    rig_end_ = std::move(r);
+    sim_ = std::make_unique<SimRig>(default_sim_rig("direct-sine"), *rig_end_);
+    clock_.attach(sim_.get());
+    ++opened_;
+    return std::move(h);
   }
   RigEvaluatorConfig config(std::uint32_t rig_id = 1) {
     RigEvaluatorConfig c;
-    c.link_spec = endpoint_->host_spec();
+    c.link_spec = "loopback";
+    c.open_link = [this] { return open_rig(); };
     c.pattern = evolve::PatternKind::sine;
     c.ranges.amplitude_max = 3;
     c.ranges.freq_min_hz = 4;
@@ -49,6 +57,7 @@ class RigEvaluatorTest : public ::testing::Test {
     c.limits_path = "test-limits.toml";
     c.base = default_trial_base();
     c.session.time_scale = kSpeed;
+    c.session.clock = &clock_;
     c.sleep_cooldown = false;
     return c;
   }
@@ -60,9 +69,10 @@ class RigEvaluatorTest : public ::testing::Test {
     return j;
   }
   fs::path dir_;
-  std::unique_ptr<PtyEndpoint> endpoint_;
+  test::RigClock clock_{kSpeed};
+  std::unique_ptr<drivers::LoopbackLink> rig_end_;
   std::unique_ptr<SimRig> sim_;
-  std::thread runner_;
+  int opened_ = 0;
 };
 
 TEST_F(RigEvaluatorTest, RepeatsAreAveragedAndEveryTrialIsJournaled) {
@@ -113,6 +123,7 @@ TEST_F(RigEvaluatorTest, ARefusedTableIsAFailedResultWithoutATrial) {
   ASSERT_EQ(j.trials(1).size(), 1u);
   EXPECT_EQ(j.trials(1)[0].outcome, "refused");
   EXPECT_EQ(ev.session(), nullptr);  // the rig was not even contacted
+  EXPECT_EQ(opened_, 0);
 }
 
 TEST_F(RigEvaluatorTest, LimitsForAnotherRigPauseBeforeAnythingMoves) {

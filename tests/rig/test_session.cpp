@@ -1,15 +1,12 @@
-// The host session against the simulated rig running in real time in its own thread, over the
+// The host session against the simulated rig in lockstep (tests/rig/lockstep_rig.hpp), over the
 // in-process loopback: connect, configure with read-back, refusals with the rig's reason, table
 // upload, capture of the stream, retries over a lossy link, the heartbeat keeping the rig armed.
 #include <gtest/gtest.h>
 
-#include <atomic>
-#include <thread>
-
 #include "rig/session.hpp"
 #include "rig/sim_rig.hpp"
-#include "tests/rig/live_rig.hpp"
 #include "tests/rig/lockstep_host.hpp"
+#include "tests/rig/lockstep_rig.hpp"
 
 namespace orni::rig {
 namespace {
@@ -17,7 +14,7 @@ namespace {
 using namespace std::chrono_literals;
 using proto::State;
 
-using test::LiveRig;
+using test::LockstepRig;
 
 SimRigConfig rig_cfg() {
   SimRigConfig c = default_sim_rig("direct-sine");
@@ -29,7 +26,7 @@ SimRigConfig rig_cfg() {
 fw::Config good_config(const SimRigConfig& c) { return test::LockstepHost::config_for(c); }
 
 TEST(Session, ConnectReadsTheRigsIdentity) {
-  LiveRig r(rig_cfg());
+  LockstepRig r(rig_cfg());
   r.session().connect();
   EXPECT_EQ(r.session().rig_id(), 77u);
   EXPECT_EQ(r.session().tick_us(), 1000u);
@@ -38,17 +35,22 @@ TEST(Session, ConnectReadsTheRigsIdentity) {
 
 TEST(Session, ConnectWithoutARigFailsWithOneLine) {
   auto [h, r] = drivers::make_loopback_pair();
-  Session s(std::move(h));
+  test::RigClock clock;  // no rig: time just passes
+  SessionOptions o;
+  o.clock = &clock;
+  Session s(std::move(h), o);
   try {
     s.connect(200ms);
     FAIL() << "connected to nothing";
   } catch (const SessionError& e) {
-    EXPECT_NE(std::string(e.what()).find("no status from the rig"), std::string::npos) << e.what();
+    EXPECT_STREQ(e.what(), "no status from the rig on loopback:a within 200 ms");
+    EXPECT_FALSE(e.reject.has_value());
   }
+  EXPECT_EQ(clock.now().time_since_epoch(), 200ms);  // waited the whole timeout, no more
 }
 
 TEST(Session, ConfigureReadsEveryValueBack) {
-  LiveRig r(rig_cfg());
+  LockstepRig r(rig_cfg());
   r.session().connect();
   const fw::Config c = good_config(r.sim().config());
   r.session().configure(c);
@@ -60,13 +62,14 @@ TEST(Session, ConfigureReadsEveryValueBack) {
 }
 
 TEST(Session, RefusalsCarryTheRigsReason) {
-  LiveRig r(rig_cfg());
+  LockstepRig r(rig_cfg());
   r.session().connect();
   try {
     r.session().arm();
     FAIL() << "armed without limits";
   } catch (const SessionError& e) {
     EXPECT_STREQ(e.what(), "rig refused to arm: no-limits");
+    EXPECT_EQ(e.reject, proto::Reject::no_limits);
   }
   fw::Config c = good_config(r.sim().config());
   c.channel[1].rest_pulse_us = 2500;  // outside [min, max]: the commit is refused
@@ -80,7 +83,7 @@ TEST(Session, RefusalsCarryTheRigsReason) {
 }
 
 TEST(Session, ATableOutsideTheLimitsIsRefusedWithWhereItIsWrong) {
-  LiveRig r(rig_cfg());
+  LockstepRig r(rig_cfg());
   r.session().connect();
   r.session().configure(good_config(r.sim().config()));
   Table t(10, {1500, 1500, 1500});
@@ -90,12 +93,13 @@ TEST(Session, ATableOutsideTheLimitsIsRefusedWithWhereItIsWrong) {
     FAIL() << "a table outside the limits was accepted";
   } catch (const SessionError& e) {
     EXPECT_STREQ(e.what(), "rig refused the table: outside-limits (channel 1, sample 5)");
+    EXPECT_EQ(e.reject, proto::Reject::outside_limits);
   }
   EXPECT_FALSE(r.sim().core().table_valid());
 }
 
 TEST(Session, ATrialPlaysAndItsStreamIsCapturedWithoutGaps) {
-  LiveRig r(rig_cfg());
+  LockstepRig r(rig_cfg());
   Session& s = r.session();
   s.connect();
   s.configure(good_config(r.sim().config()));
@@ -130,12 +134,31 @@ TEST(Session, RetriesGetThroughALossyLink) {
   c.faults.drop_every = 10;  // every 10th frame lost, each way
   SessionOptions o;
   o.attempts = 8;
-  LiveRig r(c, 1.0, o);
+  LockstepRig r(c, 1.0, o);
   r.session().connect(3000ms);
   r.session().configure(good_config(r.sim().config()));
   EXPECT_TRUE(r.sim().core().limits_valid());
   EXPECT_GT(r.session().stats().retries, 0u);
 }
+
+// A scripted rig, stepped in lockstep with the session: every 1 ms of host time it reads what
+// the host sent and answers as the script says.
+class ScriptClock final : public Clock {
+ public:
+  explicit ScriptClock(std::function<void(std::chrono::milliseconds)> step) : step_(std::move(step)) {}
+  time_point now() const override { return time_point(t_); }
+  void sleep_until(time_point t) override {
+    while (time_point(t_) < t) {
+      t_ += std::chrono::milliseconds(1);
+      step_(std::chrono::duration_cast<std::chrono::milliseconds>(t_));
+    }
+  }
+  bool stepped() const override { return true; }
+
+ private:
+  std::chrono::nanoseconds t_{0};
+  std::function<void(std::chrono::milliseconds)> step_;
+};
 
 TEST(Session, ARetriedTareReturnsOnlyOnceNoTareIsRunning) {
   // A scripted rig: it takes its time over the first tare, so the session sends it again; the
@@ -143,81 +166,87 @@ TEST(Session, ARetriedTareReturnsOnlyOnceNoTareIsRunning) {
   // anew. The session must not return on that event while the status still says "taring":
   // the zero would shift under the next measurement.
   auto [host, rig] = drivers::make_loopback_pair();
-  SessionOptions o;
-  o.reply_timeout = 100ms;
-  Session s(std::move(host), o);
-  std::atomic<bool> done{false};
-  std::atomic<int> tares{0};
-  using Clock = std::chrono::steady_clock;
-  Clock::time_point cleared{};
-  std::thread script([&, link = rig.get()] {
-    bool taring = false;
-    auto next_status = Clock::now();
-    auto clear_at = Clock::time_point::max();
-    while (!done.load()) {
-      if (auto f = link->receive(std::chrono::milliseconds(2))) {
-        if (f->id == static_cast<std::uint16_t>(proto::MessageId::tare) && ++tares == 2) {
-          msg::event e{};
-          e.code = static_cast<std::uint8_t>(proto::EventCode::tared);
-          e.value = 10;
-          link->send(proto::encode(e));  // the first try's: it crosses the retry
-          clear_at = Clock::now() + 300ms;  // the retry's averaging
-        }
-        if (tares.load() >= 1) taring = true;
+  int tares = 0;
+  bool taring = false;
+  auto next_status = 0ms;
+  auto clear_at = std::chrono::milliseconds::max();
+  auto cleared = std::chrono::milliseconds::max();
+  const auto tared = [link = rig.get()] {
+    msg::event e{};
+    e.code = static_cast<std::uint8_t>(proto::EventCode::tared);
+    e.value = 10;
+    link->send(proto::encode(e));
+  };
+  ScriptClock clock([&, link = rig.get()](std::chrono::milliseconds now) {
+    while (auto f = link->receive(std::chrono::microseconds{0})) {
+      if (f->id == static_cast<std::uint16_t>(proto::MessageId::tare) && ++tares == 2) {
+        tared();  // the first try's: it crosses the retry
+        clear_at = now + 300ms;  // the retry's averaging
       }
-      const auto now = Clock::now();
-      if (now >= clear_at) {
-        msg::event e{};
-        e.code = static_cast<std::uint8_t>(proto::EventCode::tared);
-        e.value = 10;
-        taring = false;
-        cleared = now;
-        link->send(proto::encode(e));
-        clear_at = Clock::time_point::max();
-      }
-      if (now >= next_status) {
-        msg::status st{};
-        st.protocol_version = proto::kProtocolVersion;
-        st.flags = static_cast<std::uint8_t>(taring ? kStatusTaring : kStatusTared);
-        link->send(proto::encode(st));
-        next_status = now + 20ms;
-      }
+      if (tares >= 1) taring = true;
+    }
+    if (now >= clear_at) {
+      taring = false;
+      cleared = now;
+      tared();
+      clear_at = std::chrono::milliseconds::max();
+    }
+    if (now >= next_status) {
+      msg::status st{};
+      st.protocol_version = proto::kProtocolVersion;
+      st.flags = static_cast<std::uint8_t>(taring ? kStatusTaring : kStatusTared);
+      link->send(proto::encode(st));
+      next_status = now + 20ms;
     }
   });
+  SessionOptions o;
+  o.reply_timeout = 100ms;
+  o.clock = &clock;
+  Session s(std::move(host), o);
   s.tare(10);
-  const auto returned = Clock::now();
-  done = true;
-  script.join();
-  EXPECT_EQ(tares.load(), 2);
-  EXPECT_GE(s.stats().retries, 1u);
-  ASSERT_NE(cleared, Clock::time_point{}) << "returned before the rig finished the retried tare";
-  EXPECT_GE(returned, cleared);
+  const auto returned = clock.now().time_since_epoch();
+  EXPECT_EQ(tares, 2);
+  EXPECT_EQ(s.stats().retries, 1u);
+  // The first try waits 120 ms (twice the averaging time and 100 ms, over the 100 ms reply
+  // timeout); the script takes the retry at 121 ms and ends its averaging 300 ms later, with a
+  // status that says so (one every 20 ms from 1 ms): the session returns on that status.
+  EXPECT_EQ(cleared, 421ms);
+  EXPECT_EQ(returned, 421ms);
   EXPECT_EQ(s.status().flags & kStatusTaring, 0);
 }
 
 TEST(Session, TheHeartbeatKeepsTheRigArmedAndItsAbsenceTripsTheWatchdog) {
-  LiveRig r(rig_cfg());
+  LockstepRig r(rig_cfg());
   r.session().connect();
   r.session().configure(good_config(r.sim().config()));
   r.session().arm();
-  std::this_thread::sleep_for(600ms);  // three watchdog timeouts
+  const auto sent = r.session().stats().heartbeats_sent;
+  r.session().idle(600ms);  // three watchdog timeouts
   EXPECT_EQ(r.sim().core().state(), State::armed);
-  EXPECT_LT(r.session().stats().longest_heartbeat_gap, 150ms);
+  EXPECT_EQ(r.session().stats().heartbeats_sent - sent, 12u);  // one every 50 ms
+  EXPECT_EQ(r.session().stats().longest_heartbeat_gap, 50ms);
+  // The host goes; its last heartbeat was at most 50 ms before. The watchdog is 200 ms.
   r.end_session();
-  std::this_thread::sleep_for(500ms);
+  r.advance(149ms);
+  EXPECT_EQ(r.sim().core().state(), State::armed);
+  r.advance(52ms);
+  EXPECT_EQ(r.sim().core().state(), State::fault);
   EXPECT_EQ(r.sim().core().fault_code(), proto::FaultCode::watchdog);
 }
 
 TEST(Session, AFasterRigAndAScaledHostStayConsistent) {
   // The rig at 4x real time; the session scales its heartbeat and timeouts by the same factor,
   // so the firmware sees 50 ms heartbeats in its own time and never trips.
-  LiveRig r(rig_cfg(), 4.0);
+  LockstepRig r(rig_cfg(), 4.0);
   r.session().connect();
   r.session().configure(good_config(r.sim().config()));
   r.session().arm();
   const double t0 = r.sim().time_s();
-  std::this_thread::sleep_for(500ms);  // 2 s of rig time
-  EXPECT_GT(r.sim().time_s() - t0, 1.5);
+  const auto sent = r.session().stats().heartbeats_sent;
+  r.session().idle(500ms);  // 2 s of rig time
+  EXPECT_DOUBLE_EQ(r.sim().time_s() - t0, 2.0);
+  EXPECT_EQ(r.session().stats().heartbeats_sent - sent, 40u);  // every 50 ms of rig time
+  EXPECT_EQ(r.session().stats().longest_heartbeat_gap, 12500us);  // 50 ms / 4 of host time
   EXPECT_EQ(r.sim().core().state(), State::armed);
 }
 

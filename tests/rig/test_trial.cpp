@@ -1,24 +1,21 @@
-// The trial protocol against the simulated rig (real firmware core, real time x4 with the
-// session scaled to match): a scored trial's windows and figures, and every way a trial must not
-// be trusted: refused tables, a stuck load cell, tare drift, over-force, a dead load cell, a cut
-// link.
+// The trial protocol against the simulated rig (real firmware core) in lockstep with the host
+// (tests/rig/lockstep_rig.hpp): a scored trial's windows and figures, and every way a trial must
+// not be trusted: refused tables, a stuck load cell, tare drift, over-force, a dead load cell, a
+// cut link.
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <thread>
 
 #include "evolve/pattern.hpp"
 #include "rig/trial.hpp"
-#include "tests/rig/live_rig.hpp"
 #include "tests/rig/lockstep_host.hpp"
+#include "tests/rig/lockstep_rig.hpp"
 
 namespace orni::rig {
 namespace {
 
 using namespace std::chrono_literals;
-using test::LiveRig;
-
-constexpr double kSpeed = 4.0;
+using test::LockstepRig;
 
 std::array<fw::ChannelLimits, 3> limits_of(const fw::Config& c) {
   return {c.channel[0], c.channel[1], c.channel[2]};
@@ -39,12 +36,12 @@ TableBuild small_flap(const std::array<fw::ChannelLimits, 3>& lim, double amp_us
 }
 
 struct Ready {
-  explicit Ready(SimRigConfig c, fw::Config f) : rig(std::move(c), kSpeed), cfg(f) {
+  explicit Ready(SimRigConfig c, fw::Config f) : rig(std::move(c)), cfg(f) {
     rig.session().connect();
     rig.session().configure(cfg);
     rig.session().tare(100);
   }
-  LiveRig rig;
+  LockstepRig rig;
   fw::Config cfg;
 };
 
@@ -124,8 +121,8 @@ TEST(Trial, ARefusedTableNeverReachesTheRig) {
   const TrialResult t = run_trial(r.rig.session(), b, TrialSpec{}, 1000, limits_of(r.cfg), false);
   EXPECT_EQ(t.outcome, TrialOutcome::refused);
   EXPECT_EQ(t.reason, b.reason);
-  // Only heartbeats went to the rig meanwhile: no table frame.
-  EXPECT_LT(r.rig.sim().stats().frames_in - before, 5u);
+  // Nothing went to the rig: the trial returned at once, no time passed.
+  EXPECT_EQ(r.rig.sim().stats().frames_in - before, 0u);
   EXPECT_FALSE(r.rig.sim().core().table_valid());
 }
 
@@ -169,7 +166,6 @@ TEST(Trial, TareDriftPausesTheRun) {
   const SimRigConfig c = sim_cfg();
   Ready r(c, test::LockstepHost::config_for(c));
   r.rig.sim().set_external_load_N(sim::Vec3(0.5, 0, 0));  // something leans on the stand
-  std::this_thread::sleep_for(50ms);
   const auto lim = limits_of(r.cfg);
   const TrialResult t = run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
   EXPECT_EQ(t.outcome, TrialOutcome::aborted);
@@ -202,9 +198,8 @@ TEST(Trial, ADeadLoadCellAbortsWithoutPausing) {
   const TrialResult t = run_trial(r.rig.session(), small_flap(lim), TrialSpec{}, 1000, lim, false);
   EXPECT_EQ(t.outcome, TrialOutcome::aborted);
   EXPECT_FALSE(t.pause_run);
-  EXPECT_TRUE(t.fault == proto::FaultCode::stale_loadcell ||
-              t.reason.find("no load-cell samples") != std::string::npos)
-      << t.reason;
+  EXPECT_EQ(t.fault, proto::FaultCode::stale_loadcell);
+  EXPECT_EQ(t.reason, "rig fault stale_loadcell");
 }
 
 TEST(Trial, ACutLinkAbortsAndSaysSo) {

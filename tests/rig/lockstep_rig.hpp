@@ -1,0 +1,102 @@
+// Test helper: a simulated rig and a host session in lockstep over the in-process loopback.
+//
+// The session's clock is stepped (RigClock): host time is the rig's divided by `speed`, and
+// every sleep the host takes (a session wait, a trial's cool-down, the evaluator's back-off)
+// ticks the rig up to the wake-up time, each tick after the rig has taken what the host sent.
+// One thread, no wall clock: a test runs tick for tick the same on any machine under any load.
+#pragma once
+
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <functional>
+#include <memory>
+
+#include "drivers/link.hpp"
+#include "rig/clock.hpp"
+#include "rig/session.hpp"
+#include "rig/sim_rig.hpp"
+
+namespace orni::rig::test {
+
+class RigClock final : public Clock {
+ public:
+  explicit RigClock(double speed = 1.0) : speed_(speed) {}
+  // The rig a sleep ticks (null: none, time just passes). A rig attached later (restarted)
+  // starts at the host's present.
+  void attach(SimRig* rig) {
+    rig_ = rig;
+    if (rig_ != nullptr) offset_ns_ = t_ns_ - rig_ns();
+  }
+  // Runs after every tick (a load put on the stand at a given rig time, say).
+  void on_tick(std::function<void(SimRig&)> f) { on_tick_ = std::move(f); }
+
+  time_point now() const override { return time_point(std::chrono::nanoseconds(t_ns_)); }
+  void sleep_until(time_point t) override {
+    const std::int64_t want = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                  t.time_since_epoch()).count();
+    if (want > t_ns_) t_ns_ = want;
+    while (rig_ != nullptr && offset_ns_ + rig_ns() < t_ns_) {
+      rig_->pump();
+      rig_->tick();
+      if (on_tick_) on_tick_(*rig_);
+    }
+  }
+  bool stepped() const override { return true; }
+
+ private:
+  std::int64_t rig_ns() const {
+    return std::llround(static_cast<double>(rig_->time_us()) * 1000.0 / speed_);
+  }
+  double speed_;
+  SimRig* rig_ = nullptr;
+  std::int64_t t_ns_ = 0;
+  std::int64_t offset_ns_ = 0;
+  std::function<void(SimRig&)> on_tick_;
+};
+
+class LockstepRig {
+ public:
+  explicit LockstepRig(SimRigConfig cfg, double speed = 1.0, SessionOptions opt = {})
+      : clock_(speed) {
+    auto [h, r] = drivers::make_loopback_pair();
+    rig_end_ = std::move(r);
+    host_end_ = h.get();
+    sim_ = std::make_unique<SimRig>(std::move(cfg), *rig_end_);
+    sim_->set_link_cutter([this] { rig_end_->cut(); });
+    clock_.attach(sim_.get());
+    opt.time_scale = speed;
+    opt.clock = &clock_;
+    session_ = std::make_unique<Session>(std::move(h), opt);
+  }
+  ~LockstepRig() {
+    session_.reset();
+    clock_.attach(nullptr);
+  }
+  LockstepRig(const LockstepRig&) = delete;
+  LockstepRig& operator=(const LockstepRig&) = delete;
+
+  Session& session() { return *session_; }
+  SimRig& sim() { return *sim_; }
+  RigClock& clock() { return clock_; }
+  // The host goes away: its end of the link closes (the rig sees it down).
+  void end_session() { session_.reset(); }
+  drivers::LoopbackLink& host_end() { return *host_end_; }
+  // Host time passing outside any session call: the rig ticks; the host sends nothing and
+  // reads nothing meanwhile.
+  void advance(std::chrono::microseconds host) { clock_.sleep_for(host); }
+  // Rig time passing the same way.
+  void advance_rig_s(double rig_s) {
+    const std::uint64_t until = sim_->time_us() + static_cast<std::uint64_t>(std::llround(rig_s * 1e6));
+    while (sim_->time_us() < until) clock_.sleep_for(std::chrono::microseconds(100));
+  }
+
+ private:
+  RigClock clock_;
+  std::unique_ptr<drivers::LoopbackLink> rig_end_;
+  drivers::LoopbackLink* host_end_ = nullptr;
+  std::unique_ptr<SimRig> sim_;
+  std::unique_ptr<Session> session_;
+};
+
+}  // namespace orni::rig::test
