@@ -48,6 +48,12 @@ if(ORNI_ARM_CXX)
     list(APPEND orni_board_images ${dir}/orni_rig.elf)
   endforeach()
   add_custom_target(orni_mcu_boards ALL DEPENDS ${orni_board_images})
+  # Every board's image boots in QEMU on its table's USART and reports its clock check as the
+  # emulator allows (firmware/mcu/qemu_smoke.py); skipped without QEMU unless ORNI_REQUIRE_QEMU=1.
+  add_test(NAME mcu_boards_boot_in_qemu
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_mcu_boards_qemu.sh
+            ${CMAKE_BINARY_DIR}/mcu-boards ${PROJECT_SOURCE_DIR})
+  set_tests_properties(mcu_boards_boot_in_qemu PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77)
   add_test(NAME flash_dry_runs_every_board
     COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_flash_mcu.sh
             ${CMAKE_BINARY_DIR}/mcu-boards ${PROJECT_SOURCE_DIR})

@@ -9,6 +9,8 @@
 // (firmware/frame_ring.hpp), whose full ring never drops an e-stop, a stop or a disarm.
 #include "firmware/mcu/board.hpp"
 
+#include <cstddef>
+
 #include "firmware/frame_ring.hpp"
 #include "firmware/mcu/stm32f405.hpp"
 #include "protocols/framing.hpp"
@@ -35,8 +37,13 @@ bool wait_set(std::uint32_t addr, std::uint32_t mask, std::uint32_t want) {
 }
 
 Clocks g_clocks{};
-// Zero-initialised (.bss): not checked until clock_init says otherwise.
+// Zero-initialised (.bss): not checked until clock_init says otherwise. Its layout is pinned:
+// firmware/mcu/qemu_smoke.py --expect-clock reads it from RAM through QEMU's monitor.
 ClockVerdict g_verdict{false, {fw::ClockSource::unknown, 0, 0, false}, 0};
+static_assert(offsetof(ClockVerdict, checked) == 0 && offsetof(ClockVerdict, check) == 4 &&
+              offsetof(fw::ClockCheck, source) == 0 && offsetof(fw::ClockCheck, expected_hz) == 4 &&
+              offsetof(fw::ClockCheck, measured_hz) == 8 && offsetof(fw::ClockCheck, ok) == 12 &&
+              offsetof(ClockVerdict, hse_measured_hz) == 20 && sizeof(ClockVerdict) == 24);
 volatile std::uint32_t g_ms = 0;
 std::uint32_t g_ticks_per_us = 16;
 std::uint32_t g_systick_load = 15999;

@@ -1,7 +1,16 @@
 #!/usr/bin/env python3
 """Boots the MCU image in QEMU (netduinoplus2) and checks it talks on USART1.
 
-    python3 firmware/mcu/qemu_smoke.py [build-arm/emulated/orni_rig.elf]
+    python3 firmware/mcu/qemu_smoke.py [build-arm/emulated/orni_rig.elf] [--usart N]
+
+--usart N: the USART the socket is on (QEMU's Nth -serial is USARTN; default 1, the emulated
+board's link). Another board's image runs here too, on its own link USART (the Feather's is 3):
+QEMU's GPIO, RCC and TIM11 are dummies, so it boots on the emulated clock and its clock check
+fails (it is not on the board it was built for), but its vector table, USART and protocol run.
+
+--expect-clock not-checked|failed: also reads the board's clock verdict (g_verdict, board.cpp,
+its layout pinned there by static_assert) from RAM through QEMU's monitor and checks it: the
+emulated board reports "not checked" (checked 0), any other board's image "checked, not ok".
 
 USART1 is bound to a TCP socket with wait=on, so nothing is lost before we connect. Checks:
 the ready packet (a status frame, state idle, protocol version 1) arrives; config_get of
@@ -9,10 +18,13 @@ tick_us (key 22) and rig_id (key 31) are answered by config_value frames with va
 Prints the boot time to the first frame. Exit 0 on success, 1 otherwise. A smoke test, not the
 conformance suite of issue 8. Standard library only.
 """
+import os
+import re
 import socket
 import struct
 import subprocess
 import sys
+import tempfile
 import time
 
 
@@ -55,15 +67,74 @@ def packet(fid, data):
     return cobs_encode(p + struct.pack('<H', crc16(p))) + b'\0'
 
 
+def symbol_address(elf, fragment):
+    out = subprocess.run(['arm-none-eabi-nm', elf], capture_output=True, text=True, check=True).stdout
+    hits = [line.split()[0] for line in out.splitlines() if line.split()[-1].endswith(fragment)]
+    if len(hits) != 1:
+        raise RuntimeError(f'{len(hits)} symbols ending in {fragment} in {elf}')
+    return int(hits[0], 16)
+
+
+def read_words(monitor_path, addr, n):
+    """n 32-bit words at addr, through QEMU's human monitor on a Unix socket."""
+    with socket.socket(socket.AF_UNIX) as m:
+        m.connect(monitor_path)
+        m.settimeout(2)
+        m.sendall(f'xp /{n}wx 0x{addr:x}\n'.encode())
+        text, words, end = '', [], time.time() + 3
+        while len(words) < n and time.time() < end:
+            try:
+                text += m.recv(4096).decode(errors='replace')
+            except socket.timeout:
+                continue
+            words = [int(w, 16) for line in re.findall(r'^[0-9a-f]+: (.*)$', text, re.M)
+                     for w in re.findall(r'0x([0-9a-f]{8})', line)]
+        return words[:n]
+
+
+def check_clock(elf, monitor_path, expect):
+    v = read_words(monitor_path, symbol_address(elf, '9g_verdictE'), 6)
+    if len(v) != 6:
+        print(f'qemu_smoke: could not read the clock verdict ({v})', file=sys.stderr)
+        return False
+    checked, ok = v[0] & 0xFF, v[4] & 0xFF
+    print(f'qemu_smoke: clock verdict checked={checked} ok={ok} expected_hz={v[2]} measured_hz={v[3]}')
+    want = (0, 0) if expect == 'not-checked' else (1, 0)
+    if (checked, ok) != want:
+        print(f'qemu_smoke: clock verdict is not "{expect}"', file=sys.stderr)
+        return False
+    return True
+
+
 def main():
-    elf = sys.argv[1] if len(sys.argv) > 1 else 'build-arm/emulated/orni_rig.elf'
+    args = sys.argv[1:]
+    usart = 1
+    if '--usart' in args:
+        i = args.index('--usart')
+        usart = int(args[i + 1])
+        del args[i:i + 2]
+    expect_clock = None
+    if '--expect-clock' in args:
+        i = args.index('--expect-clock')
+        expect_clock = args[i + 1]
+        del args[i:i + 2]
+        if expect_clock not in ('not-checked', 'failed'):
+            print(f'qemu_smoke: --expect-clock not-checked|failed, not {expect_clock}', file=sys.stderr)
+            return 2
+    if not 1 <= usart <= 6:
+        print(f'qemu_smoke: --usart must be 1..6, not {usart}', file=sys.stderr)
+        return 2
+    elf = args[0] if args else 'build-arm/emulated/orni_rig.elf'
     with socket.socket() as probe:
         probe.bind(('127.0.0.1', 0))
         port = probe.getsockname()[1]
+    tmp = tempfile.mkdtemp(prefix='qemu_smoke.')
+    monitor_path = os.path.join(tmp, 'monitor.sock')
+    monitor = f'unix:{monitor_path},server=on,wait=off' if expect_clock else 'none'
     q = subprocess.Popen(
-        ['qemu-system-arm', '-M', 'netduinoplus2', '-accel', 'tcg', '-kernel', elf, '-nographic', '-monitor', 'none',
+        ['qemu-system-arm', '-M', 'netduinoplus2', '-accel', 'tcg', '-kernel', elf, '-nographic', '-monitor', monitor,
          '-chardev', f'socket,id=s0,host=127.0.0.1,port={port},server=on,wait=on',
-         '-serial', 'chardev:s0'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+         *(['-serial', 'null'] * (usart - 1)), '-serial', 'chardev:s0'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         t0 = time.time()
         s = None
@@ -120,6 +191,8 @@ def main():
             else:
                 val, res = struct.unpack('<iB', v[key][2:7])
                 print(f'qemu_smoke: {name} = {val} (0x{val & 0xFFFFFFFF:08x}), result {res}')
+        if expect_clock and not check_clock(elf, monitor_path, expect_clock):
+            ok = False
         if any(f[1] == -1 for f in frames):
             print('qemu_smoke: a packet failed its CRC', file=sys.stderr)
             ok = False
@@ -128,6 +201,9 @@ def main():
     finally:
         q.terminate()
         q.wait()
+        if os.path.exists(monitor_path):
+            os.unlink(monitor_path)
+        os.rmdir(tmp)
 
 
 if __name__ == '__main__':
