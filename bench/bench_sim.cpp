@@ -11,18 +11,28 @@
 //  BM_StepWork/<model>   our per-step work alone (pattern, actuators, aero, observe, checks) on
 //                        a frozen state, no world step.
 //  BM_Build/<model>      World + Ornithopter construction and destruction (part of Evaluate).
-//  BM_Aero/...           the aerodynamic force of one wing.
+//  BM_FramePaired/<preset>  the preset's flight under still air (aero.frame=world, the default)
+//                        and under the body-relative drag (aero.frame=body) alternated, each
+//                        timed by the thread CPU clock: the whole flight per step (the two
+//                        readings fly a little differently, so this includes the dynamics).
+//  BM_StepWorkFrame/<preset>  our per-step work (as BM_StepWork) under each reading, alternated
+//                        in blocks of 64 calls on two frozen states: the drag's own cost.
+//  BM_Aero/...           the aerodynamic force of one wing (paper: body-relative; paper_world:
+//                        still air, with a root velocity).
 //  BM_PatternVelocity/.. one velocity command of a decoded pattern.
 //
 // bench/overhead.py turns the medians of these into the per-model overhead table.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <ctime>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "evolve/pattern.hpp"
 #include "sim/aero.hpp"
@@ -37,6 +47,7 @@ using orni::evolve::Genome;
 using orni::evolve::Pattern;
 using orni::evolve::PatternKind;
 using orni::sim::Actuation;
+using orni::sim::AeroFrame;
 using orni::sim::AeroModel;
 using orni::sim::FlightSpec;
 using orni::sim::ModelSpec;
@@ -249,6 +260,148 @@ void BM_StepWork(benchmark::State& state, std::size_t i) {
   set_step_counters(state, static_cast<double>(steps));
 }
 
+// ---- still air against the body-relative drag, per step ----------------------------------
+
+// One preset's flight in both readings with the same pattern: the demonstration, flown for
+// 1 s or, if it ends early in either reading (the direct demo spins out under aero.frame=body
+// at 0.73 s), for the longest whole tenth of a second that both complete; else the still
+// pattern (the actuators hold the wings while the body falls) for 1 s.
+struct FrameSetup {
+  ModelSpec world, body;
+  FlightSpec flight;
+  std::optional<Pattern> pattern;
+  std::string label, error;
+};
+
+bool completes_in_both(const FrameSetup& f, const Pattern& pat, double& shortest_s) {
+  const orni::sim::Evaluation a = orni::sim::evaluate(f.world, f.flight, pat);
+  const orni::sim::Evaluation b = orni::sim::evaluate(f.body, f.flight, pat);
+  shortest_s = std::min(a.metrics.simulated_s, b.metrics.simulated_s);
+  return a.outcome == Outcome::completed && b.outcome == Outcome::completed;
+}
+
+FrameSetup make_frame_setup(const char* preset_name) {
+  FrameSetup f;
+  const orni::sim::Preset p = orni::sim::preset(preset_name);
+  f.world = f.body = p.model;
+  f.world.aero.frame = AeroFrame::world;
+  f.body.aero.frame = AeroFrame::body;
+  f.flight = p.flight;
+  f.flight.duration_s = kDuration_s;
+  const Pattern demo = Pattern::decode(p.pattern, p.demo, p.ranges);
+  double shortest_s = 0;
+  if (completes_in_both(f, demo, shortest_s)) {
+    f.pattern = demo;
+    f.label = "demo, 1 s";
+    return f;
+  }
+  const double cut_s = std::floor(10 * shortest_s) / 10;
+  if (cut_s >= 0.2) {
+    f.flight.duration_s = cut_s;
+    if (completes_in_both(f, demo, shortest_s)) {
+      f.pattern = demo;
+      f.label = "demo, " + std::to_string(cut_s).substr(0, 3) + " s";
+      return f;
+    }
+  }
+  f.flight.duration_s = kDuration_s;
+  Genome still;
+  if (p.pattern == PatternKind::sine) {
+    still = Genome{{-1, 0, -1, 0, -1, 0, 0}};
+  } else {
+    still = Genome{std::vector<double>(31, 0.0)};
+  }
+  const Pattern st = Pattern::decode(p.pattern, still, p.ranges);
+  if (!completes_in_both(f, st, shortest_s)) {
+    f.error = "neither the demo nor the still pattern completes in both readings";
+    return f;
+  }
+  f.pattern = st;
+  f.label = "still, 1 s";
+  return f;
+}
+
+// Counters: us per step under each reading and world_over_body_pct = world / body - 1.
+void BM_FramePaired(benchmark::State& state, const char* preset_name) {
+  static std::map<std::string, FrameSetup> cache;
+  auto it = cache.find(preset_name);
+  if (it == cache.end()) it = cache.emplace(preset_name, make_frame_setup(preset_name)).first;
+  const FrameSetup& f = it->second;
+  if (!f.error.empty()) {
+    state.SkipWithError(f.error.c_str());
+    return;
+  }
+  double world_s = 0, body_s = 0;
+  long world_steps = 0, body_steps = 0;
+  for (auto _ : state) {
+    double t0 = thread_cpu_s();
+    const orni::sim::Evaluation w = orni::sim::evaluate(f.world, f.flight, *f.pattern);
+    world_s += thread_cpu_s() - t0;
+    world_steps += w.metrics.steps;
+    benchmark::DoNotOptimize(w.fitness);
+    t0 = thread_cpu_s();
+    const orni::sim::Evaluation b = orni::sim::evaluate(f.body, f.flight, *f.pattern);
+    body_s += thread_cpu_s() - t0;
+    body_steps += b.metrics.steps;
+    benchmark::DoNotOptimize(b.fitness);
+  }
+  const double w = world_s / static_cast<double>(world_steps);
+  const double b = body_s / static_cast<double>(body_steps);
+  state.counters["world_us_per_step"] = w * 1e6;
+  state.counters["body_us_per_step"] = b * 1e6;
+  state.counters["world_over_body_pct"] = (w / b - 1) * 100;
+  state.SetLabel(f.label);
+}
+
+// Our per-step work (pattern, apply, observe, checks) under each reading, on two ornithopters
+// frozen 0.2 s into their own flights of the same pattern, alternated in blocks of 64 calls
+// timed by the thread CPU clock. Counters: us per step of each and their difference.
+void BM_StepWorkFrame(benchmark::State& state, const char* preset_name) {
+  const orni::sim::Preset p = orni::sim::preset(preset_name);
+  const Pattern pat = Pattern::decode(p.pattern, p.demo, p.ranges);
+  const double dt = p.flight.dt_s;
+  struct Frozen {
+    std::unique_ptr<orni::sim::World> w;
+    std::unique_ptr<orni::sim::Ornithopter> o;
+  };
+  std::array<Frozen, 2> fz;
+  for (int k = 0; k < 2; ++k) {
+    ModelSpec m = p.model;
+    m.aero.frame = k == 0 ? AeroFrame::world : AeroFrame::body;
+    fz[k].w = std::make_unique<orni::sim::World>(m.gravity_mps2);
+    fz[k].o = std::make_unique<orni::sim::Ornithopter>(*fz[k].w, m,
+                                                       Vec3(0, 0, p.flight.start_height_m), false);
+    for (int i = 0; i < 100; ++i) {
+      fz[k].o->apply(pat.velocity(i * dt));
+      fz[k].w->step(dt);
+    }
+  }
+  const double t = 100 * dt;
+  std::array<double, 2> cpu_s{0, 0};
+  long blocks = 0;
+  orni::sim::StepState st;
+  std::string reason;
+  for (auto _ : state) {
+    for (int k = 0; k < 2; ++k) {
+      const double t0 = thread_cpu_s();
+      for (int i = 0; i < 64; ++i) {
+        st.command = pat.velocity(t);
+        st.aero_force_N = fz[k].o->apply(st.command);
+        fz[k].o->observe(st);
+        Outcome out = fz[k].o->check(p.flight, reason);
+        benchmark::DoNotOptimize(st);
+        benchmark::DoNotOptimize(out);
+      }
+      cpu_s[k] += thread_cpu_s() - t0;
+    }
+    ++blocks;
+  }
+  const double n = 64.0 * static_cast<double>(blocks);
+  state.counters["world_us_per_step"] = 1e6 * cpu_s[0] / n;
+  state.counters["body_us_per_step"] = 1e6 * cpu_s[1] / n;
+  state.counters["world_minus_body_us"] = 1e6 * (cpu_s[0] - cpu_s[1]) / n;
+}
+
 void BM_Build(benchmark::State& state, std::size_t i) {
   const Setup& s = setup(i);
   if (!s.error.empty()) {
@@ -284,6 +437,20 @@ void BM_AeroPaper(benchmark::State& state) {
     benchmark::DoNotOptimize(pose);
     benchmark::DoNotOptimize(omega);
     Vec3 f = orni::sim::paper_drag_N(aero, pose, omega);
+    benchmark::DoNotOptimize(f);
+  }
+}
+
+void BM_AeroPaperWorld(benchmark::State& state) {
+  const orni::sim::AeroSpec aero;
+  orni::sim::WingPose pose = bench_pose();
+  Vec3 root_vel(0.2, -0.1, 1.0);
+  Vec3 omega(3.0, 1.0, -2.0);
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(pose);
+    benchmark::DoNotOptimize(root_vel);
+    benchmark::DoNotOptimize(omega);
+    Vec3 f = orni::sim::paper_drag_world_N(aero, pose, root_vel, omega);
     benchmark::DoNotOptimize(f);
   }
 }
@@ -337,7 +504,16 @@ int main(int argc, char** argv) {
     benchmark::RegisterBenchmark(("BM_Build/" + n).c_str(), BM_Build, i)
         ->Unit(benchmark::kMicrosecond);
   }
+  for (const char* preset : {"direct-sine", "cable-sine", "cable-bezier"}) {
+    benchmark::RegisterBenchmark((std::string("BM_FramePaired/") + preset).c_str(),
+                                 BM_FramePaired, preset)
+        ->Unit(benchmark::kMillisecond);
+    benchmark::RegisterBenchmark((std::string("BM_StepWorkFrame/") + preset).c_str(),
+                                 BM_StepWorkFrame, preset)
+        ->Unit(benchmark::kMicrosecond);
+  }
   benchmark::RegisterBenchmark("BM_Aero/paper", BM_AeroPaper);
+  benchmark::RegisterBenchmark("BM_Aero/paper_world", BM_AeroPaperWorld);
   benchmark::RegisterBenchmark("BM_Aero/blade_element", BM_AeroBladeElement, false);
   benchmark::RegisterBenchmark("BM_Aero/blade_element_robofly", BM_AeroBladeElement, true);
   benchmark::RegisterBenchmark("BM_PatternVelocity/sine", BM_PatternVelocity, "direct-sine");

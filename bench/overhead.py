@@ -17,6 +17,7 @@ import subprocess
 import sys
 
 TARGET_PCT = 15.0
+FRAME_BUDGET_PCT = 5.0
 
 
 def run(binary, repetitions):
@@ -26,7 +27,8 @@ def run(binary, repetitions):
            # Repetitions of different benchmarks interleaved in random order, so a burst of
            # load on a shared machine hits the evaluate and bare runs of a model alike.
            "--benchmark_enable_random_interleaving=true",
-           "--benchmark_filter=BM_(Evaluate|BareStep|Paired|StepWork|Build)/"]
+           "--benchmark_filter=BM_(Evaluate|BareStep|Paired|StepWork|Build|FramePaired|"
+           "StepWorkFrame)/"]
     out = subprocess.run(cmd, check=True, stdout=subprocess.PIPE, text=True).stdout
     return json.loads(out)
 
@@ -49,6 +51,30 @@ def us_per_step(b):
     return 1e6 / b["steps_per_s"]
 
 
+def frame_table(m):
+    """Still air against the body-relative drag, per preset (medians of the repetitions)."""
+    presets = sorted({model for (family, model) in m if family == "BM_FramePaired"})
+    if not presets:
+        return
+    print(f"# still air (aero.frame=world) against aero.frame=body, per step; budget "
+          f"+{FRAME_BUDGET_PCT:.0f} %")
+    print("| preset | flight world us/step | flight body us/step | flight world/body | "
+          "work world us/step | work body us/step | drag's own cost, % of a step | pattern |")
+    print("|---|---:|---:|---:|---:|---:|---:|---|")
+    for preset in presets:
+        fp = m[("BM_FramePaired", preset)]
+        sw = m.get(("BM_StepWorkFrame", preset))
+        own = "-"
+        if sw:
+            own = f"{(sw['world_us_per_step'] - sw['body_us_per_step']) / fp['body_us_per_step'] * 100:+.1f}"
+        print(f"| {preset} | {fp['world_us_per_step']:.2f} | {fp['body_us_per_step']:.2f} | "
+              f"{fp['world_over_body_pct']:+.1f} % | "
+              f"{sw['world_us_per_step'] if sw else float('nan'):.3f} | "
+              f"{sw['body_us_per_step'] if sw else float('nan'):.3f} | {own} | "
+              f"{fp.get('label', '')} |")
+    print()
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("binary", nargs="?", default="build/bench/bench_sim")
@@ -63,6 +89,7 @@ def main():
         data = run(args.binary, args.repetitions)
     m = medians(data)
     order = ["direct", "direct_blade_element", "cable", "cable_literal"]
+    frame_table(m)
     models = sorted({model for (family, model) in m if family == "BM_Evaluate"},
                     key=lambda x: (order.index(x) if x in order else len(order), x))
 
