@@ -63,3 +63,9 @@ endif()
 add_test(NAME wiring_svg_matches_boards
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_wiring_svg.sh $<TARGET_FILE:wiring_svg>
           ${PROJECT_SOURCE_DIR})
+
+# The clock check's HSE measurement (firmware/mcu/clock_measure.hpp) against a model of TIM11.
+add_executable(test_clock_measure scripts/test_clock_measure.cpp)
+target_include_directories(test_clock_measure PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(test_clock_measure PRIVATE orni_warnings GTest::gtest_main)
+gtest_discover_tests(test_clock_measure)

@@ -12,6 +12,7 @@
 #include <cstddef>
 
 #include "firmware/frame_ring.hpp"
+#include "firmware/mcu/clock_measure.hpp"
 #include "firmware/mcu/stm32f405.hpp"
 #include "protocols/framing.hpp"
 
@@ -83,28 +84,21 @@ bool pin_read(bd::Pin p) { return (reg(port_of(p) + gpio::IDR) & bit_of(p)) != 0
 // At boot the core runs on HSI (16 MHz, factory-trimmed) and APB2 is undivided, so TIM11 counts
 // HSI cycles. TIM11_OR.TI1_RMP = 10 connects its CH1 input to HSE_RTC = HSE / RTCPRE (RM0090
 // §7.3.3 RCC_CFGR, §19.5 TIM11_OR); input capture with the /8 prescaler latches the counter on
-// every 8th rising edge, i.e. every 8 x 31 = 248 HSE cycles (31 us at 8 MHz: 496 HSI ticks).
-// 64 such intervals (2 ms at 8 MHz) give HSE = 16 MHz x 248 x 64 / ticks, to 1 part in ~30000.
-// Every wait is bounded: no capture within kCapturePolls polls (HSE stopped, TIM11 absent)
-// fails the measurement, it never hangs the boot.
-constexpr std::uint32_t kRtcPre = 31;      // HSE_RTC = HSE / 31: at most 839 kHz (26 MHz HSE)
-constexpr std::uint32_t kIcPrescale = 8;   // IC1PSC = /8
-constexpr std::uint32_t kIntervals = 64;
-constexpr std::uint32_t kCapturePolls = 20000;  // a capture comes every <= ~1000 HSI ticks
-// HSE in kHz = kHsiKhz x kRtcPre x kIcPrescale x kIntervals / ticks; the numerator fits 32 bits.
-constexpr std::uint32_t kMeasureNumKhz = (bd::kHsiHz / 1000) * kRtcPre * kIcPrescale * kIntervals;
-static_assert(kMeasureNumKhz == 253952000u);
+// every 8th rising edge. The counting itself is clock_measure.hpp (host-tested).
+namespace cm = clock_measure;
 
-bool wait_capture() {
-  for (std::uint32_t i = 0; i < kCapturePolls; ++i)
-    if ((reg(tim11::kBase + tim::SR) & tim::SR_CC1IF) != 0) return true;
-  return false;
-}
+struct Tim11 {
+  static bool captured() { return (reg(tim11::kBase + tim::SR) & tim::SR_CC1IF) != 0; }
+  static std::uint32_t capture() { return reg(tim11::kBase + tim::CCR1); }
+  static bool overcaptured() { return (reg(tim11::kBase + tim::SR) & tim::SR_CC1OF) != 0; }
+  // SR bits are rc_w0: writing 1 leaves a bit alone, so this clears CC1OF only.
+  static void clear_overcapture() { reg(tim11::kBase + tim::SR) = ~tim::SR_CC1OF; }
+};
 
 // HSE in kHz as measured against HSI; 0 when no measurement could be made.
 std::uint32_t measure_hse_khz() {
   const std::uint32_t t = tim11::kBase;
-  modify(rcc::CFGR, rcc::CFGR_RTCPRE_Msk, kRtcPre << rcc::CFGR_RTCPRE_Pos);
+  modify(rcc::CFGR, rcc::CFGR_RTCPRE_Msk, cm::kRtcPre << rcc::CFGR_RTCPRE_Pos);
   set_bits(rcc::APB2ENR, rcc::APB2ENR_TIM11EN);
   read_back(rcc::APB2ENR);
   reg(tim11::OR) = tim11::OR_TI1_RMP_HSE_RTC;
@@ -113,28 +107,18 @@ std::uint32_t measure_hse_khz() {
   reg(t + tim::CCMR1) = tim::CCMR1_CC1S_TI1 | tim::CCMR1_IC1PSC_DIV8;
   reg(t + tim::CCER) = 1u;  // CC1E, rising edge
   reg(t + tim::EGR) = 1u;   // UG: load PSC
-  reg(t + tim::SR) = 0;
+  reg(t + tim::SR) = 0;     // counter stopped: nothing to lose
   reg(t + tim::CR1) = 1u;   // CEN
-  std::uint32_t ticks = 0;
-  bool ok = wait_capture();
-  std::uint32_t prev = reg(t + tim::CCR1);  // reading CCR1 clears CC1IF
-  reg(t + tim::SR) = 0;                     // and any overcapture before the first interval
-  for (std::uint32_t i = 0; ok && i < kIntervals; ++i) {
-    ok = wait_capture();
-    const std::uint32_t now = reg(t + tim::CCR1);
-    ticks += (now - prev) & 0xFFFFu;
-    prev = now;
-  }
-  // A missed capture (CC1OF) would hide an interval: the measurement is void then.
-  if ((reg(t + tim::SR) & tim::SR_CC1OF) != 0) ok = false;
+  Tim11 timer;
+  const std::uint32_t khz = cm::hse_khz(timer);
   reg(t + tim::CR1) = 0;
   reg(t + tim::CCER) = 0;
   reg(tim11::OR) = 0;
   clear_bits(rcc::APB2ENR, rcc::APB2ENR_TIM11EN);
   modify(rcc::CFGR, rcc::CFGR_RTCPRE_Msk, 0);
-  if (!ok || ticks == 0) return 0;
-  return (kMeasureNumKhz + ticks / 2) / ticks;
+  return khz;
 }
+static_assert(cm::kHsiKhz * 1000 == bd::kHsiHz);
 
 // The SYSCLK the board's PLL gives from a crystal of `hse_khz`.
 constexpr std::uint32_t sysclk_from_hse_khz(std::uint32_t hse_khz) {
@@ -143,9 +127,7 @@ constexpr std::uint32_t sysclk_from_hse_khz(std::uint32_t hse_khz) {
 static_assert(sysclk_from_hse_khz(kClk.hse_hz / 1000) == bd::sysclk_hz(kClk));
 
 constexpr bool hse_matches(std::uint32_t hse_khz) {
-  const std::uint32_t want = kClk.hse_hz / 1000;
-  const std::uint32_t diff = hse_khz > want ? hse_khz - want : want - hse_khz;
-  return hse_khz != 0 && diff * 100 <= want * kClockTolerancePercent;
+  return cm::matches(hse_khz, kClk.hse_hz / 1000, kClockTolerancePercent);
 }
 // The case of issue 19: a 12 MHz crystal on a board defined for 8 MHz, and the reverse.
 static_assert(kClk.hse_hz != 8000000 || !hse_matches(12000));
