@@ -28,7 +28,17 @@ for b in $gen_boards; do
     diff "$fig" "$tmp/$b.svg" | head -10
     fail=1; continue
   fi
-  echo "ok: $fig matches board $b"
+  # And the generator draws the table: every pin of the board's header is in the figure, as
+  # "LABEL (PORTPIN)" or, where the label is the port pin, "PORTPIN ".
+  missing=""
+  while read -r port pin label; do
+    pp="P$port$pin"
+    if [ "$label" = "$pp" ]; then want=">$pp "; else want="$label ($pp)"; fi
+    grep -qF -- "$want" "$fig" || missing+=" $want"
+  done < <(grep -o '{Port::[A-E], [0-9]*, "[A-Za-z0-9]*"}' "$root/firmware/mcu/boards/$b.hpp" |
+    sed 's/{Port::\([A-E]\), \([0-9]*\), "\([A-Za-z0-9]*\)"}/\1 \2 \3/' | sort -u)
+  if [ -n "$missing" ]; then echo "FAIL: $fig lacks the pins$missing of its table"; fail=1; continue; fi
+  echo "ok: $fig matches board $b, every pin label of its table drawn"
 done
 for fig in "$root"/docs/figures/wiring-*.svg; do
   [ -e "$fig" ] || continue
