@@ -145,7 +145,7 @@ void verdict(bool ok, ClockSource running, std::uint32_t measured_sysclk_hz) {
                                       : fw::ClockSource::unknown;
 }
 
-// ---- clock tree (RM0090 §6 clocks, §7.3 RCC registers) ---------------------------------------
+// ---- clock tree (RM0090 §7.2 clocks, §7.3 RCC registers) ---------------------------------------
 
 constexpr Clocks kHsiClocks{ClockSource::hsi, bd::kHsiHz, bd::kHsiHz, bd::kHsiHz, bd::kHsiHz, true,
                             false};

@@ -74,8 +74,9 @@ struct ClockVerdict {
 };
 const ClockVerdict& clock_verdict();
 // Tolerance of the check: |measured HSE - board HSE| <= 5 % of the board's HSE. The reference
-// is HSI, factory-trimmed to +-1 % at 25 °C and within +-4 % over -10..85 °C (DS8626, "HSI
-// oscillator characteristics"); a crystal is within 0.01 %. 5 % tells apart every pair of the
+// is HSI, factory-trimmed to +-1 % at 25 °C, a few % over temperature (DS8626, "HSI oscillator
+// characteristics": -8/+4.5 % over -40..105 °C); a crystal is within 0.01 %. A bench far from
+// room temperature could fail the check, which then refuses to arm: the safe side. 5 % tells apart every pair of the
 // usual crystals (4, 8, 10, 12, 16, 20, 25 MHz), not 24 from 25 or 25 from 26 MHz.
 inline constexpr std::uint32_t kClockTolerancePercent = 5;
 

@@ -6,8 +6,9 @@
 // one of them (-DORNI_BOARD=NAME, scripts/build_mcu.sh NAME; firmware/mcu/board_select.hpp).
 //
 // The rules below refuse, at compile time, a board whose clocks leave the ranges of ST's RM0090
-// (Rev 19, §6.3.2 RCC_PLLCFGR, §6.2 clock tree) and DS8626 (STM32F405 datasheet, §6.3.1
-// "General operating conditions": f_HCLK <= 168 MHz, f_PCLK1 <= 42 MHz, f_PCLK2 <= 84 MHz),
+// (Rev 19, §7.3.2 RCC_PLLCFGR, §7.2 clock tree: chapter 7 is the F405/F407's RCC) and DS8626
+// (STM32F405/407 datasheet, §5.3.1 table 14 "General operating conditions": f_HCLK <= 168 MHz,
+// f_PCLK1 <= 42 MHz, f_PCLK2 <= 84 MHz),
 // or whose pins cannot carry the function the table gives them (DS8626 table 9, "Alternate
 // function mapping", for the functions used here). Each rule is its own static_assert, so the
 // compiler's error names the rule that is broken (tests/scripts/test_board_rules.sh).
@@ -124,7 +125,7 @@ struct Board {
 
 // ---- derived clocks ----------------------------------------------------------------------
 
-inline constexpr std::uint32_t kHsiHz = 16000000;  // RM0090 §6.2.2; factory-trimmed (DS8626 ±1 % at 25 °C)
+inline constexpr std::uint32_t kHsiHz = 16000000;  // RM0090 §7.2.2; factory-trimmed (DS8626 ±1 % at 25 °C)
 
 constexpr std::uint32_t pll_input_hz(const Clock& c) { return c.pllm ? c.hse_hz / c.pllm : 0; }
 constexpr std::uint64_t vco_hz(const Clock& c) {
@@ -137,7 +138,7 @@ constexpr std::uint64_t pll48_hz(const Clock& c) { return vco_hz(c) / (c.pllq ? 
 constexpr std::uint32_t ahb_hz(const Clock& c) { return sysclk_hz(c) / (c.ahb_div ? c.ahb_div : 1); }
 constexpr std::uint32_t apb1_hz(const Clock& c) { return ahb_hz(c) / (c.apb1_div ? c.apb1_div : 1); }
 constexpr std::uint32_t apb2_hz(const Clock& c) { return ahb_hz(c) / (c.apb2_div ? c.apb2_div : 1); }
-// Timers on an APB run at twice its clock when the APB is divided (RM0090 §6.2, TIMPRE 0).
+// Timers on an APB run at twice its clock when the APB is divided (RM0090 §7.2).
 constexpr std::uint32_t apb1_timer_hz(const Clock& c) {
   return c.apb1_div == 1 ? apb1_hz(c) : 2 * apb1_hz(c);
 }
@@ -335,7 +336,7 @@ struct BoardRules {
   static_assert(c.pllp == 2 || c.pllp == 4 || c.pllp == 6 || c.pllp == 8,
                 "board clock: PLLP must be 2, 4, 6 or 8 (RM0090 §7.3.2)");
   static_assert(sysclk_hz(c) <= 168000000,
-                "board clock: SYSCLK (VCO/PLLP) must be at most 168 MHz (DS8626 §6.3.1)");
+                "board clock: SYSCLK (VCO/PLLP) must be at most 168 MHz (DS8626 §5.3.1)");
   static_assert(c.pllq >= 2 && c.pllq <= 15, "board clock: PLLQ must be 2..15 (RM0090 §7.3.2)");
   static_assert(pll48_hz(c) * c.pllq == vco_hz(c) && pll48_hz(c) == 48000000,
                 "board clock: USB needs exactly 48 MHz from VCO/PLLQ (RM0090 §7.3.2 PLLQ)");
@@ -344,9 +345,9 @@ struct BoardRules {
                 "board clock: AHB prescaler must be 1..512, APB prescalers 1, 2, 4, 8 or 16 "
                 "(RM0090 §7.3.3)");
   static_assert(apb1_hz(c) <= 42000000,
-                "board clock: APB1 must be at most 42 MHz: raise apb1_div (DS8626 §6.3.1)");
+                "board clock: APB1 must be at most 42 MHz: raise apb1_div (DS8626 §5.3.1)");
   static_assert(apb2_hz(c) <= 84000000,
-                "board clock: APB2 must be at most 84 MHz: raise apb2_div (DS8626 §6.3.1)");
+                "board clock: APB2 must be at most 84 MHz: raise apb2_div (DS8626 §5.3.1)");
   // What the firmware derives from the clocks: 1 us timer counts for the servo pulses, an
   // exact CAN bit time and the USART's baud divider.
   static_assert(apb1_timer_hz(c) % 1000000 == 0,
@@ -354,7 +355,7 @@ struct BoardRules {
   static_assert(!B.can.wired || can_timing(apb1_hz(c), B.can.bitrate).ok,
                 "board clock: no exact CAN bit time (8..16 tq) from APB1 at that bit rate");
   static_assert(c.hse_hz >= 4000000 && c.hse_hz <= 26000000,
-                "board clock: HSE crystal must be 4..26 MHz (DS8626 §6.3.7)");
+                "board clock: HSE crystal must be 4..26 MHz (DS8626, HSE oscillator characteristics)");
   // Pins.
   static_assert(servos_ok(B), "board pins: a servo's pin does not carry that timer channel "
                               "(DS8626 table 9)");
