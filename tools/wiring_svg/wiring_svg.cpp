@@ -242,6 +242,9 @@ std::string render(const bd::Board& b) {
            "\" fill=\"none\" stroke=\"" + d.pins[term.pin].color + "\" stroke-width=\"1.6\"/>\n";
       o += "<circle cx=\"" + std::to_string(kPartX) + "\" cy=\"" + std::to_string(y) + "\" r=\"3.5\" fill=\"" +
            d.pins[term.pin].color + "\"/>\n";
+      if (y != from_y)  // a pin that drives more than one terminal branches here
+        o += "<circle cx=\"" + std::to_string(mid_x) + "\" cy=\"" + std::to_string(from_y) +
+             "\" r=\"3\" fill=\"" + d.pins[term.pin].color + "\"/>\n";
     }
   }
   if (b.led.pin.present())
