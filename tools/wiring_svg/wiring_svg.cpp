@@ -128,7 +128,7 @@ void add_loadcell(const bd::Board& b, Diagram& d) {
 
 void add_estop(const bd::Board& b, Diagram& d) {
   const bool to_ground = b.estop.wiring == bd::EstopWiring::nc_to_ground_pullup;
-  Part p{"E-stop, normally closed (NC) contact", kStop, {}};
+  Part p{"E-stop: NC contact, in series with the test connector", kStop, {}};
   p.terminals.push_back({"NC contact, one side",
                          d.add_pin(b.estop.pin, to_ground ? "e-stop, pull-up: high = stop"
                                                           : "e-stop, pull-down: low = stop",
