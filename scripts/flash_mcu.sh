@@ -20,6 +20,7 @@
 # the board), then the exact command on stdout, and nothing run.
 # Exit: 0 done (or dry run passed), 1 refused, 2 usage; the tool's own status otherwise.
 set -euo pipefail
+caller_pwd=$PWD
 cd "$(dirname "$0")/.."
 
 die() { echo "flash_mcu: $*" >&2; exit 1; }
@@ -63,6 +64,7 @@ command -v "$tool" >/dev/null 2>&1 || die "$tool not found: install Debian's $pa
 if [ -z "$image" ]; then
   image="${ARM_BUILD_DIR:-build-arm/$board}/orni_rig.$fmt"
 else
+  [[ "$image" = /* ]] || image="$caller_pwd/$image"  # --image is relative to where we were called
   image="${image%.elf}"
   image="${image%.bin}.$fmt"
 fi

@@ -60,6 +60,11 @@ out=$(cd "$tmp" && ARM_BUILD_DIR="$images/feather_f405" "$flash" feather_f405 --
 [ "$out" = "dfu-util -d 0483:df11 -a 0 -s 0x08000000:leave -D $f.bin" ] &&
   ok "ARM_BUILD_DIR image: $out" || bad "ARM_BUILD_DIR image: $out"
 
+# --image relative to the caller's folder, not the repository's.
+out=$(cd "$images" && "$flash" feather_f405 --dry-run --image feather_f405/orni_rig.elf 2>&1)
+[ "$out" = "dfu-util -d 0483:df11 -a 0 -s 0x08000000:leave -D $images/feather_f405/orni_rig.bin" ] &&
+  ok "relative --image: $out" || bad "relative --image: $out"
+
 # Every board: its default tool dry-runs on its own image and refuses every other board's, in
 # both formats (.bin for dfu-util/st-flash, .elf for openocd).
 for b in $boards; do
