@@ -2,7 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <stdexcept>
+
+#include "sim/servo_drive.hpp"
 
 namespace orni::sim {
 
@@ -20,15 +23,32 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
   Evaluation ev;
   Metrics& m = ev.metrics;
   m.actuation = model.actuation;
+  m.drive = model.drive.mode;
   m.flap_frequency_hz = pattern.frequency_hz();
   StepState s;
   s.body_pos_m = Vec3(0, 0, flight.start_height_m);
+  s.actuator_pos = {0, 0, 0};  // at rest
   ChannelValues last_rate{};
+
+  // drive=servo-table: the stand's table, played as the firmware plays it, through the servos.
+  std::optional<ServoFollower> servos;
+  if (model.drive.mode == Drive::servo_table) {
+    evolve::TableBuild table = drive_table(model, pattern);
+    m.table_scale = table.scale;
+    m.table_clamped_samples = table.clamped_samples;
+    if (table.refused) {
+      ev.outcome = Outcome::table_refused;
+      ev.reason = table.reason;
+      ev.fitness = kExplodedFitness;
+      return ev;
+    }
+    servos.emplace(model, std::move(table), TablePlayer::kForever);
+  }
   try {
     for (long step = 0; step < steps; ++step) {
       // The command of a step is the pattern at the start of the step.
       const double t = static_cast<double>(step) * dt;
-      s.command = pattern.velocity(t);
+      s.command = servos ? servos->velocity(t, s.actuator_pos) : pattern.velocity(t);
       s.aero_force_N = orn.apply(s.command, dt);
       world.step(dt);
       ++m.steps;

@@ -35,6 +35,10 @@ struct Metrics {
   double potential_J = 0;               // at the end, above the start
   double energy_residual_J = 0;         // what the books do not explain
   Actuation actuation = Actuation::direct;  // which units the actuator metrics are in
+  // drive=servo-table only (metric_pairs lists them then): what the table policy did.
+  Drive drive = Drive::velocity;
+  double table_scale = 1.0;       // scale policy: the factor applied (1: none)
+  int table_clamped_samples = 0;  // clamp policy: samples changed
 };
 
 struct Evaluation {

@@ -42,4 +42,13 @@ AeroFrame aero_frame_from_string(std::string_view s) {
                               "' (expected world or body)");
 }
 
+std::string_view to_string(Drive d) { return d == Drive::velocity ? "velocity" : "servo-table"; }
+
+Drive drive_from_string(std::string_view s) {
+  if (s == "velocity") return Drive::velocity;
+  if (s == "servo-table") return Drive::servo_table;
+  throw std::invalid_argument("unknown drive '" + std::string(s) +
+                              "' (expected velocity or servo-table)");
+}
+
 }  // namespace orni::sim

@@ -4,8 +4,11 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <string>
 #include <string_view>
+
+#include "evolve/servo_table.hpp"
 
 namespace orni::sim {
 
@@ -32,6 +35,15 @@ enum class AeroModel { paper, blade_element };
 //         to compare against.
 enum class AeroFrame { world, body };
 
+// How the pattern reaches the actuators.
+//  velocity:     the paper's: each actuator's velocity is the pattern's command (2.1.2, 2.1.3);
+//                kept for the reproduction.
+//  servo_table:  the stand's: the genome's servo table (evolve::build_servo_table, the very bytes
+//                the rig is sent) played as the rig's firmware plays it, through a hobby servo
+//                per channel (time constant, top speed, end stops). What evolves is what the stand
+//                will play (sim/servo_drive.hpp).
+enum class Drive { velocity, servo_table };
+
 std::string_view to_string(Actuation a);
 std::string_view to_string(AeroModel a);
 std::string_view to_string(AeroFrame a);
@@ -39,6 +51,8 @@ std::string_view to_string(AeroFrame a);
 Actuation actuation_from_string(std::string_view s);
 AeroModel aero_model_from_string(std::string_view s);
 AeroFrame aero_frame_from_string(std::string_view s);
+std::string_view to_string(Drive d);
+Drive drive_from_string(std::string_view s);
 
 struct BodySpec {
   double length_m = 0.30;  // along x
@@ -96,6 +110,34 @@ struct AeroSpec {
   bool robofly = false;            // blade_element only: Dickinson's C_L/C_D fits
 };
 
+// One hobby servo moving one actuator channel: its horn follows the pulse with time constant tau_s
+// at no more than max_speed_us_per_s, never past its end stops; the pulse maps to the channel as
+// the table's channel map says (rest pulse at channel position 0). The defaults are the simulated
+// rig's servos (rig/sim_rig.hpp, ServoSim), so that the simulator and the simulated rig are the
+// same plant.
+struct ServoSpec {
+  double max_speed_us_per_s = 6000;
+  double tau_s = 0.004;
+  double stop_lo_us = 1100;
+  double stop_hi_us = 1900;
+};
+
+// drive=servo_table: what the table is built with and how it is played.
+struct DriveSpec {
+  Drive mode = Drive::velocity;
+  // The rig's limits (a calibration's limits file: `orni evolve --limits`). The defaults are the
+  // default simulated rig's stops (1100..1900 us) less 25 us, and 80 % of its servos' top speed.
+  evolve::ServoLimitSet limits{{{1125, 1875, 1500, 4800},
+                                {1125, 1875, 1500, 4800},
+                                {1125, 1875, 1500, 4800}}};
+  evolve::TablePolicy policy = evolve::TablePolicy::refuse;
+  // 0: the default for the actuation (evolve::default_channel_map): direct 0.1 deg per us,
+  // cable 60 um per us, the simulated rig's servo scaling.
+  double us_per_unit = 0;
+  int tick_us = 1000;  // the firmware's control tick, us
+  ServoSpec servo;
+};
+
 struct ModelSpec {
   Actuation actuation = Actuation::direct;
   BodySpec body;
@@ -103,6 +145,7 @@ struct ModelSpec {
   DirectSpec direct;
   CableSpec cable;
   AeroSpec aero;
+  DriveSpec drive;
   double gravity_mps2 = 9.81;
 
   double total_mass_kg() const { return body.mass_kg + 4.0 * wing.mass_kg; }

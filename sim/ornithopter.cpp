@@ -84,6 +84,7 @@ std::string_view to_string(Outcome o) {
     case Outcome::gimbal_lock: return "gimbal-lock";
     case Outcome::non_finite: return "non-finite";
     case Outcome::ode_error: return "ode-error";
+    case Outcome::table_refused: return "table-refused";
   }
   return "?";
 }

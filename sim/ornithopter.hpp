@@ -26,6 +26,8 @@ inline constexpr int kWings = 4;
 // Why a flight stopped early (paper 2.2.2: the model "explodes").
 // gimbal_lock: a direct wing's sweep was pushed past its end of travel towards 90 deg, where its
 // flap and pitch hinges align and the hinge rates are no longer the wing's motion.
+// table_refused: drive=servo-table and the genome's servo table breaks the limits under the
+// refuse policy: nothing was flown (the stand would not play it either).
 enum class Outcome {
   completed,
   too_fast,
@@ -33,7 +35,8 @@ enum class Outcome {
   joint_separated,
   gimbal_lock,
   non_finite,
-  ode_error
+  ode_error,
+  table_refused
 };
 std::string_view to_string(Outcome o);
 

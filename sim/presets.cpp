@@ -16,7 +16,9 @@ using evolve::PatternKind;
 // flight without end (flight.duration_s=1e308 used to overflow the step count into a 0-step
 // "completed" flight).
 struct Field {
-  std::variant<double*, int*, bool*, Actuation*, AeroModel*, AeroFrame*, PatternKind*> ref;
+  std::variant<double*, int*, bool*, Actuation*, AeroModel*, AeroFrame*, PatternKind*, Drive*,
+               evolve::TablePolicy*>
+      ref;
   double min = 0;
   bool exclusive = false;
   double max = 0;
@@ -123,6 +125,37 @@ void for_each_setting(Preset& p, F&& f) {
   f("aero.strips", "blade-element: spanwise strips per wing", in(&m.aero.strips, 1, 1000));
   f("aero.robofly", "blade-element: Dickinson lift/drag fits (true | false)",
     Field{&m.aero.robofly});
+  auto& d = m.drive;
+  f("drive.mode",
+    "velocity | servo-table: the pattern's velocities straight to the actuators (the paper), or "
+    "the genome's servo table played as the rig's firmware plays it, through servos (the stand)",
+    Field{&d.mode});
+  f("drive.policy", "servo-table: a table outside the limits is refused, clamped or scaled",
+    Field{&d.policy});
+  f("drive.us_per_unit",
+    "servo-table: pulse us per channel unit (rad or m) on every channel; 0: the simulated rig's "
+    "(direct 0.1 deg per us, cable 60 um per us)",
+    nonneg(&d.us_per_unit, 1e9));
+  f("drive.tick_us", "servo-table: the firmware's control tick, us", in(&d.tick_us, 100, 65535));
+  static const char* kServoKey[3] = {"drive.servo0.", "drive.servo1.", "drive.servo2."};
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    auto& l = d.limits[ch];
+    const std::string k = kServoKey[ch];
+    f(k + "min_pulse_us", "servo-table: the calibrated lower limit, us", in(&l.min_pulse_us, 0, 65535));
+    f(k + "max_pulse_us", "servo-table: the calibrated upper limit, us", in(&l.max_pulse_us, 0, 65535));
+    f(k + "rest_pulse_us", "servo-table: the rest pulse (channel position 0), us",
+      in(&l.rest_pulse_us, 0, 65535));
+    f(k + "max_speed_us_per_s", "servo-table: the calibrated slew limit, us/s",
+      in(&l.max_speed_us_per_s, 1, 1000000));
+  }
+  f("drive.servo.max_speed_us_per_s", "servo-table: the servos' own top speed, us/s",
+    pos(&d.servo.max_speed_us_per_s, 1e7));
+  f("drive.servo.tau_s", "servo-table: the servos' position loop time constant, s",
+    pos(&d.servo.tau_s, 10));
+  f("drive.servo.stop_lo_us", "servo-table: the servos' lower mechanical end stop, us",
+    in(&d.servo.stop_lo_us, 0, 65535));
+  f("drive.servo.stop_hi_us", "servo-table: the servos' upper mechanical end stop, us",
+    in(&d.servo.stop_hi_us, 0, 65535));
   f("flight.duration_s", "simulated time per evaluation, s", pos(&p.flight.duration_s, 3600));
   f("flight.dt_s", "time step, s", in(&p.flight.dt_s, 1e-5, 0.1));
   f("flight.start_height_m", "start height (there is no ground), m",
@@ -214,6 +247,10 @@ void set_field(const Field& f, std::string_view key, std::string_view text) {
           *r = aero_model_from_string(text);
         } else if constexpr (std::is_same_v<T, AeroFrame>) {
           *r = aero_frame_from_string(text);
+        } else if constexpr (std::is_same_v<T, Drive>) {
+          *r = drive_from_string(text);
+        } else if constexpr (std::is_same_v<T, evolve::TablePolicy>) {
+          *r = evolve::table_policy_from_string(text);
         } else {
           *r = evolve::pattern_kind_from_string(text);
         }

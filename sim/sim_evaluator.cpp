@@ -27,7 +27,7 @@ std::string SimEvaluator::describe() const {
 std::vector<std::pair<std::string, double>> metric_pairs(const Metrics& m) {
   // Hinges turn (direct), struts extend (cable): the actuator metrics' names carry their unit.
   const bool hinges = m.actuation == Actuation::direct;
-  return {{"max_lift_N", m.max_lift_N},
+  std::vector<std::pair<std::string, double>> out{{"max_lift_N", m.max_lift_N},
           {"max_up_velocity_mps", m.max_up_velocity_mps},
           {"flap_frequency_hz", m.flap_frequency_hz},
           {hinges ? "peak_actuator_speed_radps" : "peak_actuator_speed_mps", m.peak_actuator_speed},
@@ -46,6 +46,11 @@ std::vector<std::pair<std::string, double>> metric_pairs(const Metrics& m) {
           {"kinetic_J", m.kinetic_J},
           {"potential_J", m.potential_J},
           {"energy_residual_J", m.energy_residual_J}};
+  if (m.drive == Drive::servo_table) {
+    out.emplace_back("table_scale", m.table_scale);
+    out.emplace_back("table_clamped_samples", m.table_clamped_samples);
+  }
+  return out;
 }
 
 evolve::Result SimEvaluator::evaluate_one(const evolve::Genome& genome) const {

@@ -2,7 +2,9 @@
 // the sampling of long periods, and each limits policy against the firmware's own check.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "evolve/pattern.hpp"
 #include "rig/trial_table.hpp"
@@ -130,6 +132,66 @@ TEST(TrialTable, PolicyNames) {
   EXPECT_EQ(table_policy_from_string("clamp"), TablePolicy::clamp);
   EXPECT_EQ(to_string(TablePolicy::scale), "scale");
   EXPECT_THROW(table_policy_from_string("squash"), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace orni::rig
+
+namespace orni::rig {
+namespace {
+
+// The planner's check (evolve) and the firmware's (fw::check_table) give the same verdict, the
+// same rule at the same channel and sample, on tables built to sit on the boundaries: positions
+// at min - 1, min, max, max + 1 and steps one µs either side of the slew limit, at tick lengths
+// where the limit is not a whole number of µs. 20000 tables from a fixed seed.
+TEST(TrialTable, PlannerAndFirmwareChecksAgreeOnBoundaryTables) {
+  std::mt19937 rng(20261218);
+  auto pick = [&](int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi)(rng); };
+  int refused_outside = 0, refused_slew = 0, passed = 0;
+  for (int trial = 0; trial < 20000; ++trial) {
+    std::array<fw::ChannelLimits, 3> lim;
+    for (auto& l : lim) {
+      l.min_pulse_us = pick(900, 1400);
+      l.max_pulse_us = pick(1600, 2100);
+      l.rest_pulse_us = pick(l.min_pulse_us + 1, l.max_pulse_us - 1);
+      l.max_speed_us_per_s = pick(100, 9000);
+    }
+    const auto tick = static_cast<std::uint32_t>(pick(1, 4) * 1000 + pick(0, 1) * 333);
+    // A third of the tables keep every step at or one under the largest whole step (they pass
+    // unless a limit is reached), a third break one rule once, a third break rules at random.
+    Table t(static_cast<std::size_t>(pick(2, 12)));
+    const int mode = pick(0, 2);
+    const auto broken_sample = static_cast<std::size_t>(pick(0, static_cast<int>(t.size()) - 1));
+    const auto broken_channel = static_cast<std::size_t>(pick(0, 2));
+    for (std::size_t ch = 0; ch < 3; ++ch) {
+      const auto& l = lim[ch];
+      const auto step = static_cast<int>(l.max_speed_us_per_s * std::int64_t{tick} / 1000000);
+      int v = l.rest_pulse_us;
+      for (std::size_t i = 0; i < t.size(); ++i) {
+        const bool breaks = mode == 2 || (mode == 1 && i == broken_sample && ch == broken_channel);
+        switch (breaks ? pick(0, 2) : 3) {
+          case 0: v = l.min_pulse_us - pick(0, 1); break;
+          case 1: v = l.max_pulse_us + pick(0, 1); break;
+          case 2: v += pick(-1, 1) * (step + 1); break;
+          default: v += pick(-1, 1) * (step - pick(0, 1)); break;
+        }
+        // Back to rest at the end of a smooth table, so the wrap is a small step too.
+        if (!breaks && i + 1 == t.size()) v = l.rest_pulse_us + pick(-1, 1) * std::min(step, 1);
+        t[i][ch] = static_cast<std::uint16_t>(std::clamp(v, 0, 65535));
+      }
+    }
+    const std::string firmware = check_table_against(t, lim, tick);
+    const evolve::ServoLimitSet planner_limits = servo_limits(lim);
+    const evolve::TableCheck planner = evolve::check_servo_table(t, planner_limits, tick);
+    ASSERT_EQ(evolve::describe(planner, t, planner_limits, tick), firmware) << "table " << trial;
+    if (planner.rule == evolve::TableCheck::Rule::ok) ++passed;
+    if (planner.rule == evolve::TableCheck::Rule::outside_limits) ++refused_outside;
+    if (planner.rule == evolve::TableCheck::Rule::slew) ++refused_slew;
+  }
+  // The campaign reached every verdict, often.
+  EXPECT_GT(passed, 1000);
+  EXPECT_GT(refused_outside, 1000);
+  EXPECT_GT(refused_slew, 1000);
 }
 
 }  // namespace

@@ -1,0 +1,97 @@
+// The stand's way of moving the wings, in the simulator (model.drive=servo-table): the genome's
+// servo table (evolve::build_servo_table, the same call, map, limits and tick as the rig's), the
+// rig firmware's player of that table, and a hobby servo per channel between the pulse and the
+// actuator. The simulated rig moves its plant through the same servo model (rig/sim_rig.cpp).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <limits>
+
+#include "evolve/pattern.hpp"
+#include "evolve/servo_table.hpp"
+#include "sim/model.hpp"
+
+namespace orni::sim {
+
+using evolve::ChannelValues;
+
+// The channel map of a drive: its us_per_unit on every channel, or the actuation's default.
+evolve::ChannelMap drive_channel_map(const ModelSpec& model);
+
+// The genome's table as the rig would be sent it, under the drive's limits and policy.
+evolve::TableBuild drive_table(const ModelSpec& model, const evolve::Pattern& pattern);
+
+// The rig firmware's table player, in the firmware's own integer arithmetic (firmware/core.cpp:
+// Core::advance_player, player_targets, drive_outputs). Each firmware tick j of a run, the sample
+// playing is k = floor(j * tick / sample_tick) (mod the table's length); its offset from rest is
+// scaled by the ramp amplitude (from 0 over the ramp-in cycles, to 0 over the ramp-out cycles,
+// truncated toward rest); the output moves toward that target by at most the channel's slew
+// limit per tick, inside [min, max]. After the last sample the target is rest. The run starts
+// with the servos at rest. tests/rig/test_servo_drive.cpp holds it to fw::Core's pulses, tick for
+// tick.
+class TablePlayer {
+ public:
+  static constexpr int kForever = -1;  // cycles: steady for ever (free flight), no ramp-out
+  TablePlayer(const evolve::ServoTable& table, std::uint16_t sample_tick_us,
+              const evolve::ServoLimitSet& limits, std::uint32_t tick_us, int ramp_in_cycles,
+              int cycles, int ramp_out_cycles);
+
+  // One firmware tick: the pulses the servos get until the next tick.
+  const std::array<std::uint16_t, evolve::kChannels>& tick();
+  bool done() const { return k_ >= end_; }  // the run has ended (the target is rest)
+  long ticks() const { return ticks_; }
+  std::uint32_t sample() const { return k_; }  // samples played since the run started
+  std::uint32_t samples_per_cycle() const { return n_; }
+
+ private:
+  void targets();
+
+  const evolve::ServoTable& table_;
+  evolve::ServoLimitSet limits_;
+  std::uint32_t tick_us_;
+  std::uint32_t sample_tick_us_;
+  std::uint32_t n_;
+  std::uint32_t ramp_in_end_, ramp_out_begin_, end_;
+  std::uint32_t k_ = 0;
+  std::uint32_t acc_us_ = 0;
+  long ticks_ = 0;
+  std::array<std::int64_t, evolve::kChannels> target_ps_{}, out_ps_{};
+  std::array<std::uint16_t, evolve::kChannels> out_us_{};
+};
+
+// A genome's table played from the start of a flight for as long as it lasts (no ramps: the
+// table starts at rest and the output is slew-limited), each plant channel following its servo.
+// Not copyable or movable: the player refers to the table it owns.
+class ServoFollower {
+ public:
+  ServoFollower(const ModelSpec& model, evolve::TableBuild table, int cycles, int ramp_in = 0,
+                int ramp_out = 0);
+  ServoFollower(const ServoFollower&) = delete;
+  ServoFollower& operator=(const ServoFollower&) = delete;
+
+  // The plant channel velocities for a step starting at t_s with the actuators at `position`
+  // (channel units): the player is advanced to the firmware tick that covers t_s.
+  ChannelValues velocity(double t_s, const ChannelValues& position);
+  const evolve::TableBuild& table() const { return build_; }
+  const TablePlayer& player() const { return player_; }
+  const std::array<std::uint16_t, evolve::kChannels>& pulses() const { return pulses_; }
+
+ private:
+  ServoSpec servo_;
+  evolve::ChannelMap map_;
+  evolve::ServoLimitSet limits_;
+  std::uint32_t tick_us_;
+  evolve::TableBuild build_;
+  TablePlayer player_;
+  std::array<std::uint16_t, evolve::kChannels> pulses_{};
+};
+
+// The plant channel velocity (channel unit per s) of a servo following `pulse_us` from its horn
+// at `position` (channel units), whose pulse maps to the channel as position = (pulse - rest) /
+// us_per_unit (signed: the channel map's sign): toward the pulse clamped to the end stops, with
+// time constant tau_s, at no more than the servo's top speed.
+double servo_velocity(const ServoSpec& servo, double pulse_us, double rest_us, double us_per_unit,
+                      double position);
+
+}  // namespace orni::sim

@@ -1,0 +1,116 @@
+// drive=servo-table: the wings follow the genome's servo table through the servos, a table the
+// limits refuse is never flown, and a servo follows its pulse as a first-order lag capped at its
+// top speed (hand-computed).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "sim/evaluate.hpp"
+#include "sim/presets.hpp"
+#include "sim/servo_drive.hpp"
+
+namespace orni::sim {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+TEST(ServoDriveSim, AServoIsAFirstOrderLagCappedAtItsTopSpeed) {
+  const ServoSpec s;  // tau 4 ms, 6000 us/s, stops 1100..1900 us
+  const double per_us = 1.0 / 572.9577951308232;  // rad per us (0.1 deg)
+  // 20 us short of the pulse: 20 us / 4 ms = 5000 us/s, under the top speed.
+  EXPECT_NEAR(servo_velocity(s, 1520, 1500, 572.9577951308232, 0.0), 5000 * per_us, 1e-12);
+  // 100 us short: 25000 us/s wanted, 6000 us/s given.
+  EXPECT_NEAR(servo_velocity(s, 1600, 1500, 572.9577951308232, 0.0), 6000 * per_us, 1e-12);
+  // A pulse past the stop drives only to the stop: 1950 -> 1900, from 1890: 10 us / 4 ms.
+  EXPECT_NEAR(servo_velocity(s, 1950, 1500, 572.9577951308232, 390 * per_us), 2500 * per_us,
+              1e-12);
+  // A mirrored channel (sign -1): the same pulse moves it the other way.
+  EXPECT_NEAR(servo_velocity(s, 1520, 1500, -572.9577951308232, 0.0), -5000 * per_us, 1e-12);
+}
+
+Preset servo_preset() {
+  Preset p = preset("direct-sine");
+  p.model.drive.mode = Drive::servo_table;
+  p.flight.duration_s = 2.0;
+  return p;
+}
+
+// Genes of a sine: amplitude A = 20 unit(g) rad/s, phase pi g, f = 0.25 + 4.75 unit(g6) Hz.
+evolve::Pattern sine(const Preset& p, double a0, double f_gene) {
+  return evolve::Pattern::decode(p.pattern, evolve::Genome{{a0, 0, -1, 0, -1, 0, f_gene}},
+                                 p.ranges);
+}
+
+struct Recorder : StepSink {
+  std::vector<double> t, pos;
+  void on_step(double t_s, const StepState& s, const Ornithopter&) override {
+    t.push_back(t_s);
+    pos.push_back(s.actuator_pos[0]);
+  }
+};
+
+TEST(ServoDriveSim, TheWingFollowsTheTableWithinTheServosLag) {
+  const Preset p = servo_preset();
+  // A = 20 * 0.025 = 0.5 rad/s at 0.25 + 4.75 * 0.25 = 1.4375 Hz: a stroke of 2 A / w = 0.111
+  // rad (63.5 us), peak speed 0.5 rad/s = 286 us/s: inside every limit.
+  const evolve::Pattern pattern = sine(p, -0.95, -0.5);
+  const evolve::TableBuild table = drive_table(p.model, pattern);
+  ASSERT_FALSE(table.refused) << table.reason;
+  Recorder rec;
+  const Evaluation ev = evaluate(p.model, p.flight, pattern, &rec);
+  ASSERT_EQ(ev.outcome, Outcome::completed) << ev.reason;
+  // 0.696 s is over 512 ticks: 2 ms per sample.
+  EXPECT_EQ(table.sample_tick_us, 2000);
+  // The commanded position is the table's (held per sample, slewed between); the servo lags it by about
+  // tau * speed = 4 ms * 0.5 rad/s = 2 mrad, plus a sample of hold (1 mrad) and half a us of
+  // rounding (0.9 mrad). Allow 4 mrad; the stroke is 111 mrad.
+  const double per_us = kPi / 180.0 * 0.1;
+  double worst = 0, stroke = 0;
+  for (std::size_t i = 0; i < rec.t.size(); ++i) {
+    if (rec.t[i] < 0.1) continue;  // the first lag
+    const auto k = static_cast<std::size_t>(std::floor(rec.t[i] * 1e6 / table.sample_tick_us + 1e-6)) %
+                   table.table.size();
+    const double commanded = (table.table[k][0] - 1500) * per_us;
+    worst = std::max(worst, std::abs(rec.pos[i] - commanded));
+    stroke = std::max(stroke, std::abs(rec.pos[i]));
+  }
+  EXPECT_LT(worst, 0.004);
+  EXPECT_NEAR(stroke, 2 * 0.5 / (2 * kPi * 1.4375), 0.005);
+  EXPECT_EQ(ev.metrics.drive, Drive::servo_table);
+  EXPECT_EQ(ev.metrics.table_scale, 1.0);
+}
+
+TEST(ServoDriveSim, ATableTheLimitsRefuseIsNeverFlown) {
+  const Preset p = servo_preset();
+  // A = 20 rad/s at 0.25 Hz: a stroke of 25 rad, far outside 1125..1875 us.
+  const Evaluation ev = evaluate(p.model, p.flight, sine(p, 1, -1));
+  EXPECT_EQ(ev.outcome, Outcome::table_refused);
+  EXPECT_EQ(ev.fitness, kExplodedFitness);
+  EXPECT_EQ(ev.metrics.steps, 0);
+  EXPECT_NE(ev.reason.find("is outside 1125..1875 us"), std::string::npos) << ev.reason;
+}
+
+TEST(ServoDriveSim, TheScalePolicyFliesTheScaledTableAndSaysByHowMuch) {
+  Preset p = servo_preset();
+  p.model.drive.policy = evolve::TablePolicy::scale;
+  const Evaluation ev = evaluate(p.model, p.flight, sine(p, 1, -1));
+  ASSERT_EQ(ev.outcome, Outcome::completed) << ev.reason;
+  EXPECT_GT(ev.metrics.table_scale, 0.0);
+  EXPECT_LT(ev.metrics.table_scale, 0.1);
+  // What flew is the scaled motion: never beyond the limits (375 us = 37.5 deg from rest).
+  EXPECT_GT(ev.metrics.steps, 0);
+}
+
+TEST(ServoDriveSim, VelocityDriveIsUnchangedByTheDriveSettings) {
+  Preset a = preset("direct-sine"), b = preset("direct-sine");
+  a.flight.duration_s = b.flight.duration_s = 1.0;
+  b.model.drive.limits[0].max_pulse_us = 1600;  // ignored under drive=velocity
+  b.model.drive.policy = evolve::TablePolicy::clamp;
+  const evolve::Pattern pattern = sine(a, 0.3, 0.1);
+  EXPECT_EQ(evaluate(a.model, a.flight, pattern).fitness,
+            evaluate(b.model, b.flight, pattern).fitness);
+}
+
+}  // namespace
+}  // namespace orni::sim
