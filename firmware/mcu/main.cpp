@@ -3,9 +3,10 @@
 // received on the serial link (decoded from COBS in its interrupt) and on CAN go to
 // Core::ingest; then `wfi` until the next interrupt when nothing is left to do.
 //
-// After the USART is enabled the board sends a 0x00 delimiter and one status frame (state
-// idle, protocol version) as its ready packet: the host waits for it, because QEMU's USART
-// drops bytes received before it is enabled (issue 8). The core then sends status every 100 ms.
+// After the USART is enabled the board sends a 0x00 delimiter and one status frame (the core's
+// state: idle unless it faulted at construction; protocol version) as its ready packet: the host
+// waits for it, because QEMU's USART drops bytes received before it is enabled (issue 8). The
+// core then sends status every 100 ms.
 #include <cstdint>
 
 #include "firmware/core.hpp"
@@ -77,9 +78,12 @@ bool hal_store_config(void*, const std::uint8_t* image, std::size_t size) {
   return mcu::flash_store_save(image, size);
 }
 
-void send_ready() {
+// The ready packet carries the core's state as constructed: idle, or fault when the board's
+// clock check failed (the core latched clock_mismatch in its constructor).
+void send_ready(const Core& core) {
   proto::msg::status s{};
-  s.state = static_cast<std::uint8_t>(proto::State::idle);
+  s.state = static_cast<std::uint8_t>(core.state());
+  s.fault_code = static_cast<std::uint8_t>(core.fault_code());
   s.protocol_version = proto::kProtocolVersion;
   const proto::Frame f = proto::encode(s);
   if (ORNI_MCU_LINK_SERIAL) {
@@ -110,7 +114,7 @@ int main() {
   // -fno-threadsafe-statics; trivially destructible, so no atexit).
   static Core core(hal, Identity{ORNI_RIG_ID, 1000}, mcu::kBoardCeilings);
 
-  send_ready();
+  send_ready(core);
 
   std::uint32_t last_ms = mcu::millis();
   for (;;) {

@@ -8,6 +8,9 @@ board's link). Another board's image runs here too, on its own link USART (the F
 QEMU's GPIO, RCC and TIM11 are dummies, so it boots on the emulated clock and its clock check
 fails (it is not on the board it was built for), but its vector table, USART and protocol run.
 
+--expect-fault CODE: the ready frame must say state fault with that fault code (default: idle,
+no fault), e.g. 8 (clock_mismatch) for a board whose clock check fails.
+
 --expect-clock not-checked|failed: also reads the board's clock verdict (g_verdict, board.cpp,
 its layout pinned there by static_assert) from RAM through QEMU's monitor and checks it: the
 emulated board reports "not checked" (checked 0), any other board's image "checked, not ok".
@@ -121,6 +124,11 @@ def main():
         if expect_clock not in ('not-checked', 'failed'):
             print(f'qemu_smoke: --expect-clock not-checked|failed, not {expect_clock}', file=sys.stderr)
             return 2
+    expect_state = (0, 0)  # idle, no fault
+    if '--expect-fault' in args:
+        i = args.index('--expect-fault')
+        expect_state = (3, int(args[i + 1]))  # state fault with that code
+        del args[i:i + 2]
     if not 1 <= usart <= 6:
         print(f'qemu_smoke: --usart must be 1..6, not {usart}', file=sys.stderr)
         return 2
@@ -174,12 +182,17 @@ def main():
 
         pump(3, lambda: frames)
         ok = True
-        if not frames or frames[0][1] != 0x110 or frames[0][2][0] != 0 or frames[0][2][2] != 1:
+        if not frames or frames[0][1] != 0x110 or frames[0][2][2] != 1:
             print(f'qemu_smoke: no ready status frame (got {frames[:1]})', file=sys.stderr)
             ok = False
         else:
+            state, fault = frames[0][2][0], frames[0][2][1]
             print(f'qemu_smoke: ready status frame {frames[0][0] * 1000:.0f} ms after connect '
-                  f'({(time.time() - t0):.2f} s after launch)')
+                  f'({(time.time() - t0):.2f} s after launch), state {state}, fault {fault}')
+            if (state, fault) != expect_state:
+                print(f'qemu_smoke: ready state {state}, fault {fault}; expected {expect_state}',
+                      file=sys.stderr)
+                ok = False
         s.sendall(packet(0x210, [22, 0]) + packet(0x210, [31, 0]))
         values = lambda: {f[2][0]: f[2] for f in frames if f[1] == 0x220}
         pump(3, lambda: 22 in values() and 31 in values())
