@@ -11,6 +11,10 @@ fails (it is not on the board it was built for), but its vector table, USART and
 --expect-fault CODE: the ready frame must say state fault with that fault code (default: idle,
 no fault), e.g. 8 (clock_mismatch) for a board whose clock check fails.
 
+--expect-diagnostics CHECK: asks for the diagnostics (diagnostics_get, 0x230) and checks the
+diagnostics_clock reply (0x232): clock_check CHECK (0 not checked, 1 as defined, 2 mismatch);
+prints it and the worst step (diagnostics_timing, 0x231).
+
 --expect-clock not-checked|failed: also reads the board's clock verdict (g_verdict, board.cpp,
 its layout pinned there by static_assert) from RAM through QEMU's monitor and checks it: the
 emulated board reports "not checked" (checked 0), any other board's image "checked, not ok".
@@ -129,6 +133,11 @@ def main():
         i = args.index('--expect-fault')
         expect_state = (3, int(args[i + 1]))  # state fault with that code
         del args[i:i + 2]
+    expect_diag = None
+    if '--expect-diagnostics' in args:
+        i = args.index('--expect-diagnostics')
+        expect_diag = int(args[i + 1])
+        del args[i:i + 2]
     if not 1 <= usart <= 6:
         print(f'qemu_smoke: --usart must be 1..6, not {usart}', file=sys.stderr)
         return 2
@@ -204,6 +213,23 @@ def main():
             else:
                 val, res = struct.unpack('<iB', v[key][2:7])
                 print(f'qemu_smoke: {name} = {val} (0x{val & 0xFFFFFFFF:08x}), result {res}')
+        if expect_diag is not None:
+            token = 0x5A
+            s.sendall(packet(0x230, [token]))
+            replies = lambda: {f[1]: f[2] for f in frames if f[1] in (0x231, 0x232) and f[2][:1] == bytes([token])}
+            pump(3, lambda: len(replies()) == 2)
+            r = replies()
+            if 0x232 not in r or 0x231 not in r:
+                print('qemu_smoke: no diagnostics_timing and diagnostics_clock replies', file=sys.stderr)
+                ok = False
+            else:
+                source, check, hz = r[0x232][1], r[0x232][2], struct.unpack('<I', r[0x232][3:7])[0]
+                step = r[0x231][1] | r[0x231][2] << 8 | r[0x231][3] << 16
+                print(f'qemu_smoke: diagnostics: clock_source {source}, clock_check {check}, '
+                      f'clock_hz {hz}, step_cycles_max {step}')
+                if check != expect_diag:
+                    print(f'qemu_smoke: clock_check {check}, expected {expect_diag}', file=sys.stderr)
+                    ok = False
         if expect_clock and not check_clock(elf, monitor_path, expect_clock):
             ok = False
         if any(f[1] == -1 for f in frames):
