@@ -1,4 +1,4 @@
-add_library(orni_app_support checks.cpp genome_file.cpp trace_csv.cpp progress.cpp run_files.cpp cmd_evolve.cpp cmd_rig_sim.cpp cmd_calibrate.cpp figures.cpp)
+add_library(orni_app_support checks.cpp genome_file.cpp trace_csv.cpp progress.cpp run_files.cpp cmd_evolve.cpp cmd_rig_sim.cpp cmd_calibrate.cpp cmd_rig.cpp figures.cpp)
 target_include_directories(orni_app_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(orni_app_support PUBLIC orni_sim orni_rig nlohmann_json::nlohmann_json PkgConfig::CAIRO
   PRIVATE orni_warnings)

@@ -165,6 +165,10 @@ int run_calibrate_loadcell(const CalibrateLoadcellArgs& a) {
   return 0;
 }
 
+std::unique_ptr<rig::Session> open_rig_session(const std::string& link, double time_scale) {
+  return open_session(link, time_scale);
+}
+
 int run_limits_upload(const LimitsUploadArgs& a) {
   if (a.limits.empty()) throw UsageError("--limits is required");
   const rig::Limits l = load_limits_file(a.limits);

@@ -56,6 +56,7 @@ const char* fault_name(proto::FaultCode f) {
     case proto::FaultCode::stale_loadcell: return "stale_loadcell";
     case proto::FaultCode::protocol_version: return "protocol_version";
     case proto::FaultCode::internal: return "internal";
+    case proto::FaultCode::clock_mismatch: return "clock_mismatch";
   }
   return "?";
 }

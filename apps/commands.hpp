@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -10,6 +11,10 @@
 #include "rig/calibrate.hpp"
 #include "rig/sim_rig.hpp"
 #include "sim/presets.hpp"
+
+namespace orni::rig {
+class Session;
+}
 
 namespace orni::app {
 
@@ -102,6 +107,17 @@ struct LimitsUploadArgs {
   double time_scale = 1.0;
 };
 int run_limits_upload(const LimitsUploadArgs& a);
+
+// A session with the rig on `link`, connected; UsageError for a missing or malformed link
+// (apps/cmd_calibrate.cpp).
+std::unique_ptr<rig::Session> open_rig_session(const std::string& link, double time_scale);
+
+struct RigStatusArgs {
+  std::string link;
+  double time_scale = 1.0;
+};
+// `orni rig status`: the rig's status and diagnostics (apps/cmd_rig.cpp).
+int run_rig_status(const RigStatusArgs& a);
 int run_replay(const std::string& best_json, const std::string& out);
 
 }  // namespace orni::app

@@ -372,6 +372,16 @@ int main(int argc, char** argv) {
   number(limits_upload, "--time-scale", lu.time_scale, "rig seconds per second (default 1)", 0.01,
          100);
 
+  app::RigStatusArgs rs;
+  auto* rig_cmd = app.add_subcommand("rig", "a rig behind a link: its status and diagnostics");
+  rig_cmd->require_subcommand(1);
+  auto* rig_status = rig_cmd->add_subcommand(
+      "status", "the rig's state, e-stop, counters and on-target diagnostics");
+  rig_status->add_option("--link", rs.link, "the rig (serial:PATH@BAUD, slcan:PATH, socketcan:IF)")
+      ->required();
+  number(rig_status, "--time-scale", rs.time_scale, "rig seconds per second (default 1)", 0.01,
+         100);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -393,6 +403,7 @@ int main(int argc, char** argv) {
     if (*cal_servos) return app::run_calibrate_servos(cs);
     if (*cal_loadcell) return app::run_calibrate_loadcell(cl);
     if (*limits_upload) return app::run_limits_upload(lu);
+    if (*rig_status) return app::run_rig_status(rs);
   } catch (const UsageError& e) {
     std::fprintf(stderr, "orni: %s\n", e.what());
     return 2;

@@ -318,6 +318,7 @@ Core::Core(const Hal& hal, const Identity& identity, const Ceilings& ceilings)
     action_ = Action::cut;
     return;
   }
+  check_clock();
   // A configuration kept across a power cycle: used as if committed (the rig can arm after a
   // reset without the host uploading it again, given heartbeats and a live load cell). An
   // image that fails any check is ignored: the rig starts unconfigured.
@@ -338,6 +339,21 @@ Core::Core(const Hal& hal, const Identity& identity, const Ceilings& ceilings)
       }
     }
   }
+}
+
+// The board's boot-time measurement of its core clock. A crystal other than the board
+// definition's makes every pulse width and the tick wrong by the same ratio: no servo may ever be
+// driven, so the fault cuts and never clears.
+void Core::check_clock() {
+  ClockCheck check;
+  if (hal_.clock_check == nullptr || !hal_.clock_check(hal_.ctx, &check)) return;
+  clock_verdict_ = check.ok ? ClockVerdict::ok : ClockVerdict::mismatch;
+  if (check.ok) return;
+  state_ = State::fault;
+  fault_code_ = FaultCode::clock_mismatch;
+  action_ = Action::cut;
+  announce_fault_ = true;
+  boot_fault_value_ = sat32(check.measured_hz);
 }
 
 void Core::send(const Frame& f) {
@@ -365,9 +381,9 @@ void Core::send_status() {
   s.fault_code = static_cast<std::uint8_t>(fault_code_);
   s.protocol_version = proto::kProtocolVersion;
   s.flags = static_cast<std::uint8_t>((limits_valid_ ? 1u : 0u) | (table_valid_ ? 2u : 0u) |
-                                      (tared_ ? 4u : 0u) | (estop_pressed_ ? 8u : 0u) |
+                                      (tared_ ? 4u : 0u) | (estop_demand_ ? 8u : 0u) |
                                       (tare_target_ > 0 ? 16u : 0u) | (rx_lost() > 0 ? 32u : 0u) |
-                                      (calibrating_ ? 64u : 0u));
+                                      (calibrating_ ? 64u : 0u) | (estop_held() ? 128u : 0u));
   s.rx_frames = rx_frames_;
   s.rx_errors = rx_errors_;
   send(proto::encode(s));
@@ -421,18 +437,21 @@ void Core::latch_fault(FaultCode code, std::uint8_t channel, std::int32_t value,
   action_ = cut ? Action::cut : Action::park;
   cancel_motion();
   if (cut) cut_outputs();
+  send_fault(code, before, channel, value);
+  if (before == State::fault) {
+    send_status();  // escalation: same state, new code
+  } else {
+    set_state(State::fault, now);
+  }
+}
 
+void Core::send_fault(FaultCode code, State before, std::uint8_t channel, std::int32_t value) {
   msg::fault f{};
   f.code = static_cast<std::uint8_t>(code);
   f.state = static_cast<std::uint8_t>(before);
   f.channel = channel;
   f.value = value;
   send(proto::encode(f));
-  if (before == State::fault) {
-    send_status();  // escalation: same state, new code
-  } else {
-    set_state(State::fault, now);
-  }
 }
 
 bool Core::heartbeat_alive(std::uint32_t now) const {
@@ -450,7 +469,7 @@ bool Core::fault_cause_gone(std::uint32_t now) const {
   switch (fault_code_) {
     case FaultCode::none:
     case FaultCode::estop_message: return true;
-    case FaultCode::estop_input: return !estop_pressed_;
+    case FaultCode::estop_input: return !estop_held();
     case FaultCode::watchdog: return heartbeat_alive(now);
     case FaultCode::over_force:
       for (int a = 0; a < kAxes; ++a) {
@@ -459,7 +478,8 @@ bool Core::fault_cause_gone(std::uint32_t now) const {
       return loadcell_alive(now);
     case FaultCode::stale_loadcell: return loadcell_alive(now);
     case FaultCode::protocol_version: return hb_version_ok_ && heartbeat_alive(now);
-    case FaultCode::internal: return false;
+    case FaultCode::internal:
+    case FaultCode::clock_mismatch: return false;
   }
   return false;
 }
@@ -482,6 +502,7 @@ void Core::ingest(const Frame& f, std::uint32_t now) {
     case id_of(MessageId::table_begin): on_table_begin(f, now); return;
     case id_of(MessageId::table_data): on_table_data(f, now); return;
     case id_of(MessageId::table_end): on_table_end(f, now); return;
+    case id_of(MessageId::diagnostics_get): on_diagnostics_get(f, now); return;
     default:
       // Unknown ids and the rig's own messages: nothing a host may send.
       reject_frame(f, Reject::unknown_id, now);
@@ -523,9 +544,7 @@ void Core::on_control(const Frame& f, std::uint32_t now) {
       if (state_ == State::armed) return;  // already armed: nothing to do
       if (state_ != State::idle) return reject_frame(f, Reject::wrong_state, now);
       if (!limits_valid_) return reject_frame(f, Reject::no_limits, now);
-      if (hal_.estop_input != nullptr && hal_.estop_input(hal_.ctx)) {
-        return reject_frame(f, Reject::faulted, now);  // latched at the next tick
-      }
+      if (estop_holds_now(now)) return reject_frame(f, Reject::faulted, now);
       if (!heartbeat_alive(now) || !loadcell_alive(now)) {
         return reject_frame(f, Reject::not_ready, now);
       }
@@ -541,8 +560,9 @@ void Core::on_control(const Frame& f, std::uint32_t now) {
     case 3:  // clear fault
       if (state_ != State::fault) return reject_frame(f, Reject::wrong_state, now);
       // The input is read now, not at the last tick: a clear must never race a press.
-      if (hal_.estop_input != nullptr) estop_pressed_ = hal_.estop_input(hal_.ctx);
-      if (estop_pressed_ || !fault_cause_gone(now)) return reject_frame(f, Reject::faulted, now);
+      if (estop_holds_now(now) || !fault_cause_gone(now)) {
+        return reject_frame(f, Reject::faulted, now);
+      }
       fault_code_ = FaultCode::none;
       action_ = Action::none;
       cancel_motion();
@@ -889,6 +909,34 @@ void Core::on_table_end(const Frame& f, std::uint32_t now) {
   send(proto::encode(ack));
 }
 
+// The diagnostics: the board's figures (Hal::board_diagnostics; zeros, source unknown, without
+// one) and the core's own, in three frames echoing the request's token. Read-only, any state.
+void Core::on_diagnostics_get(const Frame& f, std::uint32_t now) {
+  msg::diagnostics_get m{};
+  if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
+  BoardDiagnostics d;
+  if (hal_.board_diagnostics != nullptr) hal_.board_diagnostics(hal_.ctx, &d);
+  const auto sat = [](std::uint32_t v, std::uint32_t max) { return v < max ? v : max; };
+  msg::diagnostics_timing t{};
+  t.token = m.token;
+  t.step_cycles_max = sat(d.step_cycles_max, 0xFFFFFFu);
+  t.uptime_ms = clock_ms(now);
+  send(proto::encode(t));
+  msg::diagnostics_clock c{};
+  c.token = m.token;
+  const auto source = static_cast<std::uint8_t>(d.clock_source);
+  c.clock_source = source <= static_cast<std::uint8_t>(ClockSource::hsi_pll) ? source : 0;
+  c.clock_check = static_cast<std::uint8_t>(clock_verdict_);
+  c.clock_hz = d.clock_hz;
+  send(proto::encode(c));
+  msg::diagnostics_links l{};
+  l.token = m.token;
+  l.rx_lost = sat(rx_lost(), 0xFFFFFFu);
+  l.serial_overruns = static_cast<std::uint16_t>(sat(d.serial_overruns, 0xFFFFu));
+  l.can_overruns = static_cast<std::uint16_t>(sat(d.can_overruns, 0xFFFFu));
+  send(proto::encode(l));
+}
+
 // ---------------------------------------------------------------------------------------------
 // step
 
@@ -900,9 +948,14 @@ void Core::step(std::uint32_t now) {
   // A late tick never buys a bigger jump than one nominal tick's worth of slew.
   const std::uint32_t dt = elapsed < tick_us_ ? elapsed : tick_us_;
 
+  // A fault latched at construction (the clock check) is announced at the first step.
+  if (announce_fault_) {
+    announce_fault_ = false;
+    send_fault(fault_code_, State::idle, kNone, boot_fault_value_);
+  }
   // 1. e-stop input, 2. load cell (over-force), 3. heartbeat and load-cell liveness.
-  if (hal_.estop_input != nullptr) estop_pressed_ = hal_.estop_input(hal_.ctx);
-  if (estop_pressed_) latch_fault(FaultCode::estop_input, kNone, 1, now);
+  read_estop(dt);
+  if (estop_demand_) latch_fault(FaultCode::estop_input, kNone, 1, now);
   sample_loadcell(now);
   supervise(now);
   // 4. motion: player or jogs, 5. the output safety layer, 6. streams and status.
@@ -915,6 +968,38 @@ void Core::step(std::uint32_t now) {
     store_config();
   }
   stream(elapsed);
+}
+
+// The e-stop input, fail-safe (an NC circuit: an open circuit reads as a demand, see hal.hpp).
+// A demand counts at the read that sees it; a release only once the input has read "no stop" at
+// every step for kEstopDebounceUs of step time, each step counting at most one tick (dt): a
+// bouncing contact restarts the count at every bounce a read catches. The first "no stop" after
+// a demand counts nothing (the contact opened at some time since the last read).
+void Core::read_estop(std::uint32_t dt) {
+  if (hal_.estop_input == nullptr) return;
+  const bool was = estop_demand_;
+  estop_demand_ = hal_.estop_input(hal_.ctx);
+  if (estop_demand_ || was) {
+    estop_quiet_us_ = 0;
+  } else if (estop_quiet_us_ < kEstopDebounceUs) {
+    estop_quiet_us_ += dt;
+  }
+}
+
+bool Core::estop_held() const {
+  return hal_.estop_input != nullptr && (estop_demand_ || estop_quiet_us_ < kEstopDebounceUs);
+}
+
+// Arm and clear read the input themselves (a press between ticks must not race them). A demand
+// seen here latches estop_input at once; a "no stop" read here counts nothing towards the
+// release (only steps do).
+bool Core::estop_holds_now(std::uint32_t now) {
+  if (hal_.estop_input != nullptr && hal_.estop_input(hal_.ctx)) {
+    estop_demand_ = true;
+    estop_quiet_us_ = 0;
+    latch_fault(FaultCode::estop_input, kNone, 1, now);
+  }
+  return estop_held();
 }
 
 void Core::store_config() {

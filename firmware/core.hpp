@@ -31,6 +31,14 @@ inline constexpr std::uint32_t kParkHoldUs = 250000;
 // Calibration mode ends when the host's heartbeats stop for the watchdog timeout, or for this
 // long while no configuration has been committed yet (there is no timeout to go by).
 inline constexpr std::uint32_t kCalibrationHostTimeoutUs = 1000000;
+// The e-stop input's debounce. A stop demand (Hal::estop_input true) takes effect at the read
+// that sees it; a release counts only once the input has read "no stop" at every step for this
+// much step time, each step counting at most one tick (at a 1 ms tick: 20 reads in a row). Until
+// then, from start-up too, arm and clear are refused (`faulted`).
+inline constexpr std::uint32_t kEstopDebounceUs = 20000;
+
+// The clock check's verdict, as the diagnostics report it (diagnostics_clock.clock_check).
+enum class ClockVerdict : std::uint8_t { not_checked = 0, ok = 1, mismatch = 2 };
 
 // One servo channel's limits (config keys 1..4).
 struct ChannelLimits {
@@ -184,6 +192,12 @@ class Core {
   std::uint32_t calibrations() const { return calibrations_; }
   const Ceilings& ceilings() const { return ceilings_; }
   std::uint32_t store_failures() const { return store_failures_; }
+  // The e-stop input as last read demands a stop (status flag bit 3).
+  bool estop_demanded() const { return estop_demand_; }
+  // The e-stop holds the rig: demanded, or not yet released for kEstopDebounceUs (status flag
+  // bit 7). Never with no input (Hal::estop_input null).
+  bool estop_held() const;
+  ClockVerdict clock_verdict() const { return clock_verdict_; }
 
  private:
   enum class Action : std::uint8_t { none, park, cut };
@@ -232,6 +246,7 @@ class Core {
   void on_table_begin(const Frame& f, std::uint32_t now);
   void on_table_data(const Frame& f, std::uint32_t now);
   void on_table_end(const Frame& f, std::uint32_t now);
+  void on_diagnostics_get(const Frame& f, std::uint32_t now);
 
   Reject commit(std::uint32_t now);
   void check_upload_sample(std::uint16_t k);
@@ -250,10 +265,14 @@ class Core {
   void drive_outputs(std::uint32_t dt_us);
   std::int64_t resume_ps(int channel, const ChannelLimits& limits) const;
   void store_config();
+  void read_estop(std::uint32_t dt_us);
+  bool estop_holds_now(std::uint32_t now);
+  void check_clock();
   void stream(std::uint32_t elapsed_us);
 
   void player_targets();
   void latch_fault(FaultCode code, std::uint8_t channel, std::int32_t value, std::uint32_t now);
+  void send_fault(FaultCode code, State before, std::uint8_t channel, std::int32_t value);
   void set_state(State s, std::uint32_t now);
   void cancel_motion();
   void cut_outputs();
@@ -305,8 +324,16 @@ class Core {
   bool hb_version_ok_ = false;
   std::uint32_t last_hb_us_ = 0;
 
-  // e-stop input as last read
-  bool estop_pressed_ = false;
+  // e-stop input (read_estop): a stop demanded as last read, and the step time it has read
+  // "no stop" without a break since (counted up to kEstopDebounceUs)
+  bool estop_demand_ = false;
+  std::uint32_t estop_quiet_us_ = 0;
+
+  // the board's clock check at construction; a mismatch is announced by a fault frame at the
+  // first step (the board's link may not be up while the core is built)
+  ClockVerdict clock_verdict_ = ClockVerdict::not_checked;
+  bool announce_fault_ = false;
+  std::int32_t boot_fault_value_ = 0;
 
   // load cell
   bool lc_alive_ = false;

@@ -32,6 +32,7 @@ enum class FaultCode : std::uint8_t {
   stale_loadcell = 5,   // value: us since the last sample
   protocol_version = 6, // value: the host's version
   internal = 7,         // value: site
+  clock_mismatch = 8,   // value: the core clock measured at boot, Hz; never clears
 };
 
 // Why a frame, a configuration value or a table was refused.

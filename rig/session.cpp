@@ -44,6 +44,7 @@ const char* to_string(proto::FaultCode f) {
     case proto::FaultCode::stale_loadcell: return "stale_loadcell";
     case proto::FaultCode::protocol_version: return "protocol_version";
     case proto::FaultCode::internal: return "internal";
+    case proto::FaultCode::clock_mismatch: return "clock_mismatch";
   }
   return "unknown";
 }
@@ -217,6 +218,21 @@ void Session::handle(const proto::Frame& f) {
       if (!decode_as(f, m)) break;
       last_value_ = m;
       ++value_no_;
+      break;
+    }
+    case MessageId::diagnostics_timing: {
+      msg::diagnostics_timing m{};
+      if (decode_as(f, m)) diag_timing_ = m;
+      break;
+    }
+    case MessageId::diagnostics_clock: {
+      msg::diagnostics_clock m{};
+      if (decode_as(f, m)) diag_clock_ = m;
+      break;
+    }
+    case MessageId::diagnostics_links: {
+      msg::diagnostics_links m{};
+      if (decode_as(f, m)) diag_links_ = m;
       break;
     }
     case MessageId::table_ack: {
@@ -735,6 +751,59 @@ bool Session::wait_samples(std::size_t n, std::chrono::milliseconds timeout) {
 SessionStats Session::stats() const {
   std::lock_guard lock(mu_);
   return stats_;
+}
+
+const char* to_string(fw::ClockSource s) {
+  switch (s) {
+    case fw::ClockSource::unknown: return "unknown";
+    case fw::ClockSource::hsi: return "HSI";
+    case fw::ClockSource::hse: return "HSE";
+    case fw::ClockSource::hse_pll: return "PLL from HSE";
+    case fw::ClockSource::hsi_pll: return "PLL from HSI";
+  }
+  return "unknown";
+}
+
+const char* to_string(fw::ClockVerdict v) {
+  switch (v) {
+    case fw::ClockVerdict::not_checked: return "not checked";
+    case fw::ClockVerdict::ok: return "as the board definition says";
+    case fw::ClockVerdict::mismatch: return "MISMATCH (fault clock_mismatch)";
+  }
+  return "unknown";
+}
+
+// The three replies carry the request's token: an answer to an earlier request (a retry's
+// first try answered late) is never mixed into this one.
+RigDiagnostics Session::diagnostics() {
+  std::uint8_t token;
+  std::uint64_t since;
+  {
+    std::lock_guard lock(mu_);
+    token = ++diag_token_;
+    since = event_no_;
+  }
+  const auto complete = [&] {
+    return diag_timing_ && diag_timing_->token == token && diag_clock_ &&
+           diag_clock_->token == token && diag_links_ && diag_links_->token == token;
+  };
+  const auto id = static_cast<std::uint16_t>(MessageId::diagnostics_get);
+  const bool done = request(proto::encode(msg::diagnostics_get{token}),
+                            [&] { return complete() || rejection_of(id, since).has_value(); },
+                            options_.reply_timeout, options_.attempts);
+  std::lock_guard lock(mu_);
+  if (const auto why = rejection_of(id, since)) refused("diagnostics", *why);
+  if (!done || !complete()) throw SessionError("no answer from the rig to diagnostics");
+  RigDiagnostics d;
+  d.step_cycles_max = diag_timing_->step_cycles_max;
+  d.uptime_ms = diag_timing_->uptime_ms;
+  d.clock_source = static_cast<fw::ClockSource>(diag_clock_->clock_source);
+  d.clock_check = static_cast<fw::ClockVerdict>(diag_clock_->clock_check);
+  d.clock_hz = diag_clock_->clock_hz;
+  d.rx_lost = diag_links_->rx_lost;
+  d.serial_overruns = diag_links_->serial_overruns;
+  d.can_overruns = diag_links_->can_overruns;
+  return d;
 }
 
 }  // namespace orni::rig

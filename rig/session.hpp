@@ -77,8 +77,9 @@ struct RigSample {
 
 // RigStatus::flags bits the host reads (the status message's flags field; docs/protocol.md
 // lists them all).
-inline constexpr std::uint8_t kStatusTared = 4, kStatusTaring = 16, kStatusRxLost = 32,
-                              kStatusCalibrating = 64;
+inline constexpr std::uint8_t kStatusTared = 4, kStatusEStop = 8, kStatusTaring = 16,
+                              kStatusRxLost = 32, kStatusCalibrating = 64,
+                              kStatusEStopHeld = 128;
 
 struct RigStatus {
   bool valid = false;  // a status frame has been received
@@ -107,6 +108,22 @@ struct RigEvent {
   // at a tick starts with sample sample_index + 1.
   std::int64_t sample_index = -1;
 };
+
+// The rig's answer to diagnostics_get (docs/protocol.md, "Diagnostics"): the board's figures
+// (0, source unknown, where the board has none: the simulated rig) and the firmware's own.
+struct RigDiagnostics {
+  std::uint32_t step_cycles_max = 0;  // worst firmware step since boot, core clock cycles
+  std::uint32_t uptime_ms = 0;
+  fw::ClockSource clock_source = fw::ClockSource::unknown;
+  fw::ClockVerdict clock_check = fw::ClockVerdict::not_checked;
+  std::uint32_t clock_hz = 0;         // measured at boot
+  std::uint32_t rx_lost = 0;          // frames lost before the firmware core
+  std::uint32_t serial_overruns = 0;
+  std::uint32_t can_overruns = 0;
+};
+
+const char* to_string(fw::ClockSource s);
+const char* to_string(fw::ClockVerdict v);
 
 struct SessionStats {
   std::uint64_t heartbeats_sent = 0;
@@ -163,6 +180,9 @@ class Session {
   void run(std::uint16_t cycles, std::uint8_t ramp_in, std::uint8_t ramp_out);  // waits running
   void stop(std::uint8_t ramp_out_cycles);
   void estop(std::uint8_t reason);
+  // Asks for the diagnostics and waits for all three replies (retried); throws SessionError
+  // when the rig refuses the request (a firmware without it: unknown_id) or does not answer.
+  RigDiagnostics diagnostics();
   // Waits until the rig reports state `s` (in a status or state_changed event).
   bool wait_state(proto::State s, std::chrono::milliseconds timeout);
 
@@ -236,6 +256,10 @@ class Session {
   std::optional<msg::config_value> last_value_;
   std::uint64_t value_no_ = 0;
   std::optional<msg::table_ack> last_ack_;
+  std::uint8_t diag_token_ = 0;
+  std::optional<msg::diagnostics_timing> diag_timing_;
+  std::optional<msg::diagnostics_clock> diag_clock_;
+  std::optional<msg::diagnostics_links> diag_links_;
   std::uint64_t ack_no_ = 0;
   bool capturing_ = false;
   std::vector<RigSample> samples_;

@@ -117,8 +117,11 @@ std::vector<Setting> make_settings() {
       [](auto& c) -> auto& { return c.faults.dead_loadcell_at_s; }, -1, 1e9);
   num("faults.cut_link_at_s", "the link is cut then (-1 never)",
       [](auto& c) -> auto& { return c.faults.cut_link_at_s; }, -1, 1e9);
-  num("faults.estop_at_s", "the e-stop input is pressed then (-1 never)",
+  num("faults.estop_at_s", "the e-stop button is pressed then, and stays pressed (-1 never)",
       [](auto& c) -> auto& { return c.faults.estop_at_s; }, -1, 1e9);
+  num("faults.estop_open_at_s",
+      "the normally-closed e-stop circuit opens then (a cut wire), and stays open (-1 never)",
+      [](auto& c) -> auto& { return c.faults.estop_open_at_s; }, -1, 1e9);
   num("rig.id", "rig identity reported as config key rig_id",
       [](auto& c) -> auto& { return c.identity.rig_id; }, 0, 4294967295.0);
   num("rig.tick_us", "firmware control tick, us",
@@ -414,7 +417,7 @@ void SimRig::hal_transmit(void* ctx, const proto::Frame& f) {
   if (self->log_ != nullptr) self->log_->write(f, LogDir::rig_to_host);
 }
 
-bool SimRig::hal_estop(void* ctx) { return static_cast<SimRig*>(ctx)->estop_; }
+bool SimRig::hal_estop(void* ctx) { return static_cast<SimRig*>(ctx)->estop_demanded(); }
 
 bool SimRig::hal_read_servo(void* ctx, int ch, std::uint16_t* pulse_us) {
   auto* self = static_cast<SimRig*>(ctx);
@@ -535,7 +538,16 @@ void SimRig::tick() {
     adc_stuck_ = true;
   }
   if (fp.dead_loadcell_at_s >= 0 && t >= fp.dead_loadcell_at_s) adc_dead_ = true;
-  if (fp.estop_at_s >= 0 && t >= fp.estop_at_s) estop_ = true;
+  // The e-stop faults happen once, at the first tick at or after their time (a test may close
+  // the loop again).
+  if (!estop_press_done_ && fp.estop_at_s >= 0 && t >= fp.estop_at_s) {
+    estop_press_done_ = true;
+    estop_pressed_.store(true);
+  }
+  if (!estop_open_done_ && fp.estop_open_at_s >= 0 && t >= fp.estop_open_at_s) {
+    estop_open_done_ = true;
+    estop_open_.store(true);
+  }
   if (fp.cut_link_at_s >= 0 && t >= fp.cut_link_at_s) cut_link();
   // The ADC converts at its own rate; the firmware takes the latest conversion when it steps.
   adc_acc_s_ += tick_us * 1e-6;

@@ -70,7 +70,10 @@ struct FaultPlan {
   double stuck_loadcell_into_run_s = -1;
   double dead_loadcell_at_s = -1;   // from then on no samples at all
   double cut_link_at_s = -1;        // the link is cut for good
-  double estop_at_s = -1;           // the e-stop input is pressed (and stays pressed)
+  // The e-stop button is pressed then, and the e-stop circuit opens then (a cut wire); each
+  // stays so until a test releases it (SimRig::press_estop, open_estop_circuit).
+  double estop_at_s = -1;
+  double estop_open_at_s = -1;
 };
 
 struct SimRigConfig {
@@ -185,7 +188,14 @@ class SimRig {
   // a cut only stops this rig from using the link.
   void set_link_cutter(std::function<void()> cut) { cutter_ = std::move(cut); }
   void cut_link();
-  void press_estop(bool pressed) { estop_ = pressed; }
+  // The e-stop circuit, normally closed as a board wires it (docs/hardware.md): the button's
+  // contact in series with its wiring. The board reads a stop demand whenever the loop is open:
+  // the button pressed, or the wire cut or the connector out (a bring-up's test connector).
+  // Either may be set from any thread (a test driving a paced rig).
+  void press_estop(bool pressed) { estop_pressed_.store(pressed); }
+  void open_estop_circuit(bool open) { estop_open_.store(open); }
+  // What the board's input reads: true while the loop is open.
+  bool estop_demanded() const { return estop_pressed_.load() || estop_open_.load(); }
   // A dead weight or a push on the stand, e.g. a calibration mass (stand frame, N, +z up).
   void set_external_load_N(const sim::Vec3& f) { external_N_ = f; }
 
@@ -231,7 +241,10 @@ class SimRig {
   std::array<std::uint16_t, 3> cmd_us_ = {0, 0, 0};
   sim::Vec3 force_N_ = sim::Vec3::Zero();
   sim::Vec3 external_N_ = sim::Vec3::Zero();
-  bool estop_ = false;
+  std::atomic<bool> estop_pressed_{false};
+  std::atomic<bool> estop_open_{false};
+  bool estop_press_done_ = false;  // the fault plan's press and open have happened
+  bool estop_open_done_ = false;
   bool cut_ = false;
   double adc_acc_s_ = 0;
   bool adc_ready_ = false;

@@ -20,6 +20,7 @@ bool pauses(FaultCode f) {
     case FaultCode::over_force:
     case FaultCode::protocol_version:
     case FaultCode::internal:
+    case FaultCode::clock_mismatch:
       return true;
     default:
       return false;  // watchdog, stale load cell: transient, the trial is run again

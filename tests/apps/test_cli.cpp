@@ -418,6 +418,31 @@ TEST_F(Cli, CalibrateServosOnARigSimWritesALimitsFileThatTheRigKeeps) {
       << slurp(path("rigsim.out"));
 }
 
+// ---- orni rig status --------------------------------------------------------------------------
+
+TEST_F(Cli, RigStatusShowsTheStateTheEStopAndTheDiagnostics) {
+  {
+    RigSimProcess sim(dir_, "--rig rig.id=5");
+    const Result r = run("rig status --time-scale 4 --link " + sim.link());
+    ASSERT_EQ(r.status, 0) << r.err << r.out;
+    for (const char* s : {"rig 5, tick 1000 us\n", "state: idle, fault none\n", "e-stop: released\n",
+                          "worst step: not measured by this board\n",
+                          "clock: unknown, frequency not reported, not checked\n",
+                          "lost on receive: 0 frames (serial overruns 0, CAN overruns 0)\n"}) {
+      EXPECT_NE(r.out.find(s), std::string::npos) << s << "\n" << r.out;
+    }
+  }
+  // A cut e-stop wire: the rig is in fault, and says why.
+  RigSimProcess sim(dir_, "--rig rig.id=5 --rig faults.estop_open_at_s=0");
+  const Result r = run("rig status --time-scale 4 --link " + sim.link());
+  ASSERT_EQ(r.status, 0) << r.err << r.out;
+  EXPECT_NE(r.out.find("state: fault, fault estop_input\n"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("e-stop: demanded (pressed, or the circuit open)\n"), std::string::npos)
+      << r.out;
+  expect_usage_error("rig status", "--link");
+  expect_usage_error("rig status --link loopback", "no rig behind it");
+}
+
 TEST_F(Cli, AFailedCalibrationLeavesTheOutputFileAsItWas) {
   write("l.toml", "precious\n");
   RigSimProcess sim(dir_, "--stops-seed 2 --rig faults.stuck_loadcell_at_s=4");

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <deque>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "firmware/core.hpp"
@@ -48,6 +49,12 @@ struct FakeHal {
   int stores = 0;
   bool store_fails = false;
   std::uint32_t rx_lost = 0;  // what the link says it lost on receive
+  // The board's boot clock check, when set before the core is built: clock_check reports it
+  // (and returns clock_checked). Unset: no hook.
+  std::optional<ClockCheck> clock;
+  bool clock_checked = true;
+  // The board's diagnostics, when set before the core is built. Unset: no hook.
+  std::optional<BoardDiagnostics> board;
 
   Hal hal() {
     Hal h;
@@ -88,6 +95,18 @@ struct FakeHal {
         if (v == 0) return false;
         *p = v;
         return true;
+      };
+    }
+    if (clock) {
+      h.clock_check = [](void* ctx, ClockCheck* out) {
+        auto* self = static_cast<FakeHal*>(ctx);
+        *out = *self->clock;
+        return self->clock_checked;
+      };
+    }
+    if (board) {
+      h.board_diagnostics = [](void* ctx, BoardDiagnostics* out) {
+        *out = *static_cast<FakeHal*>(ctx)->board;
       };
     }
     if (storage) {
@@ -144,6 +163,11 @@ class Rig {
         tick_(id.tick_us) {
     fake_.core = &core_;
     fake_.now = start_us;
+  }
+  // On a fake set up by the test (its clock check, board diagnostics, ...).
+  explicit Rig(FakeHal fake, Identity id = {42, 1000}, const Ceilings& ceilings = kTestCeilings)
+      : fake_(std::move(fake)), core_(make(fake_), id, ceilings), tick_(id.tick_us) {
+    fake_.core = &core_;
   }
   Rig(const Rig&) = delete;
   Rig& operator=(const Rig&) = delete;
@@ -262,8 +286,15 @@ class Rig {
   void loadcell_on(Counts c = {100, -200, 0}) { fake_.steady = c; }
   void loadcell_off() { fake_.steady.reset(); }
 
-  // Configured, load cell streaming, heartbeat fresh, one tick taken: ready to arm.
+  // Ticks until the e-stop input, released, has been so for the debounce time (kEstopDebounceUs:
+  // from start-up too), unless it is pressed.
+  void settle_estop() {
+    while (core_.estop_held() && !fake_.estop) tick();
+  }
+  // E-stop settled, configured, load cell streaming, heartbeat fresh, one tick taken: ready to
+  // arm.
   void ready(const Config& c = standard_config()) {
+    settle_estop();
     configure(c);
     loadcell_on();
     heartbeat();

@@ -61,6 +61,7 @@ TEST(FirmwareControl, ArmWithoutLimitsIsRefused) {
 
 TEST(FirmwareControl, ArmWithoutHeartbeatIsRefused) {
   Rig rig;
+  rig.settle_estop();
   rig.configure();
   rig.loadcell_on();
   rig.tick();
@@ -91,6 +92,7 @@ TEST(FirmwareControl, ArmNeedsAFreshHeartbeat) {
 
 TEST(FirmwareControl, ArmWithoutLoadCellIsRefused) {
   Rig rig;
+  rig.settle_estop();
   rig.configure();
   rig.heartbeat();
   rig.tick();
@@ -176,15 +178,20 @@ TEST(FirmwareControl, ClearRefusedWhileEstopInputHeld) {
   rig.control(3);
   EXPECT_EQ(rig.last_reject(m), Reject::faulted);
   EXPECT_EQ(rig.core().state(), State::fault);
-  // The input is read at the clear itself, not at the last tick.
+  // Released: refused until it has read "no stop" for the debounce time (test_estop.cpp).
   rig.fake().estop = false;
   rig.control(3);
+  EXPECT_EQ(rig.core().state(), State::fault);
+  rig.tick(1 + static_cast<int>(kEstopDebounceUs / 1000));
+  rig.control(3);
   EXPECT_EQ(rig.core().state(), State::idle);
-  // And pressed again between ticks: the clear of another fault is still refused.
+  // And pressed again between ticks: the input is read at the clear itself, so the clear of
+  // another fault is still refused, and the press escalates it at once.
   rig.send(msg::estop{});
   rig.fake().estop = true;
   rig.control(3);
   EXPECT_EQ(rig.core().state(), State::fault);
+  EXPECT_EQ(rig.core().fault_code(), FaultCode::estop_message);  // both cut: the first kept
 }
 
 TEST(FirmwareControl, ArmRefusedWhileEstopInputHeldBetweenTicks) {
@@ -194,8 +201,8 @@ TEST(FirmwareControl, ArmRefusedWhileEstopInputHeldBetweenTicks) {
   const std::size_t m = rig.mark();
   rig.arm();
   EXPECT_EQ(rig.last_reject(m), Reject::faulted);
-  EXPECT_EQ(rig.core().state(), State::idle);
-  rig.tick();
+  // The arm's own read latched it, without waiting for the next tick.
+  EXPECT_EQ(rig.core().state(), State::fault);
   EXPECT_EQ(rig.core().fault_code(), FaultCode::estop_input);
 }
 
@@ -326,7 +333,7 @@ TEST(FirmwareFrames, StatusFlags) {
   ASSERT_TRUE(st);
   EXPECT_EQ(st->state, 3);
   EXPECT_EQ(st->fault_code, static_cast<std::uint8_t>(FaultCode::estop_input));
-  EXPECT_EQ(st->flags, 1 | 2 | 4 | 8);
+  EXPECT_EQ(st->flags, 1 | 2 | 4 | 8 | 128);
 }
 
 TEST(FirmwareJog, MovesOneChannelAtTheJogSpeed) {

@@ -67,6 +67,7 @@ TEST(Persistence, AStoredConfigurationIsActiveAtStartAndTheRigArmsWithoutAnUploa
   EXPECT_EQ(static_cast<std::uint32_t>(rig.get(ConfigKey::limits_crc32).value),
             limits_crc32(standard_config()));
   // Still needs a heartbeat and a live load cell to arm.
+  rig.settle_estop();
   std::size_t m = rig.mark();
   rig.arm();
   EXPECT_EQ(rig.last_reject(m), Reject::not_ready);

@@ -379,6 +379,7 @@ const char* fault_name(FaultCode f) {
     case FaultCode::stale_loadcell: return "stale_loadcell";
     case FaultCode::protocol_version: return "protocol_version";
     case FaultCode::internal: return "internal";
+    case FaultCode::clock_mismatch: return "clock_mismatch";
   }
   return "?";
 }

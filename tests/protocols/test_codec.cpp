@@ -154,6 +154,29 @@ TEST(Golden, EveryMessage) {
                   {0x03, 0x00, 0xDC, 0x05, 0x00, 0x00, 0x0C}, covered);
   }
   {
+    SCOPED_TRACE("diagnostics_get");
+    expect_golden(msg::diagnostics_get{.token = 0x5A}, 0x230, {0x5A}, covered);
+  }
+  {
+    SCOPED_TRACE("diagnostics_timing");
+    expect_golden(msg::diagnostics_timing{.token = 0x11, .step_cycles_max = 0x0A0B0C,
+                                          .uptime_ms = 0x01020304},
+                  0x231, {0x11, 0x0C, 0x0B, 0x0A, 0x04, 0x03, 0x02, 0x01}, covered);
+  }
+  {
+    SCOPED_TRACE("diagnostics_clock");
+    // 168 MHz = 0x0A037A00
+    expect_golden(msg::diagnostics_clock{.token = 0x22, .clock_source = 3, .clock_check = 2,
+                                         .clock_hz = 168000000},
+                  0x232, {0x22, 0x03, 0x02, 0x00, 0x7A, 0x03, 0x0A}, covered);
+  }
+  {
+    SCOPED_TRACE("diagnostics_links");
+    expect_golden(msg::diagnostics_links{.token = 0x33, .rx_lost = 0xABCDEF,
+                                         .serial_overruns = 0x1234, .can_overruns = 0xFFFF},
+                  0x233, {0x33, 0xEF, 0xCD, 0xAB, 0x34, 0x12, 0xFF, 0xFF}, covered);
+  }
+  {
     SCOPED_TRACE("table_begin");
     expect_golden(msg::table_begin{.samples = 200, .channels = 3, .tick_us = 1000, .table_id = 0x42},
                   0x300, {0xC8, 0x00, 0x03, 0xE8, 0x03, 0x42, 0x00, 0x00}, covered);

@@ -196,6 +196,10 @@ TEST(Dbc, GeneratedTextHasHandWrittenLines) {
   EXPECT_TRUE(has_line(t, "CM_ BO_ 336 \"Move one channel to a position at a speed (calibration), "
                           "armed only\";"));
   EXPECT_TRUE(has_line(t, "CM_ SG_ 1040 t_us \"rig clock when it was taken (wraps)\";"));
+  EXPECT_TRUE(has_line(t, "BO_ 560 diagnostics_get: 1 Host"));
+  EXPECT_TRUE(has_line(t, " SG_ step_cycles_max : 8|24@1+ (1,0) [0|16777215] \"\" Host"));
+  EXPECT_TRUE(has_line(t, " SG_ clock_hz : 24|32@1+ (1,0) [0|4294967295] \"Hz\" Host"));
+  EXPECT_TRUE(has_line(t, " SG_ can_overruns : 48|16@1+ (1,0) [0|65535] \"\" Host"));
   EXPECT_EQ(t.back(), '\n');
 }
 

@@ -397,8 +397,9 @@ TEST(SimRigFlash, ARestartedRigKeepsItsCommittedConfiguration) {
   for (std::size_t ch = 0; ch < 3; ++ch) {
     EXPECT_EQ(h.rig().core().active_config().channel[ch], c.channel[ch]);
   }
-  // It arms on heartbeats and a live load cell, with nothing uploaded.
-  h.tick(20);
+  // It arms on heartbeats and a live load cell, with nothing uploaded (and the e-stop settled:
+  // 20 ms of quiet reads after the first step).
+  h.tick(21);
   h.arm();
   h.tick();
   EXPECT_EQ(h.rig().core().state(), State::armed);

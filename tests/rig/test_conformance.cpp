@@ -61,6 +61,12 @@ class Target {
   // The host's link to the freshly started rig (once).
   virtual std::unique_ptr<drivers::Link> take_link() = 0;
   virtual std::uint32_t rig_id() const = 0;
+  // Opens (true) or closes the rig's normally-closed e-stop circuit, as a cut wire or an
+  // unplugged connector would; false when this target cannot (the case is then skipped).
+  virtual bool set_estop_circuit_open(bool open) {
+    (void)open;
+    return false;
+  }
 };
 
 class SimTarget final : public Target {
@@ -81,6 +87,10 @@ class SimTarget final : public Target {
     return drivers::open_link(endpoint_->host_spec());
   }
   std::uint32_t rig_id() const override { return kSimRigId; }
+  bool set_estop_circuit_open(bool open) override {
+    sim_->open_estop_circuit(open);
+    return true;
+  }
 
  private:
   std::unique_ptr<PtyEndpoint> endpoint_;
@@ -184,6 +194,8 @@ Table plateau_table() {
   return t;
 }
 
+constexpr std::uint8_t kFlagEstop = 8, kFlagEstopHeld = 128;  // status.flags bits 3 and 7
+
 std::uint8_t code(EventCode c) {
   return static_cast<std::uint8_t>(c);
 }
@@ -226,13 +238,18 @@ class Conformance : public ::testing::TestWithParam<TargetKind> {
     }
     return *host_;
   }
-  // Configured with the standard configuration, a first sample streamed.
+  // Configured with the standard configuration, a first sample streamed, and the e-stop
+  // settled: a status without flag bit 7 (the firmware holds the rig for its debounce time after
+  // start-up, as after any release).
   Host& configured() {
     Host& h = host();
     h.configure(standard_config());
     const std::size_t from = h.mark();
     h.expect<msg::servo>(
         from, [](const msg::servo&) { return true; }, "servo frame");
+    h.expect<msg::status>(
+        from, [](const msg::status& s) { return (s.flags & kFlagEstopHeld) == 0; },
+        "status with the e-stop settled");
     return h;
   }
   Host& armed() {
@@ -919,6 +936,56 @@ TEST_P(Conformance, FaultsLatchAndClearOnlyOnceTheCauseIsGone) {
   const auto s = h.fresh_status();
   EXPECT_EQ(s.state, static_cast<std::uint8_t>(State::idle));
   EXPECT_EQ(s.fault_code, 0);
+}
+
+// The e-stop is a normally-closed circuit: a cut wire or a pulled connector is a stop, exactly
+// as a press is. Armed and jogged away from rest, the circuit opens: the fault latches (from
+// armed), every pulse is cut in the next sample, status shows the input and the hold; clears
+// and arms are refused while it stays open. Closed again, the clear is taken once a status
+// shows the hold over (the firmware's 20 ms debounce), and the rig arms.
+TEST_P(Conformance, AnOpenEStopCircuitIsAStop) {
+  Host& h = armed();
+  if (!target_->set_estop_circuit_open(false)) {
+    GTEST_SKIP() << "this target cannot open its e-stop circuit";
+  }
+  std::size_t from = h.mark();
+  h.send(msg::jog{0, 1600, 4000});
+  h.expect<msg::event>(
+      from, [](const msg::event& e) { return e.code == code(EventCode::jog_done) && e.arg == 0; },
+      "jog_done of channel 0");
+  from = h.mark();
+  ASSERT_TRUE(target_->set_estop_circuit_open(true));
+  std::size_t at = 0;
+  const auto f = h.expect<msg::fault>(
+      from, [](const msg::fault&) { return true; }, "e-stop fault", kWait, &at);
+  EXPECT_EQ(f.code, static_cast<std::uint8_t>(FaultCode::estop_input));
+  EXPECT_EQ(f.state, static_cast<std::uint8_t>(State::armed));
+  const auto cut = h.expect<msg::servo>(
+      at, [](const msg::servo&) { return true; }, "servo frame");
+  EXPECT_EQ(cut.pulse0_us, 0);
+  EXPECT_EQ(cut.pulse1_us, 0);
+  EXPECT_EQ(cut.pulse2_us, 0);
+  const auto held = h.status(at);
+  EXPECT_EQ(held.fault_code, static_cast<std::uint8_t>(FaultCode::estop_input));
+  EXPECT_EQ(held.flags & (kFlagEstop | kFlagEstopHeld), kFlagEstop | kFlagEstopHeld);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(h.control_and_wait(3, State::idle), Reject::faulted) << "clear while open";
+    EXPECT_EQ(h.control_and_wait(1, State::armed), Reject::faulted) << "arm while open";
+  }
+  from = h.mark();
+  for (const auto& s : h.all<msg::servo>(at)) {
+    EXPECT_EQ(s.pulse0_us + s.pulse1_us + s.pulse2_us, 0) << "a pulse while open";
+  }
+  // Closed: the hold ends after the debounce time; then clear and arm are taken.
+  ASSERT_TRUE(target_->set_estop_circuit_open(false));
+  h.expect<msg::status>(
+      from, [](const msg::status& s) { return (s.flags & (kFlagEstop | kFlagEstopHeld)) == 0; },
+      "status with the e-stop released");
+  EXPECT_EQ(h.control_and_wait(3, State::idle), Reject::ok);
+  h.arm();
+  const auto armed_again = h.fresh_status();
+  EXPECT_EQ(armed_again.state, static_cast<std::uint8_t>(State::armed));
+  EXPECT_EQ(armed_again.fault_code, 0);
 }
 
 // COBS-encodes a payload and appends the delimiter (for packets framing would refuse to make).

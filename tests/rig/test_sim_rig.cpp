@@ -30,10 +30,12 @@ SimRigConfig quiet_rig() {
   return c;
 }
 
-// Configured, heartbeat running, a few ticks for the stream to start.
+// Configured, heartbeat running, a few ticks for the stream to start and the e-stop to settle
+// (the firmware holds the rig for 20 ms of quiet reads after start-up).
 void ready(LockstepHost& h) {
   ASSERT_EQ(h.configure(LockstepHost::config_for(h.rig().config())), proto::Reject::ok);
   h.tick(20);
+  while (h.rig().core().estop_held()) h.tick();
 }
 
 double mean_force_z_mN(const LockstepHost& h, std::size_t from) {
@@ -180,7 +182,7 @@ TEST(SimRig, StopContactBeyondTheForceLimitTripsTheFirmware) {
   fw::Config f = LockstepHost::config_for(c);
   f.force_limit_mN[2] = 2000;  // the weight (490 mN) plus 1.5 N of contact trips it
   ASSERT_EQ(h.configure(f), proto::Reject::ok);
-  h.tick(20);
+  h.tick(21);  // the stream started, the e-stop settled
   h.arm();
   h.tick(5);
   h.jog(0, 1700, 1000);
@@ -311,8 +313,11 @@ TEST(SimRig, ARigBehindRealTimeStillTakesItsFramesEveryTick) {
   h.arm();
   const std::uint64_t in_before = h.rig().stats().frames_in;
   int sent = 0;
+  const std::uint64_t last_tick = h.rig().stats().ticks + 1000;
+  bool sent_at_last_tick = false;
   h.rig().run(1e6, 1.0, [&](const SimRig& r) {
     if (r.stats().ticks % 20 == 0) {  // straight onto the wire: no pump() as send() does
+      sent_at_last_tick = r.stats().ticks == last_tick;
       msg::heartbeat hb;
       hb.protocol_version = proto::kProtocolVersion;
       hb.counter = static_cast<std::uint8_t>(sent);
@@ -322,8 +327,10 @@ TEST(SimRig, ARigBehindRealTimeStillTakesItsFramesEveryTick) {
     }
   });
   EXPECT_GT(h.rig().stats().late_ticks, 900u);
-  // Every one but the heartbeat sent after the last tick, which is still on the wire.
-  EXPECT_EQ(h.rig().stats().frames_in - in_before, static_cast<std::uint64_t>(sent - 1));
+  // Every one but a heartbeat sent after the last tick, which is still on the wire.
+  ASSERT_EQ(h.rig().stats().ticks, last_tick);
+  EXPECT_EQ(h.rig().stats().frames_in - in_before,
+            static_cast<std::uint64_t>(sent - (sent_at_last_tick ? 1 : 0)));
   EXPECT_EQ(h.rig().core().state(), State::armed);  // 1 s of rig time, no watchdog fault
 }
 
@@ -340,6 +347,48 @@ TEST(SimRig, EStopInputCutsThePulsesAtOnce) {
   h.tick(1);
   EXPECT_EQ(h.rig().core().fault_code(), FaultCode::estop_input);
   for (int ch = 0; ch < 3; ++ch) EXPECT_EQ(h.rig().commanded_pulse_us(ch), fw::kNoPulse);
+}
+
+// The e-stop loop is normally closed: a cut wire stops the rig exactly as a press does, and it
+// holds the rig until the loop has been closed for the firmware's debounce time.
+TEST(SimRig, AnOpenEStopCircuitStopsTheRigAndHoldsItUntilClosed) {
+  SimRigConfig c = quiet_rig();
+  c.faults.estop_open_at_s = 0.25;
+  LockstepHost h(c);
+  ready(h);
+  h.arm();
+  h.tick(5);
+  h.jog(0, 1650, 2000);
+  h.tick(250 - static_cast<int>(h.rig().stats().ticks) - 1);
+  ASSERT_EQ(h.rig().core().state(), State::armed);
+  EXPECT_FALSE(h.rig().estop_demanded());
+  h.tick(1);
+  EXPECT_TRUE(h.rig().estop_demanded());
+  EXPECT_EQ(h.rig().core().fault_code(), FaultCode::estop_input);
+  for (int ch = 0; ch < 3; ++ch) EXPECT_EQ(h.rig().commanded_pulse_us(ch), fw::kNoPulse);
+  // Open for half a second: every clear refused, nothing driven.
+  for (int i = 0; i < 5; ++i) {
+    h.tick(100);
+    h.control(3);
+    h.tick(1);
+    EXPECT_EQ(h.rig().core().state(), State::fault);
+    for (int ch = 0; ch < 3; ++ch) EXPECT_EQ(h.rig().commanded_pulse_us(ch), fw::kNoPulse);
+  }
+  const auto st = h.all<msg::status>();
+  ASSERT_FALSE(st.empty());
+  EXPECT_EQ(st.back().flags & (8 | 128), 8 | 128);
+  // The wire repaired: the clear is taken once the loop has read closed for 20 ms of ticks.
+  h.rig().open_estop_circuit(false);
+  h.tick(1 + static_cast<int>(fw::kEstopDebounceUs / 1000) - 1);  // one tick short
+  h.control(3);
+  EXPECT_EQ(h.rig().core().state(), State::fault);
+  h.tick(1);
+  h.control(3);
+  EXPECT_EQ(h.rig().core().state(), State::idle);
+  // And the button, on its own, is the same demand.
+  h.rig().press_estop(true);
+  h.tick(1);
+  EXPECT_EQ(h.rig().core().fault_code(), FaultCode::estop_input);
 }
 
 TEST(SimRigSettings, EveryKeyRoundTripsAndBadOnesAreNamed) {
