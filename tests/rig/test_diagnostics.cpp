@@ -1,15 +1,17 @@
-// Session::diagnostics: against the simulated rig (whose board reports no figures of its own)
-// and against a scripted rig on the loopback that answers late, with a stale token first, or
-// refuses the request as a firmware without it would.
+// Session::diagnostics: against the simulated rig in lockstep (whose board reports no figures of
+// its own) and against a scripted rig on the loopback, stepped by the session's own waits, that
+// answers with a stale token first, leaves a reply out, or refuses the request as a firmware
+// without it would.
 #include <gtest/gtest.h>
 
-#include <atomic>
-#include <thread>
+#include <chrono>
+#include <functional>
 
 #include "drivers/link.hpp"
+#include "rig/clock.hpp"
 #include "rig/rig_status.hpp"
 #include "rig/session.hpp"
-#include "tests/rig/live_rig.hpp"
+#include "tests/rig/lockstep_rig.hpp"
 
 namespace orni::rig {
 namespace {
@@ -18,9 +20,9 @@ using namespace std::chrono_literals;
 namespace msg = proto::msg;
 
 TEST(Diagnostics, TheSimulatedRigReportsNoBoardFiguresAndItsOwnCounts) {
-  SimRigConfig c = default_sim_rig("direct-sine");
-  test::LiveRig r(c);
-  r.session().connect();  // waits for a status: at least 100 ms of rig time
+  test::LockstepRig r(default_sim_rig("direct-sine"));
+  r.session().connect();  // waits for a status: 100 ms of rig time
+  const std::uint64_t before_ms = r.sim().time_us() / 1000;
   const RigDiagnostics d = r.session().diagnostics();
   EXPECT_EQ(d.step_cycles_max, 0u);  // a host-measured step would not be deterministic
   EXPECT_EQ(d.clock_source, fw::ClockSource::unknown);
@@ -29,38 +31,55 @@ TEST(Diagnostics, TheSimulatedRigReportsNoBoardFiguresAndItsOwnCounts) {
   EXPECT_EQ(d.serial_overruns, 0u);
   EXPECT_EQ(d.can_overruns, 0u);
   EXPECT_EQ(d.rx_lost, 0u);
-  EXPECT_GE(d.uptime_ms, 100u);
+  // The rig's uptime is its step time: the first step counts none.
+  EXPECT_GE(d.uptime_ms, before_ms - 1);
+  EXPECT_LE(d.uptime_ms, r.sim().time_us() / 1000);
 }
 
-// A rig played by the test: answers every diagnostics_get it sees with `answer`.
+// A rig played by the test: each sleep of the session's stepped clock hands every frame the
+// rig received to `answer` (one thread, no wall clock).
 class ScriptedRig {
  public:
-  explicit ScriptedRig(std::function<void(drivers::Link&, const msg::diagnostics_get&)> answer)
-      : answer_(std::move(answer)) {
+  using Answer = std::function<void(drivers::Link&, const msg::diagnostics_get&)>;
+  explicit ScriptedRig(Answer answer) : clock_(this), answer_(std::move(answer)) {
     auto [h, r] = drivers::make_loopback_pair();
     rig_ = std::move(r);
-    session_ = std::make_unique<Session>(std::move(h));
-    thread_ = std::thread([this] {
-      while (!stop_.load()) {
-        auto f = rig_->receive(5ms);
-        msg::diagnostics_get g{};
-        if (f && proto::decode(*f, g) == proto::Reject::ok) answer_(*rig_, g);
-      }
-    });
-  }
-  ~ScriptedRig() {
-    session_.reset();
-    stop_.store(true);
-    thread_.join();
+    SessionOptions o;
+    o.clock = &clock_;
+    session_ = std::make_unique<Session>(std::move(h), o);
   }
   Session& session() { return *session_; }
+  int requests() const { return requests_; }
 
  private:
-  std::function<void(drivers::Link&, const msg::diagnostics_get&)> answer_;
+  class StepClock final : public Clock {
+   public:
+    explicit StepClock(ScriptedRig* rig) : rig_(rig) {}
+    time_point now() const override { return t_; }
+    void sleep_until(time_point t) override {
+      if (t > t_) t_ = t;
+      rig_->serve();
+    }
+    bool stepped() const override { return true; }
+
+   private:
+    ScriptedRig* rig_;
+    time_point t_{};
+  };
+  void serve() {
+    while (auto f = rig_->receive(0us)) {
+      msg::diagnostics_get g{};
+      if (proto::decode(*f, g) == proto::Reject::ok) {
+        ++requests_;
+        answer_(*rig_, g);
+      }
+    }
+  }
+  StepClock clock_;
+  Answer answer_;
   std::unique_ptr<drivers::LoopbackLink> rig_;
   std::unique_ptr<Session> session_;
-  std::atomic<bool> stop_{false};
-  std::thread thread_;
+  int requests_ = 0;
 };
 
 void reply(drivers::Link& l, std::uint8_t token, std::uint32_t base) {
@@ -83,8 +102,10 @@ TEST(Diagnostics, RepliesOfAnotherTokenAreNotMixedIn) {
   EXPECT_EQ(d.rx_lost, 2004u);
   EXPECT_EQ(d.serial_overruns, 5u);
   EXPECT_EQ(d.can_overruns, 6u);
+  EXPECT_EQ(rig.requests(), 1);
   // A second call asks again, with a new token.
   EXPECT_EQ(rig.session().diagnostics().step_cycles_max, 2001u);
+  EXPECT_EQ(rig.requests(), 2);
 }
 
 TEST(Diagnostics, AFirmwareWithoutItRefusesWithUnknownId) {
@@ -101,6 +122,7 @@ TEST(Diagnostics, AFirmwareWithoutItRefusesWithUnknownId) {
   } catch (const SessionError& e) {
     EXPECT_STREQ(e.what(), "rig refused diagnostics: unknown-id");
   }
+  EXPECT_EQ(rig.requests(), 1);  // a refusal is not retried
 }
 
 TEST(Diagnostics, AnIncompleteAnswerIsNoAnswer) {
@@ -114,6 +136,7 @@ TEST(Diagnostics, AnIncompleteAnswerIsNoAnswer) {
   } catch (const SessionError& e) {
     EXPECT_STREQ(e.what(), "no answer from the rig to diagnostics");
   }
+  EXPECT_EQ(rig.requests(), 3);  // SessionOptions::attempts
 }
 
 TEST(RigStatusLines, EveryFigureInItsLine) {
