@@ -1,4 +1,18 @@
 # Test suites mirror the source tree: one executable per layer.
+#
+# Time. The rig's host code reads time only through rig::Clock: its tests (session, trial,
+# calibration, evaluator, simulated rig) run the simulated rig in lockstep with the host on one
+# thread, and the firmware's are stepped with literal microseconds, so load cannot change them.
+# What must stay real-time, and is serialised under RESOURCE_LOCK realtime (LABELS realtime) so
+# that a busy core cannot starve one of them of its deadlines:
+#   - pty and socket links: test_drivers (serial, SLCAN, TCP, Unix, loopback timeouts), the
+#     pty endpoint and link bridge cases of test_rig;
+#   - the conformance suite (test_conformance): the simulated rig on a pty at 1x, and the MCU
+#     image booted in QEMU;
+#   - process tests: test_cli (orni rig-sim on a pty), test_cli_evolve (SIGKILL and Ctrl-C
+#     mid-run), test_cli_mpi and cluster_mpi* (mpirun, worker time-outs);
+#   - the e2e scripts (python_can_slcan_interop, rig_evolve_end_to_end) and the VM runs
+#     (socketcan_in_vm, rig_socketcan_in_vm, vcan_vm_harness: guests under TCG).
 include(GoogleTest)
 add_subdirectory(protocols)
 add_subdirectory(firmware)
@@ -14,7 +28,8 @@ add_subdirectory(apps)
 # scripts/vcan_vm.sh's choice of accelerator (override, probe, cache, hung guests); boots tiny
 # guests under TCG, so it needs the cached VM kernel as the VM tests do.
 add_test(NAME vcan_vm_harness COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_vcan_vm.sh)
-set_tests_properties(vcan_vm_harness PROPERTIES TIMEOUT 180 LABELS vm)
+set_tests_properties(vcan_vm_harness PROPERTIES TIMEOUT 180 LABELS "vm;realtime"
+  RESOURCE_LOCK realtime)
 
 # The compile-time board rules (firmware/mcu/boards/board_table.hpp) refuse deliberately broken
 # boards, each with the message of the rule it breaks (host compiler; the rules are constexpr).

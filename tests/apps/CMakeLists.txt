@@ -17,7 +17,9 @@ target_link_libraries(test_cli_evolve PRIVATE nlohmann_json::nlohmann_json orni_
 target_compile_definitions(test_cli_evolve PRIVATE ORNI_BINARY="$<TARGET_FILE:orni>")
 target_include_directories(test_cli_evolve PRIVATE ${PROJECT_SOURCE_DIR})
 add_dependencies(test_cli_evolve orni)
-gtest_discover_tests(test_cli_evolve PROPERTIES TIMEOUT 300)
+# Real time: SIGKILL and Ctrl-C at moments of the wall clock (see tests/CMakeLists.txt).
+gtest_discover_tests(test_cli_evolve PROPERTIES TIMEOUT 300 RESOURCE_LOCK realtime
+  LABELS realtime)
 
 add_executable(test_figures test_figures.cpp)
 target_link_libraries(test_figures PRIVATE orni_app_support orni_warnings GTest::gtest_main)
@@ -32,5 +34,6 @@ if(ORNI_MPI)
     ORNI_MPIEXEC="${MPIEXEC_EXECUTABLE}")
   target_include_directories(test_cli_mpi PRIVATE ${PROJECT_SOURCE_DIR})
   add_dependencies(test_cli_mpi orni)
-  gtest_discover_tests(test_cli_mpi PROPERTIES LABELS mpi TIMEOUT 300)
+  gtest_discover_tests(test_cli_mpi PROPERTIES LABELS "mpi;realtime" TIMEOUT 300
+    RESOURCE_LOCK realtime)
 endif()

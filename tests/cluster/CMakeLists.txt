@@ -11,6 +11,8 @@ target_link_libraries(test_cluster_mpi PRIVATE orni_cluster orni_warnings GTest:
 add_test(NAME cluster_mpi COMMAND ${ORNI_MPIRUN} $<TARGET_FILE:test_cluster_mpi>)
 # Worker 2 leaves with _exit(1) at its second batch; mpirun must let rank 0 see it.
 add_test(NAME cluster_mpi_worker_exit COMMAND ${ORNI_MPIRUN} $<TARGET_FILE:test_cluster_mpi>)
-set_tests_properties(cluster_mpi PROPERTIES LABELS mpi TIMEOUT 300)
-set_tests_properties(cluster_mpi_worker_exit PROPERTIES LABELS mpi TIMEOUT 300
-  ENVIRONMENT "ORNI_TEST_MPI_WORKER_EXIT=2:1;OMPI_MCA_orte_abort_on_non_zero_status=0")
+# Real time (worker time-outs, evaluators that sleep): see tests/CMakeLists.txt.
+set_tests_properties(cluster_mpi PROPERTIES LABELS "mpi;realtime" TIMEOUT 300
+  RESOURCE_LOCK realtime)
+set_tests_properties(cluster_mpi_worker_exit PROPERTIES LABELS "mpi;realtime" TIMEOUT 300
+  RESOURCE_LOCK realtime ENVIRONMENT "ORNI_TEST_MPI_WORKER_EXIT=2:1;OMPI_MCA_orte_abort_on_non_zero_status=0")

@@ -7,7 +7,12 @@ add_executable(test_rig test_sim_rig.cpp test_session.cpp test_pty_endpoint.cpp
 target_link_libraries(test_rig PRIVATE orni_rig orni_warnings GTest::gtest_main)
 target_compile_definitions(test_rig PRIVATE
   ORNI_PYTHON_CAN_PEER="${CMAKE_CURRENT_SOURCE_DIR}/python_can_peer.py")
-gtest_discover_tests(test_rig)
+# Lockstep, except the pty endpoint and the link bridge (real ptys, real threads): real time,
+# see tests/CMakeLists.txt.
+set(ORNI_RIG_REALTIME "PtyEndpoint*:Framings/PtyEndpointBoth*:LinkBridge*")
+gtest_discover_tests(test_rig TEST_FILTER "-${ORNI_RIG_REALTIME}")
+gtest_discover_tests(test_rig TEST_FILTER "${ORNI_RIG_REALTIME}"
+  PROPERTIES RESOURCE_LOCK realtime LABELS realtime)
 
 # Protocol conformance, one suite for two targets: the simulated rig on a pty and the real MCU
 # image booted in QEMU (rig::QemuBoard). The image is the orni_mcu_image target's when the ARM
@@ -18,7 +23,8 @@ target_link_libraries(test_conformance PRIVATE orni_rig orni_warnings GTest::gte
 if(TARGET orni_mcu_image)
   add_dependencies(test_conformance orni_mcu_image)
 endif()
-gtest_discover_tests(test_conformance PROPERTIES TIMEOUT 120)
+gtest_discover_tests(test_conformance PROPERTIES TIMEOUT 120 RESOURCE_LOCK realtime
+  LABELS realtime)
 
 # python-can's slcan client against `orni rig-sim --link slcan-pty`, every frame through canmatrix
 # and rig.dbc; then the session's candump log through python-can's reader (Debian's python3).
@@ -26,17 +32,20 @@ add_test(NAME python_can_slcan_interop
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_can_interop.py
           --orni $<TARGET_FILE:orni> --dbc ${PROJECT_SOURCE_DIR}/protocols/rig.dbc
           --workdir ${CMAKE_CURRENT_BINARY_DIR}/python_can_interop)
-set_tests_properties(python_can_slcan_interop PROPERTIES TIMEOUT 120)
+set_tests_properties(python_can_slcan_interop PROPERTIES TIMEOUT 120 RESOURCE_LOCK realtime
+  LABELS realtime)
 
 # The simulated rig and a session over SocketCAN, in the vcan VM (see tests/drivers).
 add_test(NAME rig_socketcan_in_vm
   COMMAND ${PROJECT_SOURCE_DIR}/scripts/vcan_vm.sh run -- $<TARGET_FILE:test_rig>
           --gtest_filter=SocketCanRig.*)
-set_tests_properties(rig_socketcan_in_vm PROPERTIES TIMEOUT 300 LABELS vm)
+set_tests_properties(rig_socketcan_in_vm PROPERTIES TIMEOUT 300 LABELS "vm;realtime"
+  RESOURCE_LOCK realtime)
 
 # orni evolve --backend rig against orni rig-sim over a pty, both as processes: a run completes,
 # the rig killed and restarted mid-trial, a stuck load cell and an over-force trip.
 add_test(NAME rig_evolve_end_to_end
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/rig_evolve_e2e.py
           --orni $<TARGET_FILE:orni> --workdir ${CMAKE_CURRENT_BINARY_DIR}/rig_evolve_e2e)
-set_tests_properties(rig_evolve_end_to_end PROPERTIES TIMEOUT 600)
+set_tests_properties(rig_evolve_end_to_end PROPERTIES TIMEOUT 600 RESOURCE_LOCK realtime
+  LABELS realtime)
