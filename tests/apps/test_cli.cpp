@@ -412,8 +412,11 @@ TEST_F(Cli, CalibrateServosOnARigSimWritesALimitsFileThatTheRigKeeps) {
                        "other.toml: is for rig 8, but this is rig 9");
   }
   // Restarted on the same flash file, the rig starts with the calibrated limits.
+  // It says so at start-up, flushed with its "connect with" line (just after its pty is up).
   RigSimProcess again(dir_, "--stops-seed 3 --rig rig.id=9 --flash " + flash);
-  usleep(200000);
+  for (int i = 0; i < 1000 && slurp(path("rigsim.out")).find("rig-sim: connect with") == std::string::npos; ++i) {
+    usleep(10000);
+  }
   EXPECT_NE(slurp(path("rigsim.out")).find("stored configuration loaded"), std::string::npos)
       << slurp(path("rigsim.out"));
 }
@@ -445,15 +448,12 @@ TEST_F(Cli, RigStatusShowsTheStateTheEStopAndTheDiagnostics) {
 
 TEST_F(Cli, AFailedCalibrationLeavesTheOutputFileAsItWas) {
   write("l.toml", "precious\n");
-  RigSimProcess sim(dir_, "--stops-seed 2 --rig faults.stuck_loadcell_at_s=4");
+  // Stuck from the rig's start: whenever the host comes, its first 200 ms of samples at rest
+  // are one reading (tared to zero), so that is what aborts, before any servo nears a stop.
+  RigSimProcess sim(dir_, "--stops-seed 2 --rig faults.stuck_loadcell_at_s=0");
   const Result r = run("calibrate servos --link " + sim.link() + " --out " + path("l.toml") + kSim);
   EXPECT_EQ(r.status, 1) << r.out;
-  // A reading stuck while a servo presses on a stop can be above the force ceiling, which then
-  // aborts first (as in test_calibrate): either way the calibration stops and writes nothing.
-  EXPECT_TRUE(r.err.find("orni: calibration aborted: the load cell is stuck") != std::string::npos ||
-              (r.err.find("orni: calibration aborted: ") != std::string::npos &&
-               r.err.find("above the ceiling") != std::string::npos))
-      << r.err;
+  EXPECT_EQ(r.err, "orni: calibration aborted: the load cell is stuck: the same reading (0, 0, 0 mN) for 200 ms\n");
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   EXPECT_EQ(slurp(path("l.toml")), "precious\n");
   for (const auto& e : fs::directory_iterator(dir_)) {
