@@ -133,8 +133,11 @@ TEST_F(EvolveCli, KilledRunsResumeToTheUninterruptedResult) {
   const fs::path db = dir_ / "k" / "run.db";
 
   // SIGKILL at growing delays until a run gets through; resume each time.
+  // The first kill once the journal exists (however long a loaded machine takes to start).
   pid_t pid = start(small(dir_ / "k"), "k0");
-  std::this_thread::sleep_for(std::chrono::milliseconds(150));
+  for (int i = 0; i < 3000 && !fs::exists(db); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   kill(pid, SIGKILL);
   wait_for(pid);
   int rc = -1;
@@ -159,7 +162,10 @@ TEST_F(EvolveCli, CtrlCStopsAfterTheBatchAndLeavesAResumableJournal) {
   auto args = small(dir_ / "c");
   args[6] = "300";  // --generations 300: a couple of seconds, long enough to interrupt
   const pid_t pid = start(args, "c");
-  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  for (int i = 0; i < 3000 && !fs::exists(dir_ / "c" / "run.db"); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));  // some generations in
   kill(pid, SIGINT);
   EXPECT_EQ(wait_for(pid), 130);
   EXPECT_NE(err("c").find("--resume"), std::string::npos) << err("c");
