@@ -10,6 +10,7 @@
 //
 //   build/bench/cost_growth [--out DIR] [--reps N]
 //   build/bench/cost_growth --plot-projection DIR/projection.csv --out DIR  (bench/mpi_scaling.py)
+//   build/bench/cost_growth --plot-sensitivity DIR/sensitivity.csv --out DIR  (bench/reproduce.py)
 //
 // Evaluation times are the thread's CPU time, the best of N repetitions (the machine is shared;
 // the best is the least disturbed). Generation times are wall time (the journal's fsync is
@@ -24,6 +25,8 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -389,22 +392,89 @@ void plot_projection(const fs::path& csv_path, const fs::path& out) {
   app::write_figure(fig, (out / "mpi_projection").string());
 }
 
+// ---- the sensitivity figure of bench/reproduce.py ---------------------------------------
+
+// sensitivity.csv (preset,setting,factor,seed,max_lift_N): one figure per preset,
+// sensitivity_<preset>, the best flier's max lift against log2 of the factor on one open value
+// (the others at their defaults): each seed's flier a point, the median over seeds a line, one
+// colour per setting.
+void plot_sensitivity(const fs::path& csv_path, const fs::path& out) {
+  std::ifstream in(csv_path);
+  if (!in) throw std::runtime_error(csv_path.string() + " cannot be opened");
+  std::string line;
+  if (!std::getline(in, line) || line != "preset,setting,factor,seed,max_lift_N") {
+    throw std::runtime_error(csv_path.string() +
+                             ": the header is not preset,setting,factor,seed,max_lift_N");
+  }
+  // preset -> setting (in order of appearance) -> factor -> values
+  std::map<std::string, std::vector<std::pair<std::string, std::map<double, std::vector<double>>>>>
+      data;
+  for (int row = 2; std::getline(in, line); ++row) {
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string cell; std::getline(ss, cell, ',');) f.push_back(cell);
+    const double factor = f.size() == 5 ? std::strtod(f[2].c_str(), nullptr) : 0;
+    if (f.size() != 5 || !(factor > 0)) {
+      throw std::runtime_error(csv_path.string() + ": line " + std::to_string(row) +
+                               " is not preset,setting,factor > 0,seed,max_lift_N");
+    }
+    auto& settings = data[f[0]];
+    auto it = std::find_if(settings.begin(), settings.end(),
+                           [&](const auto& e) { return e.first == f[1]; });
+    if (it == settings.end()) it = settings.insert(settings.end(), {f[1], {}});
+    it->second[factor].push_back(std::strtod(f[4].c_str(), nullptr));
+  }
+  if (data.empty()) throw std::runtime_error(csv_path.string() + " has no rows");
+  for (const auto& [preset, settings] : data) {
+    app::Figure fig;
+    fig.title = preset + ": its evolved fliers re-flown with one open value changed";
+    fig.x_label = "log2 of the factor on the value (-1: half, 0: as chosen, 1: double)";
+    fig.y_label = "max lift (N)";
+    int colour = 0;
+    for (const auto& [setting, by_factor] : settings) {
+      app::Series median, seeds;
+      median.label = setting;
+      median.colour = seeds.colour = app::palette_colour(colour++);
+      seeds.style = app::Series::Style::points;
+      for (const auto& [factor, values] : by_factor) {
+        std::vector<double> finite;
+        for (double v : values) {
+          seeds.x.push_back(std::log2(factor));
+          seeds.y.push_back(v);
+          if (std::isfinite(v)) finite.push_back(v);
+        }
+        std::sort(finite.begin(), finite.end());
+        const std::size_t n = finite.size();
+        median.x.push_back(std::log2(factor));
+        median.y.push_back(n == 0 ? std::nan("")
+                                  : n % 2 ? finite[n / 2] : (finite[n / 2 - 1] + finite[n / 2]) / 2);
+      }
+      fig.series.push_back(std::move(seeds));
+      fig.series.push_back(std::move(median));
+    }
+    app::write_figure(fig, (out / ("sensitivity_" + preset)).string());
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   fs::path out = ".";
   int reps = 3;
-  fs::path projection;
+  fs::path projection, sensitivity;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--out" && i + 1 < argc) {
       out = argv[++i];
     } else if (a == "--plot-projection" && i + 1 < argc) {
       projection = argv[++i];
+    } else if (a == "--plot-sensitivity" && i + 1 < argc) {
+      sensitivity = argv[++i];
     } else if (a == "--reps" && i + 1 < argc) {
       reps = std::max(1, std::atoi(argv[++i]));
     } else {
-      std::fprintf(stderr, "usage: cost_growth [--out DIR] [--reps N] [--plot-projection CSV]\n");
+      std::fprintf(stderr, "usage: cost_growth [--out DIR] [--reps N] [--plot-projection CSV] "
+                   "[--plot-sensitivity CSV]\n");
       return 2;
     }
   }
@@ -413,6 +483,11 @@ int main(int argc, char** argv) {
     if (!projection.empty()) {
       plot_projection(projection, out);
       std::printf("%s\n", (out / "mpi_projection.png").string().c_str());
+      return 0;
+    }
+    if (!sensitivity.empty()) {
+      plot_sensitivity(sensitivity, out);
+      std::printf("%s\n", (out / "sensitivity_*.png").string().c_str());
       return 0;
     }
     simulated_time(out, reps);
