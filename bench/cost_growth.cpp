@@ -427,7 +427,7 @@ void plot_sensitivity(const fs::path& csv_path, const fs::path& out) {
   if (data.empty()) throw std::runtime_error(csv_path.string() + " has no rows");
   for (const auto& [preset, settings] : data) {
     app::Figure fig;
-    fig.title = preset + ": its evolved fliers re-flown with one open value changed";
+    fig.title = preset + ": evolved fliers re-flown, one open value changed (line: median)";
     fig.x_label = "log2 of the factor on the value (-1: half, 0: as chosen, 1: double)";
     fig.y_label = "max lift (N)";
     int colour = 0;

@@ -57,7 +57,8 @@ FIGURES = [  # key, label, format
     ("freq", "flap frequency (Hz)", "%.3g"),
     ("peak_speed", "max actuator velocity, measured (rad/s or m/s)", "%.3g"),
     ("peak_input", "max actuator velocity, commanded (rad/s or m/s)", "%.3g"),
-    ("top_speed", "largest centre-of-mass speed of the best, m/s (explosion at 100)", "%.3g"),
+    ("top_speed", "largest vertical body speed of the best, m/s (explosion: centre of mass at 100)",
+     "%.3g"),
     ("wall", "evaluation time (s, one thread)", "%.0f"),
 ]
 
@@ -260,7 +261,7 @@ def comparison_table(preset, done, frames, seeds):
         row = f"| {label} | {shown} |"
         for frame in frames:
             vals = [done[(frame, preset, s)][key] for s in seeds if (frame, preset, s) in done]
-            row += f" {summary(vals, spec) if vals else 'not run'} |"
+            row += f" {summary(vals, spec) if vals else 'no run'} |"
             row += f" {verdict(key, p, vals) if vals and key != 'wall' else ''} |"
         lines.append(row)
     return lines
@@ -339,6 +340,10 @@ def report(a, frames, seeds):
              "(`--set aero.frame=body`, the body's own motion meets no air). "
              f"This doc holds {len(done)} of the {total} runs:", ""]
     lines += [f"- {h}" for h in held] + [""]
+    if len(done) < total:
+        lines += ["The runs missing here had not finished when this was generated; run the "
+                  "same command to complete the set (finished runs are reused, an unfinished "
+                  "one resumes from its journal) and the tables follow.", ""]
     for preset in presets:
         lines += [f"## {preset}", ""] + comparison_table(preset, done, frames, seeds) + [""]
     for frame in frames:
@@ -354,7 +359,7 @@ def report(a, frames, seeds):
             png = os.path.join(a.figures, f"sensitivity_{preset}.png")
             if os.path.exists(png):
                 rel = os.path.relpath(png, os.path.dirname(os.path.abspath(a.doc)))
-                lines += [f"![{preset}: height gained against each open value]({rel})", ""]
+                lines += [f"![{preset}: max lift against each open value]({rel})", ""]
     lines += [DEFINITIONS, GENERATED_END]
     tail = ""
     if os.path.exists(a.doc):
@@ -425,7 +430,8 @@ def sensitivity(a):
                     rows.append((preset, name, f, s, fit, outcome, i < SENS_DRAWN, max_lift))
             exploded = {f: sum(r[1] != "completed" for r in v.values())
                         for f, v in flights.items()}
-            table.append(f"| {preset} | {name} ({', '.join(defaults[k] for k in keys)}) | "
+            table.append(f"| {preset} ({len(seeds)}) | {name} "
+                         f"({', '.join(defaults[k] for k in keys)}) | "
                          + " | ".join(f"{med[f]:.3g}" + (f" ({exploded[f]} exploded)"
                                                          if exploded[f] else "")
                                       for f in [0.5, 1.0, 2.0])
@@ -445,7 +451,7 @@ def sensitivity(a):
     plotter = a.plotter or os.path.join(os.path.dirname(a.orni), "..", "bench", "cost_growth")
     subprocess.run([plotter, "--plot-sensitivity", drawn, "--out", a.figures], check=True,
                    stdout=subprocess.DEVNULL)
-    lines = ["| preset | open value (default) | median height gained at 0.5x (m) | at 1x | at 2x | "
+    lines = ["| preset (bests re-flown) | open value (default) | median height gained at 0.5x (m) | at 1x | at 2x | "
              "median max lift at 0.5x / 1x / 2x (N) | largest change of the max lift | |",
              "|---|---|---|---|---|---|---|---|"] + table
     with open(os.path.join(root, "survey.md"), "w") as f:
