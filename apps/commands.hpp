@@ -118,6 +118,14 @@ struct RigStatusArgs {
 };
 // `orni rig status`: the rig's status and diagnostics (apps/cmd_rig.cpp).
 int run_rig_status(const RigStatusArgs& a);
+
+struct RigBringupArgs {
+  std::string link;
+  std::string limits;  // the rig's limits file: the bring-up's state and report go beside it
+  double time_scale = 1.0;
+};
+// `orni rig bringup`: the guided first power-up (rig/bringup.hpp), answers from stdin.
+int run_rig_bringup(const RigBringupArgs& a);
 int run_replay(const std::string& best_json, const std::string& out);
 
 }  // namespace orni::app

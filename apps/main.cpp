@@ -382,6 +382,17 @@ int main(int argc, char** argv) {
   number(rig_status, "--time-scale", rs.time_scale, "rig seconds per second (default 1)", 0.01,
          100);
 
+  app::RigBringupArgs rb;
+  auto* rig_bringup = rig_cmd->add_subcommand(
+      "bringup", "a guided first power-up: identity, clock check, e-stop; resumable");
+  rig_bringup->add_option("--link", rb.link, "the rig")->required();
+  rig_bringup->add_option("--limits", rb.limits,
+                          "the rig's limits file (need not exist yet): the bring-up's state "
+                          "(FILE.bringup.json) and report (FILE.bringup.md) go beside it")
+      ->required();
+  number(rig_bringup, "--time-scale", rb.time_scale, "rig seconds per second (default 1)", 0.01,
+         100);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -404,6 +415,7 @@ int main(int argc, char** argv) {
     if (*cal_loadcell) return app::run_calibrate_loadcell(cl);
     if (*limits_upload) return app::run_limits_upload(lu);
     if (*rig_status) return app::run_rig_status(rs);
+    if (*rig_bringup) return app::run_rig_bringup(rb);
   } catch (const UsageError& e) {
     std::fprintf(stderr, "orni: %s\n", e.what());
     return 2;

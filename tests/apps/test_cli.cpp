@@ -446,6 +446,24 @@ TEST_F(Cli, RigStatusShowsTheStateTheEStopAndTheDiagnostics) {
   expect_usage_error("rig status --link loopback", "no rig behind it");
 }
 
+// The bring-up's logic is tested in lockstep (tests/rig/test_bringup.cpp); here the command:
+// it asks on stdout, and with nobody at stdin it stops at the first question, writing nothing.
+TEST_F(Cli, RigBringupAsksAndStopsWhenNobodyAnswers) {
+  RigSimProcess sim(dir_, "--rig rig.id=5");
+  const Result r = run("rig bringup --time-scale 4 --limits " + path("l.toml") + " --link " +
+                       sim.link());
+  EXPECT_EQ(r.status, 1) << r.out;
+  EXPECT_NE(r.out.find("  rig id 5, control tick 1000 us, protocol version 1\n"),
+            std::string::npos) << r.out;
+  EXPECT_EQ(r.err,
+            "orni: bringup stopped: no answer (input ended) to: Is this the rig you mean to bring "
+            "up? [y/n]\n");
+  EXPECT_FALSE(fs::exists(path("l.toml.bringup.json")));
+  expect_usage_error("rig bringup --link " + sim.link(), "--limits");
+  expect_usage_error("rig bringup --limits " + path("no/dir/l.toml") + " --link " + sim.link(),
+                     "--limits");
+}
+
 TEST_F(Cli, AFailedCalibrationLeavesTheOutputFileAsItWas) {
   write("l.toml", "precious\n");
   // Stuck from the rig's start: whenever the host comes, its first 200 ms of samples at rest
