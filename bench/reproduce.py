@@ -231,9 +231,9 @@ def verdict(key, paper, values):
     med = statistics.median(vs)
     if key == "first_positive":
         ok = med == 0 if paper == 0 else abs(med - paper) <= 0.5 * paper
-        return "met" if ok else f"missed ({med / paper:.2g}x)" if paper else "missed"
+        return "met" if ok else f"missed ({med / paper:.3g}x)" if paper else "missed"
     ratio = med / paper
-    return "met" if 0.5 <= ratio <= 2 else f"missed ({ratio:.2g}x)"
+    return "met" if 0.5 <= ratio <= 2 else f"missed ({ratio:.3g}x)"
 
 
 def finished(root, frames, presets, seeds):
