@@ -499,8 +499,12 @@ void SimRig::advance_plant() {
         v[ch] = std::clamp((target[ch] - pos[ch]) / config_.servo[ch].tau_s, -max_rate[ch],
                            max_rate[ch]);
       }
-      stand = plant_->step(v).force_stand_N;
+      stand += plant_->step(v).force_stand_N;
     }
+    // The cell converts the force averaged over the tick (an ADC integrates over its
+    // conversion), not the last plant step's: that would alias the servo loop's step-to-step
+    // ripple into the mean (sim/stand.cpp, tick_force).
+    stand /= static_cast<double>(substeps_);
   } catch (const sim::OdeError&) {
     ++stats_.plant_resets;
     new_plant();

@@ -14,6 +14,7 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
   if (!(flight.dt_s > 0) || !(flight.duration_s > 0)) {
     throw std::invalid_argument("flight needs dt_s > 0 and duration_s > 0");
   }
+  if (flight.score == Score::stand) return evaluate_on_stand(model, flight, pattern);
   const long steps = std::lround(flight.duration_s / flight.dt_s);
   const double dt = flight.dt_s;
 

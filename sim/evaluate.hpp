@@ -2,6 +2,7 @@
 // duration, fitness = height gained. An individual that explodes stops at once with fitness 0.
 #pragma once
 
+#include <array>
 #include <string>
 
 #include "evolve/pattern.hpp"
@@ -39,6 +40,13 @@ struct Metrics {
   Drive drive = Drive::velocity;
   double table_scale = 1.0;       // scale policy: the factor applied (1: none)
   int table_clamped_samples = 0;  // clamp policy: samples changed
+  // score=stand only (metric_pairs lists them then): the trial on the simulated stand, every
+  // force with the rest reading removed, stand frame (z up).
+  Score score = Score::free_flight;
+  std::array<double, 3> stand_mean_force_N{};  // over the measured cycles
+  std::array<double, 3> stand_peak_force_N{};  // signed, largest magnitude, measured cycles
+  double stand_spread_z_N = 0;   // standard deviation of the measured cycles' means
+  int stand_cycles = 0;          // measured
 };
 
 struct Evaluation {
@@ -57,6 +65,12 @@ class StepSink {
 
 // Fitness given to an exploded individual (paper: "given zero fitness").
 inline constexpr double kExplodedFitness = 0.0;
+
+// score=stand: the genome's table played on the simulated stand and scored as a rig trial
+// (FlightSpec::stand); fitness is the mean vertical force, N. Needs drive=servo-table
+// (std::invalid_argument otherwise). A table the limits refuse is not played (table_refused).
+Evaluation evaluate_on_stand(const ModelSpec& model, const FlightSpec& flight,
+                             const evolve::Pattern& pattern);
 
 // Deterministic: the same inputs give bit-identical results in any thread. Never throws for a
 // bad flight; throws std::invalid_argument for an invalid spec (non-positive dt or duration).

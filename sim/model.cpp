@@ -51,4 +51,13 @@ Drive drive_from_string(std::string_view s) {
                               "' (expected velocity or servo-table)");
 }
 
+std::string_view to_string(Score s) { return s == Score::free_flight ? "free-flight" : "stand"; }
+
+Score score_from_string(std::string_view s) {
+  if (s == "free-flight") return Score::free_flight;
+  if (s == "stand") return Score::stand;
+  throw std::invalid_argument("unknown score '" + std::string(s) +
+                              "' (expected free-flight or stand)");
+}
+
 }  // namespace orni::sim

@@ -151,8 +151,34 @@ struct ModelSpec {
   double total_mass_kg() const { return body.mass_kg + 4.0 * wing.mass_kg; }
 };
 
+// How an evaluation is scored.
+//  free_flight: the paper's: the height gained in a free flight (2.2.2).
+//  stand:       the stand's: the genome's table played on the simulated stand as a rig trial
+//               plays it (ramp in, settle, measured whole cycles, ramp out) and scored as the
+//               trial scores it (rig/trial.hpp): the mean vertical force over the measured
+//               cycles with the rest reading removed, N. Needs drive=servo-table.
+enum class Score { free_flight, stand };
+std::string_view to_string(Score s);
+Score score_from_string(std::string_view s);
+
+// score=stand: the trial, as rig::TrialSpec has it, and the stand plant as the simulated rig
+// steps it (rig/sim_rig.hpp: plant_dt_s, stand_height_m), so that a prediction for the simulated
+// rig is made on the same plant.
+struct StandScoreSpec {
+  int ramp_in_cycles = 1;
+  int settle_cycles = 1;
+  int measure_cycles = 3;
+  int ramp_out_cycles = 1;
+  int baseline_ticks = 100;     // at rest before the run: the rest reading
+  double dt_s = 0.0005;         // plant step
+  double height_m = 1.0;        // where the stand holds the body
+  double lateral_penalty = 0;   // fitness -= this x mean |(x, y)| force, N
+};
+
 // How one flight is run and when it is declared exploded (paper 2.2.2).
 struct FlightSpec {
+  Score score = Score::free_flight;
+  StandScoreSpec stand;  // score=stand
   double duration_s = 10.0;
   double dt_s = 0.002;
   double start_height_m = 10.0;   // no ground: fitness is the height gained

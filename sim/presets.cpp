@@ -17,7 +17,7 @@ using evolve::PatternKind;
 // "completed" flight).
 struct Field {
   std::variant<double*, int*, bool*, Actuation*, AeroModel*, AeroFrame*, PatternKind*, Drive*,
-               evolve::TablePolicy*>
+               evolve::TablePolicy*, Score*>
       ref;
   double min = 0;
   bool exclusive = false;
@@ -156,6 +156,25 @@ void for_each_setting(Preset& p, F&& f) {
     in(&d.servo.stop_lo_us, 0, 65535));
   f("drive.servo.stop_hi_us", "servo-table: the servos' upper mechanical end stop, us",
     in(&d.servo.stop_hi_us, 0, 65535));
+  f("flight.score",
+    "free-flight | stand: height gained in free flight (the paper), or the mean vertical force "
+    "of the table played on the simulated stand as a rig trial scores it (needs "
+    "drive.mode=servo-table)",
+    Field{&p.flight.score});
+  auto& st = p.flight.stand;
+  f("stand.ramp_in_cycles", "score=stand: cycles ramped in", in(&st.ramp_in_cycles, 0, 255));
+  f("stand.settle_cycles", "score=stand: steady cycles before the measured ones",
+    in(&st.settle_cycles, 0, 1000));
+  f("stand.measure_cycles", "score=stand: measured cycles", in(&st.measure_cycles, 1, 1000));
+  f("stand.ramp_out_cycles", "score=stand: cycles ramped out", in(&st.ramp_out_cycles, 0, 255));
+  f("stand.baseline_ticks", "score=stand: firmware ticks at rest for the rest reading",
+    in(&st.baseline_ticks, 0, 100000));
+  f("stand.dt_s", "score=stand: plant step (divides the firmware tick), s",
+    in(&st.dt_s, 1e-5, 0.01));
+  f("stand.height_m", "score=stand: height the stand holds the body at, m",
+    in(&st.height_m, -1e6, 1e6));
+  f("stand.lateral_penalty", "score=stand: fitness -= this x mean lateral force",
+    nonneg(&st.lateral_penalty, 1000));
   f("flight.duration_s", "simulated time per evaluation, s", pos(&p.flight.duration_s, 3600));
   f("flight.dt_s", "time step, s", in(&p.flight.dt_s, 1e-5, 0.1));
   f("flight.start_height_m", "start height (there is no ground), m",
@@ -247,6 +266,8 @@ void set_field(const Field& f, std::string_view key, std::string_view text) {
           *r = aero_model_from_string(text);
         } else if constexpr (std::is_same_v<T, AeroFrame>) {
           *r = aero_frame_from_string(text);
+        } else if constexpr (std::is_same_v<T, Score>) {
+          *r = score_from_string(text);
         } else if constexpr (std::is_same_v<T, Drive>) {
           *r = drive_from_string(text);
         } else if constexpr (std::is_same_v<T, evolve::TablePolicy>) {

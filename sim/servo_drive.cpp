@@ -104,10 +104,18 @@ ServoFollower::ServoFollower(const ModelSpec& model, evolve::TableBuild table, i
 }
 
 ChannelValues ServoFollower::velocity(double t_s, const ChannelValues& position) {
-  // Tick j covers [j tick, (j + 1) tick): by t_s, ticks 0..floor(t_s / tick) have been played.
   const auto t_us = static_cast<long>(std::floor(t_s * 1e6 + 1e-3));
-  const long due = t_us / static_cast<long>(tick_us_) + 1;
-  while (player_.ticks() < due) pulses_ = player_.tick();
+  const long due = t_us / static_cast<long>(tick_us_);
+  while (player_.ticks() < due) advance();
+  return velocity(position);
+}
+
+const std::array<std::uint16_t, evolve::kChannels>& ServoFollower::advance() {
+  pulses_ = player_.tick();
+  return pulses_;
+}
+
+ChannelValues ServoFollower::velocity(const ChannelValues& position) const {
   ChannelValues v{};
   for (std::size_t c = 0; c < evolve::kChannels; ++c) {
     const auto s = static_cast<std::size_t>(map_.servo[c]);

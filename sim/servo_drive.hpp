@@ -71,8 +71,14 @@ class ServoFollower {
   ServoFollower& operator=(const ServoFollower&) = delete;
 
   // The plant channel velocities for a step starting at t_s with the actuators at `position`
-  // (channel units): the player is advanced to the firmware tick that covers t_s.
+  // (channel units). As on the simulated rig, the servos get a tick's pulses from the next tick
+  // on: during [j tick, (j + 1) tick) they follow what the firmware computed at tick j - 1 (rest
+  // before the first).
   ChannelValues velocity(double t_s, const ChannelValues& position);
+  // One firmware tick: the player's next pulses, which the servos follow from now on.
+  const std::array<std::uint16_t, evolve::kChannels>& advance();
+  // The plant channel velocities toward the pulses the servos have now.
+  ChannelValues velocity(const ChannelValues& position) const;
   const evolve::TableBuild& table() const { return build_; }
   const TablePlayer& player() const { return player_; }
   const std::array<std::uint16_t, evolve::kChannels>& pulses() const { return pulses_; }

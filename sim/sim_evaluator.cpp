@@ -46,6 +46,17 @@ std::vector<std::pair<std::string, double>> metric_pairs(const Metrics& m) {
           {"kinetic_J", m.kinetic_J},
           {"potential_J", m.potential_J},
           {"energy_residual_J", m.energy_residual_J}};
+  if (m.score == Score::stand) {
+    const char* axis[3] = {"x", "y", "z"};
+    for (int a = 0; a < 3; ++a) {
+      out.emplace_back(std::string("stand_mean_force_") + axis[a] + "_N", m.stand_mean_force_N[a]);
+    }
+    for (int a = 0; a < 3; ++a) {
+      out.emplace_back(std::string("stand_peak_force_") + axis[a] + "_N", m.stand_peak_force_N[a]);
+    }
+    out.emplace_back("stand_spread_z_N", m.stand_spread_z_N);
+    out.emplace_back("stand_cycles", m.stand_cycles);
+  }
   if (m.drive == Drive::servo_table) {
     out.emplace_back("table_scale", m.table_scale);
     out.emplace_back("table_clamped_samples", m.table_clamped_samples);

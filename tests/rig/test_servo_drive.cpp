@@ -8,7 +8,11 @@
 #include "rig/trial_table.hpp"
 #include "sim/presets.hpp"
 #include "sim/servo_drive.hpp"
+#include "rig/trial.hpp"
+#include "sim/evaluate.hpp"
 #include "tests/firmware/harness.hpp"
+#include "tests/rig/lockstep_host.hpp"
+#include "tests/rig/lockstep_rig.hpp"
 
 namespace orni::rig {
 namespace {
@@ -109,6 +113,52 @@ TEST(ServoDrive, TheSimulatorFollowsTheBytesTheRigIsSent) {
       EXPECT_EQ(sim_side.sample_tick_us, rig_side.sample_tick_us);
       EXPECT_EQ(sim_side.scale, rig_side.scale);
     }
+  }
+}
+
+// The prediction is exact where the plant is: the simulated rig's plant is the simulator's model
+// (its default servos are sim::ServoSpec's, its stand the same plant step and height), so a
+// trial's measured force is the simulator's score=stand fitness up to the load cell: 3 counts of
+// noise (3 mN) per sample, averaged over the measured cycles and the rest reading, and 1 mN of
+// quantisation on the wire. 5 mN allows for both; the forces are 0.1 to 2 N.
+TEST(ServoDrive, TheSimulatorPredictsTheSimulatedRigsTrialWithinTheLoadCellNoise) {
+  for (const char* name : {"direct-sine", "cable-bezier"}) {
+    const SimRigConfig c = default_sim_rig(name);
+    fw::Config f = test::LockstepHost::config_for(c, 1125, 1875);
+    for (auto& ch : f.channel) ch.max_speed_us_per_s = 4800;
+    // The servo model's tick ripple (a first-order servo chasing a per-tick staircase) reaches
+    // 24 N within a tick on the cable-Bezier stand; this test is about the prediction, so the
+    // trip is set above it.
+    for (auto& l : f.force_limit_mN) l = 60000;
+    test::LockstepRig rig(c);
+    rig.session().connect();
+    rig.session().configure(f);
+    rig.session().tare(100);
+    const std::array<fw::ChannelLimits, 3> lim = {f.channel[0], f.channel[1], f.channel[2]};
+
+    sim::Preset p = sim::preset(name);
+    p.model.drive.mode = sim::Drive::servo_table;
+    p.model.drive.policy = evolve::TablePolicy::scale;
+    p.model.drive.limits = servo_limits(lim);
+    p.flight.score = sim::Score::stand;
+    int scored = 0;
+    for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+      const evolve::Pattern pattern = evolve::Pattern::decode(p.pattern, genome(p, seed), p.ranges);
+      const TableBuild table =
+          build_table(pattern, default_channel_map(p.model.actuation == sim::Actuation::direct),
+                      lim, 1000, TablePolicy::scale);
+      ASSERT_FALSE(table.refused) << table.reason;
+      const TrialResult t = run_trial(rig.session(), table, TrialSpec{}, 1000, lim, false);
+      ASSERT_EQ(t.outcome, TrialOutcome::scored) << name << " " << t.reason;
+      const sim::Evaluation predicted = sim::evaluate(p.model, p.flight, pattern);
+      ASSERT_EQ(predicted.outcome, sim::Outcome::completed) << predicted.reason;
+      EXPECT_NEAR(t.fitness_N, predicted.fitness, 0.005) << name << " seed " << seed;
+      EXPECT_NEAR(t.peak_force_N[2], predicted.metrics.stand_peak_force_N[2], 0.02)
+          << name << " seed " << seed;
+      EXPECT_GT(std::abs(t.peak_force_N[2]), 0.05);  // it moved air
+      ++scored;
+    }
+    EXPECT_EQ(scored, 3);
   }
 }
 

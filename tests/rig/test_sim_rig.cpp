@@ -178,9 +178,13 @@ TEST(SimRig, AHiddenStopHoldsTheServoAndPushesOnTheLoadCell) {
 TEST(SimRig, StopContactBeyondTheForceLimitTripsTheFirmware) {
   SimRigConfig c = quiet_rig();
   c.servo[0].stop_hi_us = 1600;
+  c.servo[0].stall_force_N = 8;  // 100 us of overtravel: 5 N of contact
   LockstepHost h(c);
   fw::Config f = LockstepHost::config_for(c);
-  f.force_limit_mN[2] = 2000;  // the weight (490 mN) plus 1.5 N of contact trips it
+  // The jog's first 1 us step jolts the stand by 3.2 N (the servo model changes speed within a
+  // plant step, and the cell averages over the tick); the weight (-490 mN) plus up to 5 N of
+  // contact trips it past that.
+  f.force_limit_mN[2] = 4000;
   ASSERT_EQ(h.configure(f), proto::Reject::ok);
   h.tick(21);  // the stream started, the e-stop settled
   h.arm();
@@ -192,7 +196,7 @@ TEST(SimRig, StopContactBeyondTheForceLimitTripsTheFirmware) {
   const auto fault = h.last<msg::fault>();
   ASSERT_TRUE(fault);
   EXPECT_EQ(fault->channel, 2);  // axis z
-  EXPECT_GT(fault->value, 2000);
+  EXPECT_GT(fault->value, 4000);
 }
 
 TEST(SimRig, ATablePlaysOnTheServosAndFlappingChangesTheForce) {

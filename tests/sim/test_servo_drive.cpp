@@ -62,9 +62,10 @@ TEST(ServoDriveSim, TheWingFollowsTheTableWithinTheServosLag) {
   ASSERT_EQ(ev.outcome, Outcome::completed) << ev.reason;
   // 0.696 s is over 512 ticks: 2 ms per sample.
   EXPECT_EQ(table.sample_tick_us, 2000);
-  // The commanded position is the table's (held per sample, slewed between); the servo lags it by about
-  // tau * speed = 4 ms * 0.5 rad/s = 2 mrad, plus a sample of hold (1 mrad) and half a us of
-  // rounding (0.9 mrad). Allow 4 mrad; the stroke is 111 mrad.
+  // The commanded position is the table's (held per sample, slewed between); the servo lags it
+  // by tau * speed = 4 ms * 0.5 rad/s = 2 mrad, plus a sample of hold (1 mrad), the tick the
+  // servos get the firmware's pulses late (0.5 mrad) and half a us of rounding (0.9 mrad):
+  // 4.4 mrad at most. The stroke is 111 mrad.
   const double per_us = kPi / 180.0 * 0.1;
   double worst = 0, stroke = 0;
   for (std::size_t i = 0; i < rec.t.size(); ++i) {
@@ -75,7 +76,8 @@ TEST(ServoDriveSim, TheWingFollowsTheTableWithinTheServosLag) {
     worst = std::max(worst, std::abs(rec.pos[i] - commanded));
     stroke = std::max(stroke, std::abs(rec.pos[i]));
   }
-  EXPECT_LT(worst, 0.004);
+  EXPECT_LT(worst, 0.0044);
+  EXPECT_GT(worst, 0.002);  // the lag is there
   EXPECT_NEAR(stroke, 2 * 0.5 / (2 * kPi * 1.4375), 0.005);
   EXPECT_EQ(ev.metrics.drive, Drive::servo_table);
   EXPECT_EQ(ev.metrics.table_scale, 1.0);
@@ -110,6 +112,48 @@ TEST(ServoDriveSim, VelocityDriveIsUnchangedByTheDriveSettings) {
   const evolve::Pattern pattern = sine(a, 0.3, 0.1);
   EXPECT_EQ(evaluate(a.model, a.flight, pattern).fitness,
             evaluate(b.model, b.flight, pattern).fitness);
+}
+
+Preset stand_preset() {
+  Preset p = servo_preset();
+  p.flight.score = Score::stand;
+  p.model.drive.policy = evolve::TablePolicy::scale;
+  return p;
+}
+
+TEST(ServoDriveSim, StandScoreNeedsTheServoTable) {
+  Preset p = stand_preset();
+  p.model.drive.mode = Drive::velocity;
+  EXPECT_THROW(evaluate(p.model, p.flight, sine(p, 0, 0)), std::invalid_argument);
+}
+
+// Without air a periodic motion moves no mean momentum: over whole cycles the stand reads its
+// rest reading, whatever the wings' inertial forces do within a cycle (hand-computed: the mean of
+// d(momentum)/dt over a period is zero). With air the same motion reads a mean force.
+TEST(ServoDriveSim, WithoutAirTheMeanStandForceOverWholeCyclesIsZero) {
+  Preset p = stand_preset();
+  p.model.aero.air_density_kg_m3 = 0;
+  const evolve::Pattern pattern = sine(p, 0.2, 0.5);  // 12 rad/s at 3.8 Hz, scaled to fit
+  const Evaluation still = evaluate(p.model, p.flight, pattern);
+  ASSERT_EQ(still.outcome, Outcome::completed) << still.reason;
+  EXPECT_EQ(still.metrics.stand_cycles, 3);
+  EXPECT_GT(std::abs(still.metrics.stand_peak_force_N[2]), 0.05);  // inertia within a cycle
+  EXPECT_LT(std::abs(still.fitness), 0.002);
+  EXPECT_LT(std::abs(still.metrics.stand_mean_force_N[0]), 0.002);
+  EXPECT_EQ(still.metrics.max_lift_N, 0.0);
+  p.model.aero.air_density_kg_m3 = 1.2;
+  const Evaluation air = evaluate(p.model, p.flight, pattern);
+  ASSERT_EQ(air.outcome, Outcome::completed) << air.reason;
+  EXPECT_GT(std::abs(air.fitness), 20 * std::abs(still.fitness));
+  EXPECT_GT(air.metrics.max_lift_N, 0.0);
+}
+
+TEST(ServoDriveSim, AWingAtRestReadsNothing) {
+  const Preset p = stand_preset();
+  const Evaluation ev = evaluate(p.model, p.flight, sine(p, -1, 0));  // zero amplitude
+  ASSERT_EQ(ev.outcome, Outcome::completed) << ev.reason;
+  EXPECT_LT(std::abs(ev.fitness), 1e-9);
+  EXPECT_LT(std::abs(ev.metrics.stand_peak_force_N[2]), 1e-9);
 }
 
 }  // namespace
