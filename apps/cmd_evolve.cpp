@@ -77,6 +77,26 @@ std::string meta_or(const evolve::Journal& j, const std::string& key, const std:
 
 }  // namespace
 
+bool run_is_rig(const EvolveArgs& a) { return a.backend == "rig"; }
+
+// `orni evolve --limits F` in simulation: the servo table under the calibrated limits, speed and
+// slew of F, played as the stand plays it (drive.mode=servo-table), with F's tick, and the table
+// policy of --table-policy (else the preset's). They become the run's drive.* settings, so the
+// journal holds them and a resume needs no file.
+void under_limits(sim::Preset& p, const EvolveArgs& a) {
+  try {
+    const rig::Limits lim = rig::load_limits(a.limits);
+    std::array<fw::ChannelLimits, 3> ch{};
+    for (std::size_t c = 0; c < 3; ++c) ch[c] = lim.channel[c].limits;
+    p.model.drive.mode = sim::Drive::servo_table;
+    p.model.drive.limits = rig::servo_limits(ch);
+    p.model.drive.tick_us = static_cast<int>(lim.tick_us);
+    if (!a.table_policy.empty()) p.model.drive.policy = rig::table_policy_from_string(a.table_policy);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+}
+
 PreparedRun prepare_run(const EvolveArgs& a) {
   PreparedRun run;
   sim::Preset& p = run.preset;
@@ -85,11 +105,13 @@ PreparedRun prepare_run(const EvolveArgs& a) {
   }
   // Resuming, the backend is the journal's: its rig flags are checked once it is open.
   if (a.resume.empty() && a.backend != "rig" &&
-      (!a.link.empty() || !a.limits.empty() || !a.seed_from.empty() ||
-                             !a.table_policy.empty() || a.time_scale != 0 || a.repeats != 0 ||
-                             a.measure_cycles != 0)) {
-    throw UsageError("--link, --limits, --seed-from, --table-policy, --time-scale, --repeats and "
-                     "--measure-cycles need --backend rig");
+      (!a.link.empty() || !a.seed_from.empty() || a.time_scale != 0 || a.repeats != 0 ||
+       a.measure_cycles != 0)) {
+    throw UsageError("--link, --seed-from, --time-scale, --repeats and --measure-cycles need "
+                     "--backend rig");
+  }
+  if (a.resume.empty() && a.backend == "sim" && !a.table_policy.empty() && a.limits.empty()) {
+    throw UsageError("--table-policy in simulation goes with --limits (or --set drive.policy=)");
   }
   // A new rig run's settings are checked before its journal exists: a bad flag leaves nothing.
   if (a.resume.empty() && a.backend == "rig") {
@@ -135,6 +157,7 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     if (run.dir.empty()) run.dir = ".";
   } else {
     p = preset_with(a.preset, a.overrides);
+    if (!run_is_rig(a) && !a.limits.empty()) under_limits(p, a);
     if (a.generations) p.evolution.generations = a.generations;
     if (a.population) p.evolution.ga.population = a.population;
     try {

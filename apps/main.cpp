@@ -231,10 +231,13 @@ int main(int argc, char** argv) {
          1, 1000000);
   evolve->add_option("--backend", ea.backend, "sim (default) or rig: trials on the load-cell stand");
   evolve->add_option("--link", ea.link, "rig: the link, e.g. serial:/dev/ttyACM0@1000000");
-  evolve->add_option("--limits", ea.limits, "rig: the limits file of orni calibrate servos");
+  evolve->add_option("--limits", ea.limits,
+                     "the limits file of orni calibrate servos: a rig run's limits; in simulation, "
+                     "evolve under them (drive.mode=servo-table: the table the stand will play)");
   evolve->add_option("--seed-from", ea.seed_from, "rig: start from the best of this run.db");
   evolve->add_option("--table-policy", ea.table_policy,
-                     "rig: a table beyond the limits: refuse (default), clamp or scale");
+                     "a table beyond the limits: refuse (default), clamp or scale (rig, or with "
+                     "--limits in simulation)");
   number(evolve, "--time-scale", ea.time_scale,
          "rig: rig seconds per host second (orni rig-sim --speed)", 0.01, 100);
   number(evolve, "--repeats", ea.repeats, "rig: trials per genome, fitness their mean (default 1)",

@@ -13,6 +13,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
@@ -525,6 +526,44 @@ orni::rig::Limits limits_for(std::uint32_t id) {
     c.measured_speed_us_per_s = 5000;
   }
   return l;
+}
+
+// `orni evolve --limits F` in simulation evolves under F's calibrated limits: the servo table
+// the stand will play, with F's limits and the chosen policy as the run's drive.* settings (so a
+// resume needs no file), and every flight's table policy in its metrics.
+TEST_F(Cli, SimulationEvolvesUnderACalibratedLimitsFile) {
+  orni::rig::save_limits(path("l.toml"), limits_for(1));
+  const Result r = run("evolve --preset direct-sine --limits " + path("l.toml") +
+                       " --table-policy scale --population 6 --generations 2 --threads 1"
+                       " --set flight.duration_s=0.5 --out " + path("run"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::map<std::string, std::string> config;
+  {
+    auto j = orni::evolve::Journal::open(path("run/run.db"));
+    for (const auto& [k, v] : j.config()) config[k] = v;
+  }
+  EXPECT_EQ(config["drive.mode"], "servo-table");
+  EXPECT_EQ(config["drive.policy"], "scale");
+  EXPECT_EQ(config["drive.servo1.min_pulse_us"], "1200");
+  EXPECT_EQ(config["drive.servo2.max_pulse_us"], "1800");
+  EXPECT_EQ(config["drive.servo0.max_speed_us_per_s"], "4000");
+  const auto best = nlohmann::json::parse(slurp(path("run/best.json")));
+  EXPECT_TRUE(best["metrics"].contains("table_scale")) << best.dump();
+  // A resume continues under the journal's limits, the file gone.
+  fs::remove(path("l.toml"));
+  const Result again = run("evolve --resume " + path("run/run.db"));
+  EXPECT_EQ(again.status, 0) << again.err;
+}
+
+TEST_F(Cli, SimulationLimitsFlagsAreCheckedBeforeAnythingIsWritten) {
+  write("bad.toml", "[rig]\nid = 1\n");
+  expect_refused("evolve --limits " + path("bad.toml") + " --out " + path("run"),
+                 path("bad.toml") + ": [rig] missing key 'tick_us'");
+  expect_refused("evolve --table-policy scale --out " + path("run"),
+                 "--table-policy in simulation goes with --limits");
+  orni::rig::save_limits(path("l.toml"), limits_for(1));
+  expect_refused("evolve --limits " + path("l.toml") + " --table-policy squash --out " + path("run"),
+                 "table policy 'squash' is not refuse, clamp or scale");
 }
 
 // The id `orni rig-sim` says it serves ("rig-sim: rig N (...").
