@@ -16,6 +16,12 @@
 # the list below did 66 of its 117 steps in 45 min, which says nothing of an idle CI machine;
 # measure `time scripts/sanitize.sh asan` and `... tsan` there from an empty build directory
 # before adding them to scripts/test.sh (CI must stay under 30 min; the rest takes 8-10).
+# Runs measured that day, on that machine: asan test_protocols 4 s, test_firmware 4 s,
+# test_drivers 3 s; tsan test_rig 23 s, test_drivers 4 s, test_conformance */sim 12 s.
+# Findings: none (no ASan, UBSan or TSan report in those runs; the asan runs of evolve, sim,
+# rig and figures and the tsan runs of sim and evolve were not reached). Two build
+# warnings had to go: -Wmaybe-uninitialized (GCC 12 inside libstdc++ under ASan) and -Wtsan
+# (Boost.Asio's atomic_thread_fence).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
