@@ -4,9 +4,9 @@
 #         (protocols, firmware, drivers, evolve, sim, rig, cluster wire, figures);
 #   tsan  build-tsan/: ThreadSanitizer over the suites that run threads: the rig's (the session's
 #         receiver and heartbeat threads against a pty, the pty endpoint, the link bridge, the
-#         conformance suite's host against the simulated rig on its own thread), the drivers'
-#         (Boost.Asio readers of serial, TCP and Unix links), the threaded simulator evaluator
-#         (sim) and the run driver over it (evolve).
+#         conformance suite's host against the simulated rig on its own thread, */sim only)
+#         and the drivers' (Boost.Asio readers of serial, TCP and Unix links). Not yet: the
+#         threaded simulator evaluator (test_sim) and the run driver over it (test_evolve).
 # Not here: the CLI process tests, QEMU, the VMs and MPI (real processes: the main CTest run has
 # them), and the benches. A finding fails the script (halt_on_error, no recovery).
 #   scripts/sanitize.sh [asan|tsan|all]    SANITIZE_JOBS=N (build parallelism)
@@ -19,7 +19,7 @@
 # Runs measured that day, on that machine: asan test_protocols 4 s, test_firmware 4 s,
 # test_drivers 3 s; tsan test_rig 23 s, test_drivers 4 s, test_conformance */sim 12 s.
 # Findings: none (no ASan, UBSan or TSan report in those runs; the asan runs of evolve, sim,
-# rig and figures and the tsan runs of sim and evolve were not reached). Two build
+# rig and figures were not reached). Two build
 # warnings had to go: -Wmaybe-uninitialized (GCC 12 inside libstdc++ under ASan) and -Wtsan
 # (Boost.Asio's atomic_thread_fence).
 set -euo pipefail
