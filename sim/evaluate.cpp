@@ -9,6 +9,26 @@
 
 namespace orni::sim {
 
+Evaluation begin_evaluation(const ModelSpec& model, const evolve::Pattern& pattern) {
+  Evaluation ev;
+  ev.metrics.actuation = model.actuation;
+  ev.metrics.drive = model.drive.mode;
+  ev.metrics.flap_frequency_hz = pattern.frequency_hz();
+  return ev;
+}
+
+bool drive_table_for(const ModelSpec& model, const evolve::Pattern& pattern, Evaluation& ev,
+                     evolve::TableBuild& table) {
+  table = drive_table(model, pattern);
+  ev.metrics.table_scale = table.scale;
+  ev.metrics.table_clamped_samples = table.clamped_samples;
+  if (!table.refused) return true;
+  ev.outcome = Outcome::table_refused;
+  ev.reason = table.reason;
+  ev.fitness = kExplodedFitness;
+  return false;
+}
+
 Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
                     const evolve::Pattern& pattern, StepSink* sink) {
   if (!(flight.dt_s > 0) || !(flight.duration_s > 0)) {
@@ -21,11 +41,8 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
   World world(model.gravity_mps2);
   Ornithopter orn(world, model, Vec3(0, 0, flight.start_height_m), /*clamp_to_stand=*/false);
 
-  Evaluation ev;
+  Evaluation ev = begin_evaluation(model, pattern);
   Metrics& m = ev.metrics;
-  m.actuation = model.actuation;
-  m.drive = model.drive.mode;
-  m.flap_frequency_hz = pattern.frequency_hz();
   StepState s;
   s.body_pos_m = Vec3(0, 0, flight.start_height_m);
   s.actuator_pos = {0, 0, 0};  // at rest
@@ -34,15 +51,8 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
   // drive=servo-table: the stand's table, played as the firmware plays it, through the servos.
   std::optional<ServoFollower> servos;
   if (model.drive.mode == Drive::servo_table) {
-    evolve::TableBuild table = drive_table(model, pattern);
-    m.table_scale = table.scale;
-    m.table_clamped_samples = table.clamped_samples;
-    if (table.refused) {
-      ev.outcome = Outcome::table_refused;
-      ev.reason = table.reason;
-      ev.fitness = kExplodedFitness;
-      return ev;
-    }
+    evolve::TableBuild table;
+    if (!drive_table_for(model, pattern, ev, table)) return ev;
     servos.emplace(model, std::move(table), TablePlayer::kForever);
   }
   try {

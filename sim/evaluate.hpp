@@ -66,6 +66,14 @@ class StepSink {
 // Fitness given to an exploded individual (paper: "given zero fitness").
 inline constexpr double kExplodedFitness = 0.0;
 
+// An Evaluation with the model's and the pattern's own metrics set (actuation, drive, flap
+// frequency), for evaluate and evaluate_on_stand alike.
+Evaluation begin_evaluation(const ModelSpec& model, const evolve::Pattern& pattern);
+// drive=servo-table: the genome's table into `table`, what its policy did into ev's metrics;
+// false, with ev table_refused and fitness 0, when the policy refuses it.
+bool drive_table_for(const ModelSpec& model, const evolve::Pattern& pattern, Evaluation& ev,
+                     evolve::TableBuild& table);
+
 // score=stand: the genome's table played on the simulated stand and scored as a rig trial
 // (FlightSpec::stand); fitness is the mean vertical force, N. Needs drive=servo-table
 // (std::invalid_argument otherwise). A table the limits refuse is not played (table_refused).

@@ -117,21 +117,11 @@ Evaluation evaluate_on_stand(const ModelSpec& model, const FlightSpec& flight,
   if (substeps < 1 || std::abs(static_cast<double>(substeps) * sp.dt_s - tick_s) > 1e-12) {
     throw std::invalid_argument("flight.stand.dt_s must divide the firmware tick");
   }
-  Evaluation ev;
+  Evaluation ev = begin_evaluation(model, pattern);
   Metrics& m = ev.metrics;
-  m.actuation = model.actuation;
-  m.drive = model.drive.mode;
   m.score = Score::stand;
-  m.flap_frequency_hz = pattern.frequency_hz();
-  evolve::TableBuild table = drive_table(model, pattern);
-  m.table_scale = table.scale;
-  m.table_clamped_samples = table.clamped_samples;
-  if (table.refused) {
-    ev.outcome = Outcome::table_refused;
-    ev.reason = table.reason;
-    ev.fitness = kExplodedFitness;
-    return ev;
-  }
+  evolve::TableBuild table;
+  if (!drive_table_for(model, pattern, ev, table)) return ev;
   const long per_cycle = static_cast<long>(table.table.size()) * table.sample_tick_us / tick_us;
   StandPlant plant(model, sp.dt_s, sp.height_m);
   ServoFollower servos(model, std::move(table), sp.settle_cycles + sp.measure_cycles,
