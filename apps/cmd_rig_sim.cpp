@@ -1,12 +1,14 @@
 // `orni rig-sim`: the simulated rig served on a link until Ctrl-C; with `--firmware qemu`, the
 // real MCU image booted in QEMU and bridged to that link.
 #include <limits.h>
+#include <poll.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstring>
@@ -246,6 +248,54 @@ std::uint32_t random_rig_id() {
   }
 }
 
+// One console line: `load.mass_AXIS_g=G` puts a calibration mass of G grams on the stand along
+// AXIS (signed: the way it pulls; 0 takes it off), as an operator hangs one for `orni calibrate
+// loadcell`. The answer is one line on stdout.
+std::string console_line(rig::SimRig& sim, const std::string& line) {
+  static const char* const axes[] = {"x", "y", "z"};
+  for (int a = 0; a < 3; ++a) {
+    const std::string key = std::string("load.mass_") + axes[a] + "_g=";
+    if (line.rfind(key, 0) != 0) continue;
+    const std::string v = line.substr(key.size());
+    const std::string why = number_problem(v, -1e5, 1e5);
+    if (!why.empty()) return "rig-sim: console: " + key.substr(0, key.size() - 1) + ": " + why;
+    const double g = std::stod(v);
+    sim.place_mass(a, g);
+    char buf[128];
+    if (g == 0) {
+      std::snprintf(buf, sizeof buf, "rig-sim: console: no mass on the stand");
+    } else {
+      std::snprintf(buf, sizeof buf, "rig-sim: console: %g g on the stand, pulling %s%s", std::abs(g),
+                    g > 0 ? "+" : "-", axes[a]);
+    }
+    return buf;
+  }
+  return "rig-sim: console: '" + line +
+         "' is not load.mass_x_g=G, load.mass_y_g=G or load.mass_z_g=G (grams, signed)";
+}
+
+// The console: lines on stdin until it ends or the rig-sim stops (polled, so Ctrl-C is never
+// held up by a read).
+void run_console(rig::SimRig& sim) {
+  std::string pending;
+  while (!g_stop.load()) {
+    pollfd p{0, POLLIN, 0};
+    if (::poll(&p, 1, 100) <= 0) continue;
+    char buf[256];
+    const ssize_t n = ::read(0, buf, sizeof buf);
+    if (n <= 0) return;  // ended (or /dev/null): no console
+    pending.append(buf, static_cast<std::size_t>(n));
+    for (std::size_t nl; (nl = pending.find('\n')) != std::string::npos;) {
+      std::string line = pending.substr(0, nl);
+      pending.erase(0, nl + 1);
+      if (!line.empty() && line.back() == '\r') line.pop_back();
+      if (line.empty()) continue;
+      std::printf("%s\n", console_line(sim, line).c_str());
+      std::fflush(stdout);
+    }
+  }
+}
+
 }  // namespace
 
 std::string rig_sim_summary(double t_s, const rig::SimRigStats& st, const drivers::LinkStats& ls,
@@ -330,8 +380,10 @@ int run_rig_sim(const RigSimArgs& a) {
   std::fflush(stdout);
 
   g_rig = &sim;
+  g_stop.store(false);
   std::signal(SIGINT, on_stop_signal);
   std::signal(SIGTERM, on_stop_signal);
+  std::thread console([&sim] { run_console(sim); });
 
   proto::State last_state = sim.core().state();
   proto::FaultCode last_fault = sim.core().fault_code();
@@ -357,6 +409,8 @@ int run_rig_sim(const RigSimArgs& a) {
       said_cut = true;
     }
   });
+  g_stop.store(true);
+  console.join();
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
   g_rig = nullptr;

@@ -122,6 +122,15 @@ std::vector<Setting> make_settings() {
   num("faults.estop_open_at_s",
       "the normally-closed e-stop circuit opens then (a cut wire), and stays open (-1 never)",
       [](auto& c) -> auto& { return c.faults.estop_open_at_s; }, -1, 1e9);
+  num("faults.clock_mismatch_hz",
+      "the board's clock check measures this core clock, Hz: a fault that never clears (0 none)",
+      [](auto& c) -> auto& { return c.faults.clock_mismatch_hz; }, 0, 1e9);
+  for (std::size_t a = 0; a < 3; ++a) {
+    num(std::string("load.mass_") + axes[a] + "_g",
+        std::string("a calibration mass on the stand, g, signed by the way it pulls along ") +
+            axes[a] + " (one axis at a time; also at run time on rig-sim's console)",
+        [a](auto& c) -> auto& { return c.load.mass_g[a]; }, -1e5, 1e5);
+  }
   num("rig.id", "rig identity reported as config key rig_id",
       [](auto& c) -> auto& { return c.identity.rig_id; }, 0, 4294967295.0);
   num("rig.tick_us", "firmware control tick, us",
@@ -337,6 +346,11 @@ void check_sim_rig(const SimRigConfig& c) {
     }
   }
   if (!(c.loadcell.rate_hz > 0)) throw std::invalid_argument("loadcell.rate_hz must be > 0");
+  int loaded = 0;
+  for (double g : c.load.mass_g) loaded += g != 0 ? 1 : 0;
+  if (loaded > 1) {
+    throw std::invalid_argument("load.mass_*_g: a calibration mass on one axis at a time");
+  }
 }
 
 SimRig::SimRig(SimRigConfig config, drivers::Link& link, CandumpLog* log)
@@ -357,6 +371,8 @@ SimRig::SimRig(SimRigConfig config, drivers::Link& link, CandumpLog* log)
     hal.load_config = &SimRig::hal_load_config;
     hal.store_config = &SimRig::hal_store_config;
   }
+  if (config_.faults.clock_mismatch_hz > 0) hal.clock_check = &SimRig::hal_clock_check;
+  for (std::size_t a = 0; a < 3; ++a) mass_g_[a].store(config_.load.mass_g[a]);
   core_ = std::make_unique<fw::Core>(hal, config_.identity);
 }
 
@@ -457,6 +473,32 @@ bool SimRig::hal_store_config(void* ctx, const std::uint8_t* image, std::size_t 
   return true;
 }
 
+// Only installed with faults.clock_mismatch_hz: a crystal other than the board's (the STM32F405
+// board definitions' 168 MHz SYSCLK).
+bool SimRig::hal_clock_check(void* ctx, fw::ClockCheck* out) {
+  const auto* self = static_cast<const SimRig*>(ctx);
+  out->source = fw::ClockSource::hse_pll;
+  out->expected_hz = 168000000;
+  out->measured_hz = static_cast<std::uint32_t>(std::llround(self->config_.faults.clock_mismatch_hz));
+  out->ok = false;
+  return true;
+}
+
+void SimRig::place_mass(int axis, double mass_g) {
+  if (axis < 0 || axis > 2) throw std::invalid_argument("a mass goes on axis 0, 1 or 2 (x, y, z)");
+  if (!std::isfinite(mass_g) || std::abs(mass_g) > 1e5) {
+    throw std::invalid_argument("a calibration mass is a finite number of grams, at most 1e5");
+  }
+  for (int a = 0; a < 3; ++a) {
+    if (a != axis) mass_g_[static_cast<std::size_t>(a)].store(0);
+  }
+  mass_g_[static_cast<std::size_t>(axis)].store(mass_g);
+}
+
+std::array<double, 3> SimRig::masses_g() const {
+  return {mass_g_[0].load(), mass_g_[1].load(), mass_g_[2].load()};
+}
+
 void SimRig::ingest(const proto::Frame& f, std::uint64_t at_us) {
   if (drop_now(rx_seen_)) {
     ++stats_.dropped_in;
@@ -522,7 +564,11 @@ void SimRig::advance_plant() {
     const double f = std::clamp(push * s.stop_stiffness_N_per_us, -s.stall_force_N, s.stall_force_N);
     contact[s.contact_axis] += f;
   }
-  force_N_ = stand + external_N_ + contact;
+  sim::Vec3 weight = sim::Vec3::Zero();
+  for (int a = 0; a < 3; ++a) {
+    weight[a] = mass_g_[static_cast<std::size_t>(a)].load() * 1e-3 * preset_.model.gravity_mps2;
+  }
+  force_N_ = stand + external_N_ + contact + weight;
 }
 
 void SimRig::tick() {

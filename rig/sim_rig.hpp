@@ -74,6 +74,17 @@ struct FaultPlan {
   // stays so until a test releases it (SimRig::press_estop, open_estop_circuit).
   double estop_at_s = -1;
   double estop_open_at_s = -1;
+  // The board's boot-time clock check measures this core clock, Hz (0: the board's clock is
+  // right, no check reported): the firmware latches clock_mismatch, a fault that never clears.
+  double clock_mismatch_hz = 0;
+};
+
+// A known mass hung on the stand, as an operator does for `orni calibrate loadcell`: grams per
+// stand axis, signed by the direction it pulls the stand (a mass hanging from the stand pulls
+// -z; one over a pulley on x pulls +x). At most one axis carries a mass at a time. Its weight
+// (mass x the preset's gravity) adds to the force on the load cell.
+struct CalibrationMass {
+  std::array<double, 3> mass_g = {0, 0, 0};
 };
 
 struct SimRigConfig {
@@ -85,6 +96,7 @@ struct SimRigConfig {
   std::array<ServoSim, 3> servo;
   LoadCellSim loadcell;
   FaultPlan faults;
+  CalibrationMass load;                // `load.mass_x_g` ...: a mass on the stand from the start
   std::uint64_t seed = 1;              // load-cell noise
   // The firmware's configuration storage (the board's flash sector) as a file: empty, none.
   // A rig restarted on the same file starts with the configuration last committed.
@@ -198,6 +210,14 @@ class SimRig {
   bool estop_demanded() const { return estop_pressed_.load() || estop_open_.load(); }
   // A dead weight or a push on the stand, e.g. a calibration mass (stand frame, N, +z up).
   void set_external_load_N(const sim::Vec3& f) { external_N_ = f; }
+  // A calibration mass of `mass_g` grams on stand axis `axis` (0 x, 1 y, 2 z), pulling the
+  // stand towards + (mass_g > 0) or - (mass_g < 0); 0 takes it off. Any mass on another axis is
+  // taken off first (one axis at a time). From the next tick on; may be called from any thread
+  // (the rig-sim console). Throws std::invalid_argument for an axis outside 0..2 or a mass that
+  // is not finite or beyond 100 kg.
+  void place_mass(int axis, double mass_g);
+  // The masses on the stand now, grams per axis (signed as place_mass takes them).
+  std::array<double, 3> masses_g() const;
 
   double time_s() const { return static_cast<double>(t_us_) * 1e-6; }
   std::uint64_t time_us() const { return t_us_; }
@@ -220,6 +240,7 @@ class SimRig {
   static bool hal_read_servo(void* ctx, int ch, std::uint16_t* pulse_us);
   static std::uint32_t hal_rx_lost(void* ctx);
   static bool hal_load_config(void* ctx, std::uint8_t* image, std::size_t size);
+  static bool hal_clock_check(void* ctx, fw::ClockCheck* out);
   static bool hal_store_config(void* ctx, const std::uint8_t* image, std::size_t size);
 
   void ingest(const proto::Frame& f, std::uint64_t at_us);
@@ -243,6 +264,7 @@ class SimRig {
   sim::Vec3 external_N_ = sim::Vec3::Zero();
   std::atomic<bool> estop_pressed_{false};
   std::atomic<bool> estop_open_{false};
+  std::array<std::atomic<double>, 3> mass_g_{};
   bool estop_press_done_ = false;  // the fault plan's press and open have happened
   bool estop_open_done_ = false;
   bool cut_ = false;
