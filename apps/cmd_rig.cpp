@@ -1,15 +1,29 @@
 // `orni rig status`: connects, reads the rig's status and its diagnostics, prints them
 // (rig/rig_status.hpp formats them). `orni rig bringup`: rig/bringup.hpp with the operator on
-// stdin and stdout.
+// stdin and stdout. `orni rig clear-fault`, `tare`, `estop`: rig/rig_commands.hpp. `orni rig
+// play`: one trial through rig::RigEvaluator, journaled.
+#include <chrono>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <iostream>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "apps/checks.hpp"
 #include "apps/commands.hpp"
+#include "apps/genome_file.hpp"
+#include "apps/run_files.hpp"
+#include "apps/version.hpp"
+#include "drivers/link.hpp"
+#include "evolve/journal.hpp"
 #include "rig/bringup.hpp"
+#include "rig/limits.hpp"
+#include "rig/rig_commands.hpp"
+#include "rig/rig_evaluator.hpp"
 #include "rig/rig_status.hpp"
 #include "rig/session.hpp"
+#include "rig/trial_table.hpp"
 
 namespace orni::app {
 namespace {
@@ -59,6 +73,166 @@ int run_rig_status(const RigStatusArgs& a) {
     std::printf("%s\n", line.c_str());
   }
   std::fflush(stdout);
+  return 0;
+}
+
+namespace {
+
+int report(const rig::CommandOutcome& o) {
+  if (o.ok) {
+    std::printf("%s\n", o.line.c_str());
+    std::fflush(stdout);
+    return 0;
+  }
+  std::fprintf(stderr, "orni: %s\n", o.line.c_str());
+  return 1;
+}
+
+// The preset a genome file names ("preset", as best.json has it), or "" when it names none or
+// is not JSON (load_genome then says what is wrong with it).
+std::string preset_of_file(const std::string& path) {
+  std::ifstream in(path);
+  const auto j = nlohmann::json::parse(in, nullptr, false);
+  if (!j.is_object() || !j.contains("preset") || !j["preset"].is_string()) return "";
+  return j["preset"].get<std::string>();
+}
+
+}  // namespace
+
+int run_rig_clear_fault(const RigCommandArgs& a) {
+  auto s = open_rig_session(a.link, a.time_scale);
+  return report(rig::clear_fault(*s));
+}
+
+int run_rig_tare(const RigCommandArgs& a) {
+  auto s = open_rig_session(a.link, a.time_scale);
+  return report(rig::tare(*s, static_cast<std::uint16_t>(a.tare_samples)));
+}
+
+int run_rig_estop(const RigCommandArgs& a) {
+  auto s = open_rig_session(a.link, a.time_scale);
+  return report(rig::estop(*s, static_cast<std::uint8_t>(a.estop_reason)));
+}
+
+namespace {
+
+// Everything `orni rig play` checks before it writes or moves anything.
+struct PlayPlan {
+  sim::Preset preset;
+  evolve::Genome genome;
+  rig::Limits limits;
+};
+
+PlayPlan plan_play(const RigPlayArgs& a) {
+  if (a.link.empty()) throw UsageError("--link is required (e.g. serial:/dev/ttyACM0@1000000)");
+  if (a.limits.empty()) throw UsageError("--limits is required (orni calibrate servos)");
+  if (a.journal.empty()) throw UsageError("--journal is required (the play journal to create)");
+  require_input_file("genome", a.genome);
+  require_output_file("--journal", a.journal);
+  if (std::filesystem::exists(std::filesystem::symlink_status(a.journal))) {
+    throw UsageError("--journal " + a.journal + " exists: a play journal is always a new file");
+  }
+  PlayPlan pl;
+  std::string preset = a.preset.empty() ? preset_of_file(a.genome) : a.preset;
+  pl.preset = preset_with(preset.empty() ? "direct-sine" : preset, {});
+  try {
+    drivers::parse_link_spec(a.link);
+    pl.limits = rig::load_limits(a.limits);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+  try {
+    pl.genome = load_genome(a.genome, pl.preset.pattern);
+  } catch (const std::runtime_error& e) {
+    throw UsageError(e.what());
+  }
+  evolve::Pattern pattern;
+  try {
+    pattern = evolve::Pattern::decode(pl.preset.pattern, pl.genome, pl.preset.ranges);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(a.genome + ": " + e.what());
+  }
+  std::array<fw::ChannelLimits, 3> ch{};
+  for (std::size_t c = 0; c < 3; ++c) ch[c] = pl.limits.channel[c].limits;
+  const rig::TableBuild b =
+      rig::build_table(pattern, rig::default_channel_map(pl.preset.model.actuation ==
+                                                         sim::Actuation::direct),
+                       ch, pl.limits.tick_us, rig::TablePolicy::refuse);
+  if (b.refused) {
+    throw UsageError("play refused: " + a.genome + " breaks the limits of " + a.limits + ": " +
+                     b.reason);
+  }
+  return pl;
+}
+
+}  // namespace
+
+int run_rig_play(const RigPlayArgs& a) {
+  const PlayPlan pl = plan_play(a);
+  const sim::Preset& p = pl.preset;
+  rig::RigEvaluatorConfig rc;
+  rc.link_spec = a.link;
+  rc.limits_path = a.limits;
+  rc.limits = pl.limits;
+  rc.pattern = p.pattern;
+  rc.ranges = p.ranges;
+  rc.map = rig::default_channel_map(p.model.actuation == sim::Actuation::direct);
+  rc.base = rig::default_trial_base();
+  rc.trial.measure_cycles = a.cycles;
+  rc.session.time_scale = a.time_scale;
+  rc.session.reply_timeout =
+      std::chrono::milliseconds(static_cast<std::int64_t>(250 * std::max(1.0, a.time_scale)));
+  evolve::Journal journal = [&] {
+    try {
+      return evolve::Journal::create(
+          a.journal, config_pairs(p), 0,
+          {{"backend", "rig"}, {"kind", "play"}, {"rig.link", a.link}, {"rig.limits", a.limits},
+           {"rig.limits_toml", rig::format_limits(pl.limits)}, {"rig.table_policy", "refuse"},
+           {"rig.measure_cycles", std::to_string(a.cycles)}, {"rig.repeats", "1"},
+           {"rig.time_scale", std::to_string(a.time_scale)}, {"play.genome", a.genome},
+           {"orni.version", orni_version()}, {"orni.command_line", command_line()}});
+    } catch (const evolve::JournalError& e) {
+      throw UsageError(e.what());
+    }
+  }();
+  evolve::Individual ind;
+  ind.id = 0;
+  ind.genome = pl.genome;
+  ind.origin = evolve::Origin::seeded;
+  journal.add_generation(std::span<const evolve::Individual>(&ind, 1));
+  journal.set_meta("status", "running");
+  rig::RigEvaluator ev(rc, &journal,
+                       [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
+  const std::int64_t ids[] = {0};
+  ev.about_to_evaluate(ids);
+  const auto t0 = std::chrono::steady_clock::now();
+  evolve::Result res;
+  try {
+    res = ev.evaluate(std::span<const evolve::Genome>(&pl.genome, 1)).at(0);
+  } catch (const rig::RigPause& e) {
+    ev.close();
+    journal.set_meta("status", "paused");
+    std::fprintf(stderr, "orni: play stopped: %s; the servos are stopped (journal %s)\n",
+                 e.what(), a.journal.c_str());
+    return 3;
+  }
+  ev.close();
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const std::pair<std::int64_t, evolve::Result> r[] = {{0, res}};
+  journal.record_results(r, wall_s);
+  journal.complete_generation(0);
+  journal.set_meta("status", "finished");
+  if (!res.ok) {
+    std::fprintf(stderr, "orni: play: %s: %s (journal %s)\n", res.outcome.c_str(),
+                 res.reason.c_str(), a.journal.c_str());
+    return 1;
+  }
+  double spread = 0;
+  for (const auto& [k, v] : res.metrics) {
+    if (k == "spread_fz_N") spread = v;
+  }
+  std::printf("play: %.4f N mean vertical force (spread %.4f N over %d cycles); journal %s\n",
+              res.fitness, spread, a.cycles, a.journal.c_str());
   return 0;
 }
 

@@ -55,7 +55,13 @@ struct EvolveArgs {
 };
 int run_evolve(const EvolveArgs& a);  // with a.mpi: run_evolve_mpi
 int run_evolve_mpi(const EvolveArgs& a);  // apps/evolve_mpi.cpp (or its stub without MPI)
-int run_report(const std::string& journal, const std::string& out);
+struct ReportArgs {
+  std::string journal;
+  std::string out;         // default: beside the journal
+  std::string trials_csv;  // every sample of every trial with its phase (a rig run)
+  bool trial_figures = false;  // OUT/trials/trial-N.{svg,png}: each trial's force trace
+};
+int run_report(const ReportArgs& a);
 
 struct RigSimArgs {
   std::string link = "pty";          // pty | slcan-pty | any link spec but loopback
@@ -126,6 +132,31 @@ struct RigBringupArgs {
 };
 // `orni rig bringup`: the guided first power-up (rig/bringup.hpp), answers from stdin.
 int run_rig_bringup(const RigBringupArgs& a);
+
+// `orni rig clear-fault`, `tare`, `estop` (rig/rig_commands.hpp): exit 0 when the rig did it,
+// 1 when it refused (one line on stderr naming the fault and why).
+struct RigCommandArgs {
+  std::string link;
+  double time_scale = 1.0;
+  int tare_samples = 200;  // tare
+  int estop_reason = 0;    // estop: the host's reason code, reported back in the fault
+};
+int run_rig_clear_fault(const RigCommandArgs& a);
+int run_rig_tare(const RigCommandArgs& a);
+int run_rig_estop(const RigCommandArgs& a);
+
+// `orni rig play GENOME`: one measured trial outside evolution, journaled as a run of one
+// individual (backend rig, kind play) in a new journal, so `orni report` reads it as any run.
+struct RigPlayArgs {
+  std::string genome;   // a genome JSON file (a best.json too)
+  std::string link;
+  std::string limits;   // refused before anything moves when the table breaks them
+  std::string journal;  // the play journal to create (never an existing file)
+  std::string preset;   // default: the genome file's "preset", else direct-sine
+  int cycles = 3;       // measured flap cycles
+  double time_scale = 1.0;
+};
+int run_rig_play(const RigPlayArgs& a);
 int run_replay(const std::string& best_json, const std::string& out);
 
 }  // namespace orni::app
