@@ -1,4 +1,14 @@
-add_library(orni_app_support checks.cpp genome_file.cpp trace_csv.cpp progress.cpp run_files.cpp cmd_evolve.cpp cmd_rig_sim.cpp cmd_calibrate.cpp cmd_rig.cpp figures.cpp)
+# The version `orni --version` prints and every journal records: git describe of the tree at
+# configure time ("unknown" outside a git checkout).
+execute_process(COMMAND git describe --tags --always --dirty
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} OUTPUT_VARIABLE ORNI_VERSION
+  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET RESULT_VARIABLE orni_git_rc)
+if(NOT orni_git_rc EQUAL 0 OR ORNI_VERSION STREQUAL "")
+  set(ORNI_VERSION "unknown")
+endif()
+configure_file(version.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/version.cpp @ONLY)
+
+add_library(orni_app_support ${CMAKE_CURRENT_BINARY_DIR}/version.cpp checks.cpp genome_file.cpp trace_csv.cpp progress.cpp run_files.cpp cmd_evolve.cpp cmd_rig_sim.cpp cmd_calibrate.cpp cmd_rig.cpp figures.cpp trial_export.cpp)
 target_include_directories(orni_app_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(orni_app_support PUBLIC orni_sim orni_rig nlohmann_json::nlohmann_json PkgConfig::CAIRO
   PRIVATE orni_warnings)

@@ -13,6 +13,8 @@
 #include "apps/progress.hpp"
 #include "apps/run_files.hpp"
 #include "evolve/run.hpp"
+#include "apps/trial_export.hpp"
+#include "apps/version.hpp"
 #include "rig/rig_evaluator.hpp"
 #include "sim/sim_evaluator.hpp"
 
@@ -139,6 +141,9 @@ PreparedRun prepare_run(const EvolveArgs& a) {
       throw UsageError(e.what());
     }
     run.resuming = true;
+    // Who resumed it last (the creating version and command line stay as they were).
+    run.journal->set_meta("orni.resumed_version", orni_version());
+    run.journal->set_meta("orni.resumed_command_line", command_line());
     run.rig = meta_or(*run.journal, "backend", "sim") == "rig";
     if (!run.rig && (!a.link.empty() || !a.limits.empty() || !a.seed_from.empty() ||
                      !a.table_policy.empty() || a.time_scale != 0 || a.repeats != 0 ||
@@ -186,7 +191,9 @@ PreparedRun prepare_run(const EvolveArgs& a) {
       // The backend goes in with the config, in the same atomic creation: a rig run killed
       // before its evaluator stored its settings must not resume as a simulation.
       run.journal.emplace(evolve::Journal::create(db, config_pairs(p), a.seed,
-                                                  {{"backend", run.rig ? "rig" : "sim"}}));
+                                                  {{"backend", run.rig ? "rig" : "sim"},
+                                                   {"orni.version", orni_version()},
+                                                   {"orni.command_line", command_line()}}));
     } catch (const evolve::JournalError& e) {
       throw UsageError(e.what());
     }
@@ -359,12 +366,14 @@ int run_evolve(const EvolveArgs& a) {
   return code;
 }
 
-int run_report(const std::string& path, const std::string& out) {
+int run_report(const ReportArgs& a) {
+  const std::string& path = a.journal;
   require_input_file("report", path);
-  std::string dir = out;
+  std::string dir = a.out;
   if (dir.empty()) dir = fs::path(path).parent_path().string();
   if (dir.empty()) dir = ".";
   require_output_dir("--out", dir);
+  if (!a.trials_csv.empty()) require_output_file("--trials-csv", a.trials_csv);
   std::optional<evolve::Journal> journal;
   try {
     journal.emplace(evolve::Journal::open_read_only(path));
@@ -372,7 +381,15 @@ int run_report(const std::string& path, const std::string& out) {
   } catch (const std::exception& e) {
     throw UsageError(e.what());
   }
-  for (const auto& f : write_run_outputs(*journal, dir)) std::printf("%s\n", f.c_str());
+  std::vector<std::string> files = write_run_outputs(*journal, dir);
+  if (!a.trials_csv.empty()) {
+    write_file_atomically(a.trials_csv, trials_csv(*journal));
+    files.push_back(a.trials_csv);
+  }
+  if (a.trial_figures) {
+    for (auto& f : write_trial_figures(*journal, dir)) files.push_back(f);
+  }
+  for (const auto& f : files) std::printf("%s\n", f.c_str());
   return 0;
 }
 

@@ -14,6 +14,7 @@
 #include "apps/commands.hpp"
 #include "apps/genome_file.hpp"
 #include "apps/trace_csv.hpp"
+#include "apps/version.hpp"
 #include "sim/evaluate.hpp"
 #include "sim/presets.hpp"
 #include "sim/sim_evaluator.hpp"
@@ -190,11 +191,41 @@ CLI::Option* number(CLI::App* sub, const std::string& name, T& var, const std::s
 
 constexpr double kMaxU64 = 18446744073709551615.0;  // rounds up to 2^64: clamped to the type
 
+// The first word that is not a subcommand where one is required ("orni frobnicate", "orni rig
+// sttus"), as one line naming it and what it could be; "" when there is none. CLI11 alone would
+// say "A subcommand is required" or that the word was not expected. Words after the first
+// option are not looked at (they may be an option's value).
+std::string unknown_subcommand(const CLI::App& app, int argc, char** argv) {
+  const CLI::App* cur = &app;
+  std::string where = "orni";
+  for (int i = 1; i < argc; ++i) {
+    const std::string w = argv[i];
+    if (w.empty() || w[0] == '-') return "";
+    const auto subs = cur->get_subcommands([](const CLI::App*) { return true; });
+    if (subs.empty() || cur->get_require_subcommand_min() == 0) return "";
+    const CLI::App* next = nullptr;
+    std::string names;
+    for (const CLI::App* s : subs) {
+      if (s->get_name() == w) next = s;
+      names += (names.empty() ? "" : ", ") + s->get_name();
+    }
+    if (next == nullptr) {
+      return "unknown subcommand '" + w + "' of " + where + " (one of: " + names + ")";
+    }
+    where += " " + w;
+    cur = next;
+  }
+  return "";
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  app::remember_command_line(argc, argv);
   CLI::App app{"Orni: evolve flapping flight in simulation and on the load-cell stand"};
   app.require_subcommand(1);
+  app.set_version_flag("--version", std::string("orni ") + app::orni_version(),
+                       "print the version (git describe at configure time) and exit");
   SimulateArgs sa;
   auto* simulate = app.add_subcommand("simulate", "fly one genome and print its metrics");
   simulate->add_option("--preset", sa.preset, "preset (orni presets lists them)");
@@ -253,10 +284,14 @@ int main(int argc, char** argv) {
          86400)
       ->needs(mpi_flag);
 
-  std::string report_db, report_out;
+  app::ReportArgs rpa;
   auto* report = app.add_subcommand("report", "regenerate a run's files from its journal");
-  report->add_option("journal", report_db, "the run's run.db")->required();
-  report->add_option("--out", report_out, "output directory (default: beside the journal)");
+  report->add_option("journal", rpa.journal, "the run's run.db")->required();
+  report->add_option("--out", rpa.out, "output directory (default: beside the journal)");
+  report->add_option("--trials-csv", rpa.trials_csv,
+                     "write every sample of every rig trial, with its phase, to this CSV file");
+  report->add_flag("--trial-figures", rpa.trial_figures,
+                   "draw each rig trial's force trace: OUT/trials/trial-N.svg and .png");
 
   std::string replay_file, replay_out;
   auto* replay = app.add_subcommand("replay", "re-simulate a best.json: strip, figures, trace");
@@ -376,7 +411,8 @@ int main(int argc, char** argv) {
          100);
 
   app::RigStatusArgs rs;
-  auto* rig_cmd = app.add_subcommand("rig", "a rig behind a link: its status and diagnostics");
+  auto* rig_cmd = app.add_subcommand(
+      "rig", "a rig behind a link: status, bringup, clear-fault, tare, estop, play");
   rig_cmd->require_subcommand(1);
   auto* rig_status = rig_cmd->add_subcommand(
       "status", "the rig's state, e-stop, counters and on-target diagnostics");
@@ -396,8 +432,41 @@ int main(int argc, char** argv) {
   number(rig_bringup, "--time-scale", rb.time_scale, "rig seconds per second (default 1)", 0.01,
          100);
 
+  app::RigCommandArgs rcmd;
+  auto* rig_clear = rig_cmd->add_subcommand(
+      "clear-fault", "ask the rig to clear its latched fault (the firmware decides)");
+  auto* rig_tare = rig_cmd->add_subcommand("tare", "tare the load cell at rest");
+  auto* rig_estop = rig_cmd->add_subcommand("estop", "e-stop the rig: every servo cut, a fault latched");
+  for (CLI::App* c : {rig_clear, rig_tare, rig_estop}) {
+    c->add_option("--link", rcmd.link, "the rig")->required();
+    number(c, "--time-scale", rcmd.time_scale, "rig seconds per second (default 1)", 0.01, 100);
+  }
+  number(rig_tare, "--samples", rcmd.tare_samples, "samples averaged (default 200)", 1, 65535);
+  number(rig_estop, "--reason", rcmd.estop_reason, "reason code reported back in the fault (default 0)",
+         0, 255);
+
+  app::RigPlayArgs rp;
+  auto* rig_play = rig_cmd->add_subcommand(
+      "play", "one measured trial of a genome outside evolution, within the limits, journaled");
+  rig_play->add_option("genome", rp.genome, "a genome JSON file (a best.json too)")->required();
+  rig_play->add_option("--link", rp.link, "the rig")->required();
+  rig_play->add_option("--limits", rp.limits, "the rig's limits file (orni calibrate servos)")
+      ->required();
+  rig_play->add_option("--journal", rp.journal, "the play journal to create (a new file)")
+      ->required();
+  rig_play->add_option("--preset", rp.preset,
+                       "the genome's preset (default: the file's \"preset\", else direct-sine)");
+  number(rig_play, "--cycles", rp.cycles, "measured flap cycles (default 3)", 1, 250);
+  number(rig_play, "--time-scale", rp.time_scale, "rig seconds per second (default 1)", 0.01, 100);
+
+  if (const std::string bad = unknown_subcommand(app, argc, argv); !bad.empty()) {
+    if (!secondary_mpi_rank()) std::fprintf(stderr, "orni: %s\n", bad.c_str());
+    return 2;
+  }
   try {
     app.parse(argc, argv);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::CallForAllHelp& e) {
@@ -411,7 +480,7 @@ int main(int argc, char** argv) {
     if (*simulate) return run_simulate(sa);
     if (*presets) return run_presets(show, show_overrides);
     if (*evolve) return app::run_evolve(ea);
-    if (*report) return app::run_report(report_db, report_out);
+    if (*report) return app::run_report(rpa);
     if (*replay) return app::run_replay(replay_file, replay_out);
     if (*rigsim) return app::run_rig_sim(ra);
     if (*cal_servos) return app::run_calibrate_servos(cs);
@@ -419,6 +488,10 @@ int main(int argc, char** argv) {
     if (*limits_upload) return app::run_limits_upload(lu);
     if (*rig_status) return app::run_rig_status(rs);
     if (*rig_bringup) return app::run_rig_bringup(rb);
+    if (*rig_clear) return app::run_rig_clear_fault(rcmd);
+    if (*rig_tare) return app::run_rig_tare(rcmd);
+    if (*rig_estop) return app::run_rig_estop(rcmd);
+    if (*rig_play) return app::run_rig_play(rp);
   } catch (const UsageError& e) {
     std::fprintf(stderr, "orni: %s\n", e.what());
     return 2;

@@ -26,6 +26,8 @@
 #include <utility>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "evolve/atomic_file.hpp"
 
 // Storage choices, once for the whole file:
@@ -109,64 +111,38 @@ bool decode_genes(std::string_view s, std::vector<double>& out) {
   }
 }
 
-// "name=value;name=value": in names '\' ';' and newline are escaped as "\\" "\;" "\n" (so the
-// text stays one line); a value is never escaped and holds no '=' or ';', so the value of an
-// item is what follows its last '='.
+// Metrics as one JSON object, name -> value, in the evaluator's order (schema 3; schema 2 had
+// "name=value;..." text). A finite value is a JSON number: nlohmann writes the shortest text that
+// reads back as the same double. JSON has no NaN or infinity, so those are the strings "nan",
+// "inf" and "-inf". A name given twice keeps its last value.
 std::string encode_metrics(const std::vector<std::pair<std::string, double>>& metrics) {
-  std::string s;
-  for (std::size_t i = 0; i < metrics.size(); ++i) {
-    if (i > 0) s += ';';
-    for (const char c : metrics[i].first) {
-      if (c == '\\' || c == ';') {
-        s += '\\';
-        s += c;
-      } else if (c == '\n') {
-        s += "\\n";
-      } else {
-        s += c;
-      }
+  nlohmann::ordered_json j = nlohmann::ordered_json::object();
+  for (const auto& [name, v] : metrics) {
+    if (std::isfinite(v)) {
+      j[name] = v;
+    } else {
+      j[name] = std::isnan(v) ? "nan" : (v > 0 ? "inf" : "-inf");
     }
-    s += '=';
-    s += format_double(metrics[i].second);
   }
-  return s;
+  return j.dump();
 }
 
 bool decode_metrics(std::string_view s, std::vector<std::pair<std::string, double>>& out) {
   out.clear();
-  if (s.empty()) return true;
-  std::size_t i = 0;
-  for (;;) {
-    // One item, up to an unescaped ';' or the end; the name is unescaped as we go and the
-    // position of the last '=' remembered.
-    std::string item;
-    std::size_t last_eq = std::string::npos;
-    while (i < s.size() && s[i] != ';') {
-      if (s[i] == '\\') {
-        if (i + 1 >= s.size()) return false;
-        const char e = s[i + 1];
-        if (e == '\\' || e == ';') {
-          item += e;
-        } else if (e == 'n') {
-          item += '\n';
-        } else {
-          return false;
-        }
-        i += 2;
-      } else {
-        if (s[i] == '=') last_eq = item.size();
-        item += s[i];
-        ++i;
-      }
+  const auto j = nlohmann::ordered_json::parse(s, nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object()) return false;
+  for (const auto& [name, v] : j.items()) {
+    if (v.is_number()) {
+      out.emplace_back(name, v.get<double>());
+    } else if (v == "nan") {
+      out.emplace_back(name, std::numeric_limits<double>::quiet_NaN());
+    } else if (v == "inf" || v == "-inf") {
+      out.emplace_back(name, (v == "inf" ? 1 : -1) * std::numeric_limits<double>::infinity());
+    } else {
+      return false;
     }
-    if (last_eq == std::string::npos) return false;
-    double v = 0;
-    if (!parse_double(std::string_view(item).substr(last_eq + 1), v)) return false;
-    out.emplace_back(item.substr(0, last_eq), v);
-    if (i >= s.size()) return true;
-    ++i;                              // the ';'
-    if (i >= s.size()) return false;  // a trailing ';'
   }
+  return true;
 }
 
 std::string utc_now() {
@@ -728,6 +704,12 @@ void check_journal(const std::string& path, sqlite3* db) {
   if (version == "1") {
     fail(path, "was written with journal schema 1, whose rows carry no checksums; this orni "
                "reads schema " + std::to_string(kJournalSchemaVersion) +
+               " only (finish or report that run with the orni that wrote it)");
+  }
+  if (version == "2") {
+    fail(path, "was written with journal schema 2 (metrics as k=v text, trial samples without "
+               "the measured servo positions); this orni reads schema " +
+               std::to_string(kJournalSchemaVersion) +
                " only (finish or report that run with the orni that wrote it)");
   }
   if (version != std::to_string(kJournalSchemaVersion)) {

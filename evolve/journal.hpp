@@ -2,7 +2,7 @@
 // ever made, with genes, generation, parents, fitness, reason and metrics. Written in
 // transactions before anything is reported, so a run killed at any moment resumes from it.
 //
-// Integrity (schema 2): every row of every table carries a CRC-64 of its contents (column
+// Integrity (since schema 2): every row of every table carries a CRC-64 of its contents (column
 // `crc`), and a `census` table holds each table's row count. Opening a journal checks every
 // row, the slots of every generation, the trials' numbering and the census before anything is
 // written; a damaged journal is refused with one line naming the first bad row, and its file is
@@ -32,8 +32,11 @@ struct JournalError : std::runtime_error {
 };
 
 // 1: before row checksums (refused: see docs/evolution.md, "The journal's integrity").
-// 2: every row with its CRC-64, the census, generations with their size.
-inline constexpr int kJournalSchemaVersion = 2;
+// 2: every row with its CRC-64, the census, generations with their size (refused: metrics as
+//    k=v text, trial samples without measured servo positions).
+// 3: individuals.metrics a JSON object; trial samples with the measured servo positions
+//    (rig/trial.hpp, docs/rig.md "Trial records").
+inline constexpr int kJournalSchemaVersion = 3;
 
 // CRC-64/XZ (ECMA-182 polynomial, reflected, initial value and final xor all ones): the
 // row checksum. crc64("123456789") == 0x995DC9BBDF1939FA.

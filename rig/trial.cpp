@@ -199,6 +199,8 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
   }
   const auto begin = static_cast<std::uint32_t>(steady + 1) + spec.settle_cycles * spc;
   const std::uint32_t end = begin + spec.measure_cycles * spc;
+  r.measured_begin = begin;
+  r.measured_end = end;
   std::vector<double> cyc_sum(static_cast<std::size_t>(spec.measure_cycles), 0.0);
   std::vector<int> cyc_n(static_cast<std::size_t>(spec.measure_cycles), 0);
   std::array<double, 3> sum = {0, 0, 0};
@@ -305,29 +307,59 @@ std::string encode_table(const Table& t) {
 
 std::string encode_samples(const std::vector<RigSample>& v) {
   std::string s;
-  s.reserve(v.size() * 18);
+  s.reserve(v.size() * kSampleRecordBytes);
   for (const RigSample& x : v) {
     put32(s, x.index);
     put16(s, x.seq);
     for (std::int16_t f : x.force_mN) put16(s, static_cast<std::uint16_t>(f));
     for (std::uint16_t c : x.commanded_us) put16(s, c);
+    for (std::uint16_t m : x.measured_us) put16(s, m);
   }
   return s;
 }
 
 std::vector<RigSample> decode_samples(const std::string& blob) {
+  if (blob.size() % kSampleRecordBytes != 0) {
+    throw std::invalid_argument("trial samples of " + std::to_string(blob.size()) +
+                                " bytes are not whole " + std::to_string(kSampleRecordBytes) +
+                                "-byte records");
+  }
   std::vector<RigSample> out;
-  for (std::size_t at = 0; at + 18 <= blob.size(); at += 18) {
+  for (std::size_t at = 0; at + kSampleRecordBytes <= blob.size(); at += kSampleRecordBytes) {
     RigSample x;
     x.index = get(blob, at, 4);
     x.seq = static_cast<std::uint16_t>(get(blob, at + 4, 2));
     for (std::size_t a = 0; a < 3; ++a) {
       x.force_mN[a] = static_cast<std::int16_t>(static_cast<std::uint16_t>(get(blob, at + 6 + 2 * a, 2)));
       x.commanded_us[a] = static_cast<std::uint16_t>(get(blob, at + 12 + 2 * a, 2));
+      x.measured_us[a] = static_cast<std::uint16_t>(get(blob, at + 18 + 2 * a, 2));
     }
     out.push_back(x);
   }
   return out;
+}
+
+std::string_view sample_phase(const RigSample& x, const std::vector<RigEvent>& events,
+                              std::int64_t measured_begin, std::int64_t measured_end) {
+  // The player's phase: the last phase event received before the sample (the firmware sends a
+  // tick's events before its stream frames); before the first, the rig is armed at rest.
+  int phase = -1;
+  for (const RigEvent& e : events) {
+    if (e.code != proto::EventCode::phase) continue;
+    if (e.sample_index >= static_cast<std::int64_t>(x.index)) break;
+    phase = e.arg;
+  }
+  switch (phase) {
+    case -1: return "armed";
+    case 0: return "ramp-in";
+    case 1: {
+      const auto i = static_cast<std::int64_t>(x.index);
+      if (measured_begin >= 0 && i >= measured_begin && i < measured_end) return "measured";
+      return i < measured_begin || measured_begin < 0 ? "settle" : "steady";
+    }
+    case 2: return "ramp-out";
+    default: return "done";
+  }
 }
 
 std::string summary_json(const TrialResult& r, const TableBuild& table) {
@@ -347,6 +379,8 @@ std::string summary_json(const TrialResult& r, const TableBuild& table) {
   j["cooldown_s"] = r.cooldown_s;
   j["fault"] = std::string(to_string(r.fault));
   j["link_lost"] = r.link_lost;
+  j["measured_samples_from"] = r.measured_begin;  // sample indices [from, to) scored
+  j["measured_samples_to"] = r.measured_end;
   j["table"] = {{"samples", table.table.size()},
                 {"sample_tick_us", table.sample_tick_us},
                 {"period_s", table.period_s},

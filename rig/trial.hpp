@@ -18,6 +18,7 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "rig/session.hpp"
@@ -67,6 +68,9 @@ struct TrialResult {
   double lateral_N = 0;           // mean |(x, y)| over the measured cycles
   std::uint64_t samples_lost = 0;  // seq gaps over the whole trial
   std::size_t samples_measured = 0;
+  // The scored window, sample indices [measured_begin, measured_end); -1 before scoring.
+  std::int64_t measured_begin = -1;
+  std::int64_t measured_end = -1;
   double duty = 0;
   double cooldown_s = 0;
   double duration_s = 0;          // host time of the trial (the session's clock), cool-down excluded
@@ -83,11 +87,20 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
                       std::uint32_t sample_rate_hz, const std::array<fw::ChannelLimits, 3>& limits,
                       bool sleep_cooldown = true);
 
-// Binary forms for the journal: little-endian; table: u16 pulses sample-major (3 per sample);
-// samples: per sample u32 index, u16 seq, 3 x i16 force mN, 3 x u16 commanded us (18 bytes).
+// Binary forms for the journal (docs/rig.md, "Trial records"): little-endian; table: u16 pulses
+// sample-major (3 per sample); samples (journal schema 3): per sample u32 index, u16 seq,
+// 3 x i16 force mN, 3 x u16 commanded us, 3 x u16 measured us (0: none), 24 bytes. Schema 2's
+// 18-byte records without the measured positions are refused with the journal.
+inline constexpr std::size_t kSampleRecordBytes = 24;
 std::string encode_table(const Table& t);
 std::string encode_samples(const std::vector<RigSample>& s);
+// Throws std::invalid_argument for a blob that is not whole records.
 std::vector<RigSample> decode_samples(const std::string& blob);
+// A sample's trial phase: "armed" (before the ramp-in), "ramp-in", "settle" (steady, before the
+// measured cycles), "measured" (in [measured_begin, measured_end)), "steady" (after them, e.g.
+// an aborted trial's), "ramp-out", "done"; from the trial's phase events.
+std::string_view sample_phase(const RigSample& x, const std::vector<RigEvent>& events,
+                              std::int64_t measured_begin, std::int64_t measured_end);
 // The trial's figures as one JSON object (for the journal's summary column).
 std::string summary_json(const TrialResult& r, const TableBuild& table);
 

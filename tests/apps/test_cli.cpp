@@ -5,6 +5,7 @@
 #include <signal.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
+#include <poll.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -14,6 +15,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
@@ -27,7 +29,9 @@
 #include "rig/qemu_board.hpp"
 
 #include "rig/limits.hpp"
+#include "rig/session.hpp"
 #include "rig/sim_rig.hpp"
+#include "sim/presets.hpp"
 
 namespace {
 
@@ -310,20 +314,40 @@ namespace {
 // its pid).
 class RigSimProcess {
  public:
-  RigSimProcess(const fs::path& dir, const std::string& args) : pty_((dir / "rig.pty").string()) {
+  // With `console`, its stdin is a pipe: console() writes a line to it.
+  RigSimProcess(const fs::path& dir, const std::string& args, bool console = false)
+      : pty_((dir / "rig.pty").string()) {
     const std::string cmd = "exec " + std::string(ORNI_BINARY) + " rig-sim --link pty --speed 4" +
                             " --pty-link " + pty_ + " --log " + (dir / "s.log").string() + " " +
-                            args + " >" + (dir / "rigsim.out").string() + " 2>&1 </dev/null";
+                            args + " >" + (dir / "rigsim.out").string() + " 2>&1" +
+                            (console ? "" : " </dev/null");
+    int in[2] = {-1, -1};
+    if (console && pipe(in) != 0) ADD_FAILURE() << "pipe";
     pid_ = fork();
     if (pid_ == 0) {
+      if (console) {
+        dup2(in[0], 0);
+        close(in[0]);
+        close(in[1]);
+      }
       execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
       _exit(127);
+    }
+    if (console) {
+      close(in[0]);
+      console_fd_ = in[1];
     }
     for (int i = 0; i < 1000 && !fs::is_symlink(pty_); ++i) usleep(10000);
     EXPECT_TRUE(fs::is_symlink(pty_)) << "rig-sim did not come up";
   }
   ~RigSimProcess() { stop(); }
+  void console(const std::string& line) {
+    const std::string l = line + "\n";
+    EXPECT_EQ(::write(console_fd_, l.data(), l.size()), static_cast<ssize_t>(l.size()));
+  }
   void stop() {
+    if (console_fd_ >= 0) close(console_fd_);
+    console_fd_ = -1;
     if (pid_ > 0) {
       kill(pid_, SIGTERM);
       waitpid(pid_, nullptr, 0);
@@ -335,6 +359,73 @@ class RigSimProcess {
  private:
   std::string pty_;
   pid_t pid_ = -1;
+  int console_fd_ = -1;
+};
+
+// `orni ARGS` with its stdin and stdout on pipes, stderr to a file: a test answers its prompts.
+class Interactive {
+ public:
+  Interactive(const std::string& args, const std::string& err_path) {
+    int in[2], out[2];
+    if (pipe(in) != 0 || pipe(out) != 0) ADD_FAILURE() << "pipe";
+    const std::string cmd = "exec " + std::string(ORNI_BINARY) + " " + args + " 2>" + err_path;
+    pid_ = fork();
+    if (pid_ == 0) {
+      dup2(in[0], 0);
+      dup2(out[1], 1);
+      for (int fd : {in[0], in[1], out[0], out[1]}) close(fd);
+      execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    close(in[0]);
+    close(out[1]);
+    to_ = in[1];
+    from_ = out[0];
+  }
+  ~Interactive() {
+    if (to_ >= 0) close(to_);
+    if (from_ >= 0) close(from_);
+    if (pid_ > 0) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+  }
+  // The next whole line on its stdout; nullopt when it ended (or nothing came for 120 s: a
+  // hang fails the test instead of holding it).
+  std::optional<std::string> line() {
+    for (;;) {
+      if (const auto nl = buf_.find('\n'); nl != std::string::npos) {
+        std::string l = buf_.substr(0, nl);
+        buf_.erase(0, nl + 1);
+        out_ += l + "\n";
+        return l;
+      }
+      pollfd p{from_, POLLIN, 0};
+      if (poll(&p, 1, 120000) <= 0) return std::nullopt;
+      char b[512];
+      const ssize_t n = read(from_, b, sizeof b);
+      if (n <= 0) return std::nullopt;
+      buf_.append(b, static_cast<std::size_t>(n));
+    }
+  }
+  void answer(const std::string& l) {
+    const std::string t = l + "\n";
+    EXPECT_EQ(::write(to_, t.data(), t.size()), static_cast<ssize_t>(t.size()));
+  }
+  int wait() {
+    close(to_);
+    to_ = -1;
+    int st = 0;
+    waitpid(pid_, &st, 0);
+    pid_ = -1;
+    return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  }
+  const std::string& out() const { return out_; }
+
+ private:
+  pid_t pid_ = -1;
+  int to_ = -1, from_ = -1;
+  std::string buf_, out_;
 };
 
 // Timeouts that survive a loaded machine (the rig-sim's time then runs behind the host's), and
@@ -958,4 +1049,245 @@ TEST_F(Cli, ARigRunWhoseEveryTableWasRefusedExitsNonZero) {
   EXPECT_NE(r.err.find("orni: no trial was scored: 4 tables refused, the first: "),
             std::string::npos)
       << r.err;
+}
+
+// ---- orni rig clear-fault, tare, estop, play (issue 16) ---------------------------------------
+// The commands' logic is tested in lockstep (tests/rig/test_rig_commands.cpp); here the
+// commands against `orni rig-sim`: exit codes and their one line.
+
+namespace {
+
+// A rig-sim's state as `orni rig status` prints it ("state: fault, fault estop_message").
+std::string state_line(const std::string& status_out) {
+  const auto at = status_out.find("state: ");
+  return at == std::string::npos ? "" : status_out.substr(at, status_out.find('\n', at) - at);
+}
+
+}  // namespace
+
+TEST_F(Cli, RigEStopThenClearFaultThenTare) {
+  RigSimProcess sim(dir_, "--rig rig.id=4");
+  orni::rig::save_limits(path("l.toml"), limits_for(4));
+  ASSERT_EQ(run("limits upload --time-scale 4 --link " + sim.link() + " --limits " + path("l.toml"))
+                .status,
+            0);
+  Result r = run("rig estop --reason 9 --time-scale 4 --link " + sim.link());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, "rig 4: e-stop: the servos are cut, fault estop_message latched (orni rig "
+                   "clear-fault lifts it)\n");
+  EXPECT_EQ(state_line(run("rig status --time-scale 4 --link " + sim.link()).out),
+            "state: fault, fault estop_message");
+  r = run("rig clear-fault --time-scale 4 --link " + sim.link());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, "rig 4: cleared the estop_message fault; the rig is idle\n");
+  EXPECT_EQ(state_line(run("rig status --time-scale 4 --link " + sim.link()).out),
+            "state: idle, fault none");
+  r = run("rig tare --samples 100 --time-scale 4 --link " + sim.link());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, "rig 4: tared over 100 samples at rest\n");
+  EXPECT_NE(run("rig status --time-scale 4 --link " + sim.link()).out.find("flags: limits valid, tared"),
+            std::string::npos);
+  expect_usage_error("rig clear-fault", "--link");
+  expect_usage_error("rig tare --samples 0 --link " + sim.link(), "--samples");
+  expect_usage_error("rig estop --reason 256 --link " + sim.link(), "--reason");
+}
+
+TEST_F(Cli, RigClearFaultAfterAnInjectedFaultAndRefusedForOneThatNeverClears) {
+  {
+    // The e-stop wire cut at t=0: refused while it stays open.
+    RigSimProcess sim(dir_, "--rig rig.id=4 --rig faults.estop_open_at_s=0");
+    const Result r = run("rig clear-fault --time-scale 4 --link " + sim.link());
+    EXPECT_EQ(r.status, 1) << r.out;
+    EXPECT_EQ(r.err, "orni: rig 4: the rig refused to clear its estop_input fault (faulted): it "
+                     "clears once the e-stop input has read released at every step for 20 ms; "
+                     "the e-stop is demanded (pressed, or the circuit open)\n");
+  }
+  {
+    // A watchdog trip (a host that went away mid-arm) clears once heartbeats come again: the
+    // clear-fault's own session brings them.
+    RigSimProcess sim(dir_, "--rig rig.id=4");
+    orni::rig::save_limits(path("l.toml"), limits_for(4));
+    ASSERT_EQ(run("limits upload --time-scale 4 --link " + sim.link() + " --limits " +
+                  path("l.toml")).status, 0);
+    {
+      auto s = orni::app::open_rig_session(sim.link(), 4);
+      s->arm();
+    }  // the session ends armed: no more heartbeats
+    for (int i = 0; i < 500 && slurp(path("rigsim.out")).find("fault watchdog") == std::string::npos; ++i) {
+      usleep(10000);
+    }
+    ASSERT_NE(slurp(path("rigsim.out")).find("fault watchdog"), std::string::npos);
+    const Result r = run("rig clear-fault --time-scale 4 --link " + sim.link());
+    EXPECT_EQ(r.status, 0) << r.err;
+    EXPECT_EQ(r.out, "rig 4: cleared the watchdog fault; the rig is idle\n");
+  }
+  RigSimProcess sim(dir_, "--rig rig.id=4 --rig faults.clock_mismatch_hz=150000000");
+  const Result r = run("rig clear-fault --time-scale 4 --link " + sim.link());
+  EXPECT_EQ(r.status, 1) << r.out;
+  EXPECT_EQ(r.err.rfind("orni: rig 4: the rig refused to clear its clock_mismatch fault (faulted): "
+                        "it never clears: ", 0), 0u) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_EQ(state_line(run("rig status --time-scale 4 --link " + sim.link()).out),
+            "state: fault, fault clock_mismatch");
+}
+
+TEST_F(Cli, RigPlayMeasuresOneTrialWithinTheLimitsAndJournalsIt) {
+  RigSimProcess sim(dir_, "--rig rig.id=4");
+  orni::rig::Limits wide = limits_for(4);
+  for (auto& c : wide.channel) c.limits = {1000, 2000, 1500, 8000};
+  orni::rig::save_limits(path("wide.toml"), wide);
+  orni::rig::Limits narrow = limits_for(4);
+  for (auto& c : narrow.channel) c.limits = {1490, 1510, 1500, 4000};
+  orni::rig::save_limits(path("narrow.toml"), narrow);
+  nlohmann::json g;
+  g["preset"] = "direct-sine";
+  // The demonstration's 2.6 Hz flap at 4 rad/s peak (+-14 deg), pitch the same, no sweep:
+  // inside 1000..2000 us, outside 1490..1510 us.
+  g["genes"] = std::vector<double>{-0.6, -0.5, -1.0, 0.0, -0.6, 0.0, 0.0};
+  write("g.json", g.dump());
+  // Beyond the limits: one line, before anything is written or moved.
+  expect_refused("rig play " + path("g.json") + " --cycles 2 --time-scale 4 --link " + sim.link() +
+                     " --limits " + path("narrow.toml") + " --journal " + path("no.db"),
+                 "play refused: " + path("g.json") + " breaks the limits of " + path("narrow.toml"));
+  Result r = run("rig play " + path("g.json") + " --cycles 2 --time-scale 4 --link " + sim.link() +
+                 " --limits " + path("wide.toml") + " --journal " + path("play.db"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out.rfind("play: ", 0), 0u) << r.out;
+  EXPECT_NE(r.out.find(" over 2 cycles); journal " + path("play.db") + "\n"), std::string::npos) << r.out;
+  {
+    auto j = orni::evolve::Journal::open_read_only(path("play.db"));
+    EXPECT_EQ(j.meta("kind"), "play");
+    EXPECT_EQ(j.meta("status"), "finished");
+    const auto trials = j.trials();
+    ASSERT_EQ(trials.size(), 1u);
+    EXPECT_EQ(trials[0].outcome, "scored");
+    const auto summary = nlohmann::json::parse(trials[0].summary_json);
+    EXPECT_EQ(summary["cycle_mean_z_N"].size(), 2u) << summary.dump();
+    const auto gen = j.generation(0);
+    ASSERT_EQ(gen.size(), 1u);
+    ASSERT_TRUE(gen[0].result.has_value());
+    EXPECT_EQ(gen[0].result->fitness, summary["fitness_N"].get<double>());
+  }
+  // The journal says which orni wrote it, and how it was asked to.
+  {
+    auto j = orni::evolve::Journal::open_read_only(path("play.db"));
+    const std::string version = run("--version").out;
+    EXPECT_EQ("orni " + j.meta("orni.version").value_or("?") + "\n", version);
+    const std::string cmd = j.meta("orni.command_line").value_or("");
+    EXPECT_NE(cmd.find(" rig play " + path("g.json") + " --cycles 2 "), std::string::npos) << cmd;
+  }
+  // Every sample of the trial, with its phase and the measured servo positions.
+  r = run("report " + path("play.db") + " --out " + path("rep") + " --trials-csv " +
+          path("t.csv") + " --trial-figures");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find(path("t.csv") + "\n"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(path("rep/trials/trial-1.png") + "\n"), std::string::npos) << r.out;
+  EXPECT_TRUE(fs::exists(path("rep/trials/trial-1.svg")));
+  std::istringstream csv(slurp(path("t.csv")));
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_EQ(line, "trial,individual,attempt,outcome,index,seq,phase,fx_N,fy_N,fz_N,cmd0_us,cmd1_us,"
+                  "cmd2_us,meas0_us,meas1_us,meas2_us");
+  std::map<std::string, int> phases;
+  int rows = 0, with_measured = 0;
+  while (std::getline(csv, line)) {
+    ++rows;
+    std::vector<std::string> cells;
+    std::stringstream ls(line);
+    for (std::string c; std::getline(ls, c, ',');) cells.push_back(c);
+    if (line.back() == ',') cells.push_back("");
+    ASSERT_EQ(cells.size(), 16u) << line;
+    EXPECT_EQ(cells[0], "1");
+    ++phases[cells[6]];
+    if (!cells[13].empty()) ++with_measured;
+  }
+  {
+    auto j = orni::evolve::Journal::open_read_only(path("play.db"));
+    const auto t = j.trials().at(0);
+    EXPECT_EQ(rows, static_cast<int>(t.samples.size() / 24));
+    const auto summary = nlohmann::json::parse(t.summary_json);
+    EXPECT_EQ(phases["measured"], summary["samples_measured"].get<int>());
+  }
+  for (const char* ph : {"armed", "ramp-in", "settle", "measured", "ramp-out"}) {
+    EXPECT_GT(phases[ph], 0) << ph;
+  }
+  EXPECT_NEAR(with_measured, rows / 10, 3);  // servo_measured every 10th sample
+  // A play journal is never overwritten.
+  expect_refused("rig play " + path("g.json") + " --time-scale 4 --link " + sim.link() +
+                     " --limits " + path("wide.toml") + " --journal " + path("play.db"),
+                 "exists");
+}
+
+// `orni calibrate loadcell` from start to stored gains against `orni rig-sim`: the operator's
+// mass goes on the simulated stand through the rig-sim's console when the command asks for it,
+// Enter when the rig-sim says it is there.
+TEST_F(Cli, CalibrateLoadcellEndToEndAgainstARigSim) {
+  const std::array<double, 3> truth = {850, 1200, -1000};  // counts per N
+  RigSimProcess sim(dir_, "--rig rig.id=4 --rig loadcell.counts_per_N_x=850 --rig "
+                          "loadcell.counts_per_N_y=1200 --rig loadcell.counts_per_N_z=-1000",
+                    /*console=*/true);
+  orni::rig::save_limits(path("l.toml"), limits_for(4));
+  Interactive cal("calibrate loadcell --mass-g 200 --limits " + path("l.toml") + " --link " +
+                      sim.link() + " --time-scale 4 --sample-timeout-ms 20000",
+                  path("cal.err"));
+  int acks = 0;
+  const auto wait_ack = [&] {
+    ++acks;
+    for (int i = 0; i < 2000; ++i) {
+      const std::string o = slurp(path("rigsim.out"));
+      std::size_t n = 0;
+      for (auto at = o.find("rig-sim: console: "); at != std::string::npos;
+           at = o.find("rig-sim: console: ", at + 1)) {
+        ++n;
+      }
+      if (static_cast<int>(n) >= acks) return;
+      usleep(10000);
+    }
+    ADD_FAILURE() << "the rig-sim's console did not answer";
+  };
+  std::string where;  // the axis the mass is on, e.g. "x"
+  int prompts = 0;
+  while (const auto l = cal.line()) {
+    std::string axis, sign;
+    if (l->rfind("calibrate: hang 200 g on ", 0) == 0) {
+      sign = l->substr(25, 1);
+      axis = l->substr(26, 1);
+      sim.console("load.mass_" + axis + "_g=" + (sign == "-" ? "-200" : "200"));
+    } else if (l->rfind("calibrate: remove the mass from ", 0) == 0) {
+      axis = l->substr(33, 1);
+      sim.console("load.mass_" + axis + "_g=0");
+    } else {
+      continue;
+    }
+    ++prompts;
+    wait_ack();
+    cal.answer("");
+  }
+  ASSERT_EQ(cal.wait(), 0) << slurp(path("cal.err")) << cal.out();
+  EXPECT_EQ(prompts, 6) << cal.out();
+  EXPECT_NE(slurp(path("rigsim.out")).find("rig-sim: console: 200 g on the stand, pulling -z"),
+            std::string::npos);
+  const orni::rig::Limits l = orni::rig::load_limits(path("l.toml"));
+  ASSERT_TRUE(l.loadcell.has_value());
+  auto s = orni::app::open_rig_session(sim.link(), 4);
+  const orni::fw::Config stored = s->read_config();
+  for (std::size_t a = 0; a < 3; ++a) {
+    SCOPED_TRACE(a);
+    const double want = 1e6 / truth[a];  // uN per count
+    EXPECT_NEAR(l.loadcell->gain_uN_per_count[a], want, std::abs(want) * 0.01);
+    EXPECT_EQ(stored.gain_uN_per_count[a], l.loadcell->gain_uN_per_count[a]);
+  }
+}
+
+// ---- orni --version, unknown subcommands ------------------------------------------------------
+
+TEST_F(Cli, VersionAndUnknownSubcommands) {
+  const Result v = run("--version");
+  EXPECT_EQ(v.status, 0);
+  EXPECT_EQ(v.out.rfind("orni ", 0), 0u) << v.out;
+  EXPECT_EQ(std::count(v.out.begin(), v.out.end(), '\n'), 1) << v.out;
+  EXPECT_EQ(v.out.find("unknown"), std::string::npos) << v.out;  // built from a git checkout
+  expect_usage_error("frobnicate", "unknown subcommand 'frobnicate' of orni (one of: simulate,");
+  expect_usage_error("rig sttus --link x", "unknown subcommand 'sttus' of orni rig (one of: status,");
+  expect_usage_error("calibrate lodcell", "unknown subcommand 'lodcell' of orni calibrate");
 }

@@ -521,7 +521,38 @@ TEST_F(JournalTest, OpenRefusesAnotherSchemaVersion) {
     j.add_generation(plain_generation(0, 0, 4));
   }
   raw_exec(path, "PRAGMA user_version = 99;");
-  expect_refused(path, "was written with journal schema 99; this orni reads schema 2");
+  expect_refused(path, "was written with journal schema 99; this orni reads schema 3");
+}
+
+// Schema 2 (metrics as k=v text, samples without measured positions): refused, naming it.
+TEST_F(JournalTest, ASchemaTwoJournalIsRefusedNamingItsVersion) {
+  const std::string path = file("run.orni");
+  {
+    Journal j = Journal::create(path, kConfig, 3);
+    j.add_generation(plain_generation(0, 0, 4));
+  }
+  raw_exec(path, "PRAGMA user_version = 2;");
+  expect_refused(path, "was written with journal schema 2 (metrics as k=v text, trial samples "
+                       "without the measured servo positions); this orni reads schema 3 only");
+}
+
+// individuals.metrics is one JSON object in the evaluator's order; NaN and the infinities
+// (which JSON lacks) are strings, and everything reads back bit for bit.
+TEST_F(JournalTest, MetricsAreAJsonObject) {
+  const std::string path = file("run.orni");
+  const Result r = result(1.5, true,
+                          {{"lift_N", 0.1}, {"a;b=c", -0.0}, {"nan_m", std::nan("")},
+                           {"big", 1e300}, {"minus_inf", -HUGE_VAL}, {"third", 1.0 / 3}});
+  {
+    Journal j = Journal::create(path, {}, 1);
+    j.add_generation(std::vector<Individual>{make(0, 0, 0, {0.5})});
+    const std::vector<std::pair<std::int64_t, Result>> rs = {{0, r}};
+    j.record_results(rs, 0);
+  }
+  EXPECT_EQ(raw_query(path, "SELECT metrics FROM individuals WHERE id = 0"),
+            "{\"lift_N\":0.1,\"a;b=c\":-0.0,\"nan_m\":\"nan\",\"big\":1e+300,"
+            "\"minus_inf\":\"-inf\",\"third\":0.3333333333333333}");
+  expect_same_result(*Journal::open(path).generation(0).at(0).result, r);
 }
 
 TEST_F(JournalTest, OpenRefusesACorruptJournal) {

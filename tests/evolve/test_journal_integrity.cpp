@@ -581,7 +581,7 @@ TEST_F(Integrity, ASchemaOneJournalIsRefusedNamingItsVersion) {
     });
     EXPECT_EQ(msg.find('\n'), std::string::npos) << msg;
     EXPECT_EQ(msg.rfind("journal " + path + ": was written with journal schema 1, ", 0), 0u) << msg;
-    EXPECT_NE(msg.find("this orni reads schema 2"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("this orni reads schema 3"), std::string::npos) << msg;
   }
   EXPECT_TRUE(slurp(path) == before);
   EXPECT_EQ(listing(), names);

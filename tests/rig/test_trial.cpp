@@ -66,6 +66,20 @@ TEST(Trial, AScoredTrialMeasuresWholeCyclesAfterTheSettle) {
   EXPECT_GT(t.duty, 0.0);
   EXPECT_LE(t.duty, 1.0);
   EXPECT_EQ(r.rig.session().status().state, proto::State::idle);
+  // The measured servo positions are in the record (every 10th sample carries them): in the
+  // measured window they follow the commanded pulse within the servo's lag, and the record
+  // keeps them through the journal's binary form.
+  EXPECT_EQ(t.measured_end - t.measured_begin, 3 * 200) << t.measured_begin;
+  std::size_t with_feedback = 0;
+  for (const RigSample& x : t.samples) {
+    if (x.measured_us[0] == 0 || x.index < t.measured_begin || x.index >= t.measured_end) continue;
+    ++with_feedback;
+    EXPECT_NEAR(x.measured_us[0], x.commanded_us[0], 40) << x.index;
+  }
+  EXPECT_GE(with_feedback, 3u * 200u / 10u - 2u);
+  const auto back = decode_samples(encode_samples(t.samples));
+  ASSERT_EQ(back.size(), t.samples.size());
+  EXPECT_EQ(back[100].measured_us, t.samples[100].measured_us);
   // Flapping harder moves more air: the swing of the vertical force grows with the amplitude.
   const TrialResult big = run_trial(r.rig.session(), small_flap(lim, 150), spec, 1000, lim, false);
   ASSERT_EQ(big.outcome, TrialOutcome::scored) << big.reason;
@@ -218,14 +232,50 @@ TEST(TrialBlobs, SamplesRoundTripWithGoldenBytes) {
   s.seq = 0xABCD;
   s.force_mN = {-2, 300, -32768};
   s.commanded_us = {1500, 0, 2000};
+  s.measured_us = {1498, 0, 65535};
   const std::string b = encode_samples({s});
-  EXPECT_EQ(b, std::string("\x04\x03\x02\x01\xCD\xAB\xFE\xFF\x2C\x01\x00\x80\xDC\x05\x00\x00\xD0\x07", 18));
+  EXPECT_EQ(b, std::string("\x04\x03\x02\x01\xCD\xAB\xFE\xFF\x2C\x01\x00\x80\xDC\x05\x00\x00\xD0\x07"
+                           "\xDA\x05\x00\x00\xFF\xFF", 24));
   const auto back = decode_samples(b);
   ASSERT_EQ(back.size(), 1u);
   EXPECT_EQ(back[0].index, s.index);
   EXPECT_EQ(back[0].force_mN, s.force_mN);
   EXPECT_EQ(back[0].commanded_us, s.commanded_us);
+  EXPECT_EQ(back[0].measured_us, s.measured_us);
+  // A schema-2 blob of 18-byte records is not whole records: refused, never misread.
+  EXPECT_THROW(decode_samples(b.substr(0, 18)), std::invalid_argument);
   EXPECT_EQ(encode_table({{1500, 1, 65535}}), std::string("\xDC\x05\x01\x00\xFF\xFF", 6));
+}
+
+// Each sample's phase from the trial's phase events (sample_index: the last sample before it).
+TEST(TrialBlobs, SamplePhasesFollowThePhaseEventsAndTheMeasuredWindow) {
+  std::vector<RigEvent> ev;
+  for (auto [arg, at] : {std::pair{0, 4}, {1, 9}, {2, 29}, {3, 34}}) {
+    RigEvent e;
+    e.code = proto::EventCode::phase;
+    e.arg = static_cast<std::uint8_t>(arg);
+    e.sample_index = at;
+    ev.push_back(e);
+  }
+  RigEvent other;  // not a phase: ignored
+  other.code = proto::EventCode::state_changed;
+  other.sample_index = 1;
+  ev.insert(ev.begin(), other);
+  const auto phase = [&](std::uint32_t i) {
+    RigSample x;
+    x.index = i;
+    return std::string(sample_phase(x, ev, 15, 25));
+  };
+  EXPECT_EQ(phase(0), "armed");
+  EXPECT_EQ(phase(4), "armed");
+  EXPECT_EQ(phase(5), "ramp-in");
+  EXPECT_EQ(phase(10), "settle");
+  EXPECT_EQ(phase(14), "settle");
+  EXPECT_EQ(phase(15), "measured");
+  EXPECT_EQ(phase(24), "measured");
+  EXPECT_EQ(phase(25), "steady");
+  EXPECT_EQ(phase(30), "ramp-out");
+  EXPECT_EQ(phase(35), "done");
 }
 
 }  // namespace
