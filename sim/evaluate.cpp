@@ -61,6 +61,7 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
       const double t = static_cast<double>(step) * dt;
       s.command = servos ? servos->velocity(t, s.actuator_pos) : pattern.velocity(t);
       s.aero_force_N = orn.apply(s.command, dt);
+      orn.ensure_integrable(dt);
       world.step(dt);
       ++m.steps;
       orn.after_step(dt);

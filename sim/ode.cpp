@@ -13,8 +13,11 @@ namespace {
   throw OdeError("ODE error " + std::to_string(errnum) + ": " + text);
 }
 
-// ODE calls these from inside its own frames; it is C++ built with unwind tables, so the
-// exception reaches our evaluator, which then throws the whole world away.
+// ODE calls these from inside its own frames and aborts if they return. ODE is C++ built with
+// unwind tables, so the exception reaches our evaluator, but the interrupted step's memory
+// stays held by the world's threading object (~66 KB leaked, see ~World). So this is the last
+// resort: a step that would overflow is refused before ODE sees it
+// (Ornithopter::ensure_integrable), and no test reaches these handlers.
 void on_error(int errnum, const char* msg, va_list ap) { throw_ode(errnum, msg, ap); }
 void on_debug(int errnum, const char* msg, va_list ap) { throw_ode(errnum, msg, ap); }
 void on_message(int, const char*, va_list) {}  // warnings: the explosion checks decide

@@ -1,6 +1,8 @@
 // ODE lifetime: library init once per process, per-thread data, one world with its own
-// threading object. Every ODE error or failed internal assert becomes an OdeError exception,
-// so one blown-up individual never takes the process down.
+// threading object. A step that would overflow is refused before ODE is called
+// (Ornithopter::ensure_integrable throws OdeError from our own frame); as a last resort an ODE
+// error or failed internal assert also becomes an OdeError, thrown through ODE's frames, so one
+// blown-up individual never takes the process down (but that world's step memory is leaked).
 #pragma once
 
 #include <ode/ode.h>

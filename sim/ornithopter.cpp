@@ -6,6 +6,8 @@
 #include <numbers>
 #include <string>
 
+#include <Eigen/Eigenvalues>
+
 namespace orni::sim {
 namespace {
 
@@ -154,6 +156,7 @@ void Ornithopter::list_bodies() {
     dBodyGetMass(b, &m);
     mass_kg_[k] = m.mass;
     inertia_body_[k] << m.I[0], m.I[1], m.I[2], m.I[4], m.I[5], m.I[6], m.I[8], m.I[9], m.I[10];
+    min_inertia_[k] = Eigen::SelfAdjointEigenSolver<Mat3>(inertia_body_[k]).eigenvalues()[0];
     z_start_[k] = dBodyGetPosition(b)[2];
     total_mass_kg_ += m.mass;
   };
@@ -172,6 +175,22 @@ void Ornithopter::list_bodies() {
     for (const auto& wing_struts : struts_) {
       for (dBodyID b : wing_struts) add(b);
     }
+  }
+}
+
+void Ornithopter::ensure_integrable(double dt_s) const {
+  // |dv| = dt |F| / m exactly; |dw| <= dt |T| / I_min. The joints' forces are not counted:
+  // they only redistribute what the bodies carry, and the limit is eight orders of magnitude
+  // above any speed a flight survives (flight.max_speed_mps).
+  for (int k = 0; k < bodies_; ++k) {
+    const dBodyID b = body_list_[k];
+    const double dv = dt_s * vec(dBodyGetForce(b)).norm() / mass_kg_[k];
+    const double dw = dt_s * vec(dBodyGetTorque(b)).norm() / min_inertia_[k];
+    if (dv <= kMaxStepVelocityChange && dw <= kMaxStepVelocityChange) continue;  // NaN fails
+    throw OdeError("step not taken: the forces on body " + std::to_string(k) +
+                   " would change its velocity by " + num(dv) + " m/s and its spin by " +
+                   num(dw) + " rad/s in one step, beyond what ODE integrates (" +
+                   num(kMaxStepVelocityChange) + ")");
   }
 }
 

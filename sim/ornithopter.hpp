@@ -91,6 +91,15 @@ class Ornithopter {
   Vec3 apply(const ChannelValues& command, double dt_s);
   Vec3 apply(const ChannelValues& command) { return apply(command, 0.0); }
 
+  // Before a world step of dt_s, after apply(): throws OdeError, from this frame and before ODE
+  // is called, when the forces and torques on some body would change its velocity by more than
+  // kMaxStepVelocityChange (m/s, or rad/s) in the step, or are not finite. Such a step
+  // overflows ODE's integrator (its quaternion normalisation asserts), and an exception thrown
+  // from ODE's handlers through its frames leaves the step's memory held by the world's
+  // threading object; refusing the step first ends the flight as ode_error with nothing lost.
+  void ensure_integrable(double dt_s) const;
+  static constexpr double kMaxStepVelocityChange = 1e8;
+
   // After a world step (dt_s: the step just taken): the energy books of the step, from the
   // velocities apply() saw, the joint feedback and the forces it added. Once per step.
   void after_step(double dt_s);
@@ -190,6 +199,7 @@ class Ornithopter {
   std::array<dBodyID, kMaxBodies> body_list_{};
   std::array<double, kMaxBodies> mass_kg_{};
   std::array<Mat3, kMaxBodies> inertia_body_{};
+  std::array<double, kMaxBodies> min_inertia_{};  // smallest principal inertia (kg m^2)
   std::array<Vec3, kMaxBodies> v_before_{}, w_before_{};
   std::array<double, kMaxBodies> z_start_{};
   double total_mass_kg_ = 0;

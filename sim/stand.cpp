@@ -21,6 +21,7 @@ StandPlant::StandPlant(const ModelSpec& model, double dt_s, double height_m)
 StandReading StandPlant::step(const ChannelValues& velocity) {
   last_.state.command = velocity;
   last_.state.aero_force_N = orn_.apply(velocity, dt_s_);
+  orn_.ensure_integrable(dt_s_);
   world_.step(dt_s_);
   orn_.after_step(dt_s_);
   t_s_ += dt_s_;

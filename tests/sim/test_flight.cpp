@@ -211,11 +211,16 @@ TEST(Explosion, EachCriterionStopsTheFlightWithItsReason) {
   EXPECT_EQ(ev.fitness, 0.0);
   EXPECT_NE(ev.reason.find("rad/s"), std::string::npos);
 
+  // At rest the drag is zero; after one step it is ~5e307 N, which would overflow ODE's second
+  // step (its quaternion normalisation asserts). The step is refused before ODE is called:
+  // nothing is thrown through ODE's frames, nothing leaked (the ASan run checks that).
   Preset wild = p;
-  wild.model.aero.drag_coefficient = 1e308;  // forces overflow to infinity in the first step
+  wild.model.aero.drag_coefficient = 1e308;
   ev = evaluate(wild.model, wild.flight, demo);
-  EXPECT_TRUE(ev.outcome == Outcome::non_finite || ev.outcome == Outcome::ode_error)
-      << to_string(ev.outcome) << ": " << ev.reason;
+  EXPECT_EQ(ev.outcome, Outcome::ode_error) << to_string(ev.outcome) << ": " << ev.reason;
+  EXPECT_EQ(ev.reason.rfind("step not taken: the forces on body ", 0), 0u) << ev.reason;
+  EXPECT_NE(ev.reason.find("beyond what ODE integrates (1e+08)"), std::string::npos) << ev.reason;
+  EXPECT_EQ(ev.metrics.steps, 1);
   EXPECT_EQ(ev.fitness, 0.0);
 }
 
