@@ -171,7 +171,9 @@ TEST_F(MpiEvaluatorTest, BatchesAreReportedInOrderEachOnceWholeBatchesOnly) {
     ev.evaluate_batches(g, batch, [&](std::size_t first, std::vector<evolve::Result>&& r) {
       EXPECT_EQ(first, expected_first);
       EXPECT_TRUE(first % batch == 0);
-      EXPECT_TRUE((first + r.size()) % batch == 0 || first + r.size() == g.size());
+      // A report ends on a batch boundary, or at the end (where the last batch may be short).
+      const std::size_t end = first + r.size();
+      EXPECT_EQ(end % batch, end == g.size() ? g.size() % batch : 0u) << "batch " << batch;
       for (std::size_t i = 0; i < r.size(); ++i)
         EXPECT_TRUE(same(r[i], FakeEvaluator::of(g[first + i])));
       expected_first = first + r.size();
@@ -221,7 +223,9 @@ TEST_F(MpiEvaluatorTest, TheWorkQueueGivesMoreBatchesToTheFasterWorker) {
 TEST_F(MpiEvaluatorTest, AWorkerThatThrowsIsReportedAndTheOthersWorkKeptAndGoOn) {
   MpiEvaluator ev = connect({});
   auto g = genomes(30);
-  g[17].genes[0] = 42;  // throws in whichever worker gets it
+  // Throws in whichever worker gets it: batch 1 (genomes 3-5), which the first hand-out, made
+  // before any worker has answered, gives to worker 2 (batch 0 to worker 1).
+  g[4].genes[0] = 42;
   std::vector<bool> seen(g.size(), false);
   try {
     ev.evaluate_batches(g, 3, [&](std::size_t first, std::vector<evolve::Result>&& r) {
@@ -231,9 +235,9 @@ TEST_F(MpiEvaluatorTest, AWorkerThatThrowsIsReportedAndTheOthersWorkKeptAndGoOn)
     FAIL() << "no WorkerFailed";
   } catch (const WorkerFailed& e) {
     EXPECT_NE(std::string(e.what()).find("gene 42 is cursed"), std::string::npos) << e.what();
-    EXPECT_TRUE(e.rank == 1 || e.rank == 2);
+    EXPECT_EQ(e.rank, 2);
   }
-  EXPECT_FALSE(seen[15] || seen[16] || seen[17]);  // the failed batch
+  EXPECT_FALSE(seen[3] || seen[4] || seen[5]);  // the failed batch
   EXPECT_TRUE(seen[0]);
   // The other worker still evaluates.
   EXPECT_EQ(ev.evaluate(genomes(7)).size(), 7u);

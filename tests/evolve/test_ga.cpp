@@ -305,61 +305,76 @@ TEST(InitialPopulation, RejectsABadConfig) {
 // ---------------------------------------------------------------- selection
 
 TEST(Selection, PaperDefaultsSixtySurvivorsFortyOffspringEachTopFortyOnce) {
-  const GaConfig c;
-  for (std::uint64_t seed : {1U, 2U, 3U}) {
-    const auto gen0 = evaluated_generation(c, 7, seed);
-    const auto r = ranked(gen0);
-    const auto next = next_generation(c, gen0, seed, 100);
-    ASSERT_EQ(next.size(), 100U);
-    for (int s = 0; s < 100; ++s) {
-      EXPECT_EQ(next[s].slot, s);
-      EXPECT_EQ(next[s].id, 100 + s);
-      EXPECT_EQ(next[s].generation, 1);
-    }
-    for (int s = 0; s < 60; ++s) {
-      EXPECT_EQ(next[s].origin, Origin::survivor);
-      EXPECT_EQ(next[s].parent_a, r[s]->id) << "slot " << s;
-      EXPECT_EQ(next[s].parent_b, -1);
-      EXPECT_EQ(next[s].genome.genes, r[s]->genome.genes);
-      if (s > 0) {
-        EXPECT_GE(next[s - 1].result->fitness, next[s].result->fitness);
+  // The paper's settings at both ends of the crossover rate (its 0.8 is Crossover.*'s): every
+  // mating is a crossover at 1 and a copy at 0, and the matings, drawn before any crossover
+  // draw, are the same pairs at either rate.
+  std::map<std::uint64_t, std::vector<std::int64_t>> mated;  // seed: the children's parent_a
+  for (const double rate : {0.0, 1.0}) {
+    GaConfig c;
+    c.crossover_rate = rate;
+    const Origin want = rate == 1.0 ? Origin::crossover : Origin::copy;
+    for (std::uint64_t seed : {1U, 2U, 3U}) {
+      const auto gen0 = evaluated_generation(c, 7, seed);
+      const auto r = ranked(gen0);
+      const auto next = next_generation(c, gen0, seed, 100);
+      ASSERT_EQ(next.size(), 100U);
+      for (int s = 0; s < 100; ++s) {
+        EXPECT_EQ(next[s].slot, s);
+        EXPECT_EQ(next[s].id, 100 + s);
+        EXPECT_EQ(next[s].generation, 1);
       }
-    }
-    // Independently of ranks_before: survivors are exactly the 60 best fitnesses.
-    std::vector<double> fit;
-    for (const auto& ind : gen0) fit.push_back(ind.result->fitness);
-    std::sort(fit.rbegin(), fit.rend());
-    for (int s = 0; s < 60; ++s) EXPECT_EQ(next[s].result->fitness, fit[s]);
+      for (int s = 0; s < 60; ++s) {
+        EXPECT_EQ(next[s].origin, Origin::survivor);
+        EXPECT_EQ(next[s].parent_a, r[s]->id) << "slot " << s;
+        EXPECT_EQ(next[s].parent_b, -1);
+        EXPECT_EQ(next[s].genome.genes, r[s]->genome.genes);
+        if (s > 0) {
+          EXPECT_GE(next[s - 1].result->fitness, next[s].result->fitness);
+        }
+      }
+      // Independently of ranks_before: survivors are exactly the 60 best fitnesses.
+      std::vector<double> fit;
+      for (const auto& ind : gen0) fit.push_back(ind.result->fitness);
+      std::sort(fit.rbegin(), fit.rend());
+      for (int s = 0; s < 60; ++s) EXPECT_EQ(next[s].result->fitness, fit[s]);
 
-    std::set<std::int64_t> top40;
-    for (int k = 0; k < 40; ++k) top40.insert(r[k]->id);
-    std::map<std::int64_t, int> uses;
-    for (int k = 0; k < 20; ++k) {
-      const Individual& c1 = next[60 + 2 * k];
-      const Individual& c2 = next[61 + 2 * k];
-      ASSERT_TRUE(c1.origin == Origin::crossover || c1.origin == Origin::copy);
-      EXPECT_EQ(c1.origin, c2.origin);
-      const std::int64_t a = c1.parent_a;
-      const std::int64_t b = c2.parent_a;
-      EXPECT_NE(a, b) << "a mating of one parent with itself";
-      EXPECT_EQ(top40.count(a), 1U) << a;
-      EXPECT_EQ(top40.count(b), 1U) << b;
-      if (c1.origin == Origin::crossover) {
-        EXPECT_EQ(c1.parent_b, b);
-        EXPECT_EQ(c2.parent_b, a);
+      std::set<std::int64_t> top40;
+      for (int k = 0; k < 40; ++k) top40.insert(r[k]->id);
+      std::map<std::int64_t, int> uses;
+      for (int k = 0; k < 20; ++k) {
+        const Individual& c1 = next[60 + 2 * k];
+        const Individual& c2 = next[61 + 2 * k];
+        ASSERT_EQ(c1.origin, want);
+        EXPECT_EQ(c1.origin, c2.origin);
+        const std::int64_t a = c1.parent_a;
+        const std::int64_t b = c2.parent_a;
+        EXPECT_NE(a, b) << "a mating of one parent with itself";
+        EXPECT_EQ(top40.count(a), 1U) << a;
+        EXPECT_EQ(top40.count(b), 1U) << b;
+        if (c1.origin == Origin::crossover) {
+          EXPECT_EQ(c1.parent_b, b);
+          EXPECT_EQ(c2.parent_b, a);
+        } else {
+          EXPECT_EQ(c1.parent_b, -1);
+          EXPECT_EQ(c2.parent_b, -1);
+        }
+        ++uses[a];
+        ++uses[b];
+        for (const Individual* ch : {&c1, &c2}) {
+          EXPECT_FALSE(ch->result.has_value());
+          EXPECT_FALSE(ch->inherited);
+        }
+      }
+      std::vector<std::int64_t> parents;
+      for (int s = 60; s < 100; ++s) parents.push_back(next[s].parent_a);
+      if (rate == 0.0) {
+        mated[seed] = parents;
       } else {
-        EXPECT_EQ(c1.parent_b, -1);
-        EXPECT_EQ(c2.parent_b, -1);
+        EXPECT_EQ(parents, mated[seed]) << "seed " << seed;
       }
-      ++uses[a];
-      ++uses[b];
-      for (const Individual* ch : {&c1, &c2}) {
-        EXPECT_FALSE(ch->result.has_value());
-        EXPECT_FALSE(ch->inherited);
-      }
+      EXPECT_EQ(uses.size(), 40U);
+      for (const auto& [id, n] : uses) EXPECT_EQ(n, 1) << "parent " << id;
     }
-    EXPECT_EQ(uses.size(), 40U);
-    for (const auto& [id, n] : uses) EXPECT_EQ(n, 1) << "parent " << id;
   }
 }
 
