@@ -111,12 +111,17 @@ TEST(SocketCan, OpenFailsCleanlyWithoutCanOrWithoutTheInterface) {
     const std::string msg = e.what();
     EXPECT_EQ(msg.rfind("socketcan:orni-nocan0: ", 0), 0u) << msg;
     EXPECT_EQ(msg.find('\n'), std::string::npos) << msg;
-    // Either no PF_CAN in this kernel, or no such interface where there is CAN.
-    const bool no_can = msg.find("socket(PF_CAN, SOCK_RAW, CAN_RAW) failed: ") != std::string::npos;
-    const bool no_if = msg.find("no such interface") != std::string::npos;
-    EXPECT_TRUE(no_can || no_if) << msg;
+    // The kernel decides which: without PF_CAN the socket fails, with it the interface lookup.
+    const int probe = ::socket(PF_CAN, SOCK_RAW | SOCK_CLOEXEC, CAN_RAW);
+    const bool kernel_has_can = probe >= 0;
+    if (probe >= 0) ::close(probe);
     if (vcan_required()) {
-      EXPECT_TRUE(no_if) << "the VM's kernel has CAN: " << msg;
+      EXPECT_TRUE(kernel_has_can) << "the VM's kernel has CAN";
+    }
+    if (kernel_has_can) {
+      EXPECT_NE(msg.find("no such interface"), std::string::npos) << msg;
+    } else {
+      EXPECT_NE(msg.find("socket(PF_CAN, SOCK_RAW, CAN_RAW) failed: "), std::string::npos) << msg;
     }
   }
 }
