@@ -72,6 +72,19 @@ std::string default_log_path() {
   return buf;
 }
 
+rig::LogRotation log_rotation(const RigSimArgs& a) {
+  return {static_cast<std::uint64_t>(std::llround(a.log_max_mb * 1e6)), a.log_keep};
+}
+
+// " (rotated at 64 MB, 3 kept: at most 256 MB)", or " (not rotated)".
+std::string rotation_note(const RigSimArgs& a) {
+  if (a.log_max_mb <= 0) return " (not rotated: it grows ~100 kB/s at 1 kHz)";
+  char buf[128];
+  std::snprintf(buf, sizeof buf, " (rotated at %g MB, %d kept: at most %g MB)", a.log_max_mb,
+                a.log_keep, a.log_max_mb * (a.log_keep + 1));
+  return buf;
+}
+
 // --pty-link PATH: nothing may be there yet. A symlink left there is never taken over: after a
 // rig-sim was killed (SIGKILL: no chance to remove it) it names a pty that is gone, or, worse,
 // one that has since been given to another program or another rig-sim, and a host opening the
@@ -158,12 +171,12 @@ int run_rig_sim_qemu(const RigSimArgs& a) {
   std::unique_ptr<drivers::Link> usart = board.take_link();
 
   const std::string log_path = a.log.empty() ? default_log_path() : a.log;
-  rig::CandumpLog log(log_path, a.log_iface);
+  rig::CandumpLog log(log_path, a.log_iface, log_rotation(a));
   std::printf("rig-sim: MCU image %s in qemu-system-arm -M netduinoplus2 (pid %d), ready %.2f s "
               "after launch\n",
               board.image().c_str(), static_cast<int>(board.pid()),
               static_cast<double>(board.boot_time().count()) * 1e-6);
-  std::printf("rig-sim: session log %s\n", log_path.c_str());
+  std::printf("rig-sim: session log %s%s\n", log_path.c_str(), rotation_note(a).c_str());
   std::printf("rig-sim: connect with %s\n", connect.c_str());
   std::fflush(stdout);
 
@@ -361,14 +374,14 @@ int run_rig_sim(const RigSimArgs& a) {
   std::unique_ptr<drivers::Link> link = open_rig_end(a, pty, connect);
 
   const std::string log_path = a.log.empty() ? default_log_path() : a.log;
-  rig::CandumpLog log(log_path, a.log_iface);
+  rig::CandumpLog log(log_path, a.log_iface, log_rotation(a));
   rig::SimRig sim(cfg, *link, &log);
   if (pty != nullptr) sim.set_link_cutter([pty] { pty->cut(); });
 
   std::printf("rig-sim: rig %u (%s), %s on the stand, tick %u us, %.3gx real time\n",
               cfg.identity.rig_id, id_source.c_str(), cfg.preset.c_str(), cfg.identity.tick_us,
               a.speed);
-  std::printf("rig-sim: session log %s\n", log_path.c_str());
+  std::printf("rig-sim: session log %s%s\n", log_path.c_str(), rotation_note(a).c_str());
   if (!a.flash.empty()) {
     const fw::StoredConfig sc = sim.core().stored_config();
     std::printf("rig-sim: flash %s: %s\n", a.flash.c_str(),

@@ -74,6 +74,10 @@ struct RigSimArgs {
   double duration_s = 0;             // 0: until Ctrl-C
   std::string log;                   // candump session log; default rig-sim-DATE.log
   std::string log_iface = "orni0";
+  // The log rotates at this size, keeping log_keep older files (PATH.1 ..): at most
+  // log_max_mb x (log_keep + 1) MB on disk. 0: one file without bound.
+  double log_max_mb = 64;
+  int log_keep = 3;
   bool list = false;                 // print every --rig setting and exit
   std::string firmware = "core";     // core: fw::Core on the simulated stand; qemu: the MCU image
   std::string image;                 // --firmware qemu: the image; default QemuBoard's

@@ -317,6 +317,11 @@ int main(int argc, char** argv) {
          "stop after this much rig time, s (0: at Ctrl-C; at most 1e6)", 0, app::kMaxRigSimS);
   rigsim->add_option("--log", ra.log, "candump session log (default rig-sim-DATE.log)");
   rigsim->add_option("--log-iface", ra.log_iface, "interface name in the log (default orni0)");
+  number(rigsim, "--log-max-mb", ra.log_max_mb,
+         "rotate the log at this size, MB (default 64; 0: never, unbounded)", 0, 1e6);
+  number(rigsim, "--log-keep", ra.log_keep,
+         "rotated logs kept, LOG.1 .. LOG.N (default 3: at most 256 MB with the default size)", 0,
+         1000);
   rigsim->add_flag("--list", ra.list, "print every --rig setting with its value and exit");
   rigsim->add_option("--firmware", ra.firmware,
                      "core: the firmware core on the simulated stand (default); qemu: the real "

@@ -5,8 +5,10 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <iterator>
@@ -266,28 +268,42 @@ bool valid_iface(const std::string& name) {
 }
 }  // namespace
 
-CandumpLog::CandumpLog(const std::string& path, std::string iface)
-    : path_(path), iface_(std::move(iface)) {
+namespace {
+
+// PATH created (or truncated) for writing as a session log; nullptr and errno when it cannot be,
+// EINVAL when it is not a regular file.
+std::FILE* open_log(const std::string& path) {
+  // O_NONBLOCK: a FIFO with no reader fails at once (ENXIO) instead of blocking the open.
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_NONBLOCK | O_CLOEXEC, 0644);
+  if (fd < 0) return nullptr;
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    errno = EINVAL;
+    return nullptr;
+  }
+  ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) & ~O_NONBLOCK);
+  std::FILE* f = ::fdopen(fd, "w");
+  if (f == nullptr) ::close(fd);
+  return f;
+}
+
+}  // namespace
+
+CandumpLog::CandumpLog(const std::string& path, std::string iface, LogRotation rotation)
+    : path_(path), iface_(std::move(iface)), rotation_(rotation) {
   // The name is a field of every line: a space or a newline in it would make lines of its own.
   if (!valid_iface(iface_)) {
     throw std::invalid_argument("candump log: interface name '" + iface_ +
                                 "' is not 1..15 of A-Z a-z 0-9 _ - .");
   }
-  // O_NONBLOCK: a FIFO with no reader fails at once (ENXIO) instead of blocking the open.
-  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_NONBLOCK | O_CLOEXEC, 0644);
-  if (fd < 0) {
-    throw std::runtime_error(path + ": cannot create the session log: " + std::strerror(errno));
+  if (rotation_.keep < 0 || rotation_.keep > 1000) {
+    throw std::invalid_argument("candump log: keep 0..1000 rotated files");
   }
-  struct stat st {};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-    ::close(fd);
-    throw std::runtime_error(path + ": cannot create the session log: not a regular file");
-  }
-  ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) & ~O_NONBLOCK);
-  file_ = ::fdopen(fd, "w");
+  file_ = open_log(path);
   if (file_ == nullptr) {
-    ::close(fd);
-    throw std::runtime_error(path + ": cannot create the session log: " + std::strerror(errno));
+    throw std::runtime_error(path + ": cannot create the session log: " +
+                             (errno == EINVAL ? std::string("not a regular file") : std::strerror(errno)));
   }
   last_flush_us_ = wall_us();
 }
@@ -296,11 +312,36 @@ CandumpLog::~CandumpLog() {
   if (file_ != nullptr) std::fclose(file_);
 }
 
+void CandumpLog::rotate() {
+  std::fclose(file_);
+  file_ = nullptr;
+  const auto name = [this](int i) { return path_ + "." + std::to_string(i); };
+  if (rotation_.keep == 0) {
+    std::remove(path_.c_str());
+  } else {
+    std::remove(name(rotation_.keep).c_str());
+    for (int i = rotation_.keep - 1; i >= 1; --i) std::rename(name(i).c_str(), name(i + 1).c_str());
+    std::rename(path_.c_str(), name(1).c_str());
+  }
+  file_ = open_log(path_);
+  bytes_ = 0;
+  ++rotations_;
+}
+
 void CandumpLog::write(const proto::Frame& f, LogDir dir) {
   const std::int64_t now = wall_us();
   const std::string line = candump_line(f, now, iface_, dir);
+  if (rotation_.max_bytes > 0 && bytes_ > 0 && file_ != nullptr &&
+      bytes_ + line.size() + 1 > rotation_.max_bytes) {
+    rotate();
+  }
+  if (file_ == nullptr) {
+    ++dropped_;
+    return;
+  }
   std::fputs(line.c_str(), file_);
   std::fputc('\n', file_);
+  bytes_ += line.size() + 1;
   ++lines_;
   if (now - last_flush_us_ >= 100000) {
     std::fflush(file_);
@@ -309,7 +350,7 @@ void CandumpLog::write(const proto::Frame& f, LogDir dir) {
 }
 
 void CandumpLog::flush() {
-  std::fflush(file_);
+  if (file_ != nullptr) std::fflush(file_);
   last_flush_us_ = wall_us();
 }
 

@@ -3,6 +3,8 @@
 // ornithopter's weight on the load cell), hidden end stops, servo speed, and every injected fault.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <sys/stat.h>
 
 #include <cmath>
@@ -461,6 +463,53 @@ std::string slurp_file(const std::string& p) {
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
+}
+
+// Rotation by size: never more than max_bytes a file, keep + 1 files in all; the files hold the
+// newest lines, consecutive and whole (the oldest rotated out), each a candump log of its own.
+TEST(Candump, RotatesBySizeKeepingTheNewestLinesUnderTheCap) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "orni_candump_rotate";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / "s.log").string();
+  const std::uint64_t max_bytes = 1000;
+  std::uint64_t lines = 0, rotations = 0;
+  {
+    CandumpLog log(path, "orni0", LogRotation{max_bytes, 2});
+    for (std::uint8_t i = 0; i < 200; ++i) log.write(proto::Frame{0x100, 1, {i}}, LogDir::host_to_rig);
+    lines = log.lines();
+    rotations = log.rotations();
+  }
+  EXPECT_EQ(lines, 200u);
+  EXPECT_GE(rotations, 3u);
+  std::vector<std::string> files;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) files.push_back(e.path().filename());
+  std::sort(files.begin(), files.end());
+  EXPECT_EQ(files, (std::vector<std::string>{"s.log", "s.log.1", "s.log.2"}));
+  std::string all;
+  for (const char* f : {"s.log.2", "s.log.1", "s.log"}) {
+    const std::string text = slurp_file((dir / f).string());
+    EXPECT_LE(text.size(), max_bytes) << f;
+    EXPECT_EQ(text.back(), '\n') << f;
+    all += text;
+  }
+  // The data bytes of the kept lines run on without a gap and end with the last one written.
+  std::istringstream in(all);
+  int expect = -1, kept = 0;
+  for (std::string line; std::getline(in, line);) {
+    const auto at = line.find("100#");
+    ASSERT_NE(at, std::string::npos) << line;
+    const int v = std::stoi(line.substr(at + 4, 2), nullptr, 16);
+    if (expect >= 0) {
+      EXPECT_EQ(v, expect) << line;
+    }
+    expect = v + 1;
+    ++kept;
+  }
+  EXPECT_EQ(expect, 200);
+  EXPECT_GT(kept, 50);
+  EXPECT_LE(all.size(), 3 * max_bytes);
+  std::filesystem::remove_all(dir);
 }
 
 // The log says which way a frame went; it never infers it from the id. A host that sends a
