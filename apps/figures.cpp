@@ -261,6 +261,23 @@ double max_width(cairo_t* cr, const std::vector<std::string>& labels) {
   return w;
 }
 
+constexpr double kLegendRow = 16, kLegendSample = 22;
+
+// The legend's box for the figure's labelled series, px: {0, 0} with fewer than two.
+std::pair<double, double> legend_size(cairo_t* cr, const Figure& fig) {
+  int n = 0;
+  double label_w = 0;
+  set_font(cr, kLegendFont);
+  for (const Series& s : fig.series) {
+    if (s.label.empty()) continue;
+    ++n;
+    label_w = std::max(label_w, text_width(cr, s.label));
+  }
+  if (n < 2) return {0, 0};
+  set_font(cr, kTickFont);
+  return {std::ceil(8 + kLegendSample + 6 + label_w + 8), 6 + kLegendRow * n + 2};
+}
+
 void check_range(const std::optional<Range>& r, const char* axis) {
   if (!r) return;
   if (!(finite(r->first) && finite(r->second) && r->first < r->second))
@@ -299,6 +316,30 @@ bool clip_segment(const LPoint& a, const LPoint& b, const LPoint& lo, const LPoi
 
 // ---- Plot drawing ----
 
+// An error bar's half-height at point k: 0 when it has none.
+double error_bar(const Series& s, std::size_t k) {
+  if (s.y_err.empty()) return 0;
+  const double e = s.y_err[k];
+  return finite(e) && e > 0 ? e : 0;
+}
+
+void draw_error_bars(cairo_t* cr, const Series& s, const PlotLayout& L) {
+  if (s.y_err.empty()) return;
+  cairo_set_line_width(cr, 1);
+  for (std::size_t k = 0; k < s.x.size(); ++k) {
+    const double e = error_bar(s, k);
+    if (!finite(s.x[k]) || !finite(s.y[k]) || e <= 0) continue;
+    const double x = L.to_px_x(s.x[k]), lo = L.to_px_y(s.y[k] - e), hi = L.to_px_y(s.y[k] + e);
+    cairo_move_to(cr, x, lo);
+    cairo_line_to(cr, x, hi);
+    for (const double y : {lo, hi}) {
+      cairo_move_to(cr, x - 3, y);
+      cairo_line_to(cr, x + 3, y);
+    }
+  }
+  cairo_stroke(cr);
+}
+
 void draw_series(cairo_t* cr, const Series& s, const Rgb& colour, const PlotLayout& L) {
   const std::size_t n = s.x.size();
   auto ok = [&](std::size_t i) { return finite(s.x[i]) && finite(s.y[i]); };
@@ -314,6 +355,7 @@ void draw_series(cairo_t* cr, const Series& s, const Rgb& colour, const PlotLayo
                                  L.to_px_y(static_cast<double>(y))};
   };
   set_colour(cr, colour);
+  draw_error_bars(cr, s, L);
   if (s.style == Series::Style::points) {
     for (std::size_t i = 0; i < n; ++i) {
       if (!ok(i) || !in_box(i)) continue;
@@ -362,39 +404,31 @@ Rgb series_colour(const Figure& fig, std::size_t i) {
 }
 
 void draw_legend(cairo_t* cr, const Figure& fig, const PlotLayout& L) {
-  std::vector<std::size_t> entries;
-  for (std::size_t i = 0; i < fig.series.size(); ++i)
-    if (!fig.series[i].label.empty()) entries.push_back(i);
-  if (entries.size() < 2) return;
+  if (L.legend_w_px <= 0) return;
   set_font(cr, kLegendFont);
-  double label_w = 0;
-  for (auto i : entries) label_w = std::max(label_w, text_width(cr, fig.series[i].label));
-  constexpr double row = 16, sample = 22;
-  const double w = 8 + sample + 6 + label_w + 8;
-  const double h = 6 + row * static_cast<double>(entries.size()) + 2;
-  const double x0 = L.right_px - 8 - w, y0 = L.top_px + 8;
-  cairo_rectangle(cr, x0 + 0.5, y0 + 0.5, w, h);
-  cairo_set_source_rgba(cr, 1, 1, 1, 0.85);
-  cairo_fill_preserve(cr);
+  const double x0 = L.legend_x_px, y0 = L.legend_y_px;
+  cairo_rectangle(cr, x0 + 0.5, y0 + 0.5, L.legend_w_px, L.legend_h_px);
   cairo_set_source_rgb(cr, 0.6, 0.6, 0.6);
   cairo_set_line_width(cr, 1);
   cairo_stroke(cr);
-  for (std::size_t k = 0; k < entries.size(); ++k) {
-    const Series& s = fig.series[entries[k]];
-    const double base = y0 + 6 + row * static_cast<double>(k) + 11;
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < fig.series.size(); ++i) {
+    const Series& s = fig.series[i];
+    if (s.label.empty()) continue;
+    const double base = y0 + 6 + kLegendRow * static_cast<double>(k++) + 11;
     const double mid = base - 4;
-    set_colour(cr, series_colour(fig, entries[k]));
+    set_colour(cr, series_colour(fig, i));
     if (s.style == Series::Style::points) {
-      cairo_arc(cr, x0 + 8 + 0.5 * sample, mid, 3, 0, 2 * std::numbers::pi);
+      cairo_arc(cr, x0 + 8 + 0.5 * kLegendSample, mid, 3, 0, 2 * std::numbers::pi);
       cairo_fill(cr);
     } else {
       cairo_set_line_width(cr, kLineWidth);
       cairo_move_to(cr, x0 + 8, mid);
-      cairo_line_to(cr, x0 + 8 + sample, mid);
+      cairo_line_to(cr, x0 + 8 + kLegendSample, mid);
       cairo_stroke(cr);
     }
     cairo_set_source_rgb(cr, 0, 0, 0);
-    show_text(cr, s.label, x0 + 8 + sample + 6, base, Align::left);
+    show_text(cr, s.label, x0 + 8 + kLegendSample + 6, base, Align::left);
   }
 }
 
@@ -505,10 +539,11 @@ Rgb palette_colour(int index) {
   return kPalette[((index % n) + n) % n];
 }
 
-Ticks nice_ticks(double lo, double hi, int target) {
+Ticks nice_ticks(double lo, double hi, int target, double min_step) {
   Ticks t;
   if (!(finite(lo) && finite(hi) && lo < hi && target >= 1)) return t;
-  const double raw = hi / target - lo / target;  // the span / target, without overflow
+  // The span / target, without overflow; never below min_step.
+  const double raw = std::max(hi / target - lo / target, min_step);
   if (!(raw > 0) || !finite(raw)) return t;
   int e = static_cast<int>(std::floor(std::log10(raw)));
   int m = 10;
@@ -561,8 +596,13 @@ PlotLayout layout_figure(const Figure& fig) {
       throw std::invalid_argument("figure: series " + std::to_string(i) + " (\"" + s.label +
                                   "\") has " + std::to_string(s.x.size()) + " x but " +
                                   std::to_string(s.y.size()) + " y values");
+    if (!s.y_err.empty() && s.y_err.size() != s.x.size())
+      throw std::invalid_argument("figure: series " + std::to_string(i) + " (\"" + s.label +
+                                  "\") has " + std::to_string(s.x.size()) + " points but " +
+                                  std::to_string(s.y_err.size()) + " error bars");
     for (std::size_t k = 0; k < s.x.size(); ++k) {
       if (!finite(s.x[k]) || !finite(s.y[k])) continue;
+      const double e = error_bar(s, k);
       if (!any) {
         xmin = xmax = s.x[k];
         ymin = ymax = s.y[k];
@@ -570,8 +610,8 @@ PlotLayout layout_figure(const Figure& fig) {
       }
       xmin = std::min(xmin, s.x[k]);
       xmax = std::max(xmax, s.x[k]);
-      ymin = std::min(ymin, s.y[k]);
-      ymax = std::max(ymax, s.y[k]);
+      ymin = std::min(ymin, s.y[k] - e);
+      ymax = std::max(ymax, s.y[k] + e);
     }
   }
   PlotLayout L;
@@ -591,10 +631,19 @@ PlotLayout layout_figure(const Figure& fig) {
   L.left_px = std::ceil(10 + (fig.y_label.empty() ? 0 : kLabelFont + 8) + y_label_w + 3 +
                         kTickLen + 1);
   L.right_px = W - 20;
+  // The legend's column, right of the plot: the plot ends where it begins.
+  const auto [legend_w, legend_h] = legend_size(cr, fig);
+  if (legend_w > 0) {
+    L.legend_w_px = legend_w;
+    L.legend_h_px = legend_h;
+    L.legend_x_px = std::floor(W - 10 - legend_w);
+    L.legend_y_px = L.top_px;
+    L.right_px = L.legend_x_px - 12;
+  }
   // x ticks: as many as fit with 12 px between labels.
   for (int target = std::max(2, static_cast<int>((L.right_px - L.left_px) / 70)); target >= 2;
        --target) {
-    L.x_ticks = nice_ticks(L.x.first, L.x.second, target);
+    L.x_ticks = nice_ticks(L.x.first, L.x.second, target, fig.x_whole ? 1.0 : 0.0);
     const auto labels = tick_labels(L.x_ticks);
     double total = 0;
     for (const auto& s : labels) total += text_width(cr, s) + 12;
@@ -606,7 +655,8 @@ PlotLayout layout_figure(const Figure& fig) {
     // The last tick sits at fraction f of the plot width; shrink the plot until its label ends
     // 4 px inside the image (the ticks stay valid: they only move left).
     const double f = (L.to_px_x(L.x_ticks.values.back()) - L.left_px) / (L.right_px - L.left_px);
-    const double room = W - 1 - 4 - 0.5 * w - L.left_px;  // for f x (right_px - left_px)
+    const double edge = legend_w > 0 ? L.right_px + 8 : W - 1 - 4;  // the legend's column too
+    const double room = edge - 0.5 * w - L.left_px;  // for f x (right_px - left_px)
     if (f > 0 && f * (L.right_px - L.left_px) > room)
       L.right_px = std::floor(L.left_px + room / f);
   }
@@ -639,14 +689,37 @@ ViewPoint strip_view(const std::array<double, 3>& p) {
   return v;
 }
 
+namespace {
+
+// The key's band at y0: a swatch (filled as the polygons are) and the label, for each entry.
+void draw_strip_key(cairo_t* cr, const std::vector<StripKey>& key, double y0) {
+  double x = 10;
+  set_font(cr, 12);
+  for (const StripKey& k : key) {
+    const Rgb c = palette_colour(k.colour);
+    cairo_rectangle(cr, x + 0.5, y0 + 5.5, 14, 12);
+    set_colour(cr, c, 0.5);
+    cairo_fill_preserve(cr);
+    set_colour(cr, c);
+    cairo_set_line_width(cr, 1.2);
+    cairo_stroke(cr);
+    cairo_set_source_rgb(cr, 0, 0, 0);
+    show_text(cr, k.label, x + 20, y0 + 16, Align::left);
+    x += 20 + text_width(cr, k.label) + 18;
+  }
+}
+
+}  // namespace
+
 void write_strip(const std::vector<Frame>& frames, const std::string& title,
-                 const std::string& stem) {
+                 const std::string& stem, const std::vector<StripKey>& key) {
   using SL = StripLayout;
   if (frames.size() > static_cast<std::size_t>(SL::max_frames))
     throw std::invalid_argument("strip: " + std::to_string(frames.size()) +
                                 " frames, at most " + std::to_string(SL::max_frames));
   const int n = std::max(1, static_cast<int>(frames.size()));
-  const int W = n * SL::frame_px, H = SL::title_px + SL::frame_px + SL::caption_px;
+  const int W = n * SL::frame_px;
+  const int H = SL::title_px + SL::frame_px + SL::caption_px + (key.empty() ? 0 : SL::key_px);
 
   // Project, skip bad polygons, sort far to near, and find the common bounding box.
   std::vector<std::vector<Projected>> proj(frames.size());
@@ -743,7 +816,7 @@ void write_strip(const std::vector<Frame>& frames, const std::string& title,
         cairo_set_source_rgb(cr, 0.8, 0.8, 0.8);
         cairo_set_line_width(cr, 1);
         cairo_move_to(cr, x0 + 0.5, SL::title_px);
-        cairo_line_to(cr, x0 + 0.5, H);
+        cairo_line_to(cr, x0 + 0.5, H - (key.empty() ? 0 : SL::key_px));
         cairo_stroke(cr);
       }
       if (frames.empty()) {
@@ -782,6 +855,7 @@ void write_strip(const std::vector<Frame>& frames, const std::string& title,
       cairo_set_source_rgb(cr, 0, 0, 0);
       show_text(cr, frames[ui].caption, cx, SL::title_px + SL::frame_px + 20, Align::centre);
     }
+    draw_strip_key(cr, key, SL::title_px + SL::frame_px + SL::caption_px);
   };
   write_svg_and_png(W, H, draw, stem);
 }

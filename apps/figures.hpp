@@ -5,6 +5,13 @@
 // written in CSS px, 1 px = 1/96 in, so it opens at the same size as the PNG); plot data are in
 // whatever unit the caller puts in the axis labels; strip geometry is in metres.
 //
+// Why cairo and not a packaged plotting library: Debian's candidates for C++ (PLplot, or
+// gnuplot driven through a pipe) would replace the drawing but not the tests that pin it to the
+// pixel (PlotLayout, read back from the PNG), and the four things issue 16 asked of the figures
+// (a legend column beside the plot, whole-number generation ticks, error bars, the strip's key)
+// took about 150 lines here; a pipe to gnuplot would also make every report depend on a program
+// and its fonts at run time.
+//
 // Writes are atomic per file: both pictures are rendered to <stem>.svg.tmp and <stem>.png.tmp
 // first and renamed over <stem>.svg and <stem>.png only when both are complete, so a failed
 // write leaves any earlier files whole and no .tmp file behind.
@@ -35,6 +42,9 @@ struct Series {
   };
   std::string label;          // legend text; a series with an empty label has no legend entry
   std::vector<double> x, y;   // same length, else write_figure throws std::invalid_argument
+  // Error bars: empty, or one half-height per point (y +- y_err[i], a vertical bar with caps in
+  // the series colour; a non-finite or negative one draws none). Counted in the axis range.
+  std::vector<double> y_err;
   Style style = Style::line;
   std::optional<Rgb> colour;  // default: palette_colour(index of the series in the figure)
 };
@@ -48,6 +58,8 @@ struct Figure {
   // Fixed axis ranges. Without one, the axis spans the finite data plus 4 % of its span on each
   // side (a single value v gets v +- 5 % of |v|, or +-0.5 for 0; no data gets [0, 1]).
   std::optional<Range> x_range, y_range;
+  // The x axis counts whole things (generations): its ticks are whole numbers, step >= 1.
+  bool x_whole = false;
   int width_px = 800, height_px = 500;  // each in [160, 10000], else std::invalid_argument
 };
 
@@ -60,7 +72,8 @@ struct Ticks {
   double step = 0;
   std::vector<double> values;  // ascending
 };
-Ticks nice_ticks(double lo, double hi, int target = 5);
+// With min_step > 0 the step is at least that (min_step 1: whole numbers only).
+Ticks nice_ticks(double lo, double hi, int target = 5, double min_step = 0);
 
 // Where write_figure puts things, exposed so tests (and callers placing annotations) can map
 // data to pixels. Pixel coordinates are from the image's top-left corner, y down; the pixel
@@ -71,6 +84,9 @@ Ticks nice_ticks(double lo, double hi, int target = 5);
 // fits the widest y tick label and the rotated y label.
 struct PlotLayout {
   double left_px = 0, top_px = 0, right_px = 0, bottom_px = 0;
+  // The legend's box, right of the plot area and outside it (never over data): x0, y0, w, h;
+  // w = 0 when there is no legend (fewer than two labelled series).
+  double legend_x_px = 0, legend_y_px = 0, legend_w_px = 0, legend_h_px = 0;
   Range x{0, 1}, y{0, 1};  // the data ranges mapped onto the plot area
   Ticks x_ticks, y_ticks;
   bool has_data = false;   // false: no finite point, the plot says "no data"
@@ -82,8 +98,8 @@ PlotLayout layout_figure(const Figure& fig);
 
 // Writes <stem>.svg and <stem>.png (stem is a path without extension; its directory must exist).
 // Non-finite points are skipped. A figure without finite points still gets axes and a "no data"
-// note. A legend (top right, inside the plot) lists the labelled series when there are two or
-// more. Throws std::invalid_argument for a malformed figure (see above) and std::runtime_error
+// note. A legend lists the labelled series when there are two or more, in its own column right
+// of the plot area (PlotLayout::legend_*), so it never covers data. Throws std::invalid_argument for a malformed figure (see above) and std::runtime_error
 // with a one-line message naming the file if a file cannot be written.
 void write_figure(const Figure& fig, const std::string& stem);
 
@@ -126,13 +142,21 @@ struct StripLayout {
   static constexpr int caption_px = 30;
   static constexpr int pad_px = 12;
   static constexpr int max_frames = 32;  // more: std::invalid_argument
+  static constexpr int key_px = 24;      // the key's band under the captions, when there is one
+};
+
+// One entry of a strip's key: a palette colour index and what it shows ("front wings").
+struct StripKey {
+  int colour = 0;
+  std::string label;
 };
 
 // Writes <stem>.svg and <stem>.png: the frames side by side, each polygon filled
 // semi-transparently (alpha 0.5) with an opaque outline, drawn far to near by the mean depth of
 // its points (painter's algorithm; equal depths keep their order). A polygon with a non-finite
 // point or fewer than 2 points is skipped; a 2-point polygon is a line. Throws like write_figure.
+// With a key, the image is key_px higher: a band under the captions names each colour.
 void write_strip(const std::vector<Frame>& frames, const std::string& title,
-                 const std::string& stem);
+                 const std::string& stem, const std::vector<StripKey>& key = {});
 
 }  // namespace orni::app

@@ -216,6 +216,7 @@ std::vector<std::string> write_replay(const sim::Preset& p, const evolve::Genome
   }
   write_figure(f, dir + "/pattern");
   files.push_back(dir + "/pattern.svg");
+  files.push_back(dir + "/pattern.png");
 
   // The actuator positions the commands produce (paper Fig. 4 bottom): the first two seconds.
   Figure a;
@@ -234,10 +235,14 @@ std::vector<std::string> write_replay(const sim::Preset& p, const evolve::Genome
   }
   write_figure(a, dir + "/actuators");
   files.push_back(dir + "/actuators.svg");
+  files.push_back(dir + "/actuators.png");
 
   if (!sink.frames().empty()) {
-    write_strip(sink.frames(), "One flap cycle of the best flier (" + p.name + ")", dir + "/strip");
+    // The colours ReplaySink gives the body and the wings (palette 0, 1, 2).
+    write_strip(sink.frames(), "One flap cycle of the best flier (" + p.name + ")", dir + "/strip",
+                {{0, "body"}, {1, "front wings"}, {2, "back wings"}});
     files.push_back(dir + "/strip.svg");
+    files.push_back(dir + "/strip.png");
   }
   return files;
 }
@@ -267,9 +272,9 @@ evolve::Genome scaled_genome(evolve::PatternKind kind, evolve::Genome g, double 
 std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const sim::Preset& p,
                                            const std::string& dir) {
   std::string csv =
-      "individual,generation,attempt,measured_N,spread_N,predicted_N,policy_note\n";
+      "individual,generation,attempt,measured_N,spread_N,predicted_N,gap_N,policy_note\n";
   Series points, diagonal;
-  points.label = "genome (one scored trial)";
+  points.label = "scored trial, bar: spread over its cycles";
   points.style = Series::Style::points;
   diagonal.label = "prediction = measurement";
   double lo = INFINITY, hi = -INFINITY;
@@ -308,13 +313,15 @@ std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const
     for (auto& c : quoted) {
       if (c == '"') c = '\'';
     }
-    std::snprintf(row, sizeof row, "%lld,%d,%d,%.9g,%.9g,%.9g,\"%s\"\n",
+    std::snprintf(row, sizeof row, "%lld,%d,%d,%.9g,%.9g,%.9g,%.9g,\"%s\"\n",
                   static_cast<long long>(t.individual), it->second.generation, t.attempt, measured,
-                  spread, predicted, quoted.c_str());
+                  spread, predicted, measured - predicted, quoted.c_str());
     csv += row;
     if (std::isfinite(measured) && std::isfinite(predicted)) {
       points.x.push_back(predicted);
       points.y.push_back(measured);
+      // The trial's spread: the standard deviation of its measured cycles' means.
+      points.y_err.push_back(std::isfinite(spread) ? spread : 0.0);
       lo = std::min({lo, predicted, measured});
       hi = std::max({hi, predicted, measured});
     }
@@ -330,7 +337,7 @@ std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const
   }
   f.series = {points, diagonal};
   write_figure(f, dir + "/reality_gap");
-  return {dir + "/reality_gap.csv", dir + "/reality_gap.svg"};
+  return {dir + "/reality_gap.csv", dir + "/reality_gap.svg", dir + "/reality_gap.png"};
 }
 
 std::vector<std::string> write_run_outputs(const evolve::Journal& journal,
@@ -354,6 +361,7 @@ std::vector<std::string> write_run_outputs(const evolve::Journal& journal,
   Figure f;
   f.title = "Fitness of every individual (" + p.name + (rig_run ? ", on the stand)" : ")");
   f.x_label = "generation";
+  f.x_whole = true;
   f.y_label = rig_run ? "fitness: mean vertical force on the stand (N)"
                       : "fitness: height gained (m)";
   Series flew, failed, best;
@@ -379,6 +387,7 @@ std::vector<std::string> write_run_outputs(const evolve::Journal& journal,
   f.series = {flew, failed, best};
   write_figure(f, dir + "/fitness");
   files.push_back(dir + "/fitness.svg");
+  files.push_back(dir + "/fitness.png");
 
   if (rig_run) {
     for (auto& file : write_reality_gap(journal, p, dir)) files.push_back(file);

@@ -505,3 +505,114 @@ TEST_F(Figures, EmptyStripRenders) {
 }
 
 }  // namespace
+
+// ---- issue 16: legends beside the data, whole generation ticks, error bars, the strip's key --
+
+namespace {
+
+// Three labelled series that fill the plot corner to corner, the top right included (where the
+// legend used to sit, over the best-of-generation line).
+Figure corner_to_corner() {
+  Figure fig;
+  fig.title = "fitness";
+  fig.x_label = "generation";
+  fig.y_label = "fitness (m)";
+  fig.x_range = {{0.0, 10.0}};
+  fig.y_range = {{0.0, 10.0}};
+  for (int k = 0; k < 3; ++k) {
+    Series s;
+    s.label = k == 0 ? "individual" : (k == 1 ? "exploded (fitness 0)" : "best of generation");
+    s.x = {0.0, 10.0};
+    s.y = {9.8 - k * 0.1, 9.8 - k * 0.1};  // along the top edge
+    s.colour = Rgb{k == 0 ? 1.0 : 0.0, k == 1 ? 1.0 : 0.0, k == 2 ? 1.0 : 0.0};
+    fig.series.push_back(s);
+  }
+  return fig;
+}
+
+}  // namespace
+
+TEST_F(Figures, TheLegendSitsBesideThePlotAndNeverOverData) {
+  const Figure fig = corner_to_corner();
+  orni::app::write_figure(fig, stem("legend"));
+  const auto L = orni::app::layout_figure(fig);
+  ASSERT_GT(L.legend_w_px, 0);
+  EXPECT_GE(L.legend_x_px, L.right_px + 2);  // its column starts right of the plot's frame
+  EXPECT_LE(L.legend_x_px + L.legend_w_px, 800 - 1);
+  EXPECT_GE(L.legend_y_px, L.top_px);
+  // The best-of-generation line (blue, drawn last) shows at the plot's top-right corner.
+  const Image img = read_png(stem("legend") + ".png");
+  const int row = static_cast<int>(std::floor(L.to_px_y(9.6)));
+  for (int col = static_cast<int>(L.right_px) - 60; col < static_cast<int>(L.right_px) - 2; col += 7) {
+    const auto p = img.at(col, row);
+    EXPECT_GT(p.b, 200) << col;
+    EXPECT_LT(p.r + p.g, 120) << col;
+  }
+  // The legend's text is drawn in its own column (not white there).
+  int ink = 0;
+  for (int y = static_cast<int>(L.legend_y_px) + 2; y < L.legend_y_px + L.legend_h_px - 2; ++y)
+    for (int x = static_cast<int>(L.legend_x_px) + 30; x < L.legend_x_px + L.legend_w_px - 2; ++x)
+      ink += !img.white(x, y);
+  EXPECT_GT(ink, 100);
+  // One labelled series: no legend, the plot takes the width.
+  Figure one = fig;
+  one.series.resize(1);
+  EXPECT_EQ(orni::app::layout_figure(one).legend_w_px, 0);
+  EXPECT_GT(orni::app::layout_figure(one).right_px, L.right_px);
+}
+
+TEST_F(Figures, AWholeNumberAxisTicksOnlyAtWholeNumbers) {
+  EXPECT_EQ(orni::app::nice_ticks(-0.04, 1.04, 10, 1).values, (std::vector<double>{0, 1}));
+  EXPECT_EQ(orni::app::nice_ticks(-0.04, 1.04, 10).values.size(), 6u);  // 0, 0.2, ... 1
+  Figure fig;
+  fig.x_whole = true;
+  Series s;
+  s.x = {0, 1};  // a two-generation run
+  s.y = {0.1, 0.3};
+  fig.series.push_back(s);
+  const auto L = orni::app::layout_figure(fig);
+  EXPECT_EQ(L.x_ticks.values, (std::vector<double>{0, 1}));
+  fig.series[0].x = {0, 137};
+  for (double v : orni::app::layout_figure(fig).x_ticks.values) EXPECT_EQ(v, std::floor(v)) << v;
+}
+
+TEST_F(Figures, ErrorBarsSpanTheirSpreadAndWidenTheRange) {
+  Figure fig;
+  fig.x_range = {{0.0, 2.0}};
+  Series s;
+  s.style = Series::Style::points;
+  s.x = {1.0};
+  s.y = {5.0};
+  s.y_err = {2.0};
+  s.colour = Rgb{1, 0, 0};
+  fig.series.push_back(s);
+  orni::app::write_figure(fig, stem("err"));
+  const auto L = orni::app::layout_figure(fig);
+  EXPECT_LE(L.y.first, 3.0);
+  EXPECT_GE(L.y.second, 7.0);
+  const Image img = read_png(stem("err") + ".png");
+  const int col = static_cast<int>(std::floor(L.to_px_x(1.0)));
+  for (double y : {3.2, 4.0, 6.0, 6.8}) {
+    const auto p = img.at(col, static_cast<int>(std::floor(L.to_px_y(y))));
+    EXPECT_GT(p.r, 150) << y;
+    EXPECT_LT(p.g, 150) << y;
+  }
+  EXPECT_TRUE(img.white(col, static_cast<int>(std::floor(L.to_px_y(7.0))) - 4));
+  EXPECT_TRUE(img.white(col + 10, static_cast<int>(std::floor(L.to_px_y(4.0)))));
+  fig.series[0].y_err = {1.0, 2.0};
+  EXPECT_THROW(orni::app::layout_figure(fig), std::invalid_argument);
+}
+
+TEST_F(Figures, AStripKeyNamesItsColoursInABandOfItsOwn) {
+  std::vector<Frame> frames = {{{flapping_square(0, 1)}, "t = 0 s"}};
+  orni::app::write_strip(frames, "flap", stem("key"), {{1, "front wings"}, {2, "back wings"}});
+  const Image img = read_png(stem("key") + ".png");
+  const int band = StripLayout::title_px + StripLayout::frame_px + StripLayout::caption_px;
+  EXPECT_EQ(img.height, band + StripLayout::key_px);
+  // The first swatch is front-wing colour (palette 1, half transparent over white).
+  const auto p = img.at(17, band + 11);
+  const Rgb c = orni::app::palette_colour(1);
+  EXPECT_NEAR(p.r, 255 * (0.5 + 0.5 * c.r), 20);
+  EXPECT_NEAR(p.g, 255 * (0.5 + 0.5 * c.g), 20);
+  EXPECT_NEAR(p.b, 255 * (0.5 + 0.5 * c.b), 20);
+}
