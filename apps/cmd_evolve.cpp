@@ -141,9 +141,6 @@ PreparedRun prepare_run(const EvolveArgs& a) {
       throw UsageError(e.what());
     }
     run.resuming = true;
-    // Who resumed it last (the creating version and command line stay as they were).
-    run.journal->set_meta("orni.resumed_version", orni_version());
-    run.journal->set_meta("orni.resumed_command_line", command_line());
     run.rig = meta_or(*run.journal, "backend", "sim") == "rig";
     if (!run.rig && (!a.link.empty() || !a.limits.empty() || !a.seed_from.empty() ||
                      !a.table_policy.empty() || a.time_scale != 0 || a.repeats != 0 ||
@@ -291,6 +288,12 @@ int drive_run(PreparedRun& run, evolve::Evaluator& evaluator, int batch) {
                run.resuming ? "resuming" : "evolving", journal.path().c_str(), rs.generations,
                rs.ga.population, static_cast<unsigned long long>(rs.seed),
                evaluator.describe().c_str());
+  // Who resumed it last (the creating version and command line stay as they were); only now,
+  // every flag and the backend checked: a refused resume writes nothing.
+  if (run.resuming) {
+    journal.set_meta("orni.resumed_version", orni_version());
+    journal.set_meta("orni.resumed_command_line", command_line());
+  }
   journal.set_meta("status", "running");
   ProgressPrinter progress(stderr);
   g_stop.store(false);

@@ -1290,4 +1290,15 @@ TEST_F(Cli, VersionAndUnknownSubcommands) {
   expect_usage_error("frobnicate", "unknown subcommand 'frobnicate' of orni (one of: simulate,");
   expect_usage_error("rig sttus --link x", "unknown subcommand 'sttus' of orni rig (one of: status,");
   expect_usage_error("calibrate lodcell", "unknown subcommand 'lodcell' of orni calibrate");
+  // A run's journal records the orni and the command line that made it, and those that resumed it.
+  ASSERT_EQ(run("evolve --population 4 --generations 1 --set flight.duration_s=0.05 --threads 1"
+                " --out " + path("run")).status, 0);
+  ASSERT_EQ(run("evolve --resume " + path("run/run.db") + " --threads 1").status, 0);
+  auto j = orni::evolve::Journal::open_read_only(path("run/run.db"));
+  EXPECT_EQ("orni " + j.meta("orni.version").value_or("?") + "\n", v.out);
+  EXPECT_NE(j.meta("orni.command_line").value_or("").find(" evolve --population 4 --generations 1 "),
+            std::string::npos);
+  EXPECT_NE(j.meta("orni.resumed_command_line").value_or("").find(" evolve --resume " + path("run/run.db")),
+            std::string::npos);
+  EXPECT_EQ(j.meta("orni.resumed_version"), j.meta("orni.version"));
 }
