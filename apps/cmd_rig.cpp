@@ -8,6 +8,8 @@
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <optional>
+#include <sstream>
 #include <string>
 
 #include "apps/checks.hpp"
@@ -119,9 +121,49 @@ namespace {
 // Everything `orni rig play` checks before it writes or moves anything.
 struct PlayPlan {
   sim::Preset preset;
-  evolve::Genome genome;
+  evolve::Genome genome;  // empty for a table
   rig::Limits limits;
+  std::optional<rig::TableBuild> table;  // a table file's, played as it is
 };
+
+bool is_table_file(const std::string& path) {
+  return path.size() > 4 && path.compare(path.size() - 4, 4, ".csv") == 0;
+}
+
+// A table file: one period, a row of three whole pulses (us) per sample, "#" comments and
+// blank lines skipped. UsageError naming the file and line of anything else.
+rig::TableBuild load_table_file(const std::string& path, std::uint32_t sample_tick_us) {
+  std::ifstream in(path);
+  if (!in) throw UsageError(path + ": cannot be read");
+  rig::TableBuild b;
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    if (line.empty() || line[0] == '#') continue;
+    std::array<std::uint16_t, 3> row{};
+    std::stringstream ss(line);
+    std::string cell;
+    std::size_t k = 0;
+    for (; std::getline(ss, cell, ','); ++k) {
+      if (k >= 3) break;
+      const std::string why = whole_problem(cell, 1, 65535);
+      if (!why.empty()) {
+        throw UsageError(path + " line " + std::to_string(n) + ": a pulse (us) " + why);
+      }
+      row[k] = static_cast<std::uint16_t>(std::stoul(cell));
+    }
+    if (k != 3) {
+      throw UsageError(path + " line " + std::to_string(n) + ": not three pulses us0,us1,us2");
+    }
+    b.table.push_back(row);
+  }
+  if (b.table.size() < 2 || b.table.size() > fw::kMaxTableSamples) {
+    throw UsageError(path + ": a table has 2.." + std::to_string(fw::kMaxTableSamples) +
+                     " samples, not " + std::to_string(b.table.size()));
+  }
+  b.sample_tick_us = static_cast<std::uint16_t>(sample_tick_us);
+  b.period_s = b.pattern_period_s = static_cast<double>(b.table.size()) * sample_tick_us * 1e-6;
+  return b;
+}
 
 PlayPlan plan_play(const RigPlayArgs& a) {
   if (a.link.empty()) throw UsageError("--link is required (e.g. serial:/dev/ttyACM0@1000000)");
@@ -133,7 +175,8 @@ PlayPlan plan_play(const RigPlayArgs& a) {
     throw UsageError("--journal " + a.journal + " exists: a play journal is always a new file");
   }
   PlayPlan pl;
-  std::string preset = a.preset.empty() ? preset_of_file(a.genome) : a.preset;
+  const bool table = is_table_file(a.genome);
+  std::string preset = a.preset.empty() && !table ? preset_of_file(a.genome) : a.preset;
   pl.preset = preset_with(preset.empty() ? "direct-sine" : preset, {});
   try {
     drivers::parse_link_spec(a.link);
@@ -141,6 +184,23 @@ PlayPlan plan_play(const RigPlayArgs& a) {
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
   }
+  std::array<fw::ChannelLimits, 3> ch{};
+  for (std::size_t c = 0; c < 3; ++c) ch[c] = pl.limits.channel[c].limits;
+  if (table) {
+    const std::uint32_t tick = a.sample_tick_us > 0 ? static_cast<std::uint32_t>(a.sample_tick_us)
+                                                    : pl.limits.tick_us;
+    if (tick % pl.limits.tick_us != 0 || tick > 65535) {
+      throw UsageError("--sample-tick-us " + std::to_string(tick) + " is not a whole number of " +
+                       a.limits + "'s " + std::to_string(pl.limits.tick_us) + " us ticks");
+    }
+    pl.table = load_table_file(a.genome, tick);
+    if (const std::string why = rig::check_table_against(pl.table->table, ch, tick); !why.empty()) {
+      throw UsageError("play refused: " + a.genome + " breaks the limits of " + a.limits + ": " +
+                       why);
+    }
+    return pl;
+  }
+  if (a.sample_tick_us != 0) throw UsageError("--sample-tick-us is for a table (FILE.csv)");
   try {
     pl.genome = load_genome(a.genome, pl.preset.pattern);
   } catch (const std::runtime_error& e) {
@@ -152,8 +212,6 @@ PlayPlan plan_play(const RigPlayArgs& a) {
   } catch (const std::invalid_argument& e) {
     throw UsageError(a.genome + ": " + e.what());
   }
-  std::array<fw::ChannelLimits, 3> ch{};
-  for (std::size_t c = 0; c < 3; ++c) ch[c] = pl.limits.channel[c].limits;
   const rig::TableBuild b =
       rig::build_table(pattern, rig::default_channel_map(pl.preset.model.actuation ==
                                                          sim::Actuation::direct),
@@ -179,6 +237,7 @@ int run_rig_play(const RigPlayArgs& a) {
   rc.map = rig::default_channel_map(p.model.actuation == sim::Actuation::direct);
   rc.base = rig::default_trial_base();
   rc.trial.measure_cycles = a.cycles;
+  rc.fixed_table = pl.table;
   rc.session.time_scale = a.time_scale;
   rc.session.reply_timeout =
       std::chrono::milliseconds(static_cast<std::int64_t>(250 * std::max(1.0, a.time_scale)));

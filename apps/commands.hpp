@@ -149,10 +149,13 @@ int run_rig_clear_fault(const RigCommandArgs& a);
 int run_rig_tare(const RigCommandArgs& a);
 int run_rig_estop(const RigCommandArgs& a);
 
-// `orni rig play GENOME`: one measured trial outside evolution, journaled as a run of one
-// individual (backend rig, kind play) in a new journal, so `orni report` reads it as any run.
+// `orni rig play GENOME_OR_TABLE`: one measured trial outside evolution, journaled as a run of
+// one individual (backend rig, kind play) in a new journal, so `orni report` reads it as any
+// run. A table (FILE.csv) is one period of pulses, a row "us0,us1,us2" per sample, played as it
+// is (its individual has no genes).
 struct RigPlayArgs {
-  std::string genome;   // a genome JSON file (a best.json too)
+  std::string genome;   // a genome JSON file (a best.json too), or a table: FILE.csv
+  int sample_tick_us = 0;  // a table's time between samples (0: the limits file's tick)
   std::string link;
   std::string limits;   // refused before anything moves when the table breaks them
   std::string journal;  // the play journal to create (never an existing file)

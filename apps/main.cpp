@@ -453,7 +453,12 @@ int main(int argc, char** argv) {
   app::RigPlayArgs rp;
   auto* rig_play = rig_cmd->add_subcommand(
       "play", "one measured trial of a genome outside evolution, within the limits, journaled");
-  rig_play->add_option("genome", rp.genome, "a genome JSON file (a best.json too)")->required();
+  rig_play->add_option("genome", rp.genome,
+                       "a genome JSON file (a best.json too), or a table FILE.csv: one period, a "
+                       "row us0,us1,us2 per sample")
+      ->required();
+  number(rig_play, "--sample-tick-us", rp.sample_tick_us,
+         "a table's time between samples, us (default: the limits file's tick)", 1, 65535);
   rig_play->add_option("--link", rp.link, "the rig")->required();
   rig_play->add_option("--limits", rp.limits, "the rig's limits file (orni calibrate servos)")
       ->required();

@@ -394,7 +394,9 @@ std::vector<std::string> write_run_outputs(const evolve::Journal& journal,
   }
 
   evolve::Individual champion;
-  if (best_individual(journal, champion)) {
+  // A played table's individual has no genes: nothing to fly again.
+  if (best_individual(journal, champion) &&
+      champion.genome.genes.size() == evolve::gene_count(p.pattern)) {
     write_file_atomically(dir + "/best.json", best_json(p, champion));
     files.push_back(dir + "/best.json");
     for (auto& file : write_replay(p, champion.genome, dir)) files.push_back(file);

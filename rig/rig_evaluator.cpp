@@ -153,8 +153,10 @@ void RigEvaluator::record(std::int64_t id, const TrialResult& t, const TableBuil
   journal_->add_trial(r);
 }
 
-evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t id) {
-  evolve::Result res;
+// The table a genome plays: the fixed one, or the genome's built under the limits and policy.
+// nullopt with res filled in for a genome that cannot be decoded.
+std::optional<TableBuild> RigEvaluator::table_for(const evolve::Genome& g, evolve::Result& res) {
+  if (cfg_.fixed_table) return cfg_.fixed_table;
   evolve::Pattern pattern;
   try {
     pattern = evolve::Pattern::decode(cfg_.pattern, g, cfg_.ranges);
@@ -162,10 +164,17 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
     res.ok = false;
     res.outcome = "invalid";
     res.reason = e.what();
-    return res;
+    return std::nullopt;
   }
   const std::uint32_t tick = session_ ? session_->tick_us() : cfg_.limits.tick_us;
-  const TableBuild b = build_table(pattern, cfg_.map, channel_limits(cfg_.limits), tick, cfg_.policy);
+  return build_table(pattern, cfg_.map, channel_limits(cfg_.limits), tick, cfg_.policy);
+}
+
+evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t id) {
+  evolve::Result res;
+  const std::optional<TableBuild> built = table_for(g, res);
+  if (!built) return res;
+  const TableBuild& b = *built;
   if (b.refused) {
     TrialResult t;
     t.outcome = TrialOutcome::refused;

@@ -17,6 +17,7 @@
 #include <chrono>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -45,6 +46,9 @@ struct RigEvaluatorConfig {
   TrialSpec trial;
   Limits limits;
   std::string limits_path;               // for messages
+  // A table played as it is for every genome (`orni rig play TABLE.csv`): no pattern decoded,
+  // no policy; the host has checked it against the limits, the firmware checks it again.
+  std::optional<TableBuild> fixed_table;
   fw::Config base;                       // force limits, watchdog, sample rate (limits on top)
   SessionOptions session;                // its clock also times the back-off
   int attempts = 3;                      // transient aborts per evaluation before pausing
@@ -82,6 +86,7 @@ class RigEvaluator : public evolve::Evaluator {
 
  private:
   evolve::Result evaluate_one(const evolve::Genome& g, std::int64_t id);
+  std::optional<TableBuild> table_for(const evolve::Genome& g, evolve::Result& res);
   // After a genome scored failed for a second over-force: clears the latched fault so that the
   // run goes on, retrying while the firmware refuses; RigPause if it never allows it.
   void clear_over_force(const std::string& why);

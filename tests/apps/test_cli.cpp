@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -1212,6 +1213,33 @@ TEST_F(Cli, RigPlayMeasuresOneTrialWithinTheLimitsAndJournalsIt) {
     EXPECT_GT(phases[ph], 0) << ph;
   }
   EXPECT_NEAR(with_measured, rows / 10, 3);  // servo_measured every 10th sample
+  // A table played as it is: one period of 200 samples at 1 ms, channel 0 +-80 us about rest.
+  std::string table = "# us0,us1,us2\n";
+  for (int k = 0; k < 200; ++k) {
+    table += std::to_string(static_cast<int>(std::lround(1500 + 80 * std::sin(2 * M_PI * k / 200.0)))) +
+             ",1500,1500\n";
+  }
+  write("t.csv", table);
+  r = run("rig play " + path("t.csv") + " --cycles 2 --time-scale 4 --link " + sim.link() +
+          " --limits " + path("wide.toml") + " --journal " + path("table.db"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  {
+    auto j = orni::evolve::Journal::open_read_only(path("table.db"));
+    const auto t = j.trials().at(0);
+    EXPECT_EQ(t.outcome, "scored");
+    EXPECT_EQ(t.table.size(), 200u * 6u);
+    EXPECT_EQ(t.table.substr(0, 6), std::string("\xDC\x05\xDC\x05\xDC\x05", 6));  // 1500 x 3
+  }
+  ASSERT_EQ(run("report " + path("table.db") + " --out " + path("trep")).status, 0);
+  write("far.csv", table + "2100,1500,1500\n");
+  expect_refused("rig play " + path("far.csv") + " --time-scale 4 --link " + sim.link() +
+                     " --limits " + path("wide.toml") + " --journal " + path("no.db"),
+                 "play refused: " + path("far.csv") + " breaks the limits of " + path("wide.toml") +
+                     ": channel 0 sample 200 at 2100 us is outside 1000..2000 us");
+  write("bad.csv", "1500,1500\n1500,1500,1500\n");
+  expect_refused("rig play " + path("bad.csv") + " --time-scale 4 --link " + sim.link() +
+                     " --limits " + path("wide.toml") + " --journal " + path("no.db"),
+                 "bad.csv line 1: not three pulses us0,us1,us2");
   // A play journal is never overwritten.
   expect_refused("rig play " + path("g.json") + " --time-scale 4 --link " + sim.link() +
                      " --limits " + path("wide.toml") + " --journal " + path("play.db"),
