@@ -6,10 +6,14 @@
 // WorkerExit tests run, under orte_abort_on_non_zero_status=0 so that mpirun lets rank 0 live.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
 #include <stdexcept>
 #include <thread>
 
@@ -67,21 +71,36 @@ class FakeEvaluator : public evolve::Evaluator {
   std::size_t genes_;
 };
 
-// Says which rank evaluated each genome (in `reason`), every genome costing `delay_us`.
+// Says which rank evaluated each genome (in `reason`). The fast rank appends a byte to the
+// `tally` file per genome; the slow one holds its batch until the tally reads `hold_until`
+// (or 60 s): slow by a condition, not by a sleep, so no load can change who does what.
 class StampingEvaluator : public FakeEvaluator {
  public:
-  StampingEvaluator(int rank, int delay_us) : rank_(rank), delay_us_(delay_us) {}
+  StampingEvaluator(int rank, bool slow, std::string tally, std::uintmax_t hold_until)
+      : rank_(rank), slow_(slow), tally_(std::move(tally)), hold_until_(hold_until) {}
   std::vector<evolve::Result> evaluate(std::span<const evolve::Genome> batch) override {
     std::vector<evolve::Result> out(batch.size());
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (slow_ && tallied() < hold_until_ && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
     for (auto& r : out) {
-      std::this_thread::sleep_for(std::chrono::microseconds(delay_us_));
+      if (!slow_) std::ofstream(tally_, std::ios::app | std::ios::binary) << 'x';
       r.reason = std::to_string(rank_);
     }
     return out;
   }
 
  private:
-  int rank_, delay_us_;
+  std::uintmax_t tallied() const {
+    std::error_code ec;
+    const std::uintmax_t n = std::filesystem::file_size(tally_, ec);
+    return ec ? 0 : n;
+  }
+  int rank_;
+  bool slow_;
+  std::string tally_;
+  std::uintmax_t hold_until_;
 };
 
 std::unique_ptr<evolve::Evaluator> make_fake(const ConfigPairs& c, int) {
@@ -91,7 +110,8 @@ std::unique_ptr<evolve::Evaluator> make_fake(const ConfigPairs& c, int) {
   }
   if (!value(c, "slow_rank").empty()) {
     return std::make_unique<StampingEvaluator>(
-        g_mpi->rank(), value(c, "slow_rank") == std::to_string(g_mpi->rank()) ? 20000 : 0);
+        g_mpi->rank(), value(c, "slow_rank") == std::to_string(g_mpi->rank()),
+        value(c, "tally"), std::stoull(value(c, "hold_until")));
   }
   const std::string d = value(c, "delay_us");
   const std::string genes = value(c, "genes");
@@ -208,16 +228,28 @@ TEST_F(MpiEvaluatorTest, StopFinishesWhatIsInFlightAndStartsNothingMore) {
 }
 
 TEST_F(MpiEvaluatorTest, TheWorkQueueGivesMoreBatchesToTheFasterWorker) {
-  // Worker 1 takes 20 ms a genome, worker 2 nothing: a fixed split would give each half the
-  // batches; the queue gives worker 2 the next one each time it returns one.
-  MpiEvaluator ev = connect({{"slow_rank", "1"}});
+  // Worker 1 holds the first batch it is given (batch 0, in the first hand-out) until worker 2
+  // has evaluated the other 19; a fixed split would give each half the batches, the queue gives
+  // worker 2 the next one each time it returns one: all 19.
+  const std::string tally = (std::filesystem::temp_directory_path() /
+                             ("orni_mpi_tally_" + std::to_string(::getpid()))).string();
+  std::filesystem::remove(tally);
+  MpiEvaluator ev = connect({{"slow_rank", "1"}, {"tally", tally}, {"hold_until", "19"}});
   const auto g = genomes(20);
-  int by_worker_2 = 0;
-  ev.evaluate_batches(g, 1, [&](std::size_t, std::vector<evolve::Result>&& r) {
-    for (const auto& x : r) by_worker_2 += x.reason == "2";
+  int by_worker_2 = 0, by_worker_1 = 0;
+  ev.evaluate_batches(g, 1, [&](std::size_t first, std::vector<evolve::Result>&& r) {
+    for (std::size_t i = 0; i < r.size(); ++i) {
+      by_worker_2 += r[i].reason == "2";
+      if (r[i].reason == "1") {
+        ++by_worker_1;
+        EXPECT_EQ(first + i, 0u) << "worker 1 evaluated genome " << first + i;
+      }
+    }
     return true;
   });
-  EXPECT_GT(by_worker_2, 14) << by_worker_2;
+  std::filesystem::remove(tally);
+  EXPECT_EQ(by_worker_2, 19);
+  EXPECT_EQ(by_worker_1, 1);
 }
 
 TEST_F(MpiEvaluatorTest, AWorkerThatThrowsIsReportedAndTheOthersWorkKeptAndGoOn) {
