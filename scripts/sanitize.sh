@@ -1,27 +1,33 @@
 #!/usr/bin/env bash
-# The unit tests again under the sanitizers, each build in its own directory:
-#   asan  build-asan/: AddressSanitizer + UndefinedBehaviorSanitizer, every unit-test executable
-#         (protocols, firmware, drivers, evolve, sim, rig, cluster wire, figures);
+# The unit tests again under the sanitizers, each build in its own directory; scripts/test.sh
+# runs both after the main test run.
+#   asan  build-asan/: AddressSanitizer (with LeakSanitizer) + UndefinedBehaviorSanitizer, every
+#         unit-test executable (protocols, firmware, drivers, evolve, sim, rig, figures);
 #   tsan  build-tsan/: ThreadSanitizer over the suites that run threads: the rig's (the session's
-#         receiver and heartbeat threads against a pty, the pty endpoint, the link bridge, the
-#         conformance suite's host against the simulated rig on its own thread, */sim only)
-#         and the drivers' (Boost.Asio readers of serial, TCP and Unix links). Not yet: the
-#         threaded simulator evaluator (test_sim) and the run driver over it (test_evolve).
+#         receiver and heartbeat threads against a pty, the pty endpoint, the link bridge), the
+#         conformance suite's host against the simulated rig on its own thread (*/sim only), the
+#         drivers' (Boost.Asio readers of serial, TCP and Unix links) and the simulator's
+#         thread pool (SimEvaluator, Determinism: one genome in one and in many threads).
 # Not here: the CLI process tests, QEMU, the VMs and MPI (real processes: the main CTest run has
 # them), and the benches. A finding fails the script (halt_on_error, no recovery).
-#   scripts/sanitize.sh [asan|tsan|all]    SANITIZE_JOBS=N (build parallelism)
+#   scripts/sanitize.sh [asan|tsan|all]    SANITIZE_JOBS=N (build parallelism, default nproc)
 #
-# Not yet called by scripts/test.sh: what it adds to CI is not measured. On the shared 2-core
-# machine of 2026-12-18 (load 10-13: other builds and five `orni evolve` runs) the asan build of
-# the list below did 66 of its 117 steps in 45 min, which says nothing of an idle CI machine;
-# measure `time scripts/sanitize.sh asan` and `... tsan` there from an empty build directory
-# before adding them to scripts/test.sh (CI must stay under 30 min; the rest takes 8-10).
-# Runs measured that day, on that machine: asan test_protocols 4 s, test_firmware 4 s,
-# test_drivers 3 s; tsan test_rig 23 s, test_drivers 4 s, test_conformance */sim 12 s.
-# Findings: none (no ASan, UBSan or TSan report in those runs; the asan runs of evolve, sim,
-# rig and figures were not reached). Two build
-# warnings had to go: -Wmaybe-uninitialized (GCC 12 inside libstdc++ under ASan) and -Wtsan
-# (Boost.Asio's atomic_thread_fence).
+# Built at -O1 -g1 (line tables: symbolised reports at a fraction of -O2 -g's compile time),
+# only the test executables and what they link, with ccache where the machine has one.
+#
+# What each found (2026-12-18):
+#   LeakSanitizer: test_sim leaked 66 KB per flight that ended in an ODE error. OdeError was
+#     thrown from ODE's assert handler through ODE's frames, and the interrupted step's arena
+#     and job list stayed held by the world's threading object. Fixed at the cause: a step
+#     whose forces would overflow ODE's integrator is refused before ODE is called
+#     (sim::Ornithopter::ensure_integrable). Also ~1.4 KB from fontconfig's process-wide
+#     configuration (libfontconfig, under cairo's text in test_figures): not ours, never freed
+#     by design (only FcFini would), suppressed by library name in tests/sanitizers/lsan.supp.
+#   AddressSanitizer, UndefinedBehaviorSanitizer, ThreadSanitizer: nothing in our code.
+# Build warnings that had to go: -Wmaybe-uninitialized (GCC 12 inside libstdc++ under ASan) and
+# -Wtsan (Boost.Asio's atomic_thread_fence).
+# Measured on the shared 2-core machine of that day (load 6-12 from four other agents' builds),
+# so upper bounds for an idle CI machine; see docs/testing.md for the figures.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -35,6 +41,7 @@ command -v ninja >/dev/null && generator=(-G Ninja)
 configure() {  # DIR FLAGS
   mkdir -p "$1"
   cmake -S . -B "$1" "${generator[@]}" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DORNI_WERROR=ON \
+    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
     -DORNI_BUILD_BENCH=OFF -DORNI_MPI=OFF -DCMAKE_CXX_FLAGS="$2 -Wno-maybe-uninitialized" \
     -DCMAKE_EXE_LINKER_FLAGS="$2" -DCMAKE_SHARED_LINKER_FLAGS="$2" >"$1/configure.log" 2>&1 || {
     cat "$1/configure.log" >&2
@@ -46,7 +53,9 @@ run() {  # DIR EXECUTABLE [gtest args...]
   local dir=$1 exe=$2
   shift 2
   local t0=$SECONDS
-  if ! "$dir/tests/$exe" --gtest_brief=1 "$@" >"$dir/$(basename "$exe").log" 2>&1; then
+  # From the executable's directory, as CTest runs it (some tests read files beside it).
+  if ! (cd "$dir/tests/$(dirname "$exe")" &&
+        "./$(basename "$exe")" --gtest_brief=1 "$@") >"$dir/$(basename "$exe").log" 2>&1; then
     tail -n 60 "$dir/$(basename "$exe").log" >&2
     echo "sanitize: $exe failed under $(basename "$dir") (log: $dir/$(basename "$exe").log)" >&2
     exit 1
@@ -62,6 +71,7 @@ asan() {
     test_sim test_rig test_figures
   echo "sanitize: asan build $((SECONDS - t0)) s"
   export ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:strict_string_checks=1
+  export LSAN_OPTIONS="suppressions=$PWD/tests/sanitizers/lsan.supp:print_suppressions=0"
   export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
   for exe in protocols/test_protocols firmware/test_firmware drivers/test_drivers \
              evolve/test_evolve sim/test_sim rig/test_rig apps/test_figures; do
@@ -75,12 +85,13 @@ tsan() {
   # -Wno-tsan: Boost.Asio's scheduler uses std::atomic_thread_fence, which TSan does not model
   # (GCC warns); a report inside Asio's scheduler would be suspect for that reason.
   configure "$dir" "-fsanitize=thread -fno-omit-frame-pointer -Wno-tsan"
-  cmake --build "$dir" -j "$jobs" --target test_drivers test_rig test_conformance
+  cmake --build "$dir" -j "$jobs" --target test_drivers test_rig test_conformance test_sim
   echo "sanitize: tsan build $((SECONDS - t0)) s"
   export TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1
   run "$dir" rig/test_rig
   run "$dir" rig/test_conformance --gtest_filter='*/sim'
   run "$dir" drivers/test_drivers
+  run "$dir" sim/test_sim --gtest_filter='SimEvaluator.*:Determinism.*'
   echo "sanitize: tsan total $((SECONDS - t0)) s"
 }
 
