@@ -26,8 +26,8 @@
 #   AddressSanitizer, UndefinedBehaviorSanitizer, ThreadSanitizer: nothing in our code.
 # Build warnings that had to go: -Wmaybe-uninitialized (GCC 12 inside libstdc++ under ASan) and
 # -Wtsan (Boost.Asio's atomic_thread_fence).
-# Measured on the shared 2-core machine of that day (load 6-12 from four other agents' builds),
-# so upper bounds for an idle CI machine; see docs/testing.md for the figures.
+# Cost: see docs/ARCHITECTURE.md, "The tests under the sanitizers" (measured on a loaded shared
+# machine: tsan 7.2 min of CPU for build and runs from empty, ccache off).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
