@@ -47,6 +47,7 @@ if(ORNI_MPI)
   add_subdirectory(cluster)
 endif()
 add_subdirectory(rig)
+add_subdirectory(console)
 add_subdirectory(apps)
 add_subdirectory(tools)
 

@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 
 #include "drivers/link.hpp"
+#include "rig/live.hpp"
 
 namespace orni::rig {
 
@@ -124,8 +125,13 @@ void RigEvaluator::ensure_session() {
   throw RigPause("cannot reach the rig on " + cfg_.link_spec + ": " + last);
 }
 
-void RigEvaluator::record(std::int64_t id, const TrialResult& t, const TableBuild& b) {
+void RigEvaluator::record(std::int64_t id, const TrialResult& t, const TableBuild& b,
+                          const std::vector<double>& genes) {
   ++trials_run_;
+  if (cfg_.session.live != nullptr) {
+    cfg_.session.live->trial_ended({id, std::string(to_string(t.outcome)), t.reason, t.fitness_N,
+                                    t.spread_z_N, genes, b.scale});
+  }
   if (log_) {
     char buf[256];
     if (t.outcome == TrialOutcome::scored) {
@@ -179,7 +185,7 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
     TrialResult t;
     t.outcome = TrialOutcome::refused;
     t.reason = b.reason;
-    record(id, t, b);
+    record(id, t, b, g.genes);
     res.ok = false;
     res.outcome = "refused";
     res.reason = "table refused: " + b.reason;
@@ -237,9 +243,10 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
         if (log_) log_(std::string("rig: cannot clear the fault yet: ") + e.what());
       }
     }
+    if (cfg_.session.live != nullptr) cfg_.session.live->trial_started(id);
     const TrialResult t = run_trial(*session_, b, cfg_.trial, static_cast<std::uint32_t>(cfg_.base.sample_rate_hz),
                                     channel_limits(cfg_.limits), cfg_.sleep_cooldown);
-    record(id, t, b);
+    record(id, t, b, g.genes);
     if (t.outcome == TrialOutcome::scored) {
       scored.push_back(nlohmann::json::parse(summary_json(t, b)));
       if (static_cast<int>(scored.size()) >= cfg_.repeats) return result_of();

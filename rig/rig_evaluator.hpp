@@ -91,7 +91,8 @@ class RigEvaluator : public evolve::Evaluator {
   // run goes on, retrying while the firmware refuses; RigPause if it never allows it.
   void clear_over_force(const std::string& why);
   void ensure_session();
-  void record(std::int64_t id, const TrialResult& t, const TableBuild& b);
+  void record(std::int64_t id, const TrialResult& t, const TableBuild& b,
+              const std::vector<double>& genes);
 
   RigEvaluatorConfig cfg_;
   evolve::Journal* journal_;

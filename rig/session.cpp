@@ -1,5 +1,7 @@
 #include "rig/session.hpp"
 
+#include "rig/live.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -181,6 +183,7 @@ void Session::handle(const proto::Frame& f) {
       status_.at = clock_->now();
       ++status_no_;
       if (m.protocol_version != proto::kProtocolVersion) status_.valid = false;
+      if (options_.live != nullptr) options_.live->status(status_);
       break;
     }
     case MessageId::fault: {
@@ -190,6 +193,7 @@ void Session::handle(const proto::Frame& f) {
                          m.channel, m.value});
       status_.state = State::fault;
       status_.fault = static_cast<proto::FaultCode>(m.code);
+      if (options_.live != nullptr) options_.live->fault(faults_.back());
       break;
     }
     case MessageId::event: {
@@ -211,6 +215,7 @@ void Session::handle(const proto::Frame& f) {
         rejections_.push_back({event_no_, {e.value, static_cast<Reject>(e.arg)}});
         if (rejections_.size() > 256) rejections_.erase(rejections_.begin());
       }
+      if (options_.live != nullptr) options_.live->event(e);
       break;
     }
     case MessageId::config_value: {
@@ -260,6 +265,11 @@ void Session::handle(const proto::Frame& f) {
         last_seq_ = m.seq;
         samples_.push_back(s);
       }
+      if (options_.live != nullptr) {
+        if (live_pending_) options_.live->sample(*live_pending_);
+        live_pending_ = s;
+        live_pending_->measured_us = live_measured_;
+      }
       break;
     }
     case MessageId::servo: {
@@ -269,6 +279,7 @@ void Session::handle(const proto::Frame& f) {
       if (capturing_ && !samples_.empty() && samples_.back().seq == m.seq) {
         samples_.back().commanded_us = p;
       }
+      if (live_pending_ && live_pending_->seq == m.seq) live_pending_->commanded_us = p;
       break;
     }
     case MessageId::servo_measured: {
@@ -278,6 +289,8 @@ void Session::handle(const proto::Frame& f) {
       if (capturing_ && !samples_.empty() && samples_.back().seq == m.seq) {
         samples_.back().measured_us = *measured_;
       }
+      live_measured_ = *measured_;
+      if (live_pending_ && live_pending_->seq == m.seq) live_pending_->measured_us = *measured_;
       break;
     }
     default:

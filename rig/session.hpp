@@ -44,6 +44,8 @@ namespace orni::rig {
 
 namespace msg = proto::msg;
 
+class LiveSink;  // rig/live.hpp
+
 using Table = std::vector<std::array<std::uint16_t, 3>>;
 
 struct SessionError : std::runtime_error {
@@ -62,6 +64,9 @@ struct SessionOptions {
   Clock* clock = nullptr;   // host time; null: wall_clock(). Must outlive the session.
   // With a stepped clock: the rig time between two looks at the link (one rig tick).
   std::chrono::microseconds poll_period{1000};
+  // Told everything the session receives, and asked by a trial for an operator's stop (a live
+  // view: rig/live.hpp). Null: nobody. Must outlive the session; must never block.
+  LiveSink* live = nullptr;
 };
 
 // One streamed load-cell sample with the commanded pulses of the same tick.
@@ -267,6 +272,10 @@ class Session {
   std::optional<std::uint16_t> last_seq_;
   std::uint32_t capture_index_ = 0;
   std::uint64_t sample_no_ = 0;
+  // The newest load-cell sample not yet given to options_.live: it is given when the next one
+  // arrives, with the servo and servo_measured frames of its tick filled in.
+  std::optional<RigSample> live_pending_;
+  std::array<std::uint16_t, 3> live_measured_ = {0, 0, 0};
   SessionStats stats_;
 
   // The heartbeat's (its thread's, or poll()'s with a stepped clock).

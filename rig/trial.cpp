@@ -5,6 +5,8 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
+#include "rig/live.hpp"
+
 namespace orni::rig {
 
 namespace {
@@ -65,6 +67,23 @@ void make_safe(Session& s) {
   }
 }
 
+// Waits for the player to finish (back to armed) up to `timeout` of rig time, looking for an
+// operator's stop between slices; true in `stopped` when one came (the wait then ends).
+bool wait_done_or_stop(Session& s, LiveSink* live, std::chrono::milliseconds timeout,
+                       bool& stopped) {
+  stopped = false;
+  if (live == nullptr) return s.wait_state(State::armed, timeout);
+  constexpr std::chrono::milliseconds slice{20};
+  for (std::chrono::milliseconds waited{0}; waited < timeout; waited += slice) {
+    if (s.wait_state(State::armed, std::min(slice, timeout - waited))) return true;
+    if (live->take_stop_request()) {
+      stopped = true;
+      return false;
+    }
+  }
+  return false;
+}
+
 }  // namespace
 
 std::string_view to_string(TrialOutcome o) {
@@ -82,11 +101,22 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
   TrialResult r;
   Clock& clock = session.clock();
   const auto started = clock.now();
+  LiveSink* const live = session.options().live;
+  auto phase = [&](TrialPhase p) {
+    if (live != nullptr) live->trial_phase(p);
+  };
   auto finish = [&](TrialOutcome o, std::string why) {
     r.outcome = o;
     r.reason = std::move(why);
     r.duration_s = std::chrono::duration<double>(clock.now() - started).count();
+    phase(TrialPhase::idle);
     return r;
+  };
+  // An operator's stop before the servos move: nothing to ramp out, the run pauses.
+  auto stop_asked = [&] {
+    if (live == nullptr || !live->take_stop_request()) return false;
+    r.pause_run = true;
+    return true;
   };
   if (table.refused) return finish(TrialOutcome::refused, table.reason);
   if (!session.link_up()) {
@@ -104,7 +134,9 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
   session.take_faults();
 
   try {
+    if (stop_asked()) return finish(TrialOutcome::aborted, kOperatorStopReason);
     // 1. The load cell at rest.
+    phase(TrialPhase::baseline);
     session.capture(true);
     const auto per_sample = std::chrono::milliseconds(1000 / std::max<std::uint32_t>(1, sample_rate_hz) + 1);
     if (!session.wait_samples(static_cast<std::size_t>(spec.baseline_samples),
@@ -141,7 +173,10 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
       }
     }
 
+    if (stop_asked()) return finish(TrialOutcome::aborted, kOperatorStopReason);
+
     // 2-3. Upload, arm, run.
+    phase(TrialPhase::upload);
     // At the table's own sample period: a table built at 2 ms a sample played at the rig's 1 ms
     // tick would run twice too fast (and its slew checked against the wrong step time).
     session.upload(table.table, 3, 1, table.sample_tick_us);
@@ -153,7 +188,16 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
     const double expected_s =
         (spec.ramp_in_cycles + cycles + spec.ramp_out_cycles) * table.period_s;
     const auto timeout = std::chrono::milliseconds(static_cast<long>(expected_s * 1500) + 2000);
-    const bool done = session.wait_state(State::armed, timeout);
+    bool stopped = false;
+    const bool done = wait_done_or_stop(session, live, timeout, stopped);
+    if (stopped) {
+      // Through the firmware's own ramp-out, then disarmed; whatever it measured is not scored.
+      phase(TrialPhase::stopping);
+      session.stop(static_cast<std::uint8_t>(spec.ramp_out_cycles));
+      const auto ramp_out = std::chrono::milliseconds(
+          static_cast<long>((spec.ramp_out_cycles + 1) * table.period_s * 1500) + 2000);
+      session.wait_state(State::armed, ramp_out);
+    }
     session.capture(false);
     r.samples = session.take_samples();
     r.events = session.take_events();
@@ -167,6 +211,11 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
       r.pause_run = pauses(r.fault);
       make_safe(session);
       return finish(TrialOutcome::aborted, fault_text(r.faults.front()));
+    }
+    if (stopped) {
+      make_safe(session);
+      r.pause_run = true;
+      return finish(TrialOutcome::aborted, kOperatorStopReason);
     }
     if (!done) {
       r.link_lost = !session.link_up();
@@ -184,6 +233,7 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
   }
 
   // 5. Score the measured cycles.
+  phase(TrialPhase::scoring);
   std::int64_t steady = -2;
   for (const RigEvent& e : r.events) {
     if (e.code == proto::EventCode::phase && e.arg == 1) {
@@ -290,9 +340,11 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
   r.cooldown_s = std::clamp(spec.cooldown_per_duty_s * r.duty * r.duration_s, spec.cooldown_min_s,
                             spec.cooldown_max_s);
   if (sleep_cooldown && r.cooldown_s > 0) {
+    phase(TrialPhase::cooldown);
     session.idle(std::chrono::microseconds(
         std::llround(r.cooldown_s * 1e6 / session.options().time_scale)));
   }
+  phase(TrialPhase::idle);
   return r;
 }
 

@@ -23,6 +23,7 @@ if(ORNI_MPI)
   add_subdirectory(cluster)
 endif()
 add_subdirectory(rig)
+add_subdirectory(console)
 add_subdirectory(apps)
 
 # scripts/vcan_vm.sh's choice of accelerator (override, probe, cache, hung guests); boots tiny
