@@ -13,6 +13,7 @@
 #include "rig/calibrate.hpp"
 #include "rig/limits.hpp"
 #include "rig/session.hpp"
+#include "apps/live_console.hpp"
 
 namespace orni::app {
 namespace {
@@ -25,7 +26,8 @@ std::int32_t parse_us(const std::string& what, const std::string& v) {
   return static_cast<std::int32_t>(std::stol(canonical_whole(v)));
 }
 
-std::unique_ptr<rig::Session> open_session(const std::string& link, double time_scale) {
+std::unique_ptr<rig::Session> open_session(const std::string& link, double time_scale,
+                                           rig::LiveSink* live = nullptr) {
   if (link.empty()) throw UsageError("--link is required (e.g. serial:/dev/ttyACM0@1000000)");
   if (link == "loopback") throw UsageError("--link loopback has no rig behind it");
   try {
@@ -35,6 +37,7 @@ std::unique_ptr<rig::Session> open_session(const std::string& link, double time_
   }
   rig::SessionOptions opt;
   opt.time_scale = time_scale;
+  opt.live = live;
   // A faster simulated rig does not answer faster: replies keep their wait in host time.
   opt.reply_timeout = std::chrono::milliseconds(
       static_cast<std::int64_t>(250 * std::max(1.0, time_scale)));
@@ -106,7 +109,8 @@ int run_calibrate_servos(CalibrateServosArgs a) {
   if (a.out.empty()) throw UsageError("--out is required (the limits file to write)");
   // Fail before anything moves if the file cannot be written where it is asked for.
   require_output_file("--out", a.out);
-  auto s = open_session(a.link, a.time_scale);
+  const auto live = start_console(a.console, "orni calibrate servos " + a.link);
+  auto s = open_session(a.link, a.time_scale, live ? &live->hub : nullptr);
   const rig::Limits l = rig::calibrate_servos(*s, p, say);
   rig::save_limits(a.out, l);
   say("calibrate: wrote " + a.out);
@@ -120,7 +124,8 @@ int run_calibrate_loadcell(const CalibrateLoadcellArgs& a) {
   if (!a.limits.empty()) {
     limits = load_limits_file(a.limits);
   }
-  auto s = open_session(a.link, a.time_scale);
+  const auto live = start_console(a.console, "orni calibrate loadcell " + a.link);
+  auto s = open_session(a.link, a.time_scale, live ? &live->hub : nullptr);
   if (limits) {
     check_match(*limits, a.limits, *s);
     rig::CalibrationPlan defaults;

@@ -10,6 +10,7 @@
 #include "apps/commands.hpp"
 #include "apps/evolve_run.hpp"
 #include "apps/genome_file.hpp"
+#include "apps/live_console.hpp"
 #include "apps/progress.hpp"
 #include "apps/run_files.hpp"
 #include "evolve/run.hpp"
@@ -268,6 +269,14 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
   journal.set_meta("rig.time_scale", std::to_string(scale));
   journal.set_meta("rig.limits_toml", rig::format_limits(rc.limits));
   if (!a.seed_from.empty() && !run.resuming) journal.set_meta("rig.seed_from", a.seed_from);
+  if (run.console != nullptr) {
+    rc.session.live = &run.console->hub;
+    // The reality gap as it grows: each scored trial's genome on the simulated stand, computed
+    // on the console's own thread.
+    run.console->hub.set_predictor([p = run.preset](const rig::TrialReport& r) {
+      return predicted_stand_force_N(p, evolve::Genome{r.genes}, r.table_scale);
+    });
+  }
   return std::make_unique<rig::RigEvaluator>(
       rc, &journal, [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
 }
@@ -299,9 +308,15 @@ int drive_run(PreparedRun& run, evolve::Evaluator& evaluator, int batch) {
   g_stop.store(false);
   std::signal(SIGINT, on_sigint);
   evolve::RunStatus status;
+  if (run.console != nullptr) {
+    for (const auto& g : journal.summaries()) run.console->hub.generation(g);  // resumed: so far
+  }
+  auto report = [&](const evolve::Progress& pr) {
+    progress(pr);
+    if (run.console != nullptr && pr.generation_finished) run.console->hub.generation(pr.summary);
+  };
   try {
-    status = evolve::run_evolution(
-        journal, evaluator, rs, [&](const evolve::Progress& pr) { progress(pr); }, g_stop);
+    status = evolve::run_evolution(journal, evaluator, rs, report, g_stop);
   } catch (const rig::RigPause& e) {
     std::signal(SIGINT, SIG_DFL);
     progress.finish();
@@ -354,7 +369,11 @@ int run_evolve(const EvolveArgs& a) {
     throw UsageError("--mpi spreads simulations over processes; a rig run has one stand: drop --mpi");
   }
   if (a.mpi) return run_evolve_mpi(a);
+  // Bound before the journal is made: a port that cannot be had leaves nothing behind.
+  const auto live = start_console(a.console, "orni evolve");
   PreparedRun run = prepare_run(a);
+  run.console = live.get();
+  if (live) live->hub.set_title("orni evolve " + run.journal->path() + (run.rig ? " (rig)" : ""));
   std::unique_ptr<evolve::Evaluator> evaluator;
   int batch = 1;  // rig: every result journaled the moment its trial ends
   if (run.rig) {

@@ -5,7 +5,9 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
@@ -20,6 +22,7 @@
 
 #include "apps/checks.hpp"
 #include "apps/commands.hpp"
+#include "apps/live_console.hpp"
 #include "drivers/link.hpp"
 #include "protocols/codec.hpp"
 #include "rig/link_bridge.hpp"
@@ -155,6 +158,9 @@ std::unique_ptr<drivers::Link> open_rig_end(const RigSimArgs& a, rig::PtyEndpoin
 // --firmware qemu: the MCU image in QEMU's STM32F405, its USART1 bridged frame by frame to the
 // served link. State changes and faults are printed from the status and fault frames it sends.
 int run_rig_sim_qemu(const RigSimArgs& a) {
+  if (!a.console.empty()) {
+    throw UsageError("--console shows the simulated stand's truth: --firmware core only");
+  }
   if (a.list || a.preset != "direct-sine" || !a.preset_overrides.empty() ||
       !a.rig_settings.empty() || a.stops_seed != 0 || a.speed != 1.0) {
     throw UsageError("--firmware qemu runs the MCU image on its own: --preset, --set, --rig, "
@@ -328,6 +334,32 @@ std::string rig_sim_summary(double t_s, const rig::SimRigStats& st, const driver
   return buf;
 }
 
+namespace {
+
+// The simulated rig's truth for the live console, every tick: the force on the cell, the
+// pulses commanded, the horns' positions; the core's state and fault every 20 ticks.
+void publish_truth(console::Hub& hub, const rig::SimRig& r, std::uint64_t tick) {
+  rig::RigSample s;
+  s.seq = static_cast<std::uint16_t>(tick);
+  s.index = static_cast<std::uint32_t>(tick);
+  for (int a = 0; a < 3; ++a) {
+    const auto i = static_cast<std::size_t>(a);
+    const double mN = std::clamp(r.true_force_N()[a] * 1000.0, -32768.0, 32767.0);
+    s.force_mN[i] = static_cast<std::int16_t>(std::lround(mN));
+    s.commanded_us[i] = r.commanded_pulse_us(a);
+    s.measured_us[i] = static_cast<std::uint16_t>(std::lround(std::clamp(r.servo_position_us(a), 0.0, 65535.0)));
+  }
+  hub.sample(s);
+  if (tick % 20 != 0) return;
+  rig::RigStatus st;
+  st.valid = true;
+  st.state = r.core().state();
+  st.fault = r.core().fault_code();
+  hub.status(st);
+}
+
+}  // namespace
+
 int run_rig_sim(const RigSimArgs& a) {
   if (a.firmware == "qemu") return run_rig_sim_qemu(a);
   if (a.firmware != "core") throw UsageError("--firmware: core or qemu, not '" + a.firmware + "'");
@@ -373,6 +405,7 @@ int run_rig_sim(const RigSimArgs& a) {
   std::string connect;
   std::unique_ptr<drivers::Link> link = open_rig_end(a, pty, connect);
 
+  const auto live = start_console(a.console, "orni rig-sim (the simulated rig's truth)");
   const std::string log_path = a.log.empty() ? default_log_path() : a.log;
   rig::CandumpLog log(log_path, a.log_iface, log_rotation(a));
   rig::SimRig sim(cfg, *link, &log);
@@ -401,11 +434,14 @@ int run_rig_sim(const RigSimArgs& a) {
   proto::State last_state = sim.core().state();
   proto::FaultCode last_fault = sim.core().fault_code();
   bool said_cut = false;
+  std::uint64_t ticks = 0;
   sim.run(a.speed, a.duration_s, [&](const rig::SimRig& r) {
+    if (live) publish_truth(live->hub, r, ticks++);
     const proto::State s = r.core().state();
     const proto::FaultCode f = r.core().fault_code();
     if (s != last_state || f != last_fault) {
       if (f != proto::FaultCode::none && f != last_fault) {
+        if (live) live->hub.fault({f, last_state, 255, 0});
         std::printf("rig-sim: t=%.3f s fault %s\n", r.time_s(), fault_name(f));
       }
       if (s != last_state) {

@@ -52,6 +52,7 @@ struct EvolveArgs {
   int measure_cycles = 0;       // rig: measured flap cycles per trial (default 3)
   bool mpi = false;     // rank 0 runs the GA and the journal, the other MPI ranks evaluate
   double mpi_timeout_s = 60;  // a busy worker silent this long is dead
+  std::string console;  // --console [HOST:]PORT: the live console (docs/console.md)
 };
 int run_evolve(const EvolveArgs& a);  // with a.mpi: run_evolve_mpi
 int run_evolve_mpi(const EvolveArgs& a);  // apps/evolve_mpi.cpp (or its stub without MPI)
@@ -82,6 +83,7 @@ struct RigSimArgs {
   std::string firmware = "core";     // core: fw::Core on the simulated stand; qemu: the MCU image
   std::string image;                 // --firmware qemu: the image; default QemuBoard's
   std::string flash;                 // the firmware's configuration storage as a file
+  std::string console;               // --console [HOST:]PORT: the simulated rig's truth, live
 };
 int run_rig_sim(const RigSimArgs& a);
 // The closing line of `orni rig-sim` (the simulated stand): frames each way, injected drops,
@@ -100,6 +102,7 @@ struct CalibrateServosArgs {
   double time_scale = 1.0;
   bool dry_run = false;
   rig::CalibrationPlan plan;
+  std::string console;  // --console [HOST:]PORT
 };
 int run_calibrate_servos(CalibrateServosArgs a);
 
@@ -108,6 +111,7 @@ struct CalibrateLoadcellArgs {
   std::string limits;  // optional: commit with these limits, add [loadcell] to the file
   double time_scale = 1.0;
   rig::LoadcellPlan plan;
+  std::string console;  // --console [HOST:]PORT
 };
 int run_calibrate_loadcell(const CalibrateLoadcellArgs& a);
 

@@ -10,6 +10,7 @@
 
 #include "apps/commands.hpp"
 #include "apps/evolve_run.hpp"
+#include "apps/live_console.hpp"
 #include "apps/run_files.hpp"
 #include "cluster/mpi_evaluator.hpp"
 #include "sim/sim_evaluator.hpp"
@@ -60,6 +61,7 @@ void print_stats(const cluster::MpiEvaluator& ev) {
 // on failure they have not (the caller ends the job with MPI_Abort).
 int run_rank0(cluster::MpiSession& mpi, const EvolveArgs& a) {
   std::optional<PreparedRun> run;
+  std::unique_ptr<LiveConsole> live;
   std::unique_ptr<cluster::MpiEvaluator> ev;
   auto fail = [&](int code, const std::string& line, bool stopped) {
     if (stopped && run && run->journal) run->journal->set_meta("status", "stopped");
@@ -73,7 +75,9 @@ int run_rank0(cluster::MpiSession& mpi, const EvolveArgs& a) {
     return code;
   };
   try {
+    live = start_console(a.console, "orni evolve --mpi");  // rank 0 serves it
     run.emplace(prepare_run(a));
+    run->console = live.get();
     arm_sigterm(run->journal->path());
     const cluster::ConfigPairs config = run->journal->config();
     ev = std::make_unique<cluster::MpiEvaluator>(mpi, config, make_simulator(config, 1),

@@ -12,6 +12,8 @@
 
 namespace orni::app {
 
+struct LiveConsole;  // apps/live_console.hpp
+
 struct PreparedRun {
   sim::Preset preset;
   std::string dir;                         // where the outputs go
@@ -19,6 +21,7 @@ struct PreparedRun {
   bool resuming = false;                   // --resume
   bool rig = false;                        // --backend rig (resuming: the journal's backend)
   std::vector<evolve::Genome> initial_genomes;  // --seed-from: the first generation's first slots
+  LiveConsole* console = nullptr;          // --console: told every generation and trial
 };
 
 // Opens the journal to resume (--resume) or creates a new one in --out; UsageError for flags

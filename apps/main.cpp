@@ -12,6 +12,7 @@
 
 #include "apps/checks.hpp"
 #include "apps/commands.hpp"
+#include "apps/live_console.hpp"
 #include "apps/genome_file.hpp"
 #include "apps/trace_csv.hpp"
 #include "apps/version.hpp"
@@ -279,6 +280,7 @@ int main(int argc, char** argv) {
       "--mpi", ea.mpi,
       "evaluate on MPI worker processes: mpirun -np N orni evolve --mpi ... (rank 0 runs the GA "
       "and the journal; --threads is per worker)");
+  evolve->add_option("--console", ea.console, app::kConsoleHelp);
   number(evolve, "--mpi-timeout", ea.mpi_timeout_s,
          "seconds of silence after which a busy MPI worker counts as dead (default 60)", 0.1,
          86400)
@@ -316,6 +318,7 @@ int main(int argc, char** argv) {
   number(rigsim, "--duration", ra.duration_s,
          "stop after this much rig time, s (0: at Ctrl-C; at most 1e6)", 0, app::kMaxRigSimS);
   rigsim->add_option("--log", ra.log, "candump session log (default rig-sim-DATE.log)");
+  rigsim->add_option("--console", ra.console, app::kConsoleHelp);
   rigsim->add_option("--log-iface", ra.log_iface, "interface name in the log (default orni0)");
   number(rigsim, "--log-max-mb", ra.log_max_mb,
          "rotate the log at this size, MB (default 64; 0: never, unbounded)", 0, 1e6);
@@ -343,6 +346,7 @@ int main(int argc, char** argv) {
   {
     rig::CalibrationPlan& p = cs.plan;
     cal_servos->add_option("--link", cs.link, "the rig (serial:PATH@BAUD, slcan:PATH, socketcan:IF)");
+    cal_servos->add_option("--console", cs.console, app::kConsoleHelp);
     cal_servos->add_option("--out", cs.out, "the limits file to write (replaced whole, on success only)");
     cal_servos->add_option("--range", cs.range, "absolute range MIN:MAX in us (default 1000:2000)");
     cal_servos->add_option("--rest", cs.rest, "rest pulse, US or US0,US1,US2 (default mid-range)");
@@ -391,6 +395,7 @@ int main(int argc, char** argv) {
   auto* cal_loadcell = calibrate->add_subcommand(
       "loadcell", "tare, then a known mass on each axis: gains and zero into the rig");
   cal_loadcell->add_option("--link", cl.link, "the rig (serial:PATH@BAUD, slcan:PATH, socketcan:IF)");
+  cal_loadcell->add_option("--console", cl.console, app::kConsoleHelp);
   number(cal_loadcell, "--mass-g", cl.plan.mass_g, "the calibration mass, g", 0.001, 1e6)
       ->required();
   cal_loadcell->add_option("--limits", cl.limits,

@@ -269,6 +269,20 @@ evolve::Genome scaled_genome(evolve::PatternKind kind, evolve::Genome g, double 
 
 }  // namespace
 
+double predicted_stand_force_N(const sim::Preset& p, const evolve::Genome& genome, double scale) {
+  try {
+    const evolve::Genome g = scaled_genome(p.pattern, genome, scale);
+    const evolve::Pattern pattern = evolve::Pattern::decode(p.pattern, g, p.ranges);
+    const double period = pattern.period_s();
+    const sim::StandTrial st = sim::run_on_stand(p.model, p.flight, pattern, 5 * period, 2 * period);
+    if (st.outcome == sim::Outcome::completed) {
+      return st.mean_force_stand_N.z() + p.model.total_mass_kg() * p.model.gravity_mps2;
+    }
+  } catch (const std::exception&) {
+  }
+  return NAN;
+}
+
 std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const sim::Preset& p,
                                            const std::string& dir) {
   std::string csv =
@@ -282,7 +296,6 @@ std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const
   for (int g = 0; g <= journal.last_generation(); ++g) {
     for (auto& ind : journal.generation(g)) by_id[ind.id] = ind;
   }
-  const double weight_N = p.model.total_mass_kg() * p.model.gravity_mps2;
   for (const auto& t : journal.trials()) {
     if (t.outcome != "scored") continue;
     const auto it = by_id.find(t.individual);
@@ -299,15 +312,7 @@ std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const
     }
     // The simulator's stand, the same pattern (scaled as the table was), the same whole
     // cycles: ramp-in, settle and measured cycles as the trial protocol plays them.
-    double predicted = NAN;
-    try {
-      const evolve::Genome g = scaled_genome(p.pattern, it->second.genome, scale);
-      const evolve::Pattern pattern = evolve::Pattern::decode(p.pattern, g, p.ranges);
-      const double period = pattern.period_s();
-      const sim::StandTrial st = sim::run_on_stand(p.model, p.flight, pattern, 5 * period, 2 * period);
-      if (st.outcome == sim::Outcome::completed) predicted = st.mean_force_stand_N.z() + weight_N;
-    } catch (const std::exception&) {
-    }
+    const double predicted = predicted_stand_force_N(p, it->second.genome, scale);
     char row[512];
     std::string quoted = note;
     for (auto& c : quoted) {

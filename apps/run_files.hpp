@@ -30,6 +30,11 @@ std::string best_json(const sim::Preset& p, const evolve::Individual& ind);
 // A rig run's reality gap: for every scored trial, the force measured on the stand beside the
 // force the simulator predicts on its simulated stand for the same pattern (scaled as the table
 // was), as reality_gap.csv and a scatter figure reality_gap.{svg,png}. Returns the files.
+// The simulator's prediction of a genome's stand trial (its table scaled by `scale` as the
+// limits policy did): the mean vertical force on the load cell, N; NaN when the simulation
+// cannot say. What the reality gap compares a measurement with.
+double predicted_stand_force_N(const sim::Preset& p, const evolve::Genome& genome, double scale);
+
 std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const sim::Preset& p,
                                            const std::string& dir);
 

@@ -1,5 +1,9 @@
 #include "console/hub.hpp"
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 #include <cmath>
 #include <nlohmann/json.hpp>
 
@@ -150,6 +154,9 @@ void Hub::gap_point(const GapPoint& p) {
 }
 
 void Hub::predictor_loop() {
+  // The simulations behind the scatter are the least urgent work in the process: niced (this
+  // thread only), so that on a busy machine they yield to the session's threads.
+  setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), 10);
   std::unique_lock lock(mu_);
   for (;;) {
     predict_cv_.wait(lock, [this] { return quit_ || !to_predict_.empty(); });
@@ -169,40 +176,58 @@ void Hub::predictor_loop() {
 }
 
 std::string Hub::frame() {
-  std::lock_guard lock(mu_);
+  // Taken under the lock, turned into JSON outside it: the session's receiver (which publishes
+  // under its own lock, one the heartbeat thread takes too) never waits for the JSON.
+  std::vector<rig::RigSample> ring;
+  ring.reserve(opt_.sample_capacity);
+  std::vector<rig::RigFault> faults;
+  std::vector<rig::TrialReport> trials;
+  std::vector<evolve::GenerationSummary> gens;
+  std::vector<GapPoint> gap;
+  std::optional<rig::RigStatus> status;
+  rig::TrialPhase phase;
+  std::int64_t individual;
+  std::uint64_t dropped, first_trial;
+  {
+    std::lock_guard lock(mu_);
+    ring.swap(ring_);
+    faults.swap(new_faults_);
+    trials.swap(new_trials_);
+    gens.swap(new_generations_);
+    gap.swap(new_gap_);
+    status = status_;
+    phase = phase_;
+    individual = individual_;
+    dropped = stats_.samples_dropped;
+    first_trial = trials_total_ - trials.size() + 1;
+    ++stats_.frames;
+  }
   json j;
   j["type"] = "frame";
   // Samples as rows: seq, force x y z (mN), commanded 0 1 2 (us), measured 0 1 2 (us).
   json rows = json::array();
-  for (const rig::RigSample& s : ring_) {
+  for (const rig::RigSample& s : ring) {
     rows.push_back({s.seq, s.force_mN[0], s.force_mN[1], s.force_mN[2], s.commanded_us[0],
                     s.commanded_us[1], s.commanded_us[2], s.measured_us[0], s.measured_us[1],
                     s.measured_us[2]});
   }
-  ring_.clear();
   j["samples"] = std::move(rows);
-  j["status"] = status_ ? to_json(*status_) : json(nullptr);
-  j["phase"] = rig::to_string(phase_);
-  j["individual"] = individual_;
-  j["dropped"] = stats_.samples_dropped;
+  j["status"] = status ? to_json(*status) : json(nullptr);
+  j["phase"] = rig::to_string(phase);
+  j["individual"] = individual;
+  j["dropped"] = dropped;
   json a = json::array();
-  for (const auto& f : new_faults_) a.push_back(to_json(f));
+  for (const auto& f : faults) a.push_back(to_json(f));
   j["faults"] = std::move(a);
   a = json::array();
-  const std::uint64_t first = trials_total_ - new_trials_.size() + 1;
-  for (std::size_t i = 0; i < new_trials_.size(); ++i) a.push_back(to_json(new_trials_[i], first + i));
+  for (std::size_t i = 0; i < trials.size(); ++i) a.push_back(to_json(trials[i], first_trial + i));
   j["trials"] = std::move(a);
   a = json::array();
-  for (const auto& g : new_generations_) a.push_back(to_json(g));
+  for (const auto& g : gens) a.push_back(to_json(g));
   j["generations"] = std::move(a);
   a = json::array();
-  for (const auto& p : new_gap_) a.push_back(to_json(p));
+  for (const auto& p : gap) a.push_back(to_json(p));
   j["gap"] = std::move(a);
-  new_faults_.clear();
-  new_trials_.clear();
-  new_generations_.clear();
-  new_gap_.clear();
-  ++stats_.frames;
   return j.dump();
 }
 

@@ -60,8 +60,11 @@ class LiveSink {
   virtual bool take_stop_request() = 0;
 };
 
-// The reason a trial stopped from the console carries (journal and log).
+// The reasons a trial stopped from the console carries (journal and log): mid-trial, and a
+// stop that came between trials (it then ends the next one before anything moves).
 inline constexpr const char* kOperatorStopReason =
     "stopped by the operator (console Stop): ramped out and disarmed, not scored";
+inline constexpr const char* kOperatorStopBeforeReason =
+    "stopped by the operator (console Stop) before the trial began: nothing moved, not scored";
 
 }  // namespace orni::rig

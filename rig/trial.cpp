@@ -134,7 +134,7 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
   session.take_faults();
 
   try {
-    if (stop_asked()) return finish(TrialOutcome::aborted, kOperatorStopReason);
+    if (stop_asked()) return finish(TrialOutcome::aborted, kOperatorStopBeforeReason);
     // 1. The load cell at rest.
     phase(TrialPhase::baseline);
     session.capture(true);
@@ -173,7 +173,7 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
       }
     }
 
-    if (stop_asked()) return finish(TrialOutcome::aborted, kOperatorStopReason);
+    if (stop_asked()) return finish(TrialOutcome::aborted, kOperatorStopBeforeReason);
 
     // 2-3. Upload, arm, run.
     phase(TrialPhase::upload);

@@ -13,7 +13,8 @@ packages=(
   libgtest-dev libgmock-dev  # tests
   libbenchmark-dev    # bench/
   libsqlite3-dev      # run journal
-  libboost-dev        # Boost.Asio serial ports in drivers/
+  libboost-dev        # Boost.Asio serial ports in drivers/, Boost.Beast in console/
+  chromium chromium-driver python3-selenium  # the live console's tests in a real browser
   libcairo2-dev       # figures (SVG and PNG)
   libopenmpi-dev openmpi-bin  # `orni evolve --mpi` across processes and machines (cluster/)
   sqlite3             # inspecting journals by hand

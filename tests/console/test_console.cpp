@@ -447,5 +447,19 @@ TEST(Console, StopEndsTheTrialThroughTheSessionUnscored) {
   EXPECT_FALSE(hub.take_stop_request());  // used up by the trial
 }
 
+TEST(Console, AStopBetweenTrialsEndsTheNextBeforeAnythingMoves) {
+  Hub hub;
+  hub.request_stop();
+  bool moved = false;
+  const rig::TrialResult t = lockstep_trial(&hub, [&](rig::SimRig& rig) {
+    if (rig.core().state() != proto::State::idle) moved = true;
+  });
+  EXPECT_EQ(t.outcome, rig::TrialOutcome::aborted);
+  EXPECT_EQ(t.reason, rig::kOperatorStopBeforeReason);
+  EXPECT_TRUE(t.pause_run);
+  EXPECT_FALSE(moved);  // never armed
+  EXPECT_TRUE(t.samples.empty());
+}
+
 }  // namespace
 }  // namespace orni::console
