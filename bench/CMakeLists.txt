@@ -25,3 +25,9 @@ target_link_libraries(bench_trial PRIVATE benchmark::benchmark_main)
 # figures (drawn by apps/figures, cairo). See docs/performance.md, "Cost growth".
 add_executable(cost_growth cost_growth.cpp)
 target_link_libraries(cost_growth PRIVATE orni_app_support orni_warnings)
+
+# The live console's cost to a trial (docs/performance.md, "The live console").
+find_package(Boost 1.74 REQUIRED)
+add_executable(bench_console bench_console.cpp)
+target_link_libraries(bench_console PRIVATE orni_console orni_rig Boost::headers benchmark::benchmark
+  benchmark::benchmark_main orni_warnings)
