@@ -3,8 +3,8 @@
 //
 // As bench_trial: the simulated rig in real time on its own thread on the in-process loopback,
 // whole trials of a 200 ms table (1.3 s of the trial's own time), with the console on (the Hub
-// fed, the Server framing every 20 ms to one WebSocket page that reads everything) or off (the
-// same server and page, the session's sink forwarding nothing). Per trial:
+// fed, the Server framing every 20 ms to one WebSocket page that reads everything) or off (no
+// server, no page, the session's sink forwarding nothing). Per trial:
 //   - wall overhead: run_trial's wall time minus the trial's own 1.3 s;
 //   - host CPU: the process's CPU time minus the rig thread's and the page's (a browser is
 //     another process): the session's threads, the control thread and, when on, the console's.
@@ -89,12 +89,16 @@ void BM_TrialWithConsole(benchmark::State& state) {
   SimRig sim(cfg, *r);
   std::thread runner([&] { sim.run(1.0); });
   console::Hub hub;
-  auto server = std::make_unique<console::Server>(hub, console::ServerOptions{});
+  std::unique_ptr<console::Server> server;
   Switch sw;
   sw.hub = &hub;
   sw.on = console_on;
   std::atomic<std::uint64_t> frames{0};
-  std::thread reader([&] { page(server->port(), server->token(), frames); });
+  std::thread reader;
+  if (console_on) {
+    server = std::make_unique<console::Server>(hub, console::ServerOptions{});
+    reader = std::thread([&] { page(server->port(), server->token(), frames); });
+  }
   double wall_sum = 0, wall_max = 0, cpu_sum = 0;
   int n = 0;
   std::chrono::microseconds gap{0};
@@ -116,9 +120,11 @@ void BM_TrialWithConsole(benchmark::State& state) {
     s.tare(100);
     const TableBuild b = flap();
     const std::array<fw::ChannelLimits, 3> lim = {c.channel[0], c.channel[1], c.channel[2]};
-    const clockid_t rig_clock = thread_clock(runner), page_clock = thread_clock(reader);
+    const clockid_t rig_clock = thread_clock(runner);
+    const clockid_t page_clock = console_on ? thread_clock(reader) : rig_clock;
     auto host_cpu = [&] {
-      return cpu_s(CLOCK_PROCESS_CPUTIME_ID) - cpu_s(rig_clock) - cpu_s(page_clock);
+      return cpu_s(CLOCK_PROCESS_CPUTIME_ID) - cpu_s(rig_clock) -
+             (console_on ? cpu_s(page_clock) : 0.0);
     };
     for (auto _ : state) {
       const double cpu0 = host_cpu();
@@ -134,7 +140,7 @@ void BM_TrialWithConsole(benchmark::State& state) {
     gap = s.stats().longest_heartbeat_gap;
   }
   server.reset();  // closes the page's socket: the reader returns
-  reader.join();
+  if (reader.joinable()) reader.join();
   sim.request_stop();
   runner.join();
   state.counters["wall_overhead_ms"] = 1e3 * wall_sum / std::max(1, n);
@@ -144,7 +150,8 @@ void BM_TrialWithConsole(benchmark::State& state) {
   state.counters["frames_to_page"] = static_cast<double>(frames.load());
   state.counters["samples_dropped"] = static_cast<double>(hub.stats().samples_dropped);
 }
-// 0: no console (the page connected, nothing published); 1: the console streaming to it.
+// 0: no console at all (the session's sink a switch that forwards nothing); 1: the console
+// streaming to a page.
 BENCHMARK(BM_TrialWithConsole)->Arg(0)->Arg(1)->Iterations(6)->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
