@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The unit tests again under the sanitizers, each build in its own directory; scripts/test.sh
-# runs both after the main test run.
+# runs tsan after the main test run (asan not yet: see docs/ARCHITECTURE.md).
 #   asan  build-asan/: AddressSanitizer (with LeakSanitizer) + UndefinedBehaviorSanitizer, every
 #         unit-test executable (protocols, firmware, drivers, evolve, sim, rig, figures);
 #   tsan  build-tsan/: ThreadSanitizer over the suites that run threads: the rig's (the session's

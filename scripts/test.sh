@@ -18,3 +18,8 @@ echo "vcan_vm: accelerator $(scripts/vcan_vm.sh accel)"
 # The conformance suite boots the MCU image in QEMU (the orni_mcu_image target built it into
 # $BUILD_DIR/mcu); here a missing image or emulator fails those tests instead of skipping them.
 ORNI_REQUIRE_QEMU=1 ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$(nproc)"
+# The threaded suites again under TSan (build-tsan): scripts/sanitize.sh, whose header says
+# what it found and what it costs. `scripts/sanitize.sh asan` (every unit test under
+# ASan+UBSan) joins here once one whole pass of it has been seen: on 2026-12-18 its protocols,
+# firmware, drivers and sim runs were clean, evolve, rig and figures not yet run instrumented.
+scripts/sanitize.sh tsan
