@@ -108,6 +108,18 @@ std::vector<Setting> make_settings() {
       [](auto& c) -> auto& { return c.loadcell.noise_counts; }, 0, 1e6);
   num("loadcell.rate_hz", "ADC conversions per second",
       [](auto& c) -> auto& { return c.loadcell.rate_hz; }, 1, 100000);
+  num("loadcell.roll_deg", "mounting misalignment of the cell's frame about x, deg",
+      [](auto& c) -> auto& { return c.loadcell.roll_deg; }, -30, 30);
+  num("loadcell.pitch_deg", "mounting misalignment of the cell's frame about y, deg",
+      [](auto& c) -> auto& { return c.loadcell.pitch_deg; }, -30, 30);
+  num("loadcell.drift_counts", "zero drift amplitude (sinusoidal, every axis), counts",
+      [](auto& c) -> auto& { return c.loadcell.drift_counts; }, 0, 1e6);
+  num("loadcell.drift_period_s", "zero drift period, s",
+      [](auto& c) -> auto& { return c.loadcell.drift_period_s; }, 1, 1e7);
+  num("plant.drag_scale", "the plant's drag coefficient over the host model's",
+      [](auto& c) -> auto& { return c.gap.drag_scale; }, 0.1, 10);
+  num("plant.wing_mass_scale", "the plant's wing mass (and inertia) over the host model's",
+      [](auto& c) -> auto& { return c.gap.wing_mass_scale; }, 0.1, 10);
   num("faults.drop_every", "drop every nth frame each way (0 none)",
       [](auto& c) -> auto& { return c.faults.drop_every; }, 0, 1e9);
   num("faults.stuck_loadcell_at_s", "load cell repeats its counts from then on (-1 never)",
@@ -168,6 +180,48 @@ SimRigConfig default_sim_rig(const std::string& preset_name) {
     c.servo[ch].contact_axis = axes[ch];
   }
   return c;
+}
+
+namespace {
+struct GapLevel {
+  const char* name;
+  double drag_scale, wing_mass_scale, tau_scale, speed_scale, roll_deg, pitch_deg, noise_counts,
+      drift_counts;
+};
+// docs/rig.md, "The reality gap", documents these values: keep them together.
+constexpr GapLevel kGapLevels[] = {
+    {"none", 1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 3, 0},
+    {"mild", 1.15, 1.10, 1.5, 0.85, 1.0, 1.5, 10, 20},
+    {"severe", 1.40, 1.30, 3.0, 0.6, 3.0, 4.0, 30, 80},
+};
+}  // namespace
+
+const std::vector<std::string>& gap_levels() {
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> v;
+    for (const GapLevel& g : kGapLevels) v.emplace_back(g.name);
+    return v;
+  }();
+  return names;
+}
+
+void apply_gap(SimRigConfig& c, std::string_view level) {
+  for (const GapLevel& g : kGapLevels) {
+    if (level != g.name) continue;
+    const ServoSim base;  // the servo the host's model assumes (sim::ServoSpec's defaults)
+    c.gap.drag_scale = g.drag_scale;
+    c.gap.wing_mass_scale = g.wing_mass_scale;
+    for (ServoSim& s : c.servo) {
+      s.tau_s = base.tau_s * g.tau_scale;
+      s.max_speed_us_per_s = base.max_speed_us_per_s * g.speed_scale;
+    }
+    c.loadcell.roll_deg = g.roll_deg;
+    c.loadcell.pitch_deg = g.pitch_deg;
+    c.loadcell.noise_counts = g.noise_counts;
+    c.loadcell.drift_counts = g.drift_counts;
+    return;
+  }
+  throw std::invalid_argument("gap level '" + std::string(level) + "' is not none, mild or severe");
 }
 
 void set_sim_rig(SimRigConfig& c, std::string_view assignment) {
@@ -366,10 +420,30 @@ int substeps_of(const SimRigConfig& c) {
   return n;
 }
 
+// The plant's preset: the named one, its overrides, then the gap's scales.
 sim::Preset preset_of(const SimRigConfig& c) {
   sim::Preset p = sim::preset(c.preset);
   for (const std::string& o : c.preset_overrides) sim::apply_override(p, o);
+  p.model.aero.drag_coefficient *= c.gap.drag_scale;
+  p.model.wing.mass_kg *= c.gap.wing_mass_scale;
   return p;
+}
+
+// splitmix64: the drift phase from the seed, without drawing on the noise stream (a rig with
+// no drift makes exactly the noise it always made).
+std::uint64_t mix(std::uint64_t x) {
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return x ^ (x >> 31);
+}
+
+// Rotation taking stand-frame vectors into the cell's frame: R = (Ry(pitch) Rx(roll))^T.
+std::array<std::array<double, 3>, 3> cell_rotation(double roll_deg, double pitch_deg) {
+  const double r = roll_deg * kPi / 180.0, p = pitch_deg * kPi / 180.0;
+  const double cr = std::cos(r), sr = std::sin(r), cp = std::cos(p), sp = std::sin(p);
+  // Ry(p) Rx(r) = [[cp, sp sr, sp cr], [0, cr, -sr], [-sp, cp sr, cp cr]]; its transpose:
+  return {{{cp, 0, -sp}, {sp * sr, cr, cp * sr}, {sp * cr, -sr, cp * cr}}};
 }
 }  // namespace
 
@@ -392,6 +466,9 @@ void check_sim_rig(const SimRigConfig& c) {
   if (loaded > 1) {
     throw std::invalid_argument("load.mass_*_g: a calibration mass on one axis at a time");
   }
+  if (!(c.gap.drag_scale > 0) || !(c.gap.wing_mass_scale > 0)) {
+    throw std::invalid_argument("plant.drag_scale and plant.wing_mass_scale must be > 0");
+  }
 }
 
 SimRig::SimRig(SimRigConfig config, drivers::Link& link, CandumpLog* log)
@@ -399,6 +476,8 @@ SimRig::SimRig(SimRigConfig config, drivers::Link& link, CandumpLog* log)
   check_sim_rig(config_);
   preset_ = preset_of(config_);
   substeps_ = substeps_of(config_);
+  drift_phase_ = 2 * kPi * static_cast<double>(mix(config_.seed) >> 11) * 0x1.0p-53;
+  cell_from_stand_ = cell_rotation(config_.loadcell.roll_deg, config_.loadcell.pitch_deg);
   new_plant();
   fw::Hal hal;
   hal.ctx = this;
@@ -448,8 +527,14 @@ bool SimRig::hal_read_loadcell(void* ctx, std::int32_t counts[3]) {
   self->adc_ready_ = false;
   if (!self->adc_stuck_) {
     const LoadCellSim& lc = self->config_.loadcell;
+    const double drift =
+        lc.drift_counts == 0
+            ? 0.0
+            : lc.drift_counts * std::sin(2 * kPi * self->time_s() / lc.drift_period_s + self->drift_phase_);
     for (std::size_t a = 0; a < 3; ++a) {
-      const double v = lc.offset_counts[a] + lc.counts_per_N[a] * self->force_N_[static_cast<int>(a)] +
+      const auto& row = self->cell_from_stand_[a];
+      const double f = row[0] * self->force_N_[0] + row[1] * self->force_N_[1] + row[2] * self->force_N_[2];
+      const double v = lc.offset_counts[a] + lc.counts_per_N[a] * f + drift +
                        lc.noise_counts * self->noise_(self->rng_);
       const double fs = lc.full_scale_counts;
       self->last_counts_[a] = static_cast<std::int32_t>(std::lround(std::clamp(v, -fs, fs)));

@@ -59,6 +59,23 @@ struct LoadCellSim {
   double noise_counts = 3;  // Gaussian, standard deviation
   double rate_hz = 1000;    // ADC conversions per second
   std::int32_t full_scale_counts = (1 << 23) - 1;
+  // The cell's frame is mounted off the stand's by a roll (about x) then a pitch (about y): the
+  // force it converts is the stand force rotated into its frame (a few degrees leak forward and
+  // sideways force into the lift axis and take a cos off the lift).
+  double roll_deg = 0;
+  double pitch_deg = 0;
+  // Slow zero drift (thermal wander), the same on every axis: drift_counts x sin(2 pi t /
+  // drift_period_s + phase), the phase drawn from the rig's seed. Bounded, so a long run stays
+  // inside the trial's tare bound; within a trial it is what the rest reading cannot remove.
+  double drift_counts = 0;
+  double drift_period_s = 120;
+};
+
+// How the plant differs from the host simulator's model of it (the reality gap): scales on the
+// preset's own values, applied to the stand's plant only. The host is told none of it.
+struct PlantGap {
+  double drag_scale = 1;       // x aero.drag_coefficient
+  double wing_mass_scale = 1;  // x wing.mass_kg (so its inertia too: same shape)
 };
 
 // Faults to inject; times are simulation seconds (negative: never).
@@ -95,9 +112,10 @@ struct SimRigConfig {
   fw::Identity identity{1, 1000};
   std::array<ServoSim, 3> servo;
   LoadCellSim loadcell;
+  PlantGap gap;
   FaultPlan faults;
   CalibrationMass load;                // `load.mass_x_g` ...: a mass on the stand from the start
-  std::uint64_t seed = 1;              // load-cell noise
+  std::uint64_t seed = 1;              // load-cell noise and drift phase
   // The firmware's configuration storage (the board's flash sector) as a file: empty, none.
   // A rig restarted on the same file starts with the configuration last committed.
   std::string flash_file;
@@ -106,6 +124,14 @@ struct SimRigConfig {
 // The defaults for a preset: servo scaling from its actuation (direct: 0.1 deg per us, stops at
 // +-40 deg; cable: 60 um per us, stops at +-25 mm), servo torque from the model.
 SimRigConfig default_sim_rig(const std::string& preset = "direct-sine");
+
+// The named reality-gap levels (docs/rig.md, "The reality gap"): none (the plant is the host's
+// model; today's rig), mild, severe. Sets the plant scales, the servos' time constant and top
+// speed, the cell's misalignment, noise and drift; the rest is left as it is. Throws
+// std::invalid_argument naming the level for an unknown one.
+void apply_gap(SimRigConfig& c, std::string_view level);
+// The level names, in order.
+const std::vector<std::string>& gap_levels();
 
 // `key=value` settings of a SimRigConfig (servoN.*, loadcell.*, faults.*, rig.*); throws
 // std::invalid_argument with a one-line reason. sim_rig_settings lists every key with its
@@ -295,6 +321,8 @@ class SimRig {
   std::int64_t first_run_us_ = -1;  // when the core first entered running
   bool adc_dead_ = false;
   std::array<std::int32_t, 3> last_counts_ = {0, 0, 0};
+  double drift_phase_ = 0;                  // of the cell's zero drift, from the seed
+  std::array<std::array<double, 3>, 3> cell_from_stand_{};  // the mounting rotation
   std::uint64_t rx_seen_ = 0;
   std::uint64_t tx_seen_ = 0;
   int substeps_ = 1;

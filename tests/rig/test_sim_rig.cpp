@@ -7,6 +7,7 @@
 
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -395,6 +396,109 @@ TEST(SimRig, AnOpenEStopCircuitStopsTheRigAndHoldsItUntilClosed) {
   h.rig().press_estop(true);
   h.tick(1);
   EXPECT_EQ(h.rig().core().fault_code(), FaultCode::estop_input);
+}
+
+// ---- the reality gap (plant settings the host's model does not have) ---------------------------
+
+// The mean of the cell's z, x and y over `ticks` ticks at rest, mN.
+std::array<double, 3> mean_force_mN(LockstepHost& h, int ticks) {
+  const std::size_t m = h.mark();
+  h.tick(ticks);
+  const auto lc = h.all<msg::loadcell>(m);
+  std::array<double, 3> s = {0, 0, 0};
+  for (const auto& x : lc) {
+    s[0] += x.force_x_mN;
+    s[1] += x.force_y_mN;
+    s[2] += x.force_z_mN;
+  }
+  for (double& v : s) v /= static_cast<double>(lc.size());
+  return s;
+}
+
+TEST(SimRigGap, AMisalignedCellLeaksAVerticalLoadIntoXAndY) {
+  // Roll 3 deg, pitch 4 deg: the cell's frame is the stand's turned by Ry(4) Rx(3), so a
+  // vertical load F reads (-sin 4, cos 4 sin 3, cos 4 cos 3) F in the cell's axes.
+  SimRigConfig c = quiet_rig();
+  c.loadcell.roll_deg = 3;
+  c.loadcell.pitch_deg = 4;
+  LockstepHost h(c);
+  ready(h);
+  const auto rest = mean_force_mN(h, 100);
+  h.rig().set_external_load_N(sim::Vec3(0, 0, -0.981));
+  h.tick(5);
+  const auto loaded = mean_force_mN(h, 100);
+  const double p = 4 * M_PI / 180, r = 3 * M_PI / 180;
+  EXPECT_NEAR(loaded[0] - rest[0], -std::sin(p) * -981, 1.0);                // +68.4
+  EXPECT_NEAR(loaded[1] - rest[1], std::cos(p) * std::sin(r) * -981, 1.0);  // -51.2
+  EXPECT_NEAR(loaded[2] - rest[2], std::cos(p) * std::cos(r) * -981, 1.0);  // -977.3
+}
+
+TEST(SimRigGap, HeavierWingsWeighMoreOnTheStand) {
+  // Body 30 g + four wings of 5 g x 1.6 = 8 g: -62 g x 9.81 on z, against -50 g unscaled.
+  SimRigConfig c = quiet_rig();
+  c.gap.wing_mass_scale = 1.6;
+  LockstepHost h(c);
+  ready(h);
+  EXPECT_NEAR(mean_force_mN(h, 200)[2], -0.062 * 9.81 * 1000, 2.0);
+}
+
+TEST(SimRigGap, TheCellDriftsSinusoidallyWithASeededPhase) {
+  // 100 counts (mN at the default gain) over a 2 s period: over one whole period the reading
+  // spans 200 mN around the weight and averages to it; the same seed drifts the same way, another
+  // seed with another phase.
+  auto readings = [](std::uint64_t seed) {
+    SimRigConfig c = quiet_rig();
+    c.loadcell.drift_counts = 100;
+    c.loadcell.drift_period_s = 2;
+    c.seed = seed;
+    LockstepHost h(c);
+    ready(h);
+    const std::size_t m = h.mark();
+    h.tick(2000);
+    std::vector<double> z;
+    for (const auto& x : h.all<msg::loadcell>(m)) z.push_back(x.force_z_mN);
+    return z;
+  };
+  const std::vector<double> a = readings(5), b = readings(5), other = readings(6);
+  ASSERT_GE(a.size(), 1990u);
+  EXPECT_EQ(a, b);
+  EXPECT_NE(a, other);
+  const auto [lo, hi] = std::minmax_element(a.begin(), a.end());
+  EXPECT_NEAR(*hi - *lo, 200, 2.0);
+  const double mean = std::accumulate(a.begin(), a.end(), 0.0) / static_cast<double>(a.size());
+  EXPECT_NEAR(mean, -0.050 * 9.81 * 1000, 2.0);
+}
+
+TEST(SimRigGap, NamedLevelsSetTheirDocumentedValuesAndNoneChangesNothing) {
+  const SimRigConfig plain = default_sim_rig("cable-bezier");
+  SimRigConfig none = plain;
+  apply_gap(none, "none");
+  EXPECT_EQ(sim_rig_settings(none), sim_rig_settings(plain));
+  SimRigConfig severe = plain;
+  apply_gap(severe, "severe");
+  EXPECT_EQ(severe.gap.drag_scale, 1.40);
+  EXPECT_EQ(severe.gap.wing_mass_scale, 1.30);
+  for (const ServoSim& s : severe.servo) {
+    EXPECT_NEAR(s.tau_s, 0.012, 1e-15);
+    EXPECT_NEAR(s.max_speed_us_per_s, 3600, 1e-9);
+  }
+  EXPECT_EQ(severe.loadcell.roll_deg, 3.0);
+  EXPECT_EQ(severe.loadcell.pitch_deg, 4.0);
+  EXPECT_EQ(severe.loadcell.noise_counts, 30.0);
+  EXPECT_EQ(severe.loadcell.drift_counts, 80.0);
+  SimRigConfig mild = plain;
+  apply_gap(mild, "mild");
+  EXPECT_EQ(mild.gap.drag_scale, 1.15);
+  EXPECT_EQ(mild.loadcell.noise_counts, 10.0);
+  // One setting on top of a level.
+  set_sim_rig(mild, "plant.drag_scale=1.3");
+  EXPECT_EQ(mild.gap.drag_scale, 1.3);
+  try {
+    apply_gap(mild, "huge");
+    ADD_FAILURE() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_STREQ(e.what(), "gap level 'huge' is not none, mild or severe");
+  }
 }
 
 TEST(SimRigSettings, EveryKeyRoundTripsAndBadOnesAreNamed) {
