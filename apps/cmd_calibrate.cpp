@@ -10,6 +10,7 @@
 #include "apps/checks.hpp"
 #include "apps/commands.hpp"
 #include "drivers/link.hpp"
+#include "rig/fast_stand.hpp"
 #include "rig/calibrate.hpp"
 #include "rig/limits.hpp"
 #include "rig/session.hpp"
@@ -26,10 +27,26 @@ std::int32_t parse_us(const std::string& what, const std::string& v) {
   return static_cast<std::int32_t>(std::stol(canonical_whole(v)));
 }
 
+// A sim: link's in-process stand (fast mode): it lives as long as the command.
+std::unique_ptr<rig::FastStand> g_fast_stand;
+
 std::unique_ptr<rig::Session> open_session(const std::string& link, double time_scale,
                                            rig::LiveSink* live = nullptr) {
   if (link.empty()) throw UsageError("--link is required (e.g. serial:/dev/ttyACM0@1000000)");
   if (link == "loopback") throw UsageError("--link loopback has no rig behind it");
+  if (rig::is_fast_stand_spec(link)) {
+    try {
+      g_fast_stand = std::make_unique<rig::FastStand>(link);
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(std::string("--link: ") + e.what());
+    }
+    rig::SessionOptions opt;
+    opt.clock = &g_fast_stand->clock();
+    opt.live = live;
+    auto s = std::make_unique<rig::Session>(g_fast_stand->open(), opt);
+    s->connect();
+    return s;
+  }
   try {
     drivers::parse_link_spec(link);
   } catch (const std::invalid_argument& e) {

@@ -13,9 +13,11 @@
 #include "apps/live_console.hpp"
 #include "apps/progress.hpp"
 #include "apps/run_files.hpp"
+#include "evolve/optimizer.hpp"
 #include "evolve/run.hpp"
 #include "apps/trial_export.hpp"
 #include "apps/version.hpp"
+#include "rig/fast_stand.hpp"
 #include "rig/rig_evaluator.hpp"
 #include "sim/sim_evaluator.hpp"
 
@@ -82,6 +84,50 @@ std::string meta_or(const evolve::Journal& j, const std::string& key, const std:
 
 bool run_is_rig(const EvolveArgs& a) { return a.backend == "rig"; }
 
+namespace {
+
+// An optimizer run's settings as journal meta, so that a resume replays the very same one:
+// the kind, budget, seed, step, population, re-measuring, and the start genomes (JSON).
+std::vector<std::pair<std::string, std::string>> optimizer_meta(const evolve::OptimizerSettings& o) {
+  nlohmann::json start = nlohmann::json::array();
+  for (const evolve::Genome& g : o.start) start.push_back(g.genes);
+  char step[32];
+  std::snprintf(step, sizeof step, "%.17g", o.step);
+  return {{"optimizer", std::string(evolve::to_string(o.kind))},
+          {"optimizer.budget", std::to_string(o.budget)},
+          {"optimizer.step", step},
+          {"optimizer.population", std::to_string(o.population)},
+          {"optimizer.remeasure_every", std::to_string(o.remeasure_every)},
+          {"optimizer.start", start.dump()}};
+}
+
+std::optional<evolve::OptimizerSettings> stored_optimizer(const evolve::Journal& j) {
+  const auto kind = j.meta("optimizer");
+  if (!kind || *kind == "ga") return std::nullopt;
+  evolve::OptimizerSettings o;
+  try {
+    o.kind = evolve::optimizer_from_string(*kind);
+    o.seed = j.seed();
+    o.budget = static_cast<int>(checked_whole("the journal's optimizer.budget",
+                                              meta_or(j, "optimizer.budget", ""), 1, 1e9));
+    o.step = checked_number("the journal's optimizer.step", meta_or(j, "optimizer.step", ""),
+                            1e-9, 2);
+    o.population = static_cast<int>(checked_whole("the journal's optimizer.population",
+                                                  meta_or(j, "optimizer.population", ""), 5, 1e6));
+    o.remeasure_every = static_cast<int>(checked_whole(
+        "the journal's optimizer.remeasure_every", meta_or(j, "optimizer.remeasure_every", "0"),
+        0, 1e9));
+    const auto start = nlohmann::json::parse(meta_or(j, "optimizer.start", "[]"));
+    for (const auto& g : start) o.start.push_back(evolve::Genome{g.get<std::vector<double>>()});
+    evolve::validate(o);
+  } catch (const std::exception& e) {
+    throw UsageError(j.path() + ": " + e.what());
+  }
+  return o;
+}
+
+}  // namespace
+
 // `orni evolve --limits F` in simulation: the servo table under the calibrated limits, speed and
 // slew of F, played as the stand plays it (drive.mode=servo-table), with F's tick, and the table
 // policy of --table-policy (else the preset's). They become the run's drive.* settings, so the
@@ -106,13 +152,34 @@ PreparedRun prepare_run(const EvolveArgs& a) {
   if (a.backend != "sim" && a.backend != "rig") {
     throw UsageError("--backend " + a.backend + " is not sim or rig");
   }
-  // Resuming, the backend is the journal's: its rig flags are checked once it is open.
-  if (a.resume.empty() && a.backend != "rig" &&
-      (!a.link.empty() || !a.seed_from.empty() || a.time_scale != 0 || a.repeats != 0 ||
-       a.measure_cycles != 0)) {
-    throw UsageError("--link, --seed-from, --time-scale, --repeats and --measure-cycles need "
-                     "--backend rig");
+  evolve::OptimizerKind kind;
+  try {
+    kind = evolve::optimizer_from_string(a.optimizer);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(std::string("--optimizer: ") + e.what());
   }
+  const bool ga = kind == evolve::OptimizerKind::ga;
+  if (ga && (a.budget != 0 || a.remeasure_every != 0)) {
+    throw UsageError("--budget and --remeasure-every are for --optimizer cmaes or bobyqa");
+  }
+  if (!ga && (a.generations != 0 || a.population != 0)) {
+    throw UsageError("--generations and --population are the GA's; --optimizer " + a.optimizer +
+                     " takes --budget");
+  }
+  if (!ga && a.mpi) throw UsageError("--mpi runs the GA's generations; drop it for --optimizer " + a.optimizer);
+  if (!a.resume.empty() && (a.optimizer != "ga" || a.budget != 0 || a.remeasure_every != 0)) {
+    throw UsageError("--resume continues with the journal's optimizer; drop --optimizer, "
+                     "--budget and --remeasure-every");
+  }
+  // Resuming, the backend is the journal's: its rig flags are checked once it is open.
+  // Simulation takes --seed-from only as a start for an optimizer other than the GA.
+  if (a.resume.empty() && a.backend != "rig" &&
+      (!a.link.empty() || (ga && !a.seed_from.empty()) || a.time_scale != 0 ||
+       a.repeats != 0 || a.measure_cycles != 0)) {
+    throw UsageError("--link, --seed-from, --time-scale, --repeats and --measure-cycles need "
+                     "--backend rig (--seed-from: or --optimizer cmaes or bobyqa)");
+  }
+  if (a.resume.empty() && !ga && !a.seed_from.empty()) require_input_file("--seed-from", a.seed_from);
   if (a.resume.empty() && a.backend == "sim" && !a.table_policy.empty() && a.limits.empty()) {
     throw UsageError("--table-policy in simulation goes with --limits (or --set drive.policy=)");
   }
@@ -121,7 +188,11 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     if (a.link.empty()) throw UsageError("--backend rig needs --link");
     if (a.limits.empty()) throw UsageError("--backend rig needs --limits (orni calibrate servos)");
     try {
-      drivers::parse_link_spec(a.link);
+      if (rig::is_fast_stand_spec(a.link)) {
+        rig::parse_fast_stand_spec(a.link);
+      } else {
+        drivers::parse_link_spec(a.link);
+      }
       rig::load_limits(a.limits);
       if (!a.table_policy.empty()) rig::table_policy_from_string(a.table_policy);
     } catch (const std::invalid_argument& e) {
@@ -158,6 +229,7 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     }
     run.dir = fs::path(a.resume).parent_path().string();
     if (run.dir.empty()) run.dir = ".";
+    run.optimizer = stored_optimizer(*run.journal);
   } else {
     p = preset_with(a.preset, a.overrides);
     if (!run_is_rig(a) && !a.limits.empty()) under_limits(p, a);
@@ -178,9 +250,30 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     }
     // The seeds are read before the journal exists: a seeding that fails (another pattern, no
     // complete generation) leaves no run.db holding a config nobody asked for.
-    if (run.rig && !a.seed_from.empty()) {
+    if (ga && run.rig && !a.seed_from.empty()) {
       run.initial_genomes =
           best_of(a.seed_from, static_cast<std::size_t>(p.evolution.ga.population), p);
+    }
+    std::vector<std::pair<std::string, std::string>> meta = {
+        {"backend", run.rig ? "rig" : "sim"},
+        {"orni.version", orni_version()},
+        {"orni.command_line", command_line()}};
+    if (!ga) {
+      evolve::OptimizerSettings os;
+      os.kind = kind;
+      os.budget = a.budget > 0 ? a.budget : 300;
+      os.seed = a.seed;
+      os.remeasure_every = a.remeasure_every;
+      if (!a.seed_from.empty()) {
+        os.start = best_of(a.seed_from, static_cast<std::size_t>(os.population), p);
+      }
+      try {
+        evolve::validate(os);
+      } catch (const std::invalid_argument& e) {
+        throw UsageError(e.what());
+      }
+      run.optimizer = os;
+      for (auto& kv : optimizer_meta(os)) meta.push_back(std::move(kv));
     }
     std::error_code ec;
     fs::create_directories(run.dir, ec);
@@ -188,10 +281,7 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     try {
       // The backend goes in with the config, in the same atomic creation: a rig run killed
       // before its evaluator stored its settings must not resume as a simulation.
-      run.journal.emplace(evolve::Journal::create(db, config_pairs(p), a.seed,
-                                                  {{"backend", run.rig ? "rig" : "sim"},
-                                                   {"orni.version", orni_version()},
-                                                   {"orni.command_line", command_line()}}));
+      run.journal.emplace(evolve::Journal::create(db, config_pairs(p), a.seed, meta));
     } catch (const evolve::JournalError& e) {
       throw UsageError(e.what());
     }
@@ -203,18 +293,36 @@ namespace {
 
 // The rig backend's evaluator, its settings from the flags or (resuming) the journal, stored
 // in the journal so that --resume knows them.
-std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, PreparedRun& run) {
+std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, PreparedRun& run,
+                                                      std::unique_ptr<rig::FastStand>& fast) {
   evolve::Journal& journal = *run.journal;
   const sim::Preset& p = run.preset;
   rig::RigEvaluatorConfig rc;
   const bool stored_link = a.link.empty();
   rc.link_spec = !stored_link ? a.link : meta_or(journal, "rig.link", "");
+  // Fast mode: the stand in-process (rig/fast_stand.hpp). Its spec holds the plant's settings,
+  // which the host is never told: the journal keeps only "sim:", and a resume names the stand
+  // again with --link.
+  if (rig::is_fast_stand_spec(rc.link_spec)) {
+    if (stored_link) {
+      throw UsageError("this run was on an in-process sim: stand, whose settings the journal "
+                       "does not keep: give --link sim:... again to resume it");
+    }
+    try {
+      fast = std::make_unique<rig::FastStand>(rc.link_spec);
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(std::string("--link: ") + e.what());
+    }
+    rc.open_trial_link = [f = fast.get()](std::uint64_t key) { return f->open(key); };
+    rc.session.clock = &fast->clock();
+    rc.sleep_cooldown = false;  // journaled with each trial, counted in the stand time
+  }
   rc.limits_path = !a.limits.empty() ? a.limits : meta_or(journal, "rig.limits", "");
   if (rc.link_spec.empty()) throw UsageError("--backend rig needs --link");
   if (rc.limits_path.empty()) throw UsageError("--backend rig needs --limits (orni calibrate servos)");
   drivers::LinkSpec spec;
   try {
-    spec = drivers::parse_link_spec(rc.link_spec);
+    if (!fast) spec = drivers::parse_link_spec(rc.link_spec);
     // Resuming without --limits: the limits the run was made with, as the journal holds them
     // (from any directory, and whatever became of the file since); --limits names a new file.
     const std::string stored = meta_or(journal, "rig.limits_toml", "");
@@ -231,7 +339,7 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
   // service may listen on a port) must be named again on the command line. unix: is local: a
   // socket in this machine's file system, reached only through its permissions, like the
   // serial and CAN devices.
-  if (stored_link && spec.kind == drivers::LinkSpec::Kind::tcp) {
+  if (!fast && stored_link && spec.kind == drivers::LinkSpec::Kind::tcp) {
     throw UsageError("the journal's rig.link " + rc.link_spec +
                      " is a network link; a journal does not choose where frames go: give "
                      "--link to resume on it (or on another)");
@@ -242,7 +350,7 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
           ? a.time_scale
           : checked_number("the journal's rig.time_scale", meta_or(journal, "rig.time_scale", "1"),
                            0.01, 100);
-  rc.session.time_scale = scale;
+  rc.session.time_scale = fast ? 1.0 : scale;
   rc.pattern = p.pattern;
   rc.ranges = p.ranges;
   rc.map = rig::default_channel_map(p.model.actuation == sim::Actuation::direct);
@@ -263,7 +371,7 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
   journal.set_meta("rig.repeats", std::to_string(rc.repeats));
   journal.set_meta("rig.measure_cycles", std::to_string(rc.trial.measure_cycles));
   journal.set_meta("backend", "rig");
-  journal.set_meta("rig.link", rc.link_spec);
+  journal.set_meta("rig.link", fast ? std::string("sim:") : rc.link_spec);
   journal.set_meta("rig.limits", rc.limits_path);
   journal.set_meta("rig.table_policy", std::string(rig::to_string(rc.policy)));
   journal.set_meta("rig.time_scale", std::to_string(scale));
@@ -293,10 +401,18 @@ int drive_run(PreparedRun& run, evolve::Evaluator& evaluator, int batch) {
   rs.batch_size = batch;
   rs.initial_genomes = run.initial_genomes;
 
-  std::fprintf(stderr, "orni: %s %s: %d generations of %d, seed %llu, %s\n",
-               run.resuming ? "resuming" : "evolving", journal.path().c_str(), rs.generations,
-               rs.ga.population, static_cast<unsigned long long>(rs.seed),
-               evaluator.describe().c_str());
+  if (run.optimizer) {
+    std::fprintf(stderr, "orni: %s %s: %s, %d evaluations, seed %llu, %zu start genomes, %s\n",
+                 run.resuming ? "resuming" : "evolving", journal.path().c_str(),
+                 std::string(evolve::to_string(run.optimizer->kind)).c_str(),
+                 run.optimizer->budget, static_cast<unsigned long long>(rs.seed),
+                 run.optimizer->start.size(), evaluator.describe().c_str());
+  } else {
+    std::fprintf(stderr, "orni: %s %s: %d generations of %d, seed %llu, %s\n",
+                 run.resuming ? "resuming" : "evolving", journal.path().c_str(), rs.generations,
+                 rs.ga.population, static_cast<unsigned long long>(rs.seed),
+                 evaluator.describe().c_str());
+  }
   // Who resumed it last (the creating version and command line stay as they were); only now,
   // every flag and the backend checked: a refused resume writes nothing.
   if (run.resuming) {
@@ -316,7 +432,8 @@ int drive_run(PreparedRun& run, evolve::Evaluator& evaluator, int batch) {
     if (run.console != nullptr && pr.generation_finished) run.console->hub.generation(pr.summary);
   };
   try {
-    status = evolve::run_evolution(journal, evaluator, rs, report, g_stop);
+    status = run.optimizer ? evolve::run_optimizer(journal, evaluator, *run.optimizer, report, g_stop)
+                           : evolve::run_evolution(journal, evaluator, rs, report, g_stop);
   } catch (const rig::RigPause& e) {
     std::signal(SIGINT, SIG_DFL);
     progress.finish();
@@ -374,10 +491,11 @@ int run_evolve(const EvolveArgs& a) {
   PreparedRun run = prepare_run(a);
   run.console = live.get();
   if (live) live->hub.set_title("orni evolve " + run.journal->path() + (run.rig ? " (rig)" : ""));
+  std::unique_ptr<rig::FastStand> fast;  // a sim: link's stand: outlives the evaluator
   std::unique_ptr<evolve::Evaluator> evaluator;
   int batch = 1;  // rig: every result journaled the moment its trial ends
   if (run.rig) {
-    evaluator = make_rig_evaluator(a, run);
+    evaluator = make_rig_evaluator(a, run, fast);
   } else {
     auto se = std::make_unique<sim::SimEvaluator>(run.preset, a.threads);
     batch = a.batch > 0 ? a.batch : 8 * se->threads();

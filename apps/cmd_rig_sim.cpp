@@ -162,9 +162,9 @@ int run_rig_sim_qemu(const RigSimArgs& a) {
     throw UsageError("--console shows the simulated stand's truth: --firmware core only");
   }
   if (a.list || a.preset != "direct-sine" || !a.preset_overrides.empty() ||
-      !a.rig_settings.empty() || a.stops_seed != 0 || a.speed != 1.0) {
+      !a.rig_settings.empty() || a.stops_seed != 0 || a.speed != 1.0 || a.gap != "none") {
     throw UsageError("--firmware qemu runs the MCU image on its own: --preset, --set, --rig, "
-                     "--stops-seed, --speed and --list belong to the simulated stand");
+                     "--gap, --stops-seed, --speed and --list belong to the simulated stand");
   }
   check_rig_sim_files(a);
   rig::PtyEndpoint* pty = nullptr;
@@ -367,6 +367,7 @@ int run_rig_sim(const RigSimArgs& a) {
   rig::SimRigConfig cfg;
   try {
     cfg = rig::default_sim_rig(a.preset);
+    rig::apply_gap(cfg, a.gap);
     cfg.preset_overrides = a.preset_overrides;
     for (const auto& s : a.rig_settings) rig::set_sim_rig(cfg, s);
     if (a.stops_seed != 0) {

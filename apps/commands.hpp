@@ -50,6 +50,11 @@ struct EvolveArgs {
   double time_scale = 0;        // rig: rig seconds per host second (a faster simulated rig)
   int repeats = 0;              // rig: scored trials per genome (default 1)
   int measure_cycles = 0;       // rig: measured flap cycles per trial (default 3)
+  // --optimizer: ga (the paper's, default) | cmaes | bobyqa (evolve/optimizer.hpp), for either
+  // backend; the non-GA ones start from --seed-from's best (or the origin).
+  std::string optimizer = "ga";
+  int budget = 0;               // non-GA: evaluations, re-measurements included (default 300)
+  int remeasure_every = 0;      // non-GA: the incumbent measured again every N (0: never)
   bool mpi = false;     // rank 0 runs the GA and the journal, the other MPI ranks evaluate
   double mpi_timeout_s = 60;  // a busy worker silent this long is dead
   std::string console;  // --console [HOST:]PORT: the live console (docs/console.md)
@@ -70,6 +75,7 @@ struct RigSimArgs {
   std::string preset = "direct-sine";
   std::vector<std::string> preset_overrides;  // --set
   std::vector<std::string> rig_settings;      // --rig
+  std::string gap = "none";                   // --gap: none | mild | severe
   std::uint64_t stops_seed = 0;      // 0: the configured stops; else random hidden stops
   double speed = 1.0;                // times real time
   double duration_s = 0;             // 0: until Ctrl-C

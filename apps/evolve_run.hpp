@@ -8,6 +8,7 @@
 #include "apps/commands.hpp"
 #include "evolve/evaluator.hpp"
 #include "evolve/journal.hpp"
+#include "evolve/optimizer.hpp"
 #include "sim/presets.hpp"
 
 namespace orni::app {
@@ -22,6 +23,8 @@ struct PreparedRun {
   bool rig = false;                        // --backend rig (resuming: the journal's backend)
   std::vector<evolve::Genome> initial_genomes;  // --seed-from: the first generation's first slots
   LiveConsole* console = nullptr;          // --console: told every generation and trial
+  // --optimizer other than ga: its settings (new run: the flags; resuming: the journal's).
+  std::optional<evolve::OptimizerSettings> optimizer;
 };
 
 // Opens the journal to resume (--resume) or creates a new one in --out; UsageError for flags

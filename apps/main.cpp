@@ -266,7 +266,15 @@ int main(int argc, char** argv) {
   evolve->add_option("--limits", ea.limits,
                      "the limits file of orni calibrate servos: a rig run's limits; in simulation, "
                      "evolve under them (drive.mode=servo-table: the table the stand will play)");
-  evolve->add_option("--seed-from", ea.seed_from, "rig: start from the best of this run.db");
+  evolve->add_option("--seed-from", ea.seed_from,
+                     "rig, or --optimizer cmaes/bobyqa: start from the best of this run.db");
+  evolve->add_option("--optimizer", ea.optimizer,
+                     "ga (the paper's, default), cmaes (pagmo2's CMA-ES) or bobyqa (NLopt's "
+                     "trust-region model), on either backend");
+  number(evolve, "--budget", ea.budget,
+         "cmaes/bobyqa: evaluations, re-measurements included (default 300)", 1, 1000000);
+  number(evolve, "--remeasure-every", ea.remeasure_every,
+         "cmaes/bobyqa: measure the incumbent again every N evaluations (0: never)", 0, 1000000);
   evolve->add_option("--table-policy", ea.table_policy,
                      "a table beyond the limits: refuse (default), clamp or scale (rig, or with "
                      "--limits in simulation)");
@@ -312,6 +320,9 @@ int main(int argc, char** argv) {
   rigsim->add_option("--set", ra.preset_overrides, "override a preset setting, key=value");
   rigsim->add_option("--rig", ra.rig_settings,
                      "a simulated-rig setting, key=value (servo, load cell, faults; see --list)");
+  rigsim->add_option("--gap", ra.gap,
+                     "the plant's reality gap from the host's model: none (default), mild or "
+                     "severe (docs/rig.md); --rig settings then change it one by one");
   number(rigsim, "--stops-seed", ra.stops_seed, "random hidden end stops from this seed", 0,
          kMaxU64);
   number(rigsim, "--speed", ra.speed, "times real time (default 1)", 0.01, 100);

@@ -1,5 +1,9 @@
 # Genomes, wing-beat patterns, the GA, the evaluator interface, the run journal and the driver.
 add_library(orni_evolve genome.cpp pattern.cpp servo_table.cpp individual.cpp ga.cpp journal.cpp run.cpp
-  atomic_file.cpp)
+  atomic_file.cpp optimizer.cpp)
 target_include_directories(orni_evolve PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(orni_evolve PUBLIC SQLite::SQLite3 PRIVATE nlohmann_json::nlohmann_json orni_warnings)
+# CMA-ES from pagmo2 (libpagmo-dev), BOBYQA from NLopt (libnlopt-cxx-dev): evolve/optimizer.cpp.
+find_package(Pagmo REQUIRED)
+find_package(NLopt REQUIRED)
+target_link_libraries(orni_evolve PUBLIC SQLite::SQLite3 PRIVATE nlohmann_json::nlohmann_json Pagmo::pagmo
+  ${NLOPT_LIBRARIES} orni_warnings)

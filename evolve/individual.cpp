@@ -19,6 +19,10 @@ std::string_view to_string(Origin o) {
       return "copy";
     case Origin::seeded:
       return "seeded";
+    case Origin::proposed:
+      return "proposed";
+    case Origin::remeasured:
+      return "remeasured";
   }
   throw std::invalid_argument("unknown origin value " + std::to_string(static_cast<int>(o)));
 }
@@ -29,8 +33,11 @@ Origin origin_from_string(std::string_view s) {
   if (s == "crossover") return Origin::crossover;
   if (s == "copy") return Origin::copy;
   if (s == "seeded") return Origin::seeded;
+  if (s == "proposed") return Origin::proposed;
+  if (s == "remeasured") return Origin::remeasured;
   throw std::invalid_argument("unknown origin '" + std::string(s) +
-                              "' (expected random, survivor, crossover, copy or seeded)");
+                              "' (expected random, survivor, crossover, copy, seeded, proposed "
+                              "or remeasured)");
 }
 
 // Key, from most to least significant: evaluated and ok; among ok ones a number before a NaN

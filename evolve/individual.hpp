@@ -18,6 +18,8 @@ enum class Origin {
   crossover,  // two-point crossover of two parents, then mutation
   copy,       // a copy of one parent (no crossover this mating), then mutation
   seeded,     // generation 0, taken from an earlier run (RunSettings::initial_genomes)
+  proposed,   // asked for by an optimiser other than the GA (evolve/optimizer.hpp)
+  remeasured, // the optimiser's incumbent, measured again (noise)
 };
 std::string_view to_string(Origin o);
 Origin origin_from_string(std::string_view s);  // throws std::invalid_argument

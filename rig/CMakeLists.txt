@@ -3,8 +3,9 @@
 find_package(Threads REQUIRED)
 find_package(tomlplusplus REQUIRED)
 
-add_library(orni_rig clock.cpp sim_rig.cpp session.cpp pty_endpoint.cpp limits.cpp trial_table.cpp
-  trial.cpp live.cpp rig_evaluator.cpp qemu_board.cpp link_bridge.cpp calibrate.cpp rig_status.cpp rig_commands.cpp bringup.cpp)
+add_library(orni_rig clock.cpp sim_rig.cpp fast_stand.cpp session.cpp pty_endpoint.cpp limits.cpp
+  trial_table.cpp trial.cpp live.cpp rig_evaluator.cpp qemu_board.cpp link_bridge.cpp calibrate.cpp
+  rig_status.cpp rig_commands.cpp bringup.cpp)
 target_include_directories(orni_rig PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(orni_rig PUBLIC orni_drivers orni_firmware orni_sim orni_protocols
   orni_evolve nlohmann_json::nlohmann_json Threads::Threads

@@ -92,7 +92,9 @@ void RigEvaluator::ensure_session() {
           .sleep_for(cfg_.backoff[attempt - 1]);
     }
     try {
-      auto link = cfg_.open_link ? cfg_.open_link() : drivers::open_link(cfg_.link_spec);
+      auto link = cfg_.open_trial_link ? cfg_.open_trial_link(trial_key_)
+                  : cfg_.open_link     ? cfg_.open_link()
+                                       : drivers::open_link(cfg_.link_spec);
       auto s = std::make_unique<Session>(std::move(link), cfg_.session);
       s->connect();
       try {
@@ -231,6 +233,13 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
     return result_of();
   }
   for (int transient = 0;;) {
+    if (cfg_.open_trial_link) {
+      // Fast mode: this attempt on a rig of its own, whatever came before it.
+      close();
+      const std::uint64_t attempt =
+          journal_ != nullptr ? journal_->trials(id).size() + 1 : trials_run_ + 1;
+      trial_key_ = static_cast<std::uint64_t>(id + 1) * 1000 + attempt;
+    }
     ensure_session();
     // A transient fault left latched by an earlier attempt (watchdog, stale load cell) is
     // cleared before the next one; the others pause the run inside run_trial.

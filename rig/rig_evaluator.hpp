@@ -39,6 +39,10 @@ struct RigEvaluatorConfig {
   std::string link_spec;                 // drivers::open_link
   // Opens the link (each connect and reconnect); empty: drivers::open_link(link_spec).
   std::function<std::unique_ptr<drivers::Link>()> open_link;
+  // Fast mode (rig/fast_stand.hpp): every trial attempt on a rig of its own. When set, each
+  // attempt opens a new session on the link this returns for key (individual id, attempt):
+  // key = (id + 1) * 1000 + attempt. open_link is then not used.
+  std::function<std::unique_ptr<drivers::Link>(std::uint64_t key)> open_trial_link;
   evolve::PatternKind pattern = evolve::PatternKind::sine;
   evolve::PatternRanges ranges;
   ChannelMap map;
@@ -91,6 +95,7 @@ class RigEvaluator : public evolve::Evaluator {
   // run goes on, retrying while the firmware refuses; RigPause if it never allows it.
   void clear_over_force(const std::string& why);
   void ensure_session();
+  std::uint64_t trial_key_ = 0;  // fast mode: the attempt the next session is opened for
   void record(std::int64_t id, const TrialResult& t, const TableBuild& b,
               const std::vector<double>& genes);
 

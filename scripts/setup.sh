@@ -16,6 +16,8 @@ packages=(
   libboost-dev        # Boost.Asio serial ports in drivers/, Boost.Beast in console/
   chromium chromium-driver python3-selenium  # the live console's tests in a real browser
   libcairo2-dev       # figures (SVG and PNG)
+  libpagmo-dev        # CMA-ES (pagmo2): orni evolve --optimizer cmaes
+  libnlopt-cxx-dev    # BOBYQA (NLopt): orni evolve --optimizer bobyqa
   libopenmpi-dev openmpi-bin  # `orni evolve --mpi` across processes and machines (cluster/)
   sqlite3             # inspecting journals by hand
   librapidcheck-dev   # property tests of the firmware core

@@ -14,46 +14,14 @@
 
 #include "drivers/link.hpp"
 #include "rig/clock.hpp"
+#include "rig/fast_stand.hpp"
 #include "rig/session.hpp"
 #include "rig/sim_rig.hpp"
 
 namespace orni::rig::test {
 
-class RigClock final : public Clock {
- public:
-  explicit RigClock(double speed = 1.0) : speed_(speed) {}
-  // The rig a sleep ticks (null: none, time just passes). A rig attached later (restarted)
-  // starts at the host's present.
-  void attach(SimRig* rig) {
-    rig_ = rig;
-    if (rig_ != nullptr) offset_ns_ = t_ns_ - rig_ns();
-  }
-  // Runs after every tick (a load put on the stand at a given rig time, say).
-  void on_tick(std::function<void(SimRig&)> f) { on_tick_ = std::move(f); }
-
-  time_point now() const override { return time_point(std::chrono::nanoseconds(t_ns_)); }
-  void sleep_until(time_point t) override {
-    const std::int64_t want = std::chrono::duration_cast<std::chrono::nanoseconds>(
-                                  t.time_since_epoch()).count();
-    if (want > t_ns_) t_ns_ = want;
-    while (rig_ != nullptr && offset_ns_ + rig_ns() < t_ns_) {
-      rig_->pump();
-      rig_->tick();
-      if (on_tick_) on_tick_(*rig_);
-    }
-  }
-  bool stepped() const override { return true; }
-
- private:
-  std::int64_t rig_ns() const {
-    return std::llround(static_cast<double>(rig_->time_us()) * 1000.0 / speed_);
-  }
-  double speed_;
-  SimRig* rig_ = nullptr;
-  std::int64_t t_ns_ = 0;
-  std::int64_t offset_ns_ = 0;
-  std::function<void(SimRig&)> on_tick_;
-};
+// The product's stepped clock (rig/fast_stand.hpp), under the name the tests know it by.
+using RigClock = SimRigClock;
 
 class LockstepRig {
  public:

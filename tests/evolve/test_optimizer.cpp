@@ -1,0 +1,183 @@
+// The optimisers behind the evaluator interface (evolve/optimizer.hpp) against a fake evaluator
+// with a known optimum: each reaches it within a stated tolerance; a run stopped anywhere and
+// replayed from its journal ends with the same journal as one never stopped; a journal of
+// another optimiser is refused; re-measurements of the incumbent are journaled and counted.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "evolve/optimizer.hpp"
+
+namespace orni::evolve {
+namespace {
+
+namespace fs = std::filesystem;
+
+// fitness = 2 - sum (g_i - c_i)^2 over 7 genes: the optimum 2 at c, inside the box.
+constexpr double kOpt[7] = {0.31, -0.42, 0.05, 0.77, -0.66, 0.18, -0.09};
+
+class Quadratic : public Evaluator {
+ public:
+  std::vector<Result> evaluate(std::span<const Genome> batch) override {
+    std::vector<Result> out;
+    for (const Genome& g : batch) {
+      double s = 0;
+      for (std::size_t i = 0; i < 7; ++i) s += (g.genes[i] - kOpt[i]) * (g.genes[i] - kOpt[i]);
+      Result r;
+      r.fitness = 2 - s;
+      r.outcome = "completed";
+      out.push_back(r);
+      ++calls;
+    }
+    return out;
+  }
+  bool deterministic() const override { return true; }
+  std::size_t gene_count() const override { return 7; }
+  std::string describe() const override { return "quadratic"; }
+  int calls = 0;
+};
+
+class OptimizerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("orni_opt_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  Journal journal(const std::string& name) {
+    return Journal::create((dir_ / name).string(), {{"k", "v"}}, 3);
+  }
+  static double best_of(const Journal& j) {
+    double best = -1e300;
+    for (int g = 0; g <= j.last_generation(); ++g) {
+      for (const Individual& ind : j.generation(g)) best = std::max(best, ind.result->fitness);
+    }
+    return best;
+  }
+  // (genes, fitness, origin) of every evaluation, in order.
+  static std::vector<std::tuple<std::vector<double>, double, std::string>> rows(const Journal& j) {
+    std::vector<std::tuple<std::vector<double>, double, std::string>> out;
+    for (int g = 0; g <= j.last_generation(); ++g) {
+      for (const Individual& ind : j.generation(g)) {
+        out.emplace_back(ind.genome.genes, ind.result ? ind.result->fitness : NAN,
+                         std::string(to_string(ind.origin)));
+      }
+    }
+    return out;
+  }
+  fs::path dir_;
+  std::atomic<bool> no_stop_{false};
+};
+
+OptimizerSettings settings(OptimizerKind k, int budget) {
+  OptimizerSettings s;
+  s.kind = k;
+  s.budget = budget;
+  s.seed = 11;
+  return s;
+}
+
+TEST_F(OptimizerTest, BobyqaReachesTheOptimumWithin1e6In150Evaluations) {
+  Journal j = journal("b.db");
+  Quadratic q;
+  const auto st = run_optimizer(j, q, settings(OptimizerKind::bobyqa, 150), {}, no_stop_);
+  EXPECT_EQ(st, RunStatus::finished);
+  EXPECT_EQ(q.calls, 150);
+  EXPECT_EQ(j.last_generation(), 149);  // one journal generation per evaluation
+  EXPECT_NEAR(best_of(j), 2.0, 1e-6);
+}
+
+TEST_F(OptimizerTest, CmaesReachesTheOptimumWithin1e4In800Evaluations) {
+  Journal j = journal("c.db");
+  Quadratic q;
+  const auto st = run_optimizer(j, q, settings(OptimizerKind::cmaes, 800), {}, no_stop_);
+  EXPECT_EQ(st, RunStatus::finished);
+  EXPECT_EQ(q.calls, 800);
+  EXPECT_NEAR(best_of(j), 2.0, 1e-4);
+}
+
+TEST_F(OptimizerTest, AStartGenomeIsTheFirstEvaluation) {
+  for (OptimizerKind k : {OptimizerKind::bobyqa, OptimizerKind::cmaes}) {
+    Journal j = journal(std::string(to_string(k)) + ".db");
+    Quadratic q;
+    OptimizerSettings s = settings(k, 10);
+    s.start = {Genome{{0.3, -0.4, 0.0, 0.7, -0.6, 0.2, -0.1}}};
+    run_optimizer(j, q, s, {}, no_stop_);
+    EXPECT_EQ(j.generation(0)[0].genome.genes, s.start[0].genes) << to_string(k);
+  }
+}
+
+TEST_F(OptimizerTest, AStoppedRunReplayedFromItsJournalEndsAsOneNeverStopped) {
+  for (OptimizerKind k : {OptimizerKind::bobyqa, OptimizerKind::cmaes}) {
+    OptimizerSettings s = settings(k, 60);
+    s.remeasure_every = 7;
+    Journal whole = journal(std::string(to_string(k)) + "-whole.db");
+    Quadratic q0;
+    run_optimizer(whole, q0, s, {}, no_stop_);
+    // Stopped after 23 evaluations (the flag set from the report), then twice resumed.
+    Journal part = journal(std::string(to_string(k)) + "-part.db");
+    std::atomic<bool> stop{false};
+    Quadratic q1;
+    const auto st = run_optimizer(part, q1, s, [&](const Progress& p) {
+      if (p.generation + 1 == 23) stop.store(true);
+    }, stop);
+    EXPECT_EQ(st, RunStatus::stopped);
+    EXPECT_EQ(part.last_generation(), 22);
+    stop.store(false);
+    Quadratic q2;
+    EXPECT_EQ(run_optimizer(part, q2, s, {}, stop), RunStatus::finished);
+    EXPECT_EQ(q1.calls + q2.calls, 60) << "an evaluation made twice";
+    EXPECT_EQ(rows(part), rows(whole)) << to_string(k);
+  }
+}
+
+TEST_F(OptimizerTest, TheIncumbentIsRemeasuredAndCounted) {
+  Journal j = journal("r.db");
+  Quadratic q;
+  OptimizerSettings s = settings(OptimizerKind::bobyqa, 40);
+  s.remeasure_every = 10;
+  run_optimizer(j, q, s, {}, no_stop_);
+  EXPECT_EQ(q.calls, 40);
+  int remeasured = 0;
+  for (int g = 0; g <= j.last_generation(); ++g) {
+    const Individual ind = j.generation(g)[0];
+    if (ind.origin != Origin::remeasured) continue;
+    ++remeasured;
+    // The incumbent: a genome measured before, at the best fitness seen so far.
+    double best = -1e300;
+    for (int h = 0; h < g; ++h) best = std::max(best, j.generation(h)[0].result->fitness);
+    EXPECT_DOUBLE_EQ(ind.result->fitness, best) << "evaluation " << g;
+  }
+  // Every 10th evaluation (re-measurements counted) is followed by one: generations 10, 20, 30.
+  EXPECT_EQ(remeasured, 3);
+}
+
+TEST_F(OptimizerTest, AnotherOptimizersJournalIsRefused) {
+  Journal j = journal("x.db");
+  Quadratic q;
+  run_optimizer(j, q, settings(OptimizerKind::bobyqa, 5), {}, no_stop_);
+  OptimizerSettings other = settings(OptimizerKind::cmaes, 10);
+  try {
+    run_optimizer(j, q, other, {}, no_stop_);
+    ADD_FAILURE() << "no error";
+  } catch (const JournalError& e) {
+    EXPECT_NE(std::string(e.what()).find("evaluation 0 is not the one the cmaes optimiser replays"),
+              std::string::npos) << e.what();
+  }
+}
+
+TEST_F(OptimizerTest, BadSettingsAreNamed) {
+  EXPECT_THROW(optimizer_from_string("nelder-mead"), std::invalid_argument);
+  EXPECT_EQ(optimizer_from_string("bobyqa"), OptimizerKind::bobyqa);
+  OptimizerSettings s = settings(OptimizerKind::cmaes, 10);
+  s.population = 4;
+  EXPECT_THROW(validate(s), std::invalid_argument);
+  s = settings(OptimizerKind::bobyqa, 0);
+  EXPECT_THROW(validate(s), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace orni::evolve
