@@ -265,7 +265,11 @@ PreparedRun prepare_run(const EvolveArgs& a) {
       os.seed = a.seed;
       os.remeasure_every = a.remeasure_every;
       if (!a.seed_from.empty()) {
-        os.start = best_of(a.seed_from, static_cast<std::size_t>(os.population), p);
+        // Folded into the box the optimiser searches: the same patterns (a direct-sine genome
+        // may leave [-1, 1]; clipping it would play another pattern).
+        for (const evolve::Genome& g : best_of(a.seed_from, static_cast<std::size_t>(os.population), p)) {
+          os.start.push_back(evolve::in_unit_box(p.pattern, g));
+        }
       }
       try {
         evolve::validate(os);

@@ -33,6 +33,15 @@ OptimizerKind optimizer_from_string(std::string_view s) {
   throw std::invalid_argument("optimizer '" + std::string(s) + "' is not ga, cmaes or bobyqa");
 }
 
+Genome in_unit_box(PatternKind kind, const Genome& genome) {
+  Genome out = genome;
+  for (std::size_t i = 0; i < out.genes.size(); ++i) {
+    const bool phase = kind == PatternKind::sine && i < 2 * kChannels && i % 2 == 1;
+    out.genes[i] = phase ? wrap_gene(out.genes[i]) : reflect_gene(out.genes[i]);
+  }
+  return out;
+}
+
 void validate(const OptimizerSettings& s) {
   if (s.budget < 1) throw std::invalid_argument("the budget must be at least 1 evaluation");
   if (!(s.gene_limit > 0) || !(s.step > 0) || s.step > 2 * s.gene_limit) {

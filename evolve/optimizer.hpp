@@ -28,6 +28,7 @@
 
 #include "evolve/evaluator.hpp"
 #include "evolve/journal.hpp"
+#include "evolve/pattern.hpp"
 #include "evolve/run.hpp"
 
 namespace orni::evolve {
@@ -47,6 +48,12 @@ struct OptimizerSettings {
   int population = 8;         // cmaes lambda (>= 5)
   int remeasure_every = 0;    // 0: never
 };
+
+// The genome's equivalent inside [-1, 1]: every gene read as Pattern::decode reads it (sine
+// phase genes wrapped, the others reflected), so it decodes to the very same pattern. A start
+// genome of the GA's (a direct-sine gene may leave [-1, 1]) goes into the box this way, not
+// clipped, which would play another pattern.
+Genome in_unit_box(PatternKind kind, const Genome& genome);
 
 // Throws std::invalid_argument with one line for settings no optimiser can run.
 void validate(const OptimizerSettings& s);

@@ -192,3 +192,54 @@ TEST_F(EvolveCli, ReportAndReplayRegenerateFromJournalAndBestJson) {
 }
 
 }  // namespace
+
+namespace {
+
+// An optimizer run in simulation: the small run's preset and flights, 12 evaluations.
+std::vector<std::string> optimizer_run(const std::string& opt, const fs::path& out, int threads) {
+  return {"evolve", "--preset", "direct-sine", "--seed", "3", "--set", "flight.duration_s=0.4",
+          "--optimizer", opt, "--budget", "12", "--remeasure-every", "5", "--threads",
+          std::to_string(threads), "--out", out.string()};
+}
+
+}  // namespace
+
+TEST_F(EvolveCli, EachOptimizerRunsTheSameWhateverTheThreads) {
+  for (const std::string opt : {"cmaes", "bobyqa"}) {
+    ASSERT_EQ(run(optimizer_run(opt, dir_ / (opt + "1"), 1)), 0) << err();
+    ASSERT_EQ(run(optimizer_run(opt, dir_ / (opt + "2"), 2)), 0) << err();
+    const std::string csv = slurp(dir_ / (opt + "1") / "generations.csv");
+    EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 13) << opt;  // header + 12 evaluations
+    EXPECT_EQ(without_wall_time(csv), without_wall_time(slurp(dir_ / (opt + "2") / "generations.csv")));
+    const auto a = nlohmann::json::parse(slurp(dir_ / (opt + "1") / "best.json"));
+    const auto b = nlohmann::json::parse(slurp(dir_ / (opt + "2") / "best.json"));
+    EXPECT_EQ(a["genes"], b["genes"]) << opt;
+    EXPECT_EQ(a["fitness"], b["fitness"]) << opt;
+  }
+  EXPECT_EQ(run({"evolve", "--optimizer", "simplex"}), 2);
+  EXPECT_NE(err().find("--optimizer: optimizer 'simplex' is not ga, cmaes or bobyqa"),
+            std::string::npos) << err();
+  EXPECT_EQ(run({"evolve", "--optimizer", "cmaes", "--population", "10"}), 2);
+}
+
+TEST_F(EvolveCli, AFastStandRunKeepsThePlantOutOfTheJournal) {
+  const std::string spec = "sim:preset=direct-sine,gap=severe,seed=2";
+  const std::string limits = (dir_ / "limits.toml").string();
+  ASSERT_EQ(run({"calibrate", "servos", "--link", spec, "--out", limits}, "cal"), 0) << err("cal");
+  ASSERT_EQ(run({"evolve", "--backend", "rig", "--link", spec, "--limits", limits,
+                 "--table-policy", "scale", "--optimizer", "bobyqa", "--budget", "4", "--out",
+                 (dir_ / "a").string()}),
+            0)
+      << err();
+  // Neither the link's settings nor the gap level are anywhere in the journal's bytes (its meta
+  // keeps rig.link = sim: and the command line with sim: alone).
+  const std::string db = slurp(dir_ / "a" / "run.db");
+  ASSERT_GT(db.size(), 0u);
+  EXPECT_EQ(db.find("gap="), std::string::npos);
+  EXPECT_EQ(db.find("severe"), std::string::npos);
+  EXPECT_NE(db.find("sim:"), std::string::npos);
+  // A resume must name the stand again.
+  EXPECT_EQ(run({"evolve", "--resume", (dir_ / "a" / "run.db").string()}, "resume"), 2);
+  EXPECT_NE(err("resume").find("give --link sim:... again to resume it"), std::string::npos)
+      << err("resume");
+}

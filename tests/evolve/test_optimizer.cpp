@@ -179,5 +179,21 @@ TEST_F(OptimizerTest, BadSettingsAreNamed) {
   EXPECT_THROW(validate(s), std::invalid_argument);
 }
 
+TEST(InUnitBox, AGenomeOutsideTheBoxFoldsToOneThatDecodesToTheSamePattern) {
+  // Direct-sine genes are not limited: amplitude 1.5 reflects to 0.5, phase 1.5 wraps to -0.5,
+  // frequency -3.2 reflects to 0.8 (a period-4 triangle wave).
+  PatternRanges r;
+  const Genome g{{1.5, 1.5, -0.2, 0.3, 2.5, -2.25, -3.2}};
+  const Genome b = in_unit_box(PatternKind::sine, g);
+  const std::vector<double> want = {0.5, -0.5, -0.2, 0.3, -0.5, -0.25, 0.8};
+  ASSERT_EQ(b.genes.size(), want.size());
+  for (std::size_t i = 0; i < want.size(); ++i) EXPECT_NEAR(b.genes[i], want[i], 1e-15) << i;
+  r.gene_limit = 10;
+  const Pattern p = Pattern::decode(PatternKind::sine, g, r), q = Pattern::decode(PatternKind::sine, b, r);
+  for (double t = 0; t < 1; t += 0.01) {
+    for (std::size_t c = 0; c < 3; ++c) EXPECT_NEAR(p.velocity(t)[c], q.velocity(t)[c], 1e-12);
+  }
+}
+
 }  // namespace
 }  // namespace orni::evolve
