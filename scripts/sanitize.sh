@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The unit tests again under the sanitizers, each build in its own directory; scripts/test.sh
-# runs tsan after the main test run (asan not yet: see docs/ARCHITECTURE.md).
+# runs tsan after the main test run (asan by hand: its cost would take CI over budget, see
+# docs/ARCHITECTURE.md).
 #   asan  build-asan/: AddressSanitizer (with LeakSanitizer) + UndefinedBehaviorSanitizer, every
 #         unit-test executable (protocols, firmware, drivers, evolve, sim, rig, figures);
 #   tsan  build-tsan/: ThreadSanitizer over the suites that run threads: the rig's (the session's
