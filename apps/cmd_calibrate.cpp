@@ -1,6 +1,8 @@
 // `orni calibrate servos`, `orni calibrate loadcell` and `orni limits upload`: the calibrations
 // of rig/calibrate.hpp on a rig behind a link, with plain progress lines on stdout.
 #include <algorithm>
+#include <atomic>
+#include <csignal>
 #include <chrono>
 #include <cstdio>
 #include <iostream>
@@ -18,6 +20,13 @@
 
 namespace orni::app {
 namespace {
+
+std::atomic<bool> g_cal_stop{false};
+
+extern "C" void on_cal_sigint(int) {
+  g_cal_stop.store(true);
+  std::signal(SIGINT, SIG_DFL);
+}
 
 // A pulse width of --range or --rest: decimal digits, 0..65535 (what every number goes through).
 std::int32_t parse_us(const std::string& what, const std::string& v) {
@@ -128,7 +137,23 @@ int run_calibrate_servos(CalibrateServosArgs a) {
   require_output_file("--out", a.out);
   const auto live = start_console(a.console, "orni calibrate servos " + a.link);
   auto s = open_session(a.link, a.time_scale, live ? &live->hub : nullptr);
-  const rig::Limits l = rig::calibrate_servos(*s, p, say);
+  // Ctrl-C: the calibration brings the servos back to rest, puts the rig's previous
+  // configuration back and writes nothing; a second Ctrl-C kills (the firmware's watchdog then
+  // parks the servos).
+  g_cal_stop.store(false);
+  std::signal(SIGINT, on_cal_sigint);
+  rig::Limits l;
+  try {
+    l = rig::calibrate_servos(*s, p, say, &g_cal_stop);
+  } catch (const rig::CalibrationInterrupted& e) {
+    std::signal(SIGINT, SIG_DFL);
+    std::fprintf(stderr, "orni: %s; nothing was written\n", e.what());
+    return 130;
+  } catch (...) {
+    std::signal(SIGINT, SIG_DFL);
+    throw;
+  }
+  std::signal(SIGINT, SIG_DFL);
   rig::save_limits(a.out, l);
   say("calibrate: wrote " + a.out);
   return 0;

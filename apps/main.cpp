@@ -386,10 +386,16 @@ int main(int argc, char** argv) {
            "speed ceiling, us/s (default 10000)", 1, 65535);
     number(cal_servos, "--ceiling-travel", p.ceiling_travel_us,
            "travel ceiling from rest, us (default 500)", 1, 1000);
+    number(cal_servos, "--stand-rating", p.stand_rating_N,
+           "the stand's load-cell rating: no trip above it, N (default 20)", 0.001, 1000);
+    number(cal_servos, "--trip-headroom", p.trip_headroom,
+           "trips: the force ceiling + this x the probed motion force (default 2)", 1, 100);
     number(cal_servos, "--search-trip", p.search_trip_force_N,
-           "the firmware's force trip while searching, N (default 5)", 0.001, 1000);
+           "the firmware's force trip while searching, N (default: derived by a probe)", 0.001,
+           1000);
     number(cal_servos, "--step-trip", p.step_trip_force_N,
-           "the firmware's force trip in the step responses, N (default 20)", 0.001, 1000);
+           "the firmware's force trip in the step responses, N (default: derived by a probe)",
+           0.001, 1000);
     number(cal_servos, "--sample-timeout-ms", p.sample_timeout_ms,
            "no load-cell sample this long aborts, ms (default 250)", 1, 600000);
     number(cal_servos, "--jog-timeout-slack-ms", p.timeout_slack_ms,

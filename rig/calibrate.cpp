@@ -79,9 +79,10 @@ fw::Config nominal_config(const CalibrationPlan& p) {
 // checks (stuck readings, missing samples, the link, rig faults) on its way.
 class Stream {
  public:
-  Stream(Session& s, double rate_hz, double stuck_ms, double timeout_ms)
+  Stream(Session& s, double rate_hz, double stuck_ms, double timeout_ms,
+         std::function<void()> poll = {})
       : s_(s), rate_hz_(rate_hz), timeout_ms_(timeout_ms),
-        stuck_n_(stuck_ms > 0 ? samples_for(stuck_ms) : 0) {}
+        stuck_n_(stuck_ms > 0 ? samples_for(stuck_ms) : 0), poll_(std::move(poll)) {}
 
   void start() { s_.capture(true); }
   void stop() { s_.capture(false); }
@@ -124,6 +125,7 @@ class Stream {
       }
       for (const RigSample& x : take()) got.push_back(x);
       check_rig();
+      if (poll_) poll_();
     }
     return got;
   }
@@ -150,6 +152,7 @@ class Stream {
   std::size_t stuck_n_;
   std::optional<std::array<std::int16_t, 3>> last_;
   std::uint32_t run_start_ = 0;
+  std::function<void()> poll_;
 };
 
 std::array<double, 3> mean_mN(const std::vector<RigSample>& v) {
@@ -179,8 +182,9 @@ struct End {
 
 class ServoRun {
  public:
-  ServoRun(Session& s, const CalibrationPlan& p, const Progress& progress)
-      : s_(s), p_(p), progress_(progress) {}
+  ServoRun(Session& s, const CalibrationPlan& p, const Progress& progress,
+           const std::atomic<bool>* interrupt)
+      : s_(s), p_(p), progress_(progress), interrupt_(interrupt) {}
 
   Limits run() {
     if (s_.tick_us() == 0) s_.connect();
@@ -204,6 +208,11 @@ class ServoRun {
     }
     try {
       return calibrate();
+    } catch (const CalibrationInterrupted& e) {
+      safe_stop();
+      throw CalibrationInterrupted(std::string("calibration interrupted: ") + e.what() +
+                                   "; the servos are back at rest and the rig disarmed" +
+                                   (previous_ ? " with its previous configuration" : ""));
     } catch (const std::exception& e) {
       safe_stop();
       throw CalibrationError(std::string("calibration aborted: ") + e.what());
@@ -216,6 +225,52 @@ class ServoRun {
   }
 
   std::int32_t force_mN(double N) const { return static_cast<std::int32_t>(std::lround(N * 1000)); }
+
+  void check_interrupt() const {
+    if (interrupt_ && interrupt_->load()) throw CalibrationInterrupted("stopped by the operator");
+  }
+
+  // A firmware trip: as given, or the force ceiling plus the headroom over the probe's peak
+  // force, never above the stand's rating.
+  double derive_trip(double given_N, double motion_N, const char* what) const {
+    if (given_N > 0) {
+      say(strf("calibrate: trip while %s: %.2f N (as given)", what, given_N));
+      return given_N;
+    }
+    const double want = p_.ceiling_force_N + p_.trip_headroom * motion_N;
+    const double trip = std::min(p_.stand_rating_N, want);
+    say(strf("calibrate: trip while %s: %.2f N (the %.2f N ceiling + %.1f x %.2f N of the "
+             "wings' own motion%s)",
+             what, trip, p_.ceiling_force_N, p_.trip_headroom, motion_N,
+             trip < want ? ", capped at the stand's rating" : ""));
+    return trip;
+  }
+
+  // The peak stand force (any axis, from the baseline at rest) of one channel's own motion:
+  // out `up` us from rest, out `down` us below it, and back, at `speed`.
+  double probe_motion(std::size_t ch, std::int32_t up, std::int32_t down, std::int32_t speed) {
+    const std::int32_t rest = p_.rest_us[ch];
+    const std::size_t settle_n = stream_->samples_for(p_.settle_ms);
+    const std::size_t avg_n = stream_->samples_for(p_.average_ms);
+    s_.tare(static_cast<std::uint16_t>(std::min<std::size_t>(avg_n, 65535)));
+    stream_->collect(settle_n);
+    const std::array<double, 3> base = mean_mN(stream_->collect(avg_n));
+    double peak = 0;
+    auto track = [&](const std::vector<RigSample>& v) {
+      for (const RigSample& x : v) {
+        for (std::size_t a = 0; a < 3; ++a) {
+          peak = std::max(peak, std::abs(x.force_mN[a] - base[a]) / 1000.0);
+        }
+      }
+    };
+    jog_to(ch, rest + up, speed, rest);
+    track(stream_->take());
+    jog_to(ch, rest - down, speed, rest + up);
+    track(stream_->take());
+    jog_to(ch, rest, speed, rest - down);
+    track(stream_->collect(settle_n, false));
+    return peak;
+  }
 
   fw::Config with_channels(const std::array<fw::ChannelLimits, 3>& ch, double force_limit_N) const {
     fw::Config c = base_;
@@ -231,8 +286,10 @@ class ServoRun {
     for (std::size_t ch = 0; ch < 3; ++ch) {
       search[ch] = {p_.range_min_us, p_.range_max_us, p_.rest_us[ch], p_.move_speed_us_per_s};
     }
-    s_.configure(with_channels(search, p_.search_trip_force_N));
-    stream_.emplace(s_, base_.sample_rate_hz, p_.stuck_window_ms, p_.sample_timeout_ms);
+    // The probes run under the stand's rating; the search under the trip they give.
+    s_.configure(with_channels(search, p_.stand_rating_N));
+    stream_.emplace(s_, base_.sample_rate_hz, p_.stuck_window_ms, p_.sample_timeout_ms,
+                    [this] { check_interrupt(); });
     stream_->start();
     // Which channels report their position: three feedback frames' worth of samples.
     const auto first = stream_->collect(35);
@@ -251,6 +308,18 @@ class ServoRun {
     // at rest, whatever the offsets (a rig without configuration has none) and the weight.
     s_.tare(static_cast<std::uint16_t>(stream_->samples_for(p_.average_ms)));
     s_.arm();
+    double search_trip = p_.search_trip_force_N;
+    if (!(search_trip > 0)) {
+      double motion = 0;
+      for (std::size_t ch = 0; ch < 3; ++ch) {
+        motion = std::max(motion, probe_motion(ch, p_.probe_us, p_.probe_us, p_.move_speed_us_per_s));
+      }
+      search_trip = motion;
+    }
+    search_trip = derive_trip(p_.search_trip_force_N, search_trip, "searching");
+    s_.disarm();
+    s_.configure(with_channels(search, search_trip));
+    s_.arm();
 
     // 2. The search, channel by channel, up then down.
     std::array<End, 3> lo, hi;
@@ -267,7 +336,22 @@ class ServoRun {
     for (std::size_t ch = 0; ch < 3; ++ch) {
       found[ch] = {lo[ch].limit_us, hi[ch].limit_us, p_.rest_us[ch], p_.ceiling_speed_us_per_s};
     }
-    s_.configure(with_channels(found, p_.step_trip_force_N));
+    double step_trip = p_.step_trip_force_N;
+    if (!(step_trip > 0)) {
+      s_.configure(with_channels(found, p_.stand_rating_N));
+      s_.arm();
+      double motion = 0;
+      for (std::size_t ch = 0; ch < 3; ++ch) {
+        const std::int32_t rest = p_.rest_us[ch];
+        motion = std::max(motion, probe_motion(ch, std::min(p_.probe_step_us, hi[ch].limit_us - rest),
+                                               std::min(p_.probe_step_us, rest - lo[ch].limit_us),
+                                               p_.ceiling_speed_us_per_s));
+      }
+      s_.disarm();
+      step_trip = motion;
+    }
+    step_trip = derive_trip(p_.step_trip_force_N, step_trip, "stepping");
+    s_.configure(with_channels(found, step_trip));
     s_.arm();
     std::array<double, 3> speed = {0, 0, 0};
     for (std::size_t ch = 0; ch < 3; ++ch) {
@@ -328,6 +412,7 @@ class ServoRun {
 
   // Jogs one channel and waits for it to get there; an anomaly or a timeout throws.
   void jog_to(std::size_t ch, std::int32_t target, std::int32_t speed, std::int32_t from) {
+    check_interrupt();
     const double travel_ms = std::abs(target - from) * 1000.0 / std::max(1, speed);
     const auto timeout = ms(2 * travel_ms + p_.timeout_slack_ms);
     if (!s_.jog(static_cast<std::uint8_t>(ch), static_cast<std::uint16_t>(target),
@@ -542,6 +627,7 @@ class ServoRun {
   Session& s_;
   const CalibrationPlan& p_;
   const Progress& progress_;
+  const std::atomic<bool>* interrupt_;
   std::optional<fw::Config> previous_;
   fw::Config base_;
   std::optional<Stream> stream_;
@@ -785,11 +871,25 @@ void check_plan(const CalibrationPlan& p) {
     bad(strf("the force threshold (%g N) must be > 0 and below the force ceiling (%g N)",
              p.force_threshold_N, p.ceiling_force_N));
   }
-  if (!(p.search_trip_force_N >= p.ceiling_force_N && p.search_trip_force_N <= 1000) ||
-      !(p.step_trip_force_N > 0 && p.step_trip_force_N <= 1000)) {
-    bad(strf("the firmware's trips (%g N searching, %g N stepping) must be > 0, at most 1000 N, "
-             "the first at least the force ceiling (%g N)",
-             p.search_trip_force_N, p.step_trip_force_N, p.ceiling_force_N));
+  if (!(p.stand_rating_N >= p.ceiling_force_N && p.stand_rating_N <= 1000)) {
+    bad(strf("the stand's rating (%g N) must be at least the force ceiling (%g N) and at most "
+             "1000 N",
+             p.stand_rating_N, p.ceiling_force_N));
+  }
+  auto trip_ok = [&](double t) {
+    return t == 0 || (t >= p.ceiling_force_N && t <= p.stand_rating_N);
+  };
+  if (!trip_ok(p.search_trip_force_N) || !trip_ok(p.step_trip_force_N)) {
+    bad(strf("the firmware's trips (%g N searching, %g N stepping) must be 0 (derived) or from "
+             "the force ceiling (%g N) up to the stand's rating (%g N)",
+             p.search_trip_force_N, p.step_trip_force_N, p.ceiling_force_N, p.stand_rating_N));
+  }
+  if (!(p.trip_headroom >= 1 && p.trip_headroom <= 100)) bad("the trip headroom must be 1..100");
+  if (p.probe_us < 1 || p.probe_us > p.ceiling_travel_us || p.probe_step_us < 1 ||
+      p.probe_step_us > p.ceiling_travel_us) {
+    bad(strf("the probes (%d us searching, %d us stepping) must be 1 us up to the travel "
+             "ceiling (%d us)",
+             p.probe_us, p.probe_step_us, p.ceiling_travel_us));
   }
   if (p.follow_tolerance_us < 1) bad("the feedback tolerance must be >= 1 us");
   if (p.margin_us < p.step_us) {
@@ -818,15 +918,29 @@ std::vector<std::string> describe_plan(const CalibrationPlan& p) {
                      "%d us from rest",
                      p.range_min_us, p.range_max_us, p.rest_us[0], p.rest_us[1], p.rest_us[2],
                      p.ceiling_travel_us));
+  auto trip = [&](double t, const char* probe) {
+    return t > 0 ? strf("%.2f N", t)
+                 : strf("%.2f N + %.1f x the peak force of %s", p.ceiling_force_N,
+                        p.trip_headroom, probe);
+  };
   out.push_back(strf("plan: ceilings: force %.2f N settled, on any axis (the firmware trips at "
-                     "%.2f N while searching, %.2f N in the step responses), speed %d us/s "
-                     "(firmware slew limit: %d us/s while searching, %d in the step responses), "
-                     "travel %d us from rest",
-                     p.ceiling_force_N, p.search_trip_force_N, p.step_trip_force_N,
-                     p.ceiling_speed_us_per_s, p.move_speed_us_per_s, p.ceiling_speed_us_per_s,
-                     p.ceiling_travel_us));
-  out.push_back("plan: 1. commit the absolute range as temporary limits, see which channels "
-                "report their position, arm (holding rest)");
+                     "%s while searching, %s in the step responses, never above the stand's "
+                     "rating %.2f N), speed %d us/s (firmware slew limit: %d us/s while "
+                     "searching, %d in the step responses), travel %d us from rest",
+                     p.ceiling_force_N,
+                     trip(p.search_trip_force_N,
+                          strf("+-%d us at %d us/s", p.probe_us, p.move_speed_us_per_s).c_str())
+                         .c_str(),
+                     trip(p.step_trip_force_N, strf("+-%d us at %d us/s", p.probe_step_us,
+                                                    p.ceiling_speed_us_per_s)
+                                                   .c_str())
+                         .c_str(),
+                     p.stand_rating_N, p.ceiling_speed_us_per_s, p.move_speed_us_per_s,
+                     p.ceiling_speed_us_per_s, p.ceiling_travel_us));
+  out.push_back(strf("plan: 1. commit the absolute range as temporary limits, see which "
+                     "channels report their position, arm (holding rest); unless given, the "
+                     "search trip from each channel jogged +-%d us from rest and back at %d us/s",
+                     p.probe_us, p.move_speed_us_per_s));
   out.push_back(strf("plan: 2. channel 0, 1, 2 in turn, up then down: tare at rest and average %g "
                      "ms as the baseline; steps of %d us at %d us/s, each settled %g ms and "
                      "averaged %g ms; an end of travel where |force - baseline| > %.2f N "
@@ -836,11 +950,12 @@ std::vector<std::string> describe_plan(const CalibrationPlan& p) {
                      p.average_ms, p.step_us, p.jog_speed_us_per_s, p.settle_ms, p.average_ms,
                      p.force_threshold_N, p.follow_tolerance_us, p.margin_us,
                      p.move_speed_us_per_s));
-  out.push_back(strf("plan: 3. disarm, commit the found limits, arm; per channel with feedback: "
-                     "a step across %.0f %% of its travel each way at up to %d us/s; slew limit = "
+  out.push_back(strf("plan: 3. disarm, commit the found limits, arm (unless given, the step "
+                     "trip from each channel jogged up to +-%d us from rest and back at %d us/s); "
+                     "per channel with feedback: a step across %.0f %% of its travel each way at up to %d us/s; slew limit = "
                      "%.2f x the slower speed (channels without feedback: %.2f x --speed)",
-                     100 * p.speed_span_fraction, p.ceiling_speed_us_per_s, p.speed_fraction,
-                     p.speed_fraction));
+                     p.probe_step_us, p.ceiling_speed_us_per_s, 100 * p.speed_span_fraction,
+                     p.ceiling_speed_us_per_s, p.speed_fraction, p.speed_fraction));
   out.push_back(strf("plan: 4. disarm, commit the found limits and slew limits (force limit: the "
                      "rig's, or %.2f N), check the rig's limits_crc32, write the limits file",
                      p.trial_force_limit_N));
@@ -872,13 +987,14 @@ std::vector<std::string> describe_plan(const CalibrationPlan& p) {
   return out;
 }
 
-Limits calibrate_servos(Session& s, const CalibrationPlan& p, const Progress& progress) {
+Limits calibrate_servos(Session& s, const CalibrationPlan& p, const Progress& progress,
+                        const std::atomic<bool>* interrupt) {
   try {
     check_plan(p);
   } catch (const std::invalid_argument& e) {
     throw CalibrationError(std::string("bad calibration plan: ") + e.what());
   }
-  ServoRun c(s, p, progress);
+  ServoRun c(s, p, progress, interrupt);
   try {
     return c.run();
   } catch (const CalibrationError&) {

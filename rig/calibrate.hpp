@@ -16,6 +16,7 @@
 #pragma once
 
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <optional>
@@ -30,6 +31,11 @@ namespace orni::rig {
 
 struct CalibrationError : std::runtime_error {
   using std::runtime_error::runtime_error;
+};
+// The operator stopped the calibration (Ctrl-C): the servos are back at rest, the rig disarmed
+// with its previous configuration, and nothing was found.
+struct CalibrationInterrupted : CalibrationError {
+  using CalibrationError::CalibrationError;
 };
 
 // Every number of a servo calibration. Times are rig time; sample counts follow from them at
@@ -56,12 +62,23 @@ struct CalibrationPlan {
   std::array<double, 3> given_speed_us_per_s = {0, 0, 0};
   // hard ceilings during calibration
   double ceiling_force_N = 1.0;  // a settled reading this far from the baseline: abort
+  // The stand's load-cell rating: no firmware trip is ever set above it (the probes below run
+  // under it).
+  double stand_rating_N = 20.0;
   // The firmware's over-force trip (any axis, from the tare at rest) while searching and during
-  // the step responses: above the stand force of the wings' own motion, which the host's
-  // ceiling leaves out by reading only settled samples (the simulated flap channel loads the
-  // stand with ~1 N at 250 us/s, ~3 N at 1000 us/s, +-11 N at 6000 us/s).
-  double search_trip_force_N = 5.0;
-  double step_trip_force_N = 20.0;
+  // the step responses. The host's ceiling reads only settled samples and so leaves out the
+  // stand force of the wings' own motion; the trips must sit above that force, which depends on
+  // the ornithopter and the servos (a direct-drive flap loads the stand with ~3 N per 1 us step,
+  // the cable-Bezier linkage with ~0.1 N at 1000 us/s but ~4 N in a step at top speed). So they
+  // are derived: the force ceiling plus trip_headroom x the peak force of a probe of the motion
+  // near rest (each channel out +-probe_us and back at the move speed before the search; out
+  // +-probe_step_us at the speed ceiling, within the found travel, before the step responses),
+  // never above the stand's rating. > 0: the trip as given instead.
+  double trip_headroom = 2.0;
+  std::int32_t probe_us = 20;
+  std::int32_t probe_step_us = 200;
+  double search_trip_force_N = 0;
+  double step_trip_force_N = 0;
   std::int32_t ceiling_speed_us_per_s = 10000; // the fastest any servo is driven (step response)
   std::int32_t ceiling_travel_us = 500;        // the farthest from rest a search goes
   // anomalies
@@ -84,8 +101,11 @@ std::vector<std::string> describe_plan(const CalibrationPlan& p);
 using Progress = std::function<void(const std::string& line)>;
 
 // Calibrates the three servo channels of a connected, idle, fault-free rig and leaves it idle
-// with the found limits committed (and so stored by its firmware). Throws CalibrationError.
-Limits calibrate_servos(Session& s, const CalibrationPlan& p, const Progress& progress = {});
+// with the found limits committed (and so stored by its firmware). Throws CalibrationError; when
+// `*interrupt` turns true (Ctrl-C) it stops within a jog, brings the servos back to rest,
+// disarms, puts the rig's previous configuration back and throws CalibrationInterrupted.
+Limits calibrate_servos(Session& s, const CalibrationPlan& p, const Progress& progress = {},
+                        const std::atomic<bool>* interrupt = nullptr);
 
 // Load-cell calibration: the mass's weight along +x, +y, then -z (hanging), one at a time.
 inline constexpr std::array<int, 3> kLoadSign = {+1, +1, -1};

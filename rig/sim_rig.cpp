@@ -17,6 +17,7 @@
 
 #include "evolve/atomic_file.hpp"
 #include "sim/ode.hpp"
+#include "sim/servo_drive.hpp"
 
 namespace orni::rig {
 
@@ -84,6 +85,8 @@ std::vector<Setting> make_settings() {
         [i](auto& c) -> auto& { return c.servo[i].max_speed_us_per_s; }, 1, 1e6);
     num(p + "tau_s", "position loop time constant, s",
         [i](auto& c) -> auto& { return c.servo[i].tau_s; }, 1e-4, 1);
+    num(p + "max_accel_us_per_s2", "the servo's largest change of speed (its inertia), us/s^2",
+        [i](auto& c) -> auto& { return c.servo[i].max_accel_us_per_s2; }, 1, 1e9);
     num(p + "stop_lo_us", "hidden lower mechanical end stop, us",
         [i](auto& c) -> auto& { return c.servo[i].stop_lo_us; }, 500, 2500);
     num(p + "stop_hi_us", "hidden upper mechanical end stop, us",
@@ -647,28 +650,27 @@ void SimRig::cut_link() {
 }
 
 void SimRig::advance_plant() {
-  sim::ChannelValues target{}, max_rate{};
-  for (std::size_t ch = 0; ch < 3; ++ch) {
-    const ServoSim& s = config_.servo[ch];
-    const double pos_us = servo_position_us(static_cast<int>(ch));
-    // No pulse: the servo goes limp. The plant has no free-wheeling actuator, so a limp servo
-    // is modelled as one that stops where it is (it does not fall back under the wing's weight).
-    const double want_us = cmd_us_[ch] == fw::kNoPulse ? pos_us : cmd_us_[ch];
-    const double goal_us = std::clamp(want_us, s.stop_lo_us, s.stop_hi_us);
-    target[ch] = (goal_us - s.zero_us) * s.unit_per_us;
-    max_rate[ch] = cmd_us_[ch] == fw::kNoPulse ? 0.0 : s.max_speed_us_per_s * s.unit_per_us;
-  }
+  const double dt = plant_->dt_s();
+  auto horn_rates = [this, dt] {
+    sim::ChannelValues v{};
+    const sim::StepState& st = plant_->last().state;
+    for (std::size_t ch = 0; ch < 3; ++ch) {
+      const ServoSim& s = config_.servo[ch];
+      const double rate_us = st.actuator_rate[ch] / s.unit_per_us;
+      // No pulse: the servo goes limp. The plant has no free-wheeling actuator, so a limp servo
+      // is modelled as one that coasts to rest (it does not fall back under the wing's weight).
+      const double r = cmd_us_[ch] == fw::kNoPulse
+                           ? sim::servo_limp_rate_us(s.motion(), rate_us, dt)
+                           : sim::servo_rate_us(s.motion(), cmd_us_[ch],
+                                                servo_position_us(static_cast<int>(ch)), rate_us,
+                                                dt);
+      v[ch] = r * s.unit_per_us;
+    }
+    return v;
+  };
   sim::Vec3 stand = sim::Vec3::Zero();
   try {
-    for (int k = 0; k < substeps_; ++k) {
-      sim::ChannelValues v{};
-      const sim::ChannelValues& pos = plant_->last().state.actuator_pos;
-      for (std::size_t ch = 0; ch < 3; ++ch) {
-        v[ch] = std::clamp((target[ch] - pos[ch]) / config_.servo[ch].tau_s, -max_rate[ch],
-                           max_rate[ch]);
-      }
-      stand += plant_->step(v).force_stand_N;
-    }
+    for (int k = 0; k < substeps_; ++k) stand += plant_->step(horn_rates()).force_stand_N;
     // The cell converts the force averaged over the tick (an ADC integrates over its
     // conversion), not the last plant step's: that would alias the servo loop's step-to-step
     // ripple into the mean (sim/stand.cpp, tick_force).

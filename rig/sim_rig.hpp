@@ -33,9 +33,11 @@
 namespace orni::rig {
 
 // One hobby servo, position-commanded by a pulse width, driving one plant channel (all four
-// wings through mirrored linkages). Its horn is the plant actuator: it follows the command with
-// time constant tau_s at no more than max_speed, with no more than the model's actuator force or
-// torque, and never past its mechanical end stops. Pressing against a stop, it pushes on the
+// wings through mirrored linkages). Its horn is the plant actuator, moved by the simulator's own
+// servo model (sim::servo_rate_us, the model.drive=servo-table servos): it follows the command
+// with time constant tau_s at no more than max_speed, changing speed at no more than max_accel
+// (its inertia), with no more than the model's actuator force or torque, and never past its
+// mechanical end stops; limp (no pulse), it coasts to rest. Pressing against a stop, it pushes on the
 // stand: stop_stiffness_N_per_us per us of commanded overtravel, up to stall_force_N, along
 // contact_axis (x 0, y 1, z 2; towards + at the upper stop, - at the lower one).
 struct ServoSim {
@@ -43,12 +45,18 @@ struct ServoSim {
   double unit_per_us = 0;           // plant channel unit (rad or m) per us of pulse
   double max_speed_us_per_s = 6000; // the servo's own top speed
   double tau_s = 0.004;             // position loop time constant
+  double max_accel_us_per_s2 = 300000;  // its inertia: top speed from rest in 20 ms
   double stop_lo_us = 1100;         // hidden mechanical end stops
   double stop_hi_us = 1900;
   double stop_stiffness_N_per_us = 0.05;
   double stall_force_N = 4.0;
   int contact_axis = 2;
   bool feedback = true;             // a potentiometer tapped to an ADC: measured positions
+
+  // The horn's motion as the simulator's servo model takes it.
+  sim::ServoSpec motion() const {
+    return {max_speed_us_per_s, tau_s, max_accel_us_per_s2, stop_lo_us, stop_hi_us};
+  }
 };
 
 // A 3-axis strain-gauge load cell with a 24-bit amplifier: counts = offset + gain * F + noise,

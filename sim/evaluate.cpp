@@ -46,6 +46,7 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
   StepState s;
   s.body_pos_m = Vec3(0, 0, flight.start_height_m);
   s.actuator_pos = {0, 0, 0};  // at rest
+  s.actuator_rate = {0, 0, 0};
   ChannelValues last_rate{};
 
   // drive=servo-table: the stand's table, played as the firmware plays it, through the servos.
@@ -59,7 +60,8 @@ Evaluation evaluate(const ModelSpec& model, const FlightSpec& flight,
     for (long step = 0; step < steps; ++step) {
       // The command of a step is the pattern at the start of the step.
       const double t = static_cast<double>(step) * dt;
-      s.command = servos ? servos->velocity(t, s.actuator_pos) : pattern.velocity(t);
+      s.command = servos ? servos->velocity(t, s.actuator_pos, s.actuator_rate, dt)
+                       : pattern.velocity(t);
       s.aero_force_N = orn.apply(s.command, dt);
       orn.ensure_integrable(dt);
       world.step(dt);

@@ -111,13 +111,16 @@ struct AeroSpec {
 };
 
 // One hobby servo moving one actuator channel: its horn follows the pulse with time constant tau_s
-// at no more than max_speed_us_per_s, never past its end stops; the pulse maps to the channel as
-// the table's channel map says (rest pulse at channel position 0). The defaults are the simulated
-// rig's servos (rig/sim_rig.hpp, ServoSim), so that the simulator and the simulated rig are the
-// same plant.
+// at no more than max_speed_us_per_s, never past its end stops, and, having inertia (motor and
+// gear train), changes its speed by no more than max_accel_us_per_s2 (it brakes in time to stop
+// at the goal: sim/servo_drive.hpp, servo_rate_us); the pulse maps to the channel as the table's
+// channel map says (rest pulse at channel position 0). The defaults are the simulated rig's
+// servos (rig/sim_rig.hpp, ServoSim), so that the simulator and the simulated rig are the same
+// plant: 6000 us/s (0.1 s per 60 deg) reached from rest in 20 ms.
 struct ServoSpec {
   double max_speed_us_per_s = 6000;
   double tau_s = 0.004;
+  double max_accel_us_per_s2 = 300000;
   double stop_lo_us = 1100;
   double stop_hi_us = 1900;
 };

@@ -152,6 +152,9 @@ void for_each_setting(Preset& p, F&& f) {
     pos(&d.servo.max_speed_us_per_s, 1e7));
   f("drive.servo.tau_s", "servo-table: the servos' position loop time constant, s",
     pos(&d.servo.tau_s, 10));
+  f("drive.servo.max_accel_us_per_s2",
+    "servo-table: the servos' largest change of speed (their inertia), us/s^2",
+    pos(&d.servo.max_accel_us_per_s2, 1e12));
   f("drive.servo.stop_lo_us", "servo-table: the servos' lower mechanical end stop, us",
     in(&d.servo.stop_lo_us, 0, 65535));
   f("drive.servo.stop_hi_us", "servo-table: the servos' upper mechanical end stop, us",

@@ -103,11 +103,12 @@ ServoFollower::ServoFollower(const ModelSpec& model, evolve::TableBuild table, i
   }
 }
 
-ChannelValues ServoFollower::velocity(double t_s, const ChannelValues& position) {
+ChannelValues ServoFollower::velocity(double t_s, const ChannelValues& position,
+                                      const ChannelValues& rate, double dt_s) {
   const auto t_us = static_cast<long>(std::floor(t_s * 1e6 + 1e-3));
   const long due = t_us / static_cast<long>(tick_us_);
   while (player_.ticks() < due) advance();
-  return velocity(position);
+  return velocity(position, rate, dt_s);
 }
 
 const std::array<std::uint16_t, evolve::kChannels>& ServoFollower::advance() {
@@ -115,22 +116,39 @@ const std::array<std::uint16_t, evolve::kChannels>& ServoFollower::advance() {
   return pulses_;
 }
 
-ChannelValues ServoFollower::velocity(const ChannelValues& position) const {
+ChannelValues ServoFollower::velocity(const ChannelValues& position, const ChannelValues& rate,
+                                      double dt_s) const {
   ChannelValues v{};
   for (std::size_t c = 0; c < evolve::kChannels; ++c) {
     const auto s = static_cast<std::size_t>(map_.servo[c]);
     v[c] = servo_velocity(servo_, pulses_[s], limits_[s].rest_pulse_us,
-                          map_.sign[c] * map_.us_per_unit[c], position[c]);
+                          map_.sign[c] * map_.us_per_unit[c], position[c], rate[c], dt_s);
   }
   return v;
 }
 
+double servo_rate_us(const ServoSpec& servo, double goal_us, double position_us, double rate_us,
+                     double dt_s) {
+  const double a = servo.max_accel_us_per_s2;
+  const double dv = a * dt_s;
+  const double e = std::clamp(goal_us, servo.stop_lo_us, servo.stop_hi_us) - position_us;
+  // Braking from v by dv a step covers dt (v + (v - dv) + ...) = v^2 / 2a + v dt / 2: the speed
+  // that stops within |e| in whole steps.
+  const double h = dv / 2;
+  const double brake = std::sqrt(h * h + 2.0 * a * std::abs(e)) - h;
+  const double want = std::min({std::abs(e) / servo.tau_s, brake, servo.max_speed_us_per_s});
+  return std::clamp(std::copysign(want, e), rate_us - dv, rate_us + dv);
+}
+
+double servo_limp_rate_us(const ServoSpec& servo, double rate_us, double dt_s) {
+  const double dv = servo.max_accel_us_per_s2 * dt_s;
+  return std::clamp(0.0, rate_us - dv, rate_us + dv);
+}
+
 double servo_velocity(const ServoSpec& servo, double pulse_us, double rest_us, double us_per_unit,
-                      double position) {
-  const double goal_us = std::clamp(pulse_us, servo.stop_lo_us, servo.stop_hi_us);
-  const double target = (goal_us - rest_us) / us_per_unit;
-  const double max_rate = servo.max_speed_us_per_s / std::abs(us_per_unit);
-  return std::clamp((target - position) / servo.tau_s, -max_rate, max_rate);
+                      double position, double rate, double dt_s) {
+  const double pos_us = rest_us + position * us_per_unit;
+  return servo_rate_us(servo, pulse_us, pos_us, rate * us_per_unit, dt_s) / us_per_unit;
 }
 
 }  // namespace orni::sim

@@ -70,15 +70,17 @@ class ServoFollower {
   ServoFollower(const ServoFollower&) = delete;
   ServoFollower& operator=(const ServoFollower&) = delete;
 
-  // The plant channel velocities for a step starting at t_s with the actuators at `position`
-  // (channel units). As on the simulated rig, the servos get a tick's pulses from the next tick
-  // on: during [j tick, (j + 1) tick) they follow what the firmware computed at tick j - 1 (rest
-  // before the first).
-  ChannelValues velocity(double t_s, const ChannelValues& position);
+  // The plant channel velocities for a step of dt_s starting at t_s with the actuators at
+  // `position` (channel units) moving at `rate` (per s). As on the simulated rig, the servos get
+  // a tick's pulses from the next tick on: during [j tick, (j + 1) tick) they follow what the
+  // firmware computed at tick j - 1 (rest before the first).
+  ChannelValues velocity(double t_s, const ChannelValues& position, const ChannelValues& rate,
+                         double dt_s);
   // One firmware tick: the player's next pulses, which the servos follow from now on.
   const std::array<std::uint16_t, evolve::kChannels>& advance();
   // The plant channel velocities toward the pulses the servos have now.
-  ChannelValues velocity(const ChannelValues& position) const;
+  ChannelValues velocity(const ChannelValues& position, const ChannelValues& rate,
+                         double dt_s) const;
   const evolve::TableBuild& table() const { return build_; }
   const TablePlayer& player() const { return player_; }
   const std::array<std::uint16_t, evolve::kChannels>& pulses() const { return pulses_; }
@@ -93,11 +95,22 @@ class ServoFollower {
   std::array<std::uint16_t, evolve::kChannels> pulses_{};
 };
 
+// A servo's horn rate for the next plant step of dt_s, in us of pulse per s: from `rate_us`
+// (the horn's rate now) toward goal_us (the pulse clamped to the end stops) from position_us. The
+// rate it wants is (goal - position) / tau_s, no more than the top speed, and no more than the
+// speed from which it can still brake to a stop at the goal in whole steps,
+// sqrt(h^2 + 2 a |goal - position|) - h with h = a dt / 2 (sqrt(2 a e) as dt -> 0); the
+// rate it gets is within a dt_s of that at the servo's acceleration a. With no pulse (limp) the
+// horn coasts down to rest at that acceleration.
+double servo_rate_us(const ServoSpec& servo, double goal_us, double position_us, double rate_us,
+                     double dt_s);
+double servo_limp_rate_us(const ServoSpec& servo, double rate_us, double dt_s);
+
 // The plant channel velocity (channel unit per s) of a servo following `pulse_us` from its horn
-// at `position` (channel units), whose pulse maps to the channel as position = (pulse - rest) /
-// us_per_unit (signed: the channel map's sign): toward the pulse clamped to the end stops, with
-// time constant tau_s, at no more than the servo's top speed.
+// at `position` (channel units) moving at `rate` (channel units per s), whose pulse maps to the
+// channel as position = (pulse - rest) / us_per_unit (signed: the channel map's sign), for a plant
+// step of dt_s (servo_rate_us).
 double servo_velocity(const ServoSpec& servo, double pulse_us, double rest_us, double us_per_unit,
-                      double position);
+                      double position, double rate, double dt_s);
 
 }  // namespace orni::sim

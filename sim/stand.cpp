@@ -32,16 +32,6 @@ StandReading StandPlant::step(const ChannelValues& velocity) {
   return last_;
 }
 
-ChannelValues StandPlant::velocity_toward(const ChannelValues& target,
-                                          const ChannelValues& max_rate, double tau_s) const {
-  ChannelValues v{};
-  for (std::size_t k = 0; k < v.size(); ++k) {
-    const double want = (target[k] - last_.state.actuator_pos[k]) / tau_s;
-    v[k] = std::clamp(want, -max_rate[k], max_rate[k]);
-  }
-  return v;
-}
-
 StandTrial run_on_stand(const ModelSpec& model, const FlightSpec& flight,
                         const evolve::Pattern& pattern, double duration_s, double settle_s) {
   StandPlant plant(model, flight.dt_s, flight.start_height_m);
@@ -98,7 +88,8 @@ struct Window {
 Vec3 tick_force(StandPlant& plant, const ServoFollower& servos, long substeps) {
   Vec3 sum = Vec3::Zero();
   for (long k = 0; k < substeps; ++k) {
-    sum += plant.step(servos.velocity(plant.last().state.actuator_pos)).force_stand_N;
+    const StepState& s = plant.last().state;
+    sum += plant.step(servos.velocity(s.actuator_pos, s.actuator_rate, plant.dt_s())).force_stand_N;
   }
   return sum / static_cast<double>(substeps);
 }

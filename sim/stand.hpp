@@ -25,11 +25,6 @@ class StandPlant {
   // One step with these channel velocities (channel unit per second, the same for all wings).
   StandReading step(const ChannelValues& velocity);
 
-  // Velocity that moves each channel towards `target` like a position servo: proportional with
-  // time constant `tau_s`, capped at `max_rate`. For position-commanded servos of the rig.
-  ChannelValues velocity_toward(const ChannelValues& target, const ChannelValues& max_rate,
-                                double tau_s) const;
-
   double time_s() const { return t_s_; }
   double dt_s() const { return dt_s_; }
   const StandReading& last() const { return last_; }

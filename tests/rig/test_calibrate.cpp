@@ -5,10 +5,13 @@
 // firmware.
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cmath>
+#include <regex>
 
 #include "rig/calibrate.hpp"
 #include "rig/sim_rig.hpp"
+#include "sim/presets.hpp"
 #include "tests/rig/lockstep_host.hpp"
 #include "tests/rig/lockstep_rig.hpp"
 
@@ -106,6 +109,67 @@ TEST(CalibrateServos, RandomHiddenStopsAreFoundFromInsideAndTheSpeedFromBelow) {
   }
 }
 
+TEST(CalibrateServos, EveryPresetsStandCalibratesWithTripsDerivedFromItsOwnMotion) {
+  // The firmware's trips come from probes of each stand's own motion (the ceiling + 2 x the
+  // peak force), not one number: the cable-Bezier stand's step responses load it with ~4 N,
+  // direct drive jolts it with ~3 N a microsecond step; a fixed 5 N search trip and 20 N step
+  // trip aborted the cable-Bezier calibration (over_force) before the servos had inertia.
+  const CalibrationPlan plan = test_plan();
+  for (const auto& name : sim::preset_names()) {
+    SCOPED_TRACE(name);
+    const SimRigConfig cfg = default_sim_rig(name);
+    CalRig r(cfg);
+    std::vector<std::string> lines;
+    const Limits l = calibrate_servos(r.session(), plan, [&](const std::string& s) {
+      lines.push_back(s);
+    });
+    expect_inside_stops(l, cfg, plan);
+    EXPECT_EQ(r.sim().core().state(), State::idle);
+    int derived = 0;
+    for (const auto& s : lines) {
+      derived += s.find("N of the wings' own motion") != std::string::npos;
+      // Every derived trip sits under the stand's rating and above the ceiling.
+      if (s.rfind("calibrate: trip while ", 0) == 0) {
+        const double trip = std::stod(s.substr(s.find(": ", 12) + 2));
+        EXPECT_GT(trip, plan.ceiling_force_N) << s;
+        EXPECT_LE(trip, plan.stand_rating_N) << s;
+      }
+    }
+    EXPECT_EQ(derived, 2);
+  }
+}
+
+TEST(CalibrateServos, AnInterruptBringsTheServosToRestAndPutsThePreviousConfigurationBack) {
+  const CalibrationPlan plan = test_plan();
+  CalRig r(stops_rig(2));
+  const Limits first = calibrate_servos(r.session(), plan);
+  const fw::Config before = r.sim().core().active_config();
+  // The second calibration is stopped (Ctrl-C) in the middle of channel 1's search.
+  std::atomic<bool> stop{false};
+  std::string what;
+  try {
+    calibrate_servos(r.session(), plan, [&](const std::string& s) {
+      if (s.find("channel 0 down: end of travel") != std::string::npos) stop = true;
+    }, &stop);
+    ADD_FAILURE() << "not interrupted";
+  } catch (const CalibrationInterrupted& e) {
+    what = e.what();
+  }
+  EXPECT_EQ(what, "calibration interrupted: stopped by the operator; the servos are back at rest "
+                  "and the rig disarmed with its previous configuration");
+  EXPECT_EQ(r.sim().core().state(), State::idle);
+  expect_at_rest(r.sim(), plan);
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    EXPECT_EQ(r.sim().core().active_config().channel[ch], first.channel[ch].limits);
+    EXPECT_EQ(r.sim().core().active_config().channel[ch], before.channel[ch]);
+  }
+  for (std::size_t a = 0; a < 3; ++a) {
+    EXPECT_EQ(r.sim().core().active_config().force_limit_mN[a], before.force_limit_mN[a]);
+  }
+  EXPECT_EQ(static_cast<std::uint32_t>(r.session().get(proto::ConfigKey::limits_crc32).value),
+            first.crc32());
+}
+
 TEST(CalibrateServos, ATableBeyondTheFoundLimitsIsRefusedByTheHostAndByTheFirmware) {
   const CalibrationPlan plan = test_plan();
   CalRig r(stops_rig(1));
@@ -179,14 +243,18 @@ Aborted abort_with(CalRig& r, const CalibrationPlan& plan) {
 
 TEST(CalibrateServos, AStuckLoadCellAbortsWithTheServosBackAtRest) {
   SimRigConfig cfg = stops_rig(3);
-  cfg.faults.stuck_loadcell_at_s = 1.2;
+  cfg.faults.stuck_loadcell_at_s = 1.7;
   const CalibrationPlan plan = test_plan();
   CalRig r(cfg);
   const Aborted a = abort_with(r, plan);
-  // Stuck at 1.2 s, during channel 0's search, at the tared zero: 200 ms of the same reading.
-  EXPECT_EQ(a.what, "calibration aborted: the load cell is stuck: the same reading (0, 0, 0 mN) for 200 ms");
+  // Stuck at 1.7 s, after the probes, during channel 0's search, near the tared zero (the
+  // noise's reading of the moment): 200 ms of the same reading.
+  EXPECT_TRUE(std::regex_match(a.what, std::regex("calibration aborted: the load cell is stuck: "
+                                                  "the same reading \\(-?[0-9]+, -?[0-9]+, "
+                                                  "-?[0-9]+ mN\\) for 200 ms")))
+      << a.what;
   EXPECT_EQ(a.what.find('\n'), std::string::npos);
-  EXPECT_GT(r.sim().time_s(), 1.2);
+  EXPECT_GT(r.sim().time_s(), 1.7);
   EXPECT_EQ(r.sim().core().state(), State::idle);  // jogged back to rest, then disarmed
   expect_at_rest(r.sim(), plan);
 }

@@ -227,7 +227,12 @@ TEST(SimRig, ATablePlaysOnTheServosAndFlappingChangesTheForce) {
     h.tick();
     worst = std::max(worst, std::abs(h.rig().servo_position_us(0) - h.rig().commanded_pulse_us(0)));
   }
-  EXPECT_LT(worst, 30);  // peak speed 4712 us/s * tau 4 ms = 19 us
+  // At the peak speed v = 4712 us/s the lag's own share is v tau = 19 us, but a servo that can
+  // brake only at a = 300000 us/s^2 goes that fast only e = ((v + h)^2 - h^2) / 2a = 38.2 us
+  // short of its pulse (h = a dt / 2 = 75 us/s, dt 0.5 ms: sim/servo_drive.hpp), and it follows
+  // the pulse a tick late (v x 1 ms = 4.7 us): at most 43 us.
+  EXPECT_LT(worst, 43);
+  EXPECT_GT(worst, 19);
   // The force on z swings with the flapping (drag of the wings), beyond the weight alone.
   const auto lc = h.all<msg::loadcell>(h.mark() - 400);
   int lo = 0, hi = -100000;

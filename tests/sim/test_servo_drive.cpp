@@ -1,9 +1,11 @@
 // drive=servo-table: the wings follow the genome's servo table through the servos, a table the
 // limits refuse is never flown, and a servo follows its pulse as a first-order lag capped at its
-// top speed (hand-computed).
+// top speed, its braking speed and its acceleration (hand-computed).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <random>
 #include <vector>
 
 #include "sim/evaluate.hpp"
@@ -15,18 +17,60 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-TEST(ServoDriveSim, AServoIsAFirstOrderLagCappedAtItsTopSpeed) {
-  const ServoSpec s;  // tau 4 ms, 6000 us/s, stops 1100..1900 us
+TEST(ServoDriveSim, AServoWantsItsLagCappedByItsTopSpeedAndItsBrakingSpeed) {
+  const ServoSpec s;  // tau 4 ms, 6000 us/s, 300000 us/s^2, stops 1100..1900 us
   const double per_us = 1.0 / 572.9577951308232;  // rad per us (0.1 deg)
-  // 20 us short of the pulse: 20 us / 4 ms = 5000 us/s, under the top speed.
-  EXPECT_NEAR(servo_velocity(s, 1520, 1500, 572.9577951308232, 0.0), 5000 * per_us, 1e-12);
-  // 100 us short: 25000 us/s wanted, 6000 us/s given.
-  EXPECT_NEAR(servo_velocity(s, 1600, 1500, 572.9577951308232, 0.0), 6000 * per_us, 1e-12);
-  // A pulse past the stop drives only to the stop: 1950 -> 1900, from 1890: 10 us / 4 ms.
-  EXPECT_NEAR(servo_velocity(s, 1950, 1500, 572.9577951308232, 390 * per_us), 2500 * per_us,
+  const double k = 572.9577951308232;
+  // Each case starts already moving at the rate it wants, so the acceleration limit does not
+  // bind (dt 1 ms: h = a dt / 2 = 150 us/s). 200 us short: the lag 200 / 4 ms = 50000 us/s,
+  // the braking speed sqrt(150^2 + 2 * 300000 * 200) - 150 = 10805 us/s, the top speed
+  // 6000 us/s: 6000.
+  EXPECT_NEAR(servo_velocity(s, 1700, 1500, k, 0.0, 6000 * per_us, 1e-3), 6000 * per_us, 1e-12);
+  // 10 us short: 10 / 4 ms = 2500, braking sqrt(150^2 + 6e6) - 150 = 2304.08: it brakes.
+  EXPECT_NEAR(servo_velocity(s, 1510, 1500, k, 0.0, 2304.078238361605 * per_us, 1e-3),
+              2304.078238361605 * per_us, 1e-9);
+  // 1 us short: 1 / 4 ms = 250, braking sqrt(150^2 + 6e5) - 150 = 639: the lag, 250 us/s.
+  EXPECT_NEAR(servo_velocity(s, 1501, 1500, k, 0.0, 250 * per_us, 1e-3), 250 * per_us, 1e-12);
+  // A pulse past the stop drives only to the stop: 1950 -> 1900, from 1899: 1 us / 4 ms.
+  EXPECT_NEAR(servo_velocity(s, 1950, 1500, k, 399 * per_us, 250 * per_us, 1e-3), 250 * per_us,
               1e-12);
   // A mirrored channel (sign -1): the same pulse moves it the other way.
-  EXPECT_NEAR(servo_velocity(s, 1520, 1500, -572.9577951308232, 0.0), -5000 * per_us, 1e-12);
+  EXPECT_NEAR(servo_velocity(s, 1501, 1500, -k, 0.0, -250 * per_us, 1e-3), -250 * per_us, 1e-12);
+}
+
+TEST(ServoDriveSim, AServoChangesItsSpeedNoFasterThanItsAcceleration) {
+  const ServoSpec s;  // 300000 us/s^2
+  // From rest, 400 us short (wants 6000 us/s): in 0.5 ms it gains 150 us/s.
+  EXPECT_DOUBLE_EQ(servo_rate_us(s, 1900, 1500, 0.0, 0.0005), 150.0);
+  // At 6000 us/s with the goal reached: it loses 150 us/s, not all of it.
+  EXPECT_DOUBLE_EQ(servo_rate_us(s, 1500, 1500, 6000.0, 0.0005), 5850.0);
+  // A step of 1 us from rest: the lag wants 250 us/s, it gets 150.
+  EXPECT_DOUBLE_EQ(servo_rate_us(s, 1501, 1500, 0.0, 0.0005), 150.0);
+  // Limp, it coasts down at the same deceleration, and stays at rest.
+  EXPECT_DOUBLE_EQ(servo_limp_rate_us(s, -1000.0, 0.0005), -850.0);
+  EXPECT_DOUBLE_EQ(servo_limp_rate_us(s, 100.0, 0.0005), 0.0);
+}
+
+TEST(ServoDriveSim, AServoStartedFromRestStopsAtItsGoalWithoutOvershoot) {
+  // Integrated by hand's rules (Euler, the horn moves at the rate it is given): a 400 us step
+  // from rest. It accelerates at a to the top speed (20 ms, 60 us), cruises, brakes on the
+  // sqrt(2 a e) curve, and ends on the lag: it never passes 1900 us, and arrives.
+  const ServoSpec s;
+  const double dt = 0.0005;
+  double pos = 1500, rate = 0, peak_accel = 0, top = 0;
+  for (int k = 0; k < 400; ++k) {  // 0.2 s
+    const double r = servo_rate_us(s, 1900, pos, rate, dt);
+    peak_accel = std::max(peak_accel, std::abs(r - rate) / dt);
+    rate = r;
+    pos += rate * dt;
+    top = std::max(top, pos);
+  }
+  // The braking curve counts whole steps of dv; the last, partial one can carry it past by a
+  // fraction of dv dt = 0.075 us: it stays within a fiftieth of a microsecond, well inside the
+  // firmware's 1 us pulse resolution.
+  EXPECT_LE(top, 1900.0 + 0.02);
+  EXPECT_NEAR(pos, 1900.0, 1e-3);
+  EXPECT_LE(peak_accel, s.max_accel_us_per_s2 * (1 + 1e-12));
 }
 
 Preset servo_preset() {
@@ -81,6 +125,59 @@ TEST(ServoDriveSim, TheWingFollowsTheTableWithinTheServosLag) {
   EXPECT_NEAR(stroke, 2 * 0.5 / (2 * kPi * 1.4375), 0.005);
   EXPECT_EQ(ev.metrics.drive, Drive::servo_table);
   EXPECT_EQ(ev.metrics.table_scale, 1.0);
+}
+
+// The largest difference, per second of step, between the rate a step commands and the rate
+// the actuator had when it was commanded (the previous step's).
+struct CommandAccel : StepSink {
+  ChannelValues rate{};
+  double prev_t = 0, peak = 0;
+  void on_step(double t_s, const StepState& s, const Ornithopter&) override {
+    const double dt = t_s - prev_t;
+    prev_t = t_s;
+    for (std::size_t c = 0; c < rate.size(); ++c) {
+      peak = std::max(peak, std::abs(s.command[c] - rate[c]) / dt);
+    }
+    rate = s.actuator_rate;
+  }
+};
+
+TEST(ServoDriveSim, TheWingsAccelerateNoFasterThanTheServosDoOnEveryPreset) {
+  // Random genomes of every preset, scaled into the limits, flown through the servos. Each step
+  // the servo commands a rate within a dt of 300000 us/s^2 of the horn's rate, in channel units
+  // (direct 0.1 deg per us: 523.6 rad/s^2; cable 60 um per us: 18 m/s^2), exactly; the
+  // actuators' measured rate (from the bodies' point velocities: peak_actuator_accel) follows
+  // within the plant's constraint slack, 12 % on the soft cable struts. Before the servos had inertia a 1 us step
+  // was a rate step within one plant step: on the cable-Bezier stand that jolted the cell by up
+  // to 24 N from one tick to the next (6.5 N now).
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (const auto& name : preset_names()) {
+    SCOPED_TRACE(name);
+    Preset p = preset(name);
+    p.model.drive.mode = Drive::servo_table;
+    p.model.drive.policy = evolve::TablePolicy::scale;
+    p.flight.duration_s = 1.0;
+    const bool direct = p.model.actuation == Actuation::direct;
+    const double per_us = direct ? kPi / 180.0 * 0.1 : 60e-6;
+    const double bound = p.model.drive.servo.max_accel_us_per_s2 * per_us;
+    int flown = 0;
+    double binding = 0;  // the limit binds: some genome asks for all of it
+    for (int k = 0; k < 6; ++k) {
+      evolve::Genome g;
+      for (std::size_t i = 0; i < evolve::gene_count(p.pattern); ++i) g.genes.push_back(u(rng));
+      CommandAccel rec;
+      const Evaluation ev = evaluate(p.model, p.flight,
+                                     evolve::Pattern::decode(p.pattern, g, p.ranges), &rec);
+      if (ev.outcome != Outcome::completed) continue;
+      ++flown;
+      EXPECT_LE(rec.peak, bound * (1 + 1e-9)) << "genome " << k;
+      binding = std::max(binding, rec.peak);
+      EXPECT_LE(ev.metrics.peak_actuator_accel, (direct ? 1.01 : 1.12) * bound) << "genome " << k;
+    }
+    EXPECT_GE(flown, 3);
+    EXPECT_GT(binding, 0.99 * bound);
+  }
 }
 
 TEST(ServoDriveSim, ATableTheLimitsRefuseIsNeverFlown) {
