@@ -19,7 +19,9 @@
 #include "apps/version.hpp"
 #include "rig/fast_stand.hpp"
 #include "rig/rig_evaluator.hpp"
+#include "sim/evaluate.hpp"
 #include "sim/sim_evaluator.hpp"
+#include "sim/stand.hpp"
 
 namespace orni::app {
 namespace {
@@ -368,6 +370,23 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
           ? a.measure_cycles
           : static_cast<int>(checked_whole("the journal's rig.measure_cycles",
                                            meta_or(journal, "rig.measure_cycles", "3"), 1, 250));
+  // Each genome's peak stand force, predicted on the simulated stand as this rig will play it
+  // (its limits, tick, policy and trial cycles): past the rig's force limit, it is refused
+  // before any trial.
+  {
+    std::array<fw::ChannelLimits, 3> ch{};
+    for (std::size_t c = 0; c < 3; ++c) ch[c] = rc.limits.channel[c].limits;
+    const sim::StandSetup st = sim::stand_setup(
+        p.model, p.flight, rig::servo_limits(ch), static_cast<int>(rc.limits.tick_us), rc.policy,
+        rc.trial.ramp_in_cycles, rc.trial.settle_cycles, rc.trial.measure_cycles,
+        rc.trial.ramp_out_cycles);
+    rc.predict_peak_N = [st](const evolve::Pattern& pattern)
+        -> std::optional<std::array<double, 3>> {
+      const sim::Evaluation ev = sim::evaluate_on_stand(st.model, st.flight, pattern);
+      if (ev.outcome != sim::Outcome::completed) return std::nullopt;
+      return ev.metrics.stand_run_peak_force_N;
+    };
+  }
   if (run.resuming) {
     std::fprintf(stderr, "orni: rig link %s (%s)\n", rc.link_spec.c_str(),
                  stored_link ? "stored in the journal" : "from --link");

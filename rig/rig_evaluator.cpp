@@ -1,6 +1,7 @@
 #include "rig/rig_evaluator.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <nlohmann/json.hpp>
 
 #include "drivers/link.hpp"
@@ -161,6 +162,23 @@ void RigEvaluator::record(std::int64_t id, const TrialResult& t, const TableBuil
   journal_->add_trial(r);
 }
 
+std::string RigEvaluator::predicted_over_force(const evolve::Genome& g) const {
+  if (!cfg_.predict_peak_N || cfg_.fixed_table) return {};
+  const auto peak = cfg_.predict_peak_N(evolve::Pattern::decode(cfg_.pattern, g, cfg_.ranges));
+  if (!peak) return {};
+  for (std::size_t a = 0; a < 3; ++a) {
+    const double limit_N = cfg_.base.force_limit_mN[a] / 1000.0;
+    if (std::abs((*peak)[a]) <= limit_N) continue;
+    char why[200];
+    std::snprintf(why, sizeof why,
+                  "predicted peak stand force %+.2f N on %c is past the rig's force limit %.2f N: "
+                  "the stand would trip",
+                  (*peak)[a], "xyz"[a], limit_N);
+    return why;
+  }
+  return {};
+}
+
 // The table a genome plays: the fixed one, or the genome's built under the limits and policy.
 // nullopt with res filled in for a genome that cannot be decoded.
 std::optional<TableBuild> RigEvaluator::table_for(const evolve::Genome& g, evolve::Result& res) {
@@ -191,6 +209,16 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
     res.ok = false;
     res.outcome = "refused";
     res.reason = "table refused: " + b.reason;
+    return res;
+  }
+  if (const std::string over = predicted_over_force(g); !over.empty()) {
+    TrialResult t;
+    t.outcome = TrialOutcome::refused;
+    t.reason = over;
+    record(id, t, b);
+    res.ok = false;
+    res.outcome = "refused";
+    res.reason = over;
     return res;
   }
   std::vector<evolve::TrialRecord> prior;

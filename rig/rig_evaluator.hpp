@@ -14,6 +14,7 @@
 //   - a table refused by the limits policy is a failed result (ok = false) without a trial.
 #pragma once
 
+#include <array>
 #include <chrono>
 #include <functional>
 #include <memory>
@@ -63,6 +64,12 @@ struct RigEvaluatorConfig {
                                                     std::chrono::milliseconds(2000),
                                                     std::chrono::milliseconds(4000)};
   bool sleep_cooldown = true;
+  // The simulator's prediction of a genome's peak stand force on each axis over a whole trial
+  // (N, signed, from the tare at rest), or nothing when it cannot say (the simulation failed).
+  // A genome predicted past the rig's force limit (base.force_limit_mN) on any axis is refused
+  // before any trial: the stand would trip. Empty: no prediction. `orni evolve --backend rig`
+  // sets it from the preset's model on the simulated stand (sim::stand_prediction).
+  std::function<std::optional<std::array<double, 3>>(const evolve::Pattern&)> predict_peak_N;
 };
 
 // Sensible base configuration for trials: force limits 20 N per axis, 250 ms watchdog (five
@@ -91,6 +98,9 @@ class RigEvaluator : public evolve::Evaluator {
  private:
   evolve::Result evaluate_one(const evolve::Genome& g, std::int64_t id);
   std::optional<TableBuild> table_for(const evolve::Genome& g, evolve::Result& res);
+  // Empty, or the one-line reason the genome's predicted peak stand force refuses it (a fixed
+  // table has no genome to predict: none).
+  std::string predicted_over_force(const evolve::Genome& g) const;
   // After a genome scored failed for a second over-force: clears the latched fault so that the
   // run goes on, retrying while the firmware refuses; RigPause if it never allows it.
   void clear_over_force(const std::string& why);

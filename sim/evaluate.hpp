@@ -45,6 +45,8 @@ struct Metrics {
   Score score = Score::free_flight;
   std::array<double, 3> stand_mean_force_N{};  // over the measured cycles
   std::array<double, 3> stand_peak_force_N{};  // signed, largest magnitude, measured cycles
+  // The same over the whole run, ramps included: what the stand's over-force trip sees.
+  std::array<double, 3> stand_run_peak_force_N{};
   double stand_spread_z_N = 0;   // standard deviation of the measured cycles' means
   int stand_cycles = 0;          // measured
 };

@@ -176,6 +176,11 @@ struct StandScoreSpec {
   double dt_s = 0.0005;         // plant step
   double height_m = 1.0;        // where the stand holds the body
   double lateral_penalty = 0;   // fitness -= this x mean |(x, y)| force, N
+  // The stand's over-force trip on each axis, from the tare at rest (the rig's force limit;
+  // rig::default_trial_base: 20 N): a table whose predicted peak stand force anywhere in the
+  // run goes past it would trip the stand, and is refused (table_refused) as the rig refuses it
+  // before any trial.
+  double force_limit_N = 20.0;
 };
 
 // How one flight is run and when it is declared exploded (paper 2.2.2).

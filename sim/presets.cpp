@@ -176,6 +176,8 @@ void for_each_setting(Preset& p, F&& f) {
     in(&st.dt_s, 1e-5, 0.01));
   f("stand.height_m", "score=stand: height the stand holds the body at, m",
     in(&st.height_m, -1e6, 1e6));
+  f("stand.force_limit_N", "score=stand: the stand's over-force trip per axis; a table "
+    "predicted past it is refused, N", pos(&st.force_limit_N, 1e6));
   f("stand.lateral_penalty", "score=stand: fitness -= this x mean lateral force",
     nonneg(&st.lateral_penalty, 1000));
   f("flight.duration_s", "simulated time per evaluation, s", pos(&p.flight.duration_s, 3600));

@@ -54,6 +54,10 @@ std::vector<std::pair<std::string, double>> metric_pairs(const Metrics& m) {
     for (int a = 0; a < 3; ++a) {
       out.emplace_back(std::string("stand_peak_force_") + axis[a] + "_N", m.stand_peak_force_N[a]);
     }
+    for (int a = 0; a < 3; ++a) {
+      out.emplace_back(std::string("stand_run_peak_force_") + axis[a] + "_N",
+                       m.stand_run_peak_force_N[a]);
+    }
     out.emplace_back("stand_spread_z_N", m.stand_spread_z_N);
     out.emplace_back("stand_cycles", m.stand_cycles);
   }

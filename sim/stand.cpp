@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <stdexcept>
 #include <vector>
 
@@ -30,6 +32,22 @@ StandReading StandPlant::step(const ChannelValues& velocity) {
   last_.force_stand_N = orn_.stand_force_N();
   last_.torque_stand_Nm = orn_.stand_torque_Nm();
   return last_;
+}
+
+StandSetup stand_setup(ModelSpec model, FlightSpec flight, const evolve::ServoLimitSet& limits,
+                       int tick_us, evolve::TablePolicy policy, int ramp_in_cycles,
+                       int settle_cycles, int measure_cycles, int ramp_out_cycles) {
+  model.drive.mode = Drive::servo_table;
+  model.drive.limits = limits;
+  model.drive.tick_us = tick_us;
+  model.drive.policy = policy;
+  flight.score = Score::stand;
+  flight.stand.ramp_in_cycles = ramp_in_cycles;
+  flight.stand.settle_cycles = settle_cycles;
+  flight.stand.measure_cycles = measure_cycles;
+  flight.stand.ramp_out_cycles = ramp_out_cycles;
+  flight.stand.force_limit_N = std::numeric_limits<double>::infinity();
+  return {std::move(model), std::move(flight)};
 }
 
 StandTrial run_on_stand(const ModelSpec& model, const FlightSpec& flight,
@@ -123,7 +141,7 @@ Evaluation evaluate_on_stand(const ModelSpec& model, const FlightSpec& flight,
   w.per_cycle = per_cycle;
   w.cycle_sum.assign(static_cast<std::size_t>(sp.measure_cycles), 0.0);
   w.cycle_n.assign(static_cast<std::size_t>(sp.measure_cycles), 0);
-  std::array<double, 3> peak{};
+  std::array<double, 3> peak{}, run_peak{};
   long steady = -1;
   try {
     // The rest reading: the servos hold rest.
@@ -140,6 +158,9 @@ Evaluation evaluate_on_stand(const ModelSpec& model, const FlightSpec& flight,
       ev.outcome = plant.ornithopter().check(flight, ev.reason);
       if (ev.outcome != Outcome::completed) break;
       m.max_lift_N = std::max(m.max_lift_N, plant.last().state.aero_force_N.z());
+      for (int a = 0; a < 3; ++a) {
+        if (std::abs(f[a]) > std::abs(run_peak[a])) run_peak[a] = f[a];
+      }
       servos.advance();
       if (steady < 0 && j >= ramp_in_end) {
         steady = j;
@@ -163,6 +184,21 @@ Evaluation evaluate_on_stand(const ModelSpec& model, const FlightSpec& flight,
   }
   m.simulated_s = static_cast<double>(m.steps) * tick_s;
   m.stand_peak_force_N = peak;
+  m.stand_run_peak_force_N = run_peak;
+  if (ev.outcome == Outcome::completed) {
+    for (int a = 0; a < 3; ++a) {
+      if (std::abs(run_peak[a]) <= sp.force_limit_N) continue;
+      char why[160];
+      std::snprintf(why, sizeof why,
+                    "predicted peak stand force %+.2f N on %c is past the stand's force limit "
+                    "%.2f N: the stand would trip",
+                    run_peak[a], "xyz"[a], sp.force_limit_N);
+      ev.outcome = Outcome::table_refused;
+      ev.reason = why;
+      ev.fitness = kExplodedFitness;
+      return ev;
+    }
+  }
   if (ev.outcome != Outcome::completed || w.n == 0) {
     if (ev.outcome == Outcome::completed) {
       ev.outcome = Outcome::non_finite;

@@ -48,6 +48,19 @@ struct StandTrial {
   Outcome outcome = Outcome::completed;
   std::string reason;
 };
+// The model and flight of a rig trial on the simulated stand: the model driven through the servo
+// table (drive=servo-table) under `limits`, the rig's tick and the table policy, scored on the
+// stand (score=stand) with the trial protocol's cycles, and no force limit of its own (the
+// caller compares the peak with the rig's). What `orni evolve --backend rig` predicts each
+// genome's forces with before its trial, and `orni report` the reality gap with.
+struct StandSetup {
+  ModelSpec model;
+  FlightSpec flight;
+};
+StandSetup stand_setup(ModelSpec model, FlightSpec flight, const evolve::ServoLimitSet& limits,
+                       int tick_us, evolve::TablePolicy policy, int ramp_in_cycles,
+                       int settle_cycles, int measure_cycles, int ramp_out_cycles);
+
 StandTrial run_on_stand(const ModelSpec& model, const FlightSpec& flight,
                         const evolve::Pattern& pattern, double duration_s, double settle_s);
 

@@ -3,6 +3,7 @@
 add_executable(test_rig test_sim_rig.cpp test_session.cpp test_pty_endpoint.cpp
   test_socketcan_rig.cpp test_limits.cpp test_trial_table.cpp test_trial.cpp
   test_rig_evaluator.cpp test_link_bridge.cpp test_calibrate.cpp test_servo_drive.cpp
+  test_sim_to_stand.cpp
   test_diagnostics.cpp test_bringup.cpp test_rig_commands.cpp test_fast_stand.cpp)
 target_link_libraries(test_rig PRIVATE orni_rig orni_warnings GTest::gtest_main)
 target_compile_definitions(test_rig PRIVATE

@@ -126,6 +126,45 @@ TEST_F(RigEvaluatorTest, ARefusedTableIsAFailedResultWithoutATrial) {
   EXPECT_EQ(opened_, 0);
 }
 
+TEST_F(RigEvaluatorTest, AGenomePredictedPastTheForceLimitIsRefusedBeforeAnyTrial) {
+  evolve::Journal j = journal_with(10);
+  RigEvaluatorConfig c = config();  // force limits 20 N per axis
+  const evolve::Genome g{{-0.5, 0.2, -0.8, -0.3, -1, 0, 0.0}};  // plays (the test above)
+  int predicted = 0;
+  c.predict_peak_N = [&](const evolve::Pattern&) -> std::optional<std::array<double, 3>> {
+    ++predicted;
+    return std::array<double, 3>{0.5, -20.5, 3.0};
+  };
+  {
+    RigEvaluator ev(c, &j);
+    const std::int64_t ids[] = {1};
+    ev.about_to_evaluate(ids);
+    const auto r = ev.evaluate(std::span<const evolve::Genome>(&g, 1));
+    EXPECT_FALSE(r[0].ok);
+    EXPECT_EQ(r[0].outcome, "refused");
+    EXPECT_EQ(r[0].reason, "predicted peak stand force -20.50 N on y is past the rig's force "
+                           "limit 20.00 N: the stand would trip");
+    ASSERT_EQ(j.trials(1).size(), 1u);
+    EXPECT_EQ(j.trials(1)[0].outcome, "refused");
+    EXPECT_EQ(j.trials(1)[0].reason, r[0].reason);
+    EXPECT_EQ(ev.session(), nullptr);  // the rig was not even contacted
+    EXPECT_EQ(opened_, 0);
+  }
+  // Predicted within the limit on every axis (|19.99| <= 20): played and scored.
+  c.predict_peak_N = [&](const evolve::Pattern&) -> std::optional<std::array<double, 3>> {
+    ++predicted;
+    return std::array<double, 3>{-19.99, 19.99, -19.99};
+  };
+  RigEvaluator ev(c, &j);
+  const std::int64_t ids[] = {2};
+  ev.about_to_evaluate(ids);
+  const auto r = ev.evaluate(std::span<const evolve::Genome>(&g, 1));
+  EXPECT_TRUE(r[0].ok) << r[0].reason;
+  ASSERT_EQ(j.trials(2).size(), 1u);
+  EXPECT_EQ(j.trials(2)[0].outcome, "scored");
+  EXPECT_EQ(predicted, 2);
+}
+
 TEST_F(RigEvaluatorTest, LimitsForAnotherRigPauseBeforeAnythingMoves) {
   RigEvaluator ev(config(9), nullptr);
   const evolve::Genome g{{-0.5, 0.2, -0.8, -0.3, -1, 0, 0.0}};

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <random>
 #include <vector>
 
@@ -243,6 +244,38 @@ TEST(ServoDriveSim, WithoutAirTheMeanStandForceOverWholeCyclesIsZero) {
   ASSERT_EQ(air.outcome, Outcome::completed) << air.reason;
   EXPECT_GT(std::abs(air.fitness), 20 * std::abs(still.fitness));
   EXPECT_GT(air.metrics.max_lift_N, 0.0);
+}
+
+// The stand trips on any axis past its force limit, from the tare at rest, anywhere in the run
+// (ramps included): a genome predicted past it is refused with the peak named, and one just
+// under it is scored. The peak is the whole run's, so the refusal sits exactly at |peak|.
+TEST(ServoDriveSim, AGenomePredictedPastTheStandsForceLimitIsRefused) {
+  Preset p = stand_preset();
+  const evolve::Pattern pattern = sine(p, 0.2, 0.5);
+  p.flight.stand.force_limit_N = 1e6;
+  const Evaluation free = evaluate(p.model, p.flight, pattern);
+  ASSERT_EQ(free.outcome, Outcome::completed) << free.reason;
+  const auto& pk = free.metrics.stand_run_peak_force_N;
+  int axis = 0;
+  for (int a = 1; a < 3; ++a) {
+    if (std::abs(pk[a]) > std::abs(pk[axis])) axis = a;
+  }
+  const double peak = std::abs(pk[axis]);
+  ASSERT_GT(peak, 0.05);
+  p.flight.stand.force_limit_N = 1.001 * peak;
+  const Evaluation under = evaluate(p.model, p.flight, pattern);
+  EXPECT_EQ(under.outcome, Outcome::completed) << under.reason;
+  EXPECT_EQ(under.fitness, free.fitness);
+  p.flight.stand.force_limit_N = 0.999 * peak;
+  const Evaluation over = evaluate(p.model, p.flight, pattern);
+  EXPECT_EQ(over.outcome, Outcome::table_refused);
+  EXPECT_EQ(over.fitness, kExplodedFitness);
+  char want[160];
+  std::snprintf(want, sizeof want,
+                "predicted peak stand force %+.2f N on %c is past the stand's force limit %.2f N: "
+                "the stand would trip",
+                pk[axis], "xyz"[axis], 0.999 * peak);
+  EXPECT_EQ(over.reason, want);
 }
 
 TEST(ServoDriveSim, AWingAtRestReadsNothing) {
