@@ -77,6 +77,28 @@ std::vector<evolve::Genome> best_of(const std::string& path, std::size_t n, cons
   return out;
 }
 
+// What the stand's limits and policy make of the seeds, in one line: a seeding from a simulation
+// run made under the same limits (orni evolve --limits) plays every seed whole; from one made
+// without, it says how many fit and what the policy does to the rest.
+void report_seeding(const std::vector<evolve::Genome>& seeds, const EvolveArgs& a,
+                    const sim::Preset& p) {
+  try {
+    const rig::Limits lim = rig::load_limits(a.limits);
+    std::array<fw::ChannelLimits, 3> ch{};
+    for (std::size_t c = 0; c < 3; ++c) ch[c] = lim.channel[c].limits;
+    const rig::TablePolicy policy = rig::table_policy_from_string(
+        a.table_policy.empty() ? std::string("refuse") : a.table_policy);
+    const rig::SeedFit f =
+        rig::fit_seeds(seeds, p.pattern, p.ranges,
+                       rig::default_channel_map(p.model.actuation == sim::Actuation::direct), ch,
+                       lim.tick_us, policy);
+    std::fprintf(stderr, "orni: seeding from %s under %s: %s\n", a.seed_from.c_str(),
+                 a.limits.c_str(), f.describe(policy).c_str());
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+}
+
 std::string meta_or(const evolve::Journal& j, const std::string& key, const std::string& dflt) {
   const auto v = j.meta(key);
   return v ? *v : dflt;
@@ -255,6 +277,7 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     if (ga && run.rig && !a.seed_from.empty()) {
       run.initial_genomes =
           best_of(a.seed_from, static_cast<std::size_t>(p.evolution.ga.population), p);
+      report_seeding(run.initial_genomes, a, p);
     }
     std::vector<std::pair<std::string, std::string>> meta = {
         {"backend", run.rig ? "rig" : "sim"},

@@ -215,7 +215,7 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
     TrialResult t;
     t.outcome = TrialOutcome::refused;
     t.reason = over;
-    record(id, t, b);
+    record(id, t, b, g.genes);
     res.ok = false;
     res.outcome = "refused";
     res.reason = over;

@@ -1,5 +1,9 @@
 #include "rig/trial_table.hpp"
 
+#include <algorithm>
+#include <cstdio>
+#include <stdexcept>
+
 #include "protocols/codec.hpp"
 
 namespace orni::rig {
@@ -68,6 +72,51 @@ TableBuild build_table(const evolve::Pattern& pattern, const ChannelMap& map,
     b.table.clear();
   }
   return b;
+}
+
+SeedFit fit_seeds(const std::vector<evolve::Genome>& seeds, evolve::PatternKind kind,
+                  const evolve::PatternRanges& ranges, const ChannelMap& map,
+                  const std::array<fw::ChannelLimits, 3>& limits, std::uint32_t tick_us,
+                  TablePolicy policy) {
+  SeedFit f;
+  for (const evolve::Genome& g : seeds) {
+    TableBuild b;
+    try {
+      b = build_table(evolve::Pattern::decode(kind, g, ranges), map, limits, tick_us, policy);
+    } catch (const std::invalid_argument& e) {
+      b.refused = true;
+      b.reason = e.what();
+    }
+    if (b.refused) {
+      if (f.refused++ == 0) f.first_refusal = b.reason;
+    } else if (b.scale < 1.0) {
+      ++f.scaled;
+      f.min_scale = std::min(f.min_scale, b.scale);
+    } else if (b.clamped_samples > 0) {
+      ++f.clamped;
+    } else {
+      ++f.whole;
+    }
+  }
+  return f;
+}
+
+std::string SeedFit::describe(TablePolicy policy) const {
+  char buf[512];
+  int n = std::snprintf(buf, sizeof buf, "%d seeds: %d play whole", whole + scaled + clamped + refused,
+                        whole);
+  auto more = [&](const char* fmt, auto... args) {
+    if (n >= 0 && n < static_cast<int>(sizeof buf)) {
+      n += std::snprintf(buf + n, sizeof buf - static_cast<std::size_t>(n), fmt, args...);
+    }
+  };
+  const std::string p(to_string(policy));
+  if (scaled > 0) more(", %d scaled by the %s policy (down to x%.3g)", scaled, p.c_str(), min_scale);
+  if (clamped > 0) more(", %d clamped by the %s policy", clamped, p.c_str());
+  if (refused > 0) {
+    more(", %d refused by the %s policy (the first: %s)", refused, p.c_str(), first_refusal.c_str());
+  }
+  return buf;
 }
 
 }  // namespace orni::rig

@@ -8,6 +8,7 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "evolve/servo_table.hpp"
 #include "firmware/core.hpp"
@@ -36,5 +37,20 @@ TableBuild build_table(const evolve::Pattern& pattern, const ChannelMap& map,
 // "channel 1 sample 12 at 1950 us is outside 1130..1870 us".
 std::string check_table_against(const Table& table, const std::array<fw::ChannelLimits, 3>& limits,
                                 std::uint32_t sample_tick_us);
+
+// What a stand's limits and policy make of genomes seeded from a run: how many play whole, how
+// many the policy scaled (and how far) or clamped, and how many it refuses (the first reason).
+// A seeding from a simulation run made under the same limits and policy plays every seed whole.
+struct SeedFit {
+  int whole = 0, scaled = 0, clamped = 0, refused = 0;
+  double min_scale = 1.0;
+  std::string first_refusal;
+  // One line, e.g. "8 seeds: 3 play whole, 5 scaled by the scale policy (down to x0.42)".
+  std::string describe(TablePolicy policy) const;
+};
+SeedFit fit_seeds(const std::vector<evolve::Genome>& seeds, evolve::PatternKind kind,
+                  const evolve::PatternRanges& ranges, const ChannelMap& map,
+                  const std::array<fw::ChannelLimits, 3>& limits, std::uint32_t tick_us,
+                  TablePolicy policy);
 
 }  // namespace orni::rig

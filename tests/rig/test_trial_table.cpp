@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <random>
 
 #include "evolve/pattern.hpp"
@@ -114,6 +115,36 @@ TEST(TrialTable, ClampAndScaleGiveTablesTheFirmwareAccepts) {
     }
   }
   EXPECT_LT(tightest, 3.0);
+}
+
+TEST(TrialTable, ASeedingSaysHowManySeedsFitAndWhatThePolicyDidToTheRest) {
+  evolve::PatternRanges r;
+  r.amplitude_max = 20;
+  r.freq_min_hz = 0.25;
+  r.freq_max_hz = 5;
+  const Genome small{{-0.9, 0.5, -1, 0, -1, 0, 0.0}};      // fits whole (the first test's)
+  const Genome big{{0.2, 0.3, 0.1, -0.4, -0.5, 0.9, 0.2}};  // far too big for a servo
+  const std::vector<Genome> seeds = {small, big, small};
+  const ChannelMap m = default_channel_map(true);
+  const SeedFit refuse =
+      fit_seeds(seeds, PatternKind::sine, r, m, kLimits, 1000, TablePolicy::refuse);
+  EXPECT_EQ(refuse.whole, 2);
+  EXPECT_EQ(refuse.refused, 1);
+  const std::string why =
+      build_table(Pattern::decode(PatternKind::sine, big, r), m, kLimits, 1000,
+                  TablePolicy::refuse).reason;
+  EXPECT_EQ(refuse.describe(TablePolicy::refuse),
+            "3 seeds: 2 play whole, 1 refused by the refuse policy (the first: " + why + ")");
+  const SeedFit scale =
+      fit_seeds(seeds, PatternKind::sine, r, m, kLimits, 1000, TablePolicy::scale);
+  EXPECT_EQ(scale.whole, 2);
+  EXPECT_EQ(scale.scaled, 1);
+  const double s = build_table(Pattern::decode(PatternKind::sine, big, r), m, kLimits, 1000,
+                               TablePolicy::scale).scale;
+  EXPECT_EQ(scale.min_scale, s);
+  char want[160];
+  std::snprintf(want, sizeof want, "3 seeds: 2 play whole, 1 scaled by the scale policy (down to x%.3g)", s);
+  EXPECT_EQ(scale.describe(TablePolicy::scale), want);
 }
 
 TEST(TrialTable, ASlewBreakIsNamedWithItsNumbers) {
