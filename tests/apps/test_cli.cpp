@@ -1209,7 +1209,10 @@ TEST_F(Cli, RigPlayMeasuresOneTrialWithinTheLimitsAndJournalsIt) {
     const auto summary = nlohmann::json::parse(t.summary_json);
     EXPECT_EQ(phases["measured"], summary["samples_measured"].get<int>());
   }
-  for (const char* ph : {"armed", "ramp-in", "settle", "measured", "ramp-out"}) {
+  // Every phase the trial protocol plays has samples. Not "armed": the host sends the run as
+  // soon as the arm is acknowledged, so how many samples fall between the two is the pty's and
+  // the machine's timing (none, at times), not the protocol's.
+  for (const char* ph : {"ramp-in", "settle", "measured", "ramp-out"}) {
     EXPECT_GT(phases[ph], 0) << ph;
   }
   EXPECT_NEAR(with_measured, rows / 10, 3);  // servo_measured every 10th sample
