@@ -32,6 +32,7 @@
 #include "rig/limits.hpp"
 #include "rig/session.hpp"
 #include "rig/sim_rig.hpp"
+#include "tests/apps/run_helpers.hpp"
 #include "sim/presets.hpp"
 
 namespace {
@@ -269,10 +270,7 @@ TEST_F(Cli, RigSimServesTheMcuImageInQemuOnAPty) {
             path("board.pty"));
   });
   // The served pty: a host gets the board's answers through the bridge.
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
-  while (!fs::exists(path("board.pty")) && std::chrono::steady_clock::now() < deadline) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
+  orni::test::eventually([&] { return fs::exists(path("board.pty")); });
   std::int32_t rig_id = 0;
   if (fs::exists(path("board.pty"))) {
     auto link = orni::drivers::open_link("serial:" + path("board.pty") + "@1000000");
@@ -338,7 +336,7 @@ class RigSimProcess {
       close(in[0]);
       console_fd_ = in[1];
     }
-    for (int i = 0; i < 1000 && !fs::is_symlink(pty_); ++i) usleep(10000);
+    orni::test::eventually([&] { return fs::is_symlink(pty_); });
     EXPECT_TRUE(fs::is_symlink(pty_)) << "rig-sim did not come up";
   }
   ~RigSimProcess() { stop(); }
@@ -507,9 +505,9 @@ TEST_F(Cli, CalibrateServosOnARigSimWritesALimitsFileThatTheRigKeeps) {
   // Restarted on the same flash file, the rig starts with the calibrated limits.
   // It says so at start-up, flushed with its "connect with" line (just after its pty is up).
   RigSimProcess again(dir_, "--stops-seed 3 --rig rig.id=9 --flash " + flash);
-  for (int i = 0; i < 1000 && slurp(path("rigsim.out")).find("rig-sim: connect with") == std::string::npos; ++i) {
-    usleep(10000);
-  }
+  orni::test::eventually([&] {
+    return slurp(path("rigsim.out")).find("rig-sim: connect with") != std::string::npos;
+  });
   EXPECT_NE(slurp(path("rigsim.out")).find("stored configuration loaded"), std::string::npos)
       << slurp(path("rigsim.out"));
 }
@@ -820,7 +818,7 @@ TEST_F(Cli, AStaleOrTakenPtyLinkIsRefused) {
       execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
       _exit(127);
     }
-    for (int i = 0; i < 1000 && !fs::is_symlink(link); ++i) usleep(10000);
+    orni::test::eventually([&] { return fs::is_symlink(link); });
     ASSERT_TRUE(fs::is_symlink(link));
     kill(pid, SIGKILL);
     waitpid(pid, nullptr, 0);
@@ -1114,9 +1112,9 @@ TEST_F(Cli, RigClearFaultAfterAnInjectedFaultAndRefusedForOneThatNeverClears) {
       auto s = orni::app::open_rig_session(sim.link(), 4);
       s->arm();
     }  // the session ends armed: no more heartbeats
-    for (int i = 0; i < 500 && slurp(path("rigsim.out")).find("fault watchdog") == std::string::npos; ++i) {
-      usleep(10000);
-    }
+    orni::test::eventually(
+        [&] { return slurp(path("rigsim.out")).find("fault watchdog") != std::string::npos; },
+        std::chrono::seconds(5));
     ASSERT_NE(slurp(path("rigsim.out")).find("fault watchdog"), std::string::npos);
     const Result r = run("rig clear-fault --time-scale 4 --link " + sim.link());
     EXPECT_EQ(r.status, 0) << r.err;
@@ -1264,17 +1262,18 @@ TEST_F(Cli, CalibrateLoadcellEndToEndAgainstARigSim) {
   int acks = 0;
   const auto wait_ack = [&] {
     ++acks;
-    for (int i = 0; i < 2000; ++i) {
-      const std::string o = slurp(path("rigsim.out"));
-      std::size_t n = 0;
-      for (auto at = o.find("rig-sim: console: "); at != std::string::npos;
-           at = o.find("rig-sim: console: ", at + 1)) {
-        ++n;
-      }
-      if (static_cast<int>(n) >= acks) return;
-      usleep(10000);
-    }
-    ADD_FAILURE() << "the rig-sim's console did not answer";
+    const bool answered = orni::test::eventually(
+        [&] {
+          const std::string o = slurp(path("rigsim.out"));
+          int n = 0;
+          for (auto at = o.find("rig-sim: console: "); at != std::string::npos;
+               at = o.find("rig-sim: console: ", at + 1)) {
+            ++n;
+          }
+          return n >= acks;
+        },
+        std::chrono::seconds(20));
+    if (!answered) ADD_FAILURE() << "the rig-sim's console did not answer";
   };
   std::string where;  // the axis the mass is on, e.g. "x"
   int prompts = 0;

@@ -20,6 +20,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
+using orni::test::eventually;
 using orni::test::slurp;
 using orni::test::without_wall_time;
 
@@ -135,9 +136,7 @@ TEST_F(EvolveCli, KilledRunsResumeToTheUninterruptedResult) {
   // SIGKILL at growing delays until a run gets through; resume each time.
   // The first kill once the journal exists (however long a loaded machine takes to start).
   pid_t pid = start(small(dir_ / "k"), "k0");
-  for (int i = 0; i < 3000 && !fs::exists(db); ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
+  eventually([&] { return fs::exists(db); }, std::chrono::seconds(30));
   kill(pid, SIGKILL);
   wait_for(pid);
   int rc = -1;
@@ -162,9 +161,7 @@ TEST_F(EvolveCli, CtrlCStopsAfterTheBatchAndLeavesAResumableJournal) {
   auto args = small(dir_ / "c");
   args[6] = "300";  // --generations 300: a couple of seconds, long enough to interrupt
   const pid_t pid = start(args, "c");
-  for (int i = 0; i < 3000 && !fs::exists(dir_ / "c" / "run.db"); ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
+  eventually([&] { return fs::exists(dir_ / "c" / "run.db"); }, std::chrono::seconds(30));
   std::this_thread::sleep_for(std::chrono::milliseconds(600));  // some generations in
   kill(pid, SIGINT);
   EXPECT_EQ(wait_for(pid), 130);
