@@ -13,6 +13,7 @@
 #include <boost/beast/websocket.hpp>
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <chrono>
 #include <thread>
 
 #include "console/hub.hpp"
@@ -407,6 +408,12 @@ TEST(Console, AFloodOfMalformedFramesLeavesTheTrialAndThePublisherUnharmed) {
   ASSERT_EQ(watched.outcome, rig::TrialOutcome::scored) << watched.reason;
   EXPECT_EQ(watched.fitness_N, alone.fitness_N);
   EXPECT_EQ(watched.samples.size(), alone.samples.size());
+  // The server counts a refusal on its own thread after the client has sent it: wait for the
+  // count to settle (a condition, with a deadline), then hold it to exactly the flood.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (s.server->stats().refused_malformed < 150u && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::yield();
+  }
   EXPECT_EQ(s.server->stats().refused_malformed, 150u);
   // The publisher went on: the page that stayed open got the trial's samples and its end.
   EXPECT_GE(s.hub.stats().samples_published, watched.samples.size());
