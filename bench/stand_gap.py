@@ -3,20 +3,31 @@
 
 For each gap level (orni rig-sim --gap): calibrate the stand's servos, evolve in simulation
 under those limits with the stand's score (the seeding run; its evaluations are the simulator's
-cost), find the ground truth (the best lift measured by long runs on the noise-free plant,
-recorded with how it was found), then run each optimiser for each seed on the noisy plant and
-report trials to 90 % of the ground truth, the best fraction at 10/30/100/300 trials, the stand
-time (trials plus cool-downs, from the journal) and the simulator's evaluations used; and a
-figure per gap of best-so-far against trials (median and range over seeds, one line per
-optimiser). Fast mode only: a few minutes per gap on one core. Not run in CI.
+cost), run each optimiser for each seed on the noisy plant, find the ground truth (the best lift
+measured by long runs on the plant with its noise cut to 1 count and no drift, recorded with how
+it was found), and report trials to 90 % of the ground truth, the best fraction at 10/30/100/300
+trials, the stand time (trials plus cool-downs, from the journal) and the simulator's
+evaluations used; and the figure (best-so-far against trials, median and range over seeds, one
+line per optimiser, one panel per gap), drawn by build/bench/stand_gap_plot. Not run in CI.
 
   /usr/bin/python3 bench/stand_gap.py --orni build/apps/orni --workdir /tmp/stand-gap \\
-      [--gaps none,mild,severe] [--optimizers ga,ga-seeded,cmaes,bobyqa] [--seeds 5] \\
-      [--budget 100] [--truth-budget 600] [--out docs/figures/stand_gap]
+      [--gaps none,mild,severe] [--optimizers ga,ga-seeded,cmaes,bobyqa,dlib] [--seeds 5] \\
+      [--budget 300] [--truth-budget 1500] [--only prepare|runs|truth|report] \\
+      [--out docs/figures/stand_gap]
+
+Resumable and safe to cut off: every run is its own journal under WORKDIR (GAP/OPT-sSEED/run.db,
+GAP/truth-OPT/run.db), marked `done` when it finished; an unfinished one is continued with
+`orni evolve --resume`, a finished one is not run again. The raw results are the journals; each
+finished run also appends a line to WORKDIR/results.jsonl. The report (--only report, or the
+end of a whole run) reads whatever journals exist, so a cut-off benchmark still yields numbers
+(unfinished runs are counted to the trials they reached and named as such). Order: the seeds
+outermost (seed 1 on every gap and optimiser, then seed 2, ...), so a cut-off run is balanced;
+the ground truth after them (--only truth runs it alone, e.g. in a second process).
 """
 import argparse
 import json
 import os
+import shutil
 import sqlite3
 import statistics
 import subprocess
@@ -27,29 +38,37 @@ PRESET = "direct-sine"
 SIM_POP, SIM_GENS = 20, 10
 GA_POP = 20
 CHECKPOINTS = [10, 30, 100, 300]
+TRUTH_OPTIMIZERS = ["cmaes", "bobyqa"]
+# Rig evaluations per trial re-played against the journal's cool-down: see evaluations().
 
 
-def run(cmd, log):
+def log_line(workdir, msg):
+    line = "%s %s" % (time.strftime("%H:%M:%S", time.gmtime()), msg)
+    print(line)
+    sys.stdout.flush()
+    with open(os.path.join(workdir, "progress.log"), "a") as f:
+        f.write(line + "\n")
+
+
+def run(cmd, log, nice):
+    """Runs cmd niced, output to log; returns (ok, wall seconds)."""
     t0 = time.time()
-    with open(log, "w") as f:
-        r = subprocess.run(["nice", "-n", "10"] + cmd, stdout=f, stderr=subprocess.STDOUT)
-    if r.returncode != 0:
-        sys.exit("FAIL (%d): %s (see %s)" % (r.returncode, " ".join(cmd), log))
-    return time.time() - t0
+    with open(log, "a") as f:
+        f.write("$ %s\n" % " ".join(cmd))
+        f.flush()
+        r = subprocess.run(["nice", "-n", str(nice)] + cmd, stdout=f, stderr=subprocess.STDOUT)
+    return r.returncode == 0, time.time() - t0
 
 
 def evaluations(db):
-    """(measured fitness or None, origin) of every evaluation, in order, and the stand time."""
+    """(measured fitness or None, origin) of every evaluation, in order; stand time; trials."""
     c = sqlite3.connect("file:%s?mode=ro" % db, uri=True)
     rows = c.execute("SELECT fitness, ok, origin FROM individuals WHERE inherited = 0 "
                      "AND fitness IS NOT NULL ORDER BY id").fetchall()
-    stand = 0.0
-    trials = 0
+    stand, trials = 0.0, 0
     for dur, summary in c.execute("SELECT duration_s, summary FROM trials ORDER BY id"):
-        s = json.loads(summary)
-        stand += dur + s.get("cooldown_s", 0.0)
+        stand += dur + json.loads(summary).get("cooldown_s", 0.0)
         trials += 1
-    sim_evals = None
     c.close()
     return [(f if ok else None, o) for f, ok, o in rows], stand, trials
 
@@ -70,47 +89,150 @@ def sim_evaluations(db):
     return n
 
 
-def svg_figure(path, title, series, truth, budget):
-    """series: {name: [best-so-far list per seed]} -> median line and min..max band."""
-    W, H, L, R, T, B = 640, 400, 60, 150, 30, 40
-    colours = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e"]
-    ys = [v / truth for runs in series.values() for r in runs for v in r if v > float("-inf")]
-    ylo, yhi = min(0.0, min(ys)), max(1.05, max(ys))
-    x = lambda i: L + (W - L - R) * i / max(1, budget - 1)
-    y = lambda v: T + (H - T - B) * (1 - (v - ylo) / (yhi - ylo))
-    out = ['<svg xmlns="http://www.w3.org/2000/svg" width="%d" height="%d" font-family="sans-serif" font-size="11">' % (W, H),
-           '<rect width="100%" height="100%" fill="white"/>',
-           '<text x="%d" y="18" font-size="13">%s</text>' % (L, title)]
-    for frac in [0, 0.5, 0.9, 1.0]:
-        if ylo <= frac <= yhi:
-            out.append('<line x1="%d" x2="%d" y1="%.1f" y2="%.1f" stroke="#bbb" stroke-dasharray="%s"/>' %
-                       (L, W - R, y(frac), y(frac), "4,3" if frac == 0.9 else "1,0"))
-            out.append('<text x="%d" y="%.1f" text-anchor="end">%.1f</text>' % (L - 4, y(frac) + 4, frac))
-    for k in [1, 10, 30, 100, 300]:
-        if k <= budget:
-            out.append('<text x="%.1f" y="%d" text-anchor="middle">%d</text>' % (x(k - 1), H - B + 14, k))
-    out.append('<text x="%d" y="%d" text-anchor="middle">trials (evaluations on the stand)</text>' % ((L + W - R) / 2, H - 8))
-    out.append('<text x="14" y="%d" transform="rotate(-90 14 %d)" text-anchor="middle">best-so-far / ground truth</text>' % (H / 2, H / 2))
-    for n, (name, runs) in enumerate(series.items()):
-        col = colours[n % len(colours)]
-        m = min(len(r) for r in runs)
-        med, lo, hi = [], [], []
-        for i in range(m):
-            vals = [r[i] / truth for r in runs if r[i] > float("-inf")]
-            if not vals:
+def prepare(orni, gd, gap, nice):
+    """The gap's servo limits and its seeding run in simulation (both once)."""
+    stand = "sim:preset=%s,gap=%s" % (PRESET, gap)
+    limits = os.path.join(gd, "limits.toml")
+    if not os.path.exists(limits):
+        ok, _ = run([orni, "calibrate", "servos", "--link", stand + ",seed=1000", "--out", limits],
+                    os.path.join(gd, "calibrate.log"), nice)
+        if not ok:
+            sys.exit("FAIL: calibrating the %s stand (see %s/calibrate.log)" % (gap, gd))
+    simdb = os.path.join(gd, "sim", "run.db")
+    if not os.path.exists(os.path.join(gd, "sim", "done")):
+        shutil.rmtree(os.path.dirname(simdb), ignore_errors=True)
+        ok, _ = run([orni, "evolve", "--preset", PRESET, "--limits", limits, "--table-policy", "scale",
+                     "--set", "flight.score=stand", "--population", str(SIM_POP), "--generations",
+                     str(SIM_GENS), "--threads", "1", "--out", os.path.dirname(simdb)],
+                    os.path.join(gd, "sim.log"), nice)
+        if not ok:
+            sys.exit("FAIL: the %s seeding run (see %s/sim.log)" % (gap, gd))
+        open(os.path.join(gd, "sim", "done"), "w").close()
+    return stand, limits, simdb
+
+
+def optimizer_command(orni, opt, link, limits, simdb, seed, budget, odir):
+    base = [orni, "evolve", "--backend", "rig", "--link", link, "--limits", limits,
+            "--table-policy", "scale", "--seed", str(seed), "--out", odir]
+    if opt in ("ga", "ga-seeded"):
+        gens = 1 + -(-(budget - GA_POP) // 8)  # 20, then 8 new a generation
+        cmd = base + ["--population", str(GA_POP), "--generations", str(gens)]
+        return cmd + (["--seed-from", simdb] if opt == "ga-seeded" else [])
+    return base + ["--optimizer", opt, "--budget", str(budget), "--seed-from", simdb,
+                   "--remeasure-every", "10"]
+
+
+def run_one(a, orni, gd, name, link, cmd):
+    """One journal: started, continued (--resume) or left alone when done. Returns ok."""
+    odir = os.path.join(gd, name)
+    db = os.path.join(odir, "run.db")
+    if os.path.exists(os.path.join(odir, "done")):
+        return True
+    if os.path.exists(db):
+        cmd = [orni, "evolve", "--resume", db, "--link", link]
+        what = "resuming"
+    else:
+        shutil.rmtree(odir, ignore_errors=True)
+        what = "starting"
+    log_line(a.workdir, "%s %s/%s" % (what, os.path.basename(gd), name))
+    ok, wall = run(cmd, odir + ".log", a.nice)
+    if not ok:
+        log_line(a.workdir, "FAILED %s/%s (see %s.log)" % (os.path.basename(gd), name, odir))
+        return False
+    open(os.path.join(odir, "done"), "w").write("%.1f\n" % wall)
+    ev, stand_s, trials = evaluations(db)
+    with open(os.path.join(a.workdir, "results.jsonl"), "a") as f:
+        f.write(json.dumps({"gap": os.path.basename(gd), "run": name, "wall_s": wall,
+                            "evaluations": len(ev), "trials": trials, "stand_time_s": stand_s,
+                            "best_so_far": best_so_far(ev)}) + "\n")
+    log_line(a.workdir, "done %s/%s: %d evaluations, %.0f s wall, best %.4f N" %
+             (os.path.basename(gd), name, len(ev), wall, max([f for f, _ in ev if f is not None] or [float("nan")])))
+    return True
+
+
+def truth_of(gd, budget):
+    """The ground truth: the best any truth run measured, and how it was found."""
+    truth, how = float("-inf"), ""
+    for opt in TRUTH_OPTIMIZERS + ["dlib"]:
+        db = os.path.join(gd, "truth-" + opt, "run.db")
+        if not os.path.exists(db):
+            continue
+        ev, _, _ = evaluations(db)
+        vals = [f for f, _ in ev if f is not None]
+        if vals and max(vals) > truth:
+            done = os.path.exists(os.path.join(gd, "truth-" + opt, "done"))
+            truth = max(vals)
+            how = "%s, %d trials%s on the plant with 1 count of noise and no drift, from the seeding run's best" % (
+                opt, len(ev), "" if done else " (unfinished)")
+    return truth, how
+
+
+def run_summary(gd, name, truth, budget):
+    odir = os.path.join(gd, name)
+    db = os.path.join(odir, "run.db")
+    if not os.path.exists(db):
+        return None
+    ev, stand_s, trials = evaluations(db)
+    bsf = best_so_far(ev)[:budget]
+    to90 = next((i + 1 for i, v in enumerate(bsf) if v >= 0.9 * truth), None)
+    at = {k: (bsf[k - 1] / truth if len(bsf) >= k else None) for k in CHECKPOINTS}
+    return {"run": name, "done": os.path.exists(os.path.join(odir, "done")), "evaluations": len(bsf),
+            "trials_to_90": to90, "fraction_at": at, "stand_time_s": stand_s, "trials": trials,
+            "best_so_far": bsf}
+
+
+def report(a, gaps, opts, sim_ns):
+    rep = {"preset": PRESET, "budget": a.budget, "seeds": a.seeds, "truth_budget": a.truth_budget, "gaps": {}}
+    csv_rows = []
+    for gap in gaps:
+        gd = os.path.join(a.workdir, gap)
+        truth, how = truth_of(gd, a.truth_budget)
+        if truth == float("-inf"):
+            print("gap %s: no ground truth yet" % gap)
+            continue
+        g = {"ground_truth_N": truth, "found_by": how, "sim_evaluations": sim_ns.get(gap), "optimizers": {}}
+        print("gap %s: ground truth %.4f N (%s); seeding run %s sim evaluations" % (gap, truth, how, sim_ns.get(gap)))
+        for opt in opts:
+            rows = [r for r in (run_summary(gd, "%s-s%d" % (opt, s), truth, a.budget)
+                                for s in range(1, a.seeds + 1)) if r]
+            if not rows:
                 continue
-            med.append((i, statistics.median(vals)))
-            lo.append((i, min(vals)))
-            hi.append((i, max(vals)))
-        band = " ".join("%.1f,%.1f" % (x(i), y(v)) for i, v in hi) + " " + \
-            " ".join("%.1f,%.1f" % (x(i), y(v)) for i, v in reversed(lo))
-        out.append('<polygon points="%s" fill="%s" fill-opacity="0.15" stroke="none"/>' % (band, col))
-        out.append('<polyline points="%s" fill="none" stroke="%s" stroke-width="2"/>' %
-                   (" ".join("%.1f,%.1f" % (x(i), y(v)) for i, v in med), col))
-        out.append('<text x="%d" y="%d" fill="%s">%s</text>' % (W - R + 10, T + 16 * (n + 1), col, name))
-    out.append("</svg>")
-    with open(path, "w") as f:
-        f.write("\n".join(out) + "\n")
+            full = [r for r in rows if r["done"]]
+            to90 = [r["trials_to_90"] for r in full]
+            g["optimizers"][opt] = {"runs": rows, "sim_evaluations": 0 if opt == "ga" else sim_ns.get(gap)}
+            for r in rows:
+                for i, v in enumerate(r["best_so_far"]):
+                    if v > float("-inf"):
+                        csv_rows.append((gap, opt, int(r["run"].rsplit("-s", 1)[1]), i + 1, v / truth))
+            def med(k):
+                v = [r["fraction_at"][k] for r in full if r["fraction_at"][k] is not None]
+                return "%.2f" % statistics.median(v) if v else "-"
+            reached = sorted(t for t in to90 if t)
+            print("  %-10s %d finished%s | trials to 90%%: %s (%d/%d reached; median %s) | best fraction "
+                  "median at 10/30/100/300: %s %s %s %s | stand time median %s s over %s evaluations | sim evals %s" % (
+                      opt, len(full), "" if len(full) == len(rows) else " + %d unfinished" % (len(rows) - len(full)),
+                      " ".join(str(t) if t else "-" for t in to90), len(reached), len(full),
+                      statistics.median([t if t else 10 ** 9 for t in to90]) if len(reached) * 2 > len(full) else "not reached",
+                      med(10), med(30), med(100), med(300),
+                      "%.0f" % statistics.median(r["stand_time_s"] for r in full) if full else "-",
+                      statistics.median(r["evaluations"] for r in full) if full else "-",
+                      g["optimizers"][opt]["sim_evaluations"]))
+        rep["gaps"][gap] = g
+    with open(os.path.join(a.workdir, "stand_gap.json"), "w") as f:
+        json.dump(rep, f, indent=1)
+    csv = os.path.join(a.workdir, "best_so_far.csv")
+    with open(csv, "w") as f:
+        f.write("gap,optimizer,seed,trial,fraction\n")
+        for row in csv_rows:
+            f.write("%s,%s,%d,%d,%.6g\n" % row)
+    plotter = a.plotter or os.path.join(os.path.dirname(os.path.abspath(a.orni)), "..", "bench", "stand_gap_plot")
+    stem = a.out or os.path.join(a.workdir, "stand_gap")
+    if csv_rows and os.path.exists(plotter):
+        os.makedirs(os.path.dirname(os.path.abspath(stem)), exist_ok=True)
+        subprocess.run([plotter, csv, stem, str(a.budget)], check=True, stdout=subprocess.DEVNULL)
+        print("figure %s.svg/.png (from %s)" % (stem, csv))
+    else:
+        print("%s (no figure: %s is not built)" % (csv, plotter))
 
 
 def main():
@@ -118,97 +240,50 @@ def main():
     ap.add_argument("--orni", required=True)
     ap.add_argument("--workdir", required=True)
     ap.add_argument("--gaps", default="none,mild,severe")
-    ap.add_argument("--optimizers", default="ga,ga-seeded,cmaes,bobyqa")
+    ap.add_argument("--optimizers", default="ga,ga-seeded,cmaes,bobyqa,dlib")
     ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--budget", type=int, default=100)
-    ap.add_argument("--truth-budget", type=int, default=600)
+    ap.add_argument("--budget", type=int, default=300)
+    ap.add_argument("--truth-budget", type=int, default=1500)
+    ap.add_argument("--truth-optimizers", default=",".join(TRUTH_OPTIMIZERS))
+    ap.add_argument("--only", choices=["prepare", "runs", "truth", "report"], default=None)
+    ap.add_argument("--nice", type=int, default=15)
+    ap.add_argument("--plotter", default="")
     ap.add_argument("--out", default="")
     a = ap.parse_args()
     orni = os.path.abspath(a.orni)
+    a.workdir = os.path.abspath(a.workdir)
     os.makedirs(a.workdir, exist_ok=True)
-    report = {"preset": PRESET, "budget": a.budget, "seeds": a.seeds, "gaps": {}}
-    for gap in a.gaps.split(","):
+    gaps, opts = a.gaps.split(","), a.optimizers.split(",")
+    setup, sim_ns = {}, {}
+    for gap in gaps:
         gd = os.path.join(a.workdir, gap)
         os.makedirs(gd, exist_ok=True)
-        stand = "sim:preset=%s,gap=%s" % (PRESET, gap)
-        limits = os.path.join(gd, "limits.toml")
-        if not os.path.exists(limits):
-            run([orni, "calibrate", "servos", "--link", stand + ",seed=1000", "--out", limits],
-                os.path.join(gd, "calibrate.log"))
-        simdb = os.path.join(gd, "sim", "run.db")
-        if not os.path.exists(simdb):
-            run([orni, "evolve", "--preset", PRESET, "--limits", limits, "--table-policy", "scale",
-                 "--set", "flight.score=stand", "--population", str(SIM_POP), "--generations",
-                 str(SIM_GENS), "--threads", "1", "--out", os.path.dirname(simdb)],
-                os.path.join(gd, "sim.log"))
-        sim_n = sim_evaluations(simdb)
-        # Ground truth: the plant nearly noise-free (1 count of noise: a cell reading exactly constant
-        # counts is a stuck one; no drift; the rest of the gap kept),
-        # long runs of CMA-ES and BOBYQA from the simulation's best; the best they measured.
-        truth, how = float("-inf"), ""
-        quiet = stand + ",seed=1,loadcell.noise_counts=1,loadcell.drift_counts=0"
-        for opt in ["cmaes", "bobyqa"]:
-            tdir = os.path.join(gd, "truth-" + opt)
-            if not os.path.exists(os.path.join(tdir, "run.db")):
-                run([orni, "evolve", "--backend", "rig", "--link", quiet, "--limits", limits,
-                     "--table-policy", "scale", "--optimizer", opt, "--budget", str(a.truth_budget),
-                     "--seed-from", simdb, "--out", tdir], tdir + ".log")
-            ev, _, _ = evaluations(os.path.join(tdir, "run.db"))
-            b = max(f for f, _ in ev if f is not None)
-            if b > truth:
-                truth, how = b, "%s, %d trials on the plant without drift and with 1 count of noise, from the simulation's best" % (opt, a.truth_budget)
-        g = {"ground_truth_N": truth, "found_by": how, "sim_evaluations": sim_n, "optimizers": {}}
-        series = {}
-        for opt in a.optimizers.split(","):
-            runs, rows = [], []
-            for seed in range(1, a.seeds + 1):
-                odir = os.path.join(gd, "%s-s%d" % (opt, seed))
+        if a.only != "report":
+            setup[gap] = prepare(orni, gd, gap, a.nice)
+        if os.path.exists(os.path.join(gd, "sim", "run.db")):
+            sim_ns[gap] = sim_evaluations(os.path.join(gd, "sim", "run.db"))
+    if a.only in (None, "runs"):
+        for seed in range(1, a.seeds + 1):
+            for gap in gaps:
+                stand, limits, simdb = setup[gap]
                 link = "%s,seed=%d" % (stand, seed)
-                base = [orni, "evolve", "--backend", "rig", "--link", link, "--limits", limits,
-                        "--table-policy", "scale", "--seed", str(seed), "--out", odir]
-                if opt in ("ga", "ga-seeded"):
-                    gens = 1 + -(-(a.budget - GA_POP) // 8)  # 20, then 8 new a generation
-                    cmd = base + ["--population", str(GA_POP), "--generations", str(gens)]
-                    if opt == "ga-seeded":
-                        cmd += ["--seed-from", simdb]
-                else:
-                    cmd = base + ["--optimizer", opt, "--budget", str(a.budget), "--seed-from",
-                                  simdb, "--remeasure-every", "10"]
-                wall = 0.0
-                if not os.path.exists(os.path.join(odir, "run.db")):
-                    wall = run(cmd, odir + ".log")
-                ev, stand_s, trials = evaluations(os.path.join(odir, "run.db"))
-                bsf = best_so_far(ev)[: a.budget]
-                runs.append(bsf)
-                to90 = next((i + 1 for i, v in enumerate(bsf) if v >= 0.9 * truth), None)
-                at = {k: (bsf[k - 1] / truth if len(bsf) >= k else None) for k in CHECKPOINTS}
-                rows.append({"seed": seed, "trials_to_90": to90, "fraction_at": at,
-                             "stand_time_s": stand_s, "trials": trials, "wall_s": wall})
-            series[opt] = runs
-            to90s = [r["trials_to_90"] for r in rows]
-            g["optimizers"][opt] = {
-                "runs": rows,
-                "sim_evaluations": sim_n if opt != "ga" else 0,
-                "trials_to_90_median": statistics.median([t if t else 10 ** 9 for t in to90s]),
-                "reached_90": sum(1 for t in to90s if t),
-            }
-        report["gaps"][gap] = g
-        fig = (a.out or os.path.join(a.workdir, "stand_gap")) + "-%s.svg" % gap
-        os.makedirs(os.path.dirname(os.path.abspath(fig)), exist_ok=True)
-        svg_figure(fig, "gap %s: best-so-far (median, range over %d seeds)" % (gap, a.seeds),
-                   series, truth, a.budget)
-        print("gap %s: ground truth %.4f N (%s), seeding run %d sim evaluations, figure %s" %
-              (gap, truth, how, sim_n, fig))
-        for opt, o in g["optimizers"].items():
-            med = lambda k: statistics.median([r["fraction_at"][k] for r in o["runs"] if r["fraction_at"][k] is not None] or [float("nan")])
-            print("  %-10s trials to 90%%: median %s (%d/%d reached)  best fraction at 10/30/100: %.3f %.3f %.3f"
-                  "  stand time median %.0f s  sim evals %d" %
-                  (opt, o["trials_to_90_median"] if o["reached_90"] * 2 > len(o["runs"]) else "-",
-                   o["reached_90"], len(o["runs"]), med(10), med(30), med(100),
-                   statistics.median(r["stand_time_s"] for r in o["runs"]), o["sim_evaluations"]))
-        sys.stdout.flush()
-    with open(os.path.join(a.workdir, "stand_gap.json"), "w") as f:
-        json.dump(report, f, indent=1)
+                for opt in opts:
+                    name = "%s-s%d" % (opt, seed)
+                    run_one(a, orni, os.path.join(a.workdir, gap), name, link,
+                            optimizer_command(orni, opt, link, limits, simdb, seed, a.budget,
+                                              os.path.join(a.workdir, gap, name)))
+    if a.only in (None, "truth"):
+        for gap in gaps:
+            stand, limits, simdb = setup[gap]
+            quiet = stand + ",seed=1,loadcell.noise_counts=1,loadcell.drift_counts=0"
+            for opt in a.truth_optimizers.split(","):
+                tdir = os.path.join(a.workdir, gap, "truth-" + opt)
+                run_one(a, orni, os.path.join(a.workdir, gap), "truth-" + opt, quiet,
+                        [orni, "evolve", "--backend", "rig", "--link", quiet, "--limits", limits,
+                         "--table-policy", "scale", "--optimizer", opt, "--budget", str(a.truth_budget),
+                         "--seed-from", simdb, "--out", tdir])
+    if a.only in (None, "report"):
+        report(a, gaps, opts, sim_ns)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ target_compile_definitions(test_rig PRIVATE
   ORNI_PYTHON_CAN_PEER="${CMAKE_CURRENT_SOURCE_DIR}/python_can_peer.py")
 # Lockstep, except the pty endpoint and the link bridge (real ptys, real threads): real time,
 # see tests/CMakeLists.txt.
-set(ORNI_RIG_REALTIME "PtyEndpoint*:Framings/PtyEndpointBoth*:LinkBridge*")
+set(ORNI_RIG_REALTIME "PtyEndpoint*:Framings/PtyEndpointBoth*:LinkBridge*:FastStandTest.FastVsPty*")
 gtest_discover_tests(test_rig TEST_FILTER "-${ORNI_RIG_REALTIME}")
 gtest_discover_tests(test_rig TEST_FILTER "${ORNI_RIG_REALTIME}"
   PROPERTIES RESOURCE_LOCK realtime LABELS realtime)

@@ -5,12 +5,14 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <thread>
 #include <nlohmann/json.hpp>
 
 #include "evolve/ga.hpp"
 #include "evolve/rng.hpp"
 #include "evolve/run.hpp"
 #include "rig/fast_stand.hpp"
+#include "rig/pty_endpoint.hpp"
 #include "rig/rig_evaluator.hpp"
 
 namespace orni::rig {
@@ -169,6 +171,129 @@ TEST_F(FastStandTest, EachTrialOnItsOwnRigSeededByItsKey) {
   ASSERT_EQ(a.size(), 2u);
   EXPECT_NE(a[0], a[1]);
   EXPECT_EQ(a, b);
+}
+
+// ---- Fast mode against the pty (real time) --------------------------------------------------
+
+// One trial of the fast run (f) against the same trial over the pty (p): equal but for the pty's
+// timing (docs/rig.md, "Fast mode"). `first`: the run's first trial.
+void expect_same_trial(const evolve::TrialRecord& f, const evolve::TrialRecord& p, bool first) {
+  ASSERT_EQ(f.outcome, "scored") << f.reason;
+  EXPECT_EQ(f.individual, p.individual);
+  EXPECT_EQ(f.attempt, p.attempt);
+  EXPECT_EQ(p.outcome, f.outcome);
+  EXPECT_EQ(p.reason, f.reason);
+  EXPECT_EQ(p.table, f.table);
+  nlohmann::json fs = nlohmann::json::parse(f.summary_json), ps = nlohmann::json::parse(p.summary_json);
+  std::int64_t settle = -1;  // the first sample of the settle cycle (phase event 1)
+  for (const auto& e : fs["events"]) {
+    if (e["code"] == 2 && e["arg"] == 1) settle = e["sample_index"].get<std::int64_t>();
+  }
+  // The pty's timing: how many samples at rest the capture caught before the run started
+  // (the sample indices shift by it), the rig's clock at the start (the events' times shift),
+  // and so the duty (over every captured sample) and the cool-down (duty x host seconds).
+  const std::int64_t shift = ps["measured_samples_from"].get<std::int64_t>() -
+                             fs["measured_samples_from"].get<std::int64_t>();
+  EXPECT_EQ(ps["measured_samples_to"].get<std::int64_t>() - fs["measured_samples_to"].get<std::int64_t>(), shift);
+  ASSERT_EQ(fs["events"].size(), ps["events"].size());
+  // The first event is the rig armed, when the host's command came; from the start of the run
+  // (the second) on, every event is the rig's own doing, at the same ticks.
+  const std::int64_t dt = ps["events"][1]["t_ms"].get<std::int64_t>() - fs["events"][1]["t_ms"].get<std::int64_t>();
+  for (std::size_t e = 0; e < fs["events"].size(); ++e) {
+    nlohmann::json fe = fs["events"][e], pe = ps["events"][e];
+    if (e >= 1) {
+      EXPECT_EQ(pe["t_ms"].get<std::int64_t>() - fe["t_ms"].get<std::int64_t>(), dt) << "event " << e;
+    }
+    if (fe["sample_index"].get<std::int64_t>() >= 0) {
+      EXPECT_EQ(pe["sample_index"].get<std::int64_t>() - fe["sample_index"].get<std::int64_t>(), shift);
+    }
+    for (auto* j : {&fe, &pe}) j->erase("t_ms"), j->erase("sample_index");
+    EXPECT_EQ(fe, pe) << "event " << e;
+  }
+  for (const char* k : {"measured_samples_from", "measured_samples_to", "events", "duty", "cooldown_s"}) {
+    fs.erase(k);
+    ps.erase(k);
+  }
+  EXPECT_EQ(fs, ps);  // fitness, forces, cycle means, spread, samples measured, faults: exactly
+  // The samples aligned by the shift: forces and commanded pulses exactly (index and seq are
+  // the capture's and the rig's counters), every one on the first trial (both rigs fresh from
+  // boot), from the settle cycle on after it: the pty's one rig may still carry the previous
+  // trial's swing, dying out within the ramp-in cycle (a fast rig starts each trial at rest).
+  // The measured positions ride on every 10th seq, the rig's counter: where both carry one, it
+  // is the same.
+  ASSERT_GT(settle, 0);
+  const std::int64_t from = first ? 0 : settle;
+  const std::vector<RigSample> fx = decode_samples(f.samples), px = decode_samples(p.samples);
+  std::size_t compared = 0;
+  for (std::size_t k = 0; k < fx.size(); ++k) {
+    const std::int64_t q = static_cast<std::int64_t>(k) + shift;
+    if (q < 0 || q >= static_cast<std::int64_t>(px.size())) continue;
+    ++compared;
+    if (static_cast<std::int64_t>(k) < from) continue;
+    const RigSample &a = fx[k], &b = px[static_cast<std::size_t>(q)];
+    ASSERT_TRUE(a.force_mN == b.force_mN) << "sample " << k;
+    ASSERT_TRUE(a.commanded_us == b.commanded_us) << "sample " << k;
+    if (a.measured_us != std::array<std::uint16_t, 3>{} && b.measured_us != std::array<std::uint16_t, 3>{}) {
+      ASSERT_TRUE(a.measured_us == b.measured_us) << "sample " << k;
+    }
+  }
+  EXPECT_GE(compared + 1, fx.size());  // every one but at most the first (caught before the pty's)
+}
+
+// The same short run (a GA of 4, then 2 offspring) on the same stand, once in fast mode and once
+// on a SimRig served over a real pty in real time (what `orni rig-sim` serves), the load cell
+// noise-free. What may differ is the pty's timing, listed in docs/rig.md ("Fast mode").
+TEST_F(FastStandTest, FastVsPtyGiveTheSameJournal) {
+  const std::string spec = std::string(kSpec) + ",loadcell.noise_counts=0,loadcell.drift_counts=0";
+  auto tune = [](RigEvaluatorConfig& c) {
+    // A noise-free cell repeats itself wherever the force is flat (at rest, at a stroke's end):
+    // the stuck-cell checks are for a live cell, and off here.
+    c.trial.baseline_samples = 10;  // under 20: no check at rest
+    c.trial.stuck_samples = 1 << 30;
+  };
+  const std::string fast_db = (dir_ / "fast.db").string(), pty_db = (dir_ / "pty.db").string();
+  {
+    FastStand stand(spec);
+    evolve::Journal j = evolve::Journal::create(fast_db, {}, 3);
+    RigEvaluatorConfig c = fast_config(stand);
+    tune(c);
+    RigEvaluator ev(c, &j);
+    ASSERT_EQ(evolve::run_evolution(j, ev, run_settings(), {}, no_stop_), evolve::RunStatus::finished);
+  }
+  {
+    auto ep = PtyEndpoint::open(PtyFraming::cobs);
+    SimRig rig(parse_fast_stand_spec(spec), *ep);
+    std::thread served([&] { rig.run(1.0); });
+    FastStand unused(spec);
+    RigEvaluatorConfig c = fast_config(unused);
+    tune(c);
+    c.open_trial_link = nullptr;
+    const std::string host = ep->host_spec();
+    c.open_link = [host] { return drivers::open_link(host); };
+    c.sleep_cooldown = true;  // one rig for the run: it rests between trials, as on a stand
+    c.session.clock = nullptr;
+    c.limits.rig_id = rig.config().identity.rig_id;
+    evolve::Journal j = evolve::Journal::create(pty_db, {}, 3);
+    {
+      RigEvaluator ev(c, &j);
+      EXPECT_EQ(evolve::run_evolution(j, ev, run_settings(), {}, no_stop_), evolve::RunStatus::finished);
+    }
+    rig.request_stop();
+    served.join();
+  }
+  const evolve::Journal fj = evolve::Journal::open_read_only(fast_db);
+  const evolve::Journal pj = evolve::Journal::open_read_only(pty_db);
+  // The individuals: genomes, origins and fitnesses, exactly.
+  const Snapshot fast = snapshot(fj), pty = snapshot(pj);
+  ASSERT_EQ(fast.individuals.size(), 8u);
+  EXPECT_TRUE(fast.individuals == pty.individuals);
+  const std::vector<evolve::TrialRecord> ft = fj.trials(), pt = pj.trials();
+  ASSERT_EQ(ft.size(), 6u);
+  ASSERT_EQ(pt.size(), ft.size());
+  for (std::size_t i = 0; i < ft.size(); ++i) {
+    SCOPED_TRACE("trial " + std::to_string(i));
+    expect_same_trial(ft[i], pt[i], i == 0);
+  }
 }
 
 TEST(FastStandSpec, SettingsAndBadOnesAreNamed) {
