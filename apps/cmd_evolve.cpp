@@ -184,7 +184,7 @@ PreparedRun prepare_run(const EvolveArgs& a) {
   }
   const bool ga = kind == evolve::OptimizerKind::ga;
   if (ga && (a.budget != 0 || a.remeasure_every != 0)) {
-    throw UsageError("--budget and --remeasure-every are for --optimizer cmaes or bobyqa");
+    throw UsageError("--budget and --remeasure-every are for --optimizer cmaes, bobyqa or dlib");
   }
   if (!ga && (a.generations != 0 || a.population != 0)) {
     throw UsageError("--generations and --population are the GA's; --optimizer " + a.optimizer +
@@ -201,7 +201,7 @@ PreparedRun prepare_run(const EvolveArgs& a) {
       (!a.link.empty() || (ga && !a.seed_from.empty()) || a.time_scale != 0 ||
        a.repeats != 0 || a.measure_cycles != 0)) {
     throw UsageError("--link, --seed-from, --time-scale, --repeats and --measure-cycles need "
-                     "--backend rig (--seed-from: or --optimizer cmaes or bobyqa)");
+                     "--backend rig (--seed-from: or --optimizer cmaes, bobyqa or dlib)");
   }
   if (a.resume.empty() && !ga && !a.seed_from.empty()) require_input_file("--seed-from", a.seed_from);
   if (a.resume.empty() && a.backend == "sim" && !a.table_policy.empty() && a.limits.empty()) {

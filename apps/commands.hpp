@@ -50,7 +50,7 @@ struct EvolveArgs {
   double time_scale = 0;        // rig: rig seconds per host second (a faster simulated rig)
   int repeats = 0;              // rig: scored trials per genome (default 1)
   int measure_cycles = 0;       // rig: measured flap cycles per trial (default 3)
-  // --optimizer: ga (the paper's, default) | cmaes | bobyqa (evolve/optimizer.hpp), for either
+  // --optimizer: ga (the paper's, default) | cmaes | bobyqa | dlib (evolve/optimizer.hpp), for either
   // backend; the non-GA ones start from --seed-from's best (or the origin).
   std::string optimizer = "ga";
   int budget = 0;               // non-GA: evaluations, re-measurements included (default 300)

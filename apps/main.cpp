@@ -267,14 +267,14 @@ int main(int argc, char** argv) {
                      "the limits file of orni calibrate servos: a rig run's limits; in simulation, "
                      "evolve under them (drive.mode=servo-table: the table the stand will play)");
   evolve->add_option("--seed-from", ea.seed_from,
-                     "rig, or --optimizer cmaes/bobyqa: start from the best of this run.db");
+                     "rig, or --optimizer cmaes/bobyqa/dlib: start from the best of this run.db");
   evolve->add_option("--optimizer", ea.optimizer,
-                     "ga (the paper's, default), cmaes (pagmo2's CMA-ES) or bobyqa (NLopt's "
-                     "trust-region model), on either backend");
+                     "ga (the paper's, default), cmaes (pagmo2's CMA-ES), bobyqa (NLopt's "
+                     "trust-region model) or dlib (dlib's find_max_global), on either backend");
   number(evolve, "--budget", ea.budget,
-         "cmaes/bobyqa: evaluations, re-measurements included (default 300)", 1, 1000000);
+         "cmaes/bobyqa/dlib: evaluations, re-measurements included (default 300)", 1, 1000000);
   number(evolve, "--remeasure-every", ea.remeasure_every,
-         "cmaes/bobyqa: measure the incumbent again every N evaluations (0: never)", 0, 1000000);
+         "cmaes/bobyqa/dlib: measure the incumbent again every N evaluations (0: never)", 0, 1000000);
   evolve->add_option("--table-policy", ea.table_policy,
                      "a table beyond the limits: refuse (default), clamp or scale (rig, or with "
                      "--limits in simulation)");

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <dlib/global_optimization/global_function_search.h>
 #include <exception>
 #include <limits>
 #include <map>
@@ -22,6 +23,7 @@ std::string_view to_string(OptimizerKind k) {
     case OptimizerKind::ga: return "ga";
     case OptimizerKind::cmaes: return "cmaes";
     case OptimizerKind::bobyqa: return "bobyqa";
+    case OptimizerKind::dlib: return "dlib";
   }
   return "?";
 }
@@ -30,7 +32,8 @@ OptimizerKind optimizer_from_string(std::string_view s) {
   if (s == "ga") return OptimizerKind::ga;
   if (s == "cmaes") return OptimizerKind::cmaes;
   if (s == "bobyqa") return OptimizerKind::bobyqa;
-  throw std::invalid_argument("optimizer '" + std::string(s) + "' is not ga, cmaes or bobyqa");
+  if (s == "dlib") return OptimizerKind::dlib;
+  throw std::invalid_argument("optimizer '" + std::string(s) + "' is not ga, cmaes, bobyqa or dlib");
 }
 
 Genome in_unit_box(PatternKind kind, const Genome& genome) {
@@ -281,6 +284,33 @@ void run_bobyqa(Oracle& o, const OptimizerSettings& s) {
   }
 }
 
+// dlib's global search (the method of find_max_global, MaxLIPO+TR: a Lipschitz upper bound of
+// the function over the whole box, alternated with a quadratic trust-region model around the
+// best point), asked one point at a time: the first start genome (or the origin) measured first
+// and given to it as a known evaluation, then every point it asks for. Its random choices come
+// from its own generator, seeded with the run's seed.
+void run_dlib(Oracle& o, const OptimizerSettings& s) {
+  const std::size_t n = o.genes();
+  const long dims = static_cast<long>(n);
+  dlib::matrix<double, 0, 1> lo(dims), hi(dims), x0(dims);
+  const std::vector<double> start =
+      s.start.empty() ? std::vector<double>(n, 0.0) : clipped(s.start[0].genes, s.gene_limit);
+  for (long i = 0; i < dims; ++i) {
+    lo(i) = -s.gene_limit;
+    hi(i) = s.gene_limit;
+    x0(i) = start[static_cast<std::size_t>(i)];
+  }
+  const double y0 = o.measure(Genome{start});
+  dlib::global_function_search search({dlib::function_spec(lo, hi)},
+                                      {{dlib::function_evaluation(x0, y0)}});
+  search.set_seed(static_cast<time_t>(s.seed));
+  for (;;) {
+    dlib::function_evaluation_request next = search.get_next_x();
+    const dlib::matrix<double, 0, 1>& x = next.x();
+    next.set(o.measure(Genome{std::vector<double>(x.begin(), x.end())}));
+  }
+}
+
 }  // namespace
 
 RunStatus run_optimizer(Journal& journal, Evaluator& evaluator, const OptimizerSettings& settings,
@@ -301,6 +331,7 @@ RunStatus run_optimizer(Journal& journal, Evaluator& evaluator, const OptimizerS
   try {
     if (settings.kind == OptimizerKind::cmaes) run_cmaes(oracle, settings);
     if (settings.kind == OptimizerKind::bobyqa) run_bobyqa(oracle, settings);
+    if (settings.kind == OptimizerKind::dlib) run_dlib(oracle, settings);
   } catch (const Spent&) {
   }
   return oracle.used() >= settings.budget ? RunStatus::finished : RunStatus::stopped;

@@ -1,5 +1,5 @@
-// Optimisers other than the paper's GA, behind the same evaluator and journal: CMA-ES (pagmo2)
-// and BOBYQA (NLopt), each started from given genomes (the simulation's best, --seed-from) or
+// Optimisers other than the paper's GA, behind the same evaluator and journal: CMA-ES (pagmo2),
+// BOBYQA (NLopt) and dlib's global search (find_max_global's MaxLIPO+TR), each started from given genomes (the simulation's best, --seed-from) or
 // from the origin. `orni evolve --optimizer NAME` chooses one; the GA stays run_evolution's.
 //
 // The journal: every evaluation is a generation of one individual (slot 0), origin `proposed`
@@ -33,9 +33,9 @@
 
 namespace orni::evolve {
 
-enum class OptimizerKind { ga, cmaes, bobyqa };
+enum class OptimizerKind { ga, cmaes, bobyqa, dlib };
 std::string_view to_string(OptimizerKind k);
-// ga, cmaes, bobyqa; std::invalid_argument naming the others for anything else.
+// ga, cmaes, bobyqa, dlib; std::invalid_argument naming the others for anything else.
 OptimizerKind optimizer_from_string(std::string_view s);
 
 struct OptimizerSettings {
@@ -44,7 +44,7 @@ struct OptimizerSettings {
   std::uint64_t seed = 1;
   std::vector<Genome> start;  // best first; empty: the origin (cmaes: random around it)
   double gene_limit = 1.0;    // the box searched: [-gene_limit, gene_limit] per gene
-  double step = 0.3;          // cmaes sigma0, bobyqa's initial trust radius (gene units)
+  double step = 0.3;          // cmaes sigma0, bobyqa's initial trust radius (gene units); not dlib's
   int population = 8;         // cmaes lambda (>= 5)
   int remeasure_every = 0;    // 0: never
 };

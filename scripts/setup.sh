@@ -18,6 +18,7 @@ packages=(
   libcairo2-dev       # figures (SVG and PNG)
   libpagmo-dev        # CMA-ES (pagmo2): orni evolve --optimizer cmaes
   libnlopt-cxx-dev    # BOBYQA (NLopt): orni evolve --optimizer bobyqa
+  libdlib-dev         # global search (dlib's find_max_global): orni evolve --optimizer dlib
   libopenmpi-dev openmpi-bin  # `orni evolve --mpi` across processes and machines (cluster/)
   sqlite3             # inspecting journals by hand
   librapidcheck-dev   # property tests of the firmware core

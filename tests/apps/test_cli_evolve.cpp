@@ -202,7 +202,7 @@ std::vector<std::string> optimizer_run(const std::string& opt, const fs::path& o
 }  // namespace
 
 TEST_F(EvolveCli, EachOptimizerRunsTheSameWhateverTheThreads) {
-  for (const std::string opt : {"cmaes", "bobyqa"}) {
+  for (const std::string opt : {"cmaes", "bobyqa", "dlib"}) {
     ASSERT_EQ(run(optimizer_run(opt, dir_ / (opt + "1"), 1)), 0) << err();
     ASSERT_EQ(run(optimizer_run(opt, dir_ / (opt + "2"), 2)), 0) << err();
     const std::string csv = slurp(dir_ / (opt + "1") / "generations.csv");
@@ -214,7 +214,7 @@ TEST_F(EvolveCli, EachOptimizerRunsTheSameWhateverTheThreads) {
     EXPECT_EQ(a["fitness"], b["fitness"]) << opt;
   }
   EXPECT_EQ(run({"evolve", "--optimizer", "simplex"}), 2);
-  EXPECT_NE(err().find("--optimizer: optimizer 'simplex' is not ga, cmaes or bobyqa"),
+  EXPECT_NE(err().find("--optimizer: optimizer 'simplex' is not ga, cmaes, bobyqa or dlib"),
             std::string::npos) << err();
   EXPECT_EQ(run({"evolve", "--optimizer", "cmaes", "--population", "10"}), 2);
 }

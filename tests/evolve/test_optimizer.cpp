@@ -99,8 +99,34 @@ TEST_F(OptimizerTest, CmaesReachesTheOptimumWithin1e4In800Evaluations) {
   EXPECT_NEAR(best_of(j), 2.0, 1e-4);
 }
 
+TEST_F(OptimizerTest, DlibReachesTheOptimumWithin1e6In150Evaluations) {
+  Journal j = journal("d.db");
+  Quadratic q;
+  const auto st = run_optimizer(j, q, settings(OptimizerKind::dlib, 150), {}, no_stop_);
+  EXPECT_EQ(st, RunStatus::finished);
+  EXPECT_EQ(q.calls, 150);
+  EXPECT_EQ(j.last_generation(), 149);
+  EXPECT_NEAR(best_of(j), 2.0, 1e-6);
+}
+
+TEST_F(OptimizerTest, DlibsSeedIsItsOwn) {
+  // The run's seed drives dlib's random choices: the same seed asks for the same points, another
+  // seed for others.
+  auto run = [&](const std::string& name, std::uint64_t seed) {
+    Journal j = journal(name);
+    Quadratic q;
+    OptimizerSettings s = settings(OptimizerKind::dlib, 40);
+    s.seed = seed;
+    run_optimizer(j, q, s, {}, no_stop_);
+    return rows(j);
+  };
+  const auto a = run("a.db", 11), b = run("b.db", 11), c = run("c.db", 12);
+  EXPECT_EQ(a, b);
+  EXPECT_NE(a, c);
+}
+
 TEST_F(OptimizerTest, AStartGenomeIsTheFirstEvaluation) {
-  for (OptimizerKind k : {OptimizerKind::bobyqa, OptimizerKind::cmaes}) {
+  for (OptimizerKind k : {OptimizerKind::bobyqa, OptimizerKind::cmaes, OptimizerKind::dlib}) {
     Journal j = journal(std::string(to_string(k)) + ".db");
     Quadratic q;
     OptimizerSettings s = settings(k, 10);
@@ -111,7 +137,7 @@ TEST_F(OptimizerTest, AStartGenomeIsTheFirstEvaluation) {
 }
 
 TEST_F(OptimizerTest, AStoppedRunReplayedFromItsJournalEndsAsOneNeverStopped) {
-  for (OptimizerKind k : {OptimizerKind::bobyqa, OptimizerKind::cmaes}) {
+  for (OptimizerKind k : {OptimizerKind::bobyqa, OptimizerKind::cmaes, OptimizerKind::dlib}) {
     OptimizerSettings s = settings(k, 60);
     s.remeasure_every = 7;
     Journal whole = journal(std::string(to_string(k)) + "-whole.db");
@@ -172,6 +198,7 @@ TEST_F(OptimizerTest, AnotherOptimizersJournalIsRefused) {
 TEST_F(OptimizerTest, BadSettingsAreNamed) {
   EXPECT_THROW(optimizer_from_string("nelder-mead"), std::invalid_argument);
   EXPECT_EQ(optimizer_from_string("bobyqa"), OptimizerKind::bobyqa);
+  EXPECT_EQ(optimizer_from_string("dlib"), OptimizerKind::dlib);
   OptimizerSettings s = settings(OptimizerKind::cmaes, 10);
   s.population = 4;
   EXPECT_THROW(validate(s), std::invalid_argument);
