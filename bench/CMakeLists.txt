@@ -31,3 +31,7 @@ find_package(Boost 1.74 REQUIRED)
 add_executable(bench_console bench_console.cpp)
 target_link_libraries(bench_console PRIVATE orni_console orni_rig Boost::headers benchmark::benchmark
   benchmark::benchmark_main orni_warnings)
+
+# The reality-gap benchmark's figure (bench/stand_gap.py): best-so-far against trials per gap.
+add_executable(stand_gap_plot stand_gap_plot.cpp)
+target_link_libraries(stand_gap_plot PRIVATE orni_app_support orni_warnings)

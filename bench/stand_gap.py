@@ -181,9 +181,29 @@ def run_summary(gd, name, truth, budget):
             "best_so_far": bsf}
 
 
+def markdown_table(gap, g, budget):
+    """The gap's table for docs/performance.md: finished runs only."""
+    out = ["%s gap: ground truth %.3f N (%s)" % (gap, g["ground_truth_N"], g["found_by"]), "",
+           "| optimiser | seeds | trials to 90 %% (per seed) | best fraction at 10 / 30 / 100 / %d, median (range) | "
+           "stand time, s (median) | sim evaluations |" % budget,
+           "|---|---:|---|---|---:|---:|"]
+    for opt, o in g["optimizers"].items():
+        full = [r for r in o["runs"] if r["done"]]
+        if not full:
+            continue
+        cells = []
+        for k in CHECKPOINTS:
+            v = sorted(r["fraction_at"][k] for r in full if r["fraction_at"].get(k) is not None)
+            cells.append("%.2f (%.2f–%.2f)" % (statistics.median(v), v[0], v[-1]) if v else "–")
+        out.append("| `%s` | %d | %s | %s | %.0f | %s |" % (
+            opt, len(full), " ".join(str(r["trials_to_90"]) if r["trials_to_90"] else "–" for r in full),
+            " / ".join(cells), statistics.median(r["stand_time_s"] for r in full), o["sim_evaluations"]))
+    return "\n".join(out) + "\n"
+
+
 def report(a, gaps, opts, sim_ns):
     rep = {"preset": PRESET, "budget": a.budget, "seeds": a.seeds, "truth_budget": a.truth_budget, "gaps": {}}
-    csv_rows = []
+    csv_rows, md = [], []
     for gap in gaps:
         gd = os.path.join(a.workdir, gap)
         truth, how = truth_of(gd, a.truth_budget)
@@ -218,8 +238,11 @@ def report(a, gaps, opts, sim_ns):
                       statistics.median(r["evaluations"] for r in full) if full else "-",
                       g["optimizers"][opt]["sim_evaluations"]))
         rep["gaps"][gap] = g
+        md.append(markdown_table(gap, g, a.budget))
     with open(os.path.join(a.workdir, "stand_gap.json"), "w") as f:
         json.dump(rep, f, indent=1)
+    with open(os.path.join(a.workdir, "stand_gap.md"), "w") as f:
+        f.write("\n".join(md))
     csv = os.path.join(a.workdir, "best_so_far.csv")
     with open(csv, "w") as f:
         f.write("gap,optimizer,seed,trial,fraction\n")
