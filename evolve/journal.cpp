@@ -29,6 +29,7 @@
 #include <nlohmann/json.hpp>
 
 #include "evolve/atomic_file.hpp"
+#include "evolve/sqlite.hpp"
 
 // Storage choices, once for the whole file:
 //  * WAL journal mode: `orni report` can read a journal while a run writes it without either
@@ -56,16 +57,6 @@ constexpr int kBusyTimeoutMs = 10000;
 
 [[noreturn]] void fail(const std::string& path, const std::string& what) {
   throw JournalError("journal " + path + ": " + what);
-}
-
-std::string one_line(std::string s) {
-  std::replace(s.begin(), s.end(), '\n', ' ');
-  std::replace(s.begin(), s.end(), '\r', ' ');
-  return s;
-}
-
-[[noreturn]] void fail_sqlite(const std::string& path, const std::string& what, sqlite3* db) {
-  fail(path, what + ": " + one_line(db != nullptr ? sqlite3_errmsg(db) : "out of memory"));
 }
 
 // ---- Text encodings -------------------------------------------------------------------------
@@ -154,120 +145,31 @@ std::string utc_now() {
   return std::string(buf, n);
 }
 
-// ---- Thin RAII over the C API ---------------------------------------------------------------
+// ---- The SQLite wrapper (evolve/sqlite.hpp), failing as the journal does -------------------
 
-class Stmt {
+using sqlite::one_line;
+
+[[noreturn]] void fail_sqlite(const std::string& path, const std::string& what, sqlite3* db) {
+  sqlite::fail_last_error(fail, path, what, db);
+}
+
+class Stmt : public sqlite::Stmt {
  public:
   Stmt(sqlite3* db, const std::string& path, const char* sql, std::string what)
-      : db_(db), path_(path), what_(std::move(what)) {
-    if (sqlite3_prepare_v2(db_, sql, -1, &stmt_, nullptr) != SQLITE_OK) {
-      sqlite3_finalize(stmt_);
-      stmt_ = nullptr;
-      fail_sqlite(path_, what_, db_);
-    }
-  }
-  Stmt(const Stmt&) = delete;
-  Stmt& operator=(const Stmt&) = delete;
-  ~Stmt() { sqlite3_finalize(stmt_); }
+      : sqlite::Stmt(db, path, sql, std::move(what), fail) {}
+};
 
-  void bind(int i, std::int64_t v) { check(sqlite3_bind_int64(stmt_, i, v)); }
-  void bind(int i, int v) { check(sqlite3_bind_int(stmt_, i, v)); }
-  void bind(int i, double v) { check(sqlite3_bind_double(stmt_, i, v)); }
-  void bind(int i, std::string_view v) {
-    check(sqlite3_bind_text64(stmt_, i, v.data(), v.size(), SQLITE_TRANSIENT, SQLITE_UTF8));
-  }
-  void bind(int i, const char* v) { bind(i, std::string_view(v)); }
-  void bind(int i, const std::string& v) { bind(i, std::string_view(v)); }
-  void bind_null(int i) { check(sqlite3_bind_null(stmt_, i)); }
-  void bind_blob(int i, const std::string& v) {
-    check(sqlite3_bind_blob64(stmt_, i, v.data(), v.size(), SQLITE_TRANSIENT));
-  }
-
-  // True for a row, false when done.
-  bool step() {
-    const int rc = sqlite3_step(stmt_);
-    if (rc == SQLITE_ROW) return true;
-    if (rc == SQLITE_DONE) return false;
-    fail_sqlite(path_, what_, db_);
-  }
-  void run() {
-    while (step()) {
-    }
-  }
-  // Runs to the end; false on an error (sqlite3_errmsg says which), for a caller that names
-  // what failed itself.
-  bool try_run() {
-    int rc = 0;
-    while ((rc = sqlite3_step(stmt_)) == SQLITE_ROW) {
-    }
-    return rc == SQLITE_DONE;
-  }
-  void reset() {
-    sqlite3_reset(stmt_);
-    sqlite3_clear_bindings(stmt_);
-  }
-
-  bool is_null(int col) const { return sqlite3_column_type(stmt_, col) == SQLITE_NULL; }
-  std::int64_t int64(int col) const { return sqlite3_column_int64(stmt_, col); }
-  int integer(int col) const { return sqlite3_column_int(stmt_, col); }
-  double real(int col) const { return sqlite3_column_double(stmt_, col); }
-  std::string text(int col) const {
-    const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(stmt_, col));
-    const int n = sqlite3_column_bytes(stmt_, col);
-    return p != nullptr ? std::string(p, static_cast<std::size_t>(n)) : std::string();
-  }
-  std::string blob(int col) const {
-    const auto* p = static_cast<const char*>(sqlite3_column_blob(stmt_, col));
-    const int n = sqlite3_column_bytes(stmt_, col);
-    return p != nullptr ? std::string(p, static_cast<std::size_t>(n)) : std::string();
-  }
-
- private:
-  void check(int rc) {
-    if (rc != SQLITE_OK) fail_sqlite(path_, what_, db_);
-  }
-
-  sqlite3* db_;
-  sqlite3_stmt* stmt_ = nullptr;
-  const std::string& path_;
-  std::string what_;
+class Transaction : public sqlite::Transaction {
+ public:
+  Transaction(sqlite3* db, const std::string& path, std::string what)
+      : sqlite::Transaction(db, path, std::move(what), fail) {}
 };
 
 void exec(sqlite3* db, const std::string& path, const char* sql, const std::string& what) {
-  char* err = nullptr;
-  if (sqlite3_exec(db, sql, nullptr, nullptr, &err) != SQLITE_OK) {
-    const std::string msg = err != nullptr ? err : sqlite3_errmsg(db);
-    sqlite3_free(err);
-    fail(path, what + ": " + one_line(msg));
-  }
+  sqlite::exec(db, path, sql, what, fail);
 }
 
-// A write transaction: BEGIN IMMEDIATE takes the write lock up front (so two writers wait for
-// each other through the busy timeout instead of deadlocking), rolled back unless committed.
-class Transaction {
- public:
-  Transaction(sqlite3* db, const std::string& path, std::string what)
-      : db_(db), path_(path), what_(std::move(what)) {
-    exec(db_, path_, "BEGIN IMMEDIATE", what_);
-  }
-  Transaction(const Transaction&) = delete;
-  Transaction& operator=(const Transaction&) = delete;
-  ~Transaction() {
-    // SQLite may already have rolled back on some errors; never throw from here.
-    if (db_ != nullptr && sqlite3_get_autocommit(db_) == 0) {
-      sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
-    }
-  }
-  void commit() {
-    exec(db_, path_, "COMMIT", what_);
-    db_ = nullptr;
-  }
-
- private:
-  sqlite3* db_;
-  const std::string& path_;
-  std::string what_;
-};
+using sqlite::DbGuard;
 
 // ---- Row checksums ----------------------------------------------------------------------------
 //
@@ -449,15 +351,7 @@ std::string key_text(sqlite3_stmt* st, int col) {
 // Opens a connection (to `path`, or to the URI `uri` if given); on failure closes the handle
 // and throws. Every connection gets the checksum function.
 sqlite3* open_db(const std::string& path, int flags, const std::string& uri = "") {
-  sqlite3* db = nullptr;
-  const int rc = sqlite3_open_v2(uri.empty() ? path.c_str() : uri.c_str(), &db, flags, nullptr);
-  if (rc != SQLITE_OK) {
-    const std::string msg = db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
-    sqlite3_close_v2(db);
-    fail(path, "cannot open: " + one_line(msg));
-  }
-  sqlite3_busy_timeout(db, kBusyTimeoutMs);
-  sqlite3_extended_result_codes(db, 0);
+  sqlite3* db = sqlite::open(path, flags, uri, kBusyTimeoutMs, fail);
   if (sqlite3_create_function_v2(db, "orni_crc", -1, SQLITE_UTF8 | SQLITE_DETERMINISTIC, nullptr,
                                  sql_row_crc, nullptr, nullptr, nullptr) != SQLITE_OK) {
     const std::string msg = sqlite3_errmsg(db);
@@ -466,13 +360,6 @@ sqlite3* open_db(const std::string& path, int flags, const std::string& uri = ""
   }
   return db;
 }
-
-// Closes `db` if an exception leaves the scope before release().
-struct DbGuard {
-  sqlite3* db;
-  ~DbGuard() { sqlite3_close_v2(db); }
-  sqlite3* release() { return std::exchange(db, nullptr); }
-};
 
 // A file descriptor closed unless released.
 struct Fd {
