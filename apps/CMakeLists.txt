@@ -10,7 +10,7 @@ configure_file(version.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/version.cpp @ONLY)
 
 add_library(orni_app_support ${CMAKE_CURRENT_BINARY_DIR}/version.cpp checks.cpp live_console.cpp genome_file.cpp trace_csv.cpp progress.cpp run_files.cpp cmd_evolve.cpp cmd_rig_sim.cpp cmd_calibrate.cpp cmd_rig.cpp figures.cpp trial_export.cpp)
 target_include_directories(orni_app_support PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(orni_app_support PUBLIC orni_sim orni_rig orni_console nlohmann_json::nlohmann_json PkgConfig::CAIRO
+target_link_libraries(orni_app_support PUBLIC orni_sim orni_rig_sim orni_console nlohmann_json::nlohmann_json PkgConfig::CAIRO
   PRIVATE orni_warnings)
 # `orni evolve --mpi`: the MPI run, or a one-line refusal in a build without MPI.
 if(ORNI_MPI)

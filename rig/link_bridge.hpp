@@ -16,7 +16,7 @@
 #include <thread>
 
 #include "drivers/link.hpp"
-#include "rig/sim_rig.hpp"
+#include "rig/candump_log.hpp"
 
 namespace orni::rig {
 

@@ -3,8 +3,8 @@
 # their timing: every wait is for a message or a close.
 find_package(Boost 1.74 REQUIRED)
 add_executable(test_console test_console.cpp)
-target_link_libraries(test_console PRIVATE orni_console Boost::headers nlohmann_json::nlohmann_json
-  orni_warnings GTest::gtest_main)
+target_link_libraries(test_console PRIVATE orni_console orni_rig_sim Boost::headers
+  nlohmann_json::nlohmann_json orni_warnings GTest::gtest_main)
 gtest_discover_tests(test_console)
 
 # In a real browser (Debian's chromium headless, python3-selenium, chromium-driver; see

@@ -1,11 +1,11 @@
 # The simulated rig and the host session over the in-process loopback; the rig side of pty links
 # against the host's real drivers (and python-can's slcan client).
 add_executable(test_rig test_sim_rig.cpp test_session.cpp test_pty_endpoint.cpp
-  test_socketcan_rig.cpp test_limits.cpp test_trial_table.cpp test_trial.cpp
+  test_socketcan_rig.cpp test_trial.cpp
   test_rig_evaluator.cpp test_link_bridge.cpp test_calibrate.cpp test_servo_drive.cpp
   test_sim_to_stand.cpp
   test_diagnostics.cpp test_bringup.cpp test_rig_commands.cpp test_fast_stand.cpp)
-target_link_libraries(test_rig PRIVATE orni_rig orni_warnings GTest::gtest_main)
+target_link_libraries(test_rig PRIVATE orni_rig_sim orni_warnings GTest::gtest_main)
 target_compile_definitions(test_rig PRIVATE
   ORNI_PYTHON_CAN_PEER="${CMAKE_CURRENT_SOURCE_DIR}/python_can_peer.py")
 # Lockstep, except the pty endpoint and the link bridge (real ptys, real threads): real time,
@@ -15,12 +15,19 @@ gtest_discover_tests(test_rig TEST_FILTER "-${ORNI_RIG_REALTIME}")
 gtest_discover_tests(test_rig TEST_FILTER "${ORNI_RIG_REALTIME}"
   PROPERTIES RESOURCE_LOCK realtime LABELS realtime)
 
+# The host rig library alone, every object of it linked (whole archive) without the simulator:
+# the link fails if any host file needs orni_sim or ODE. Runs the tests that need no rig.
+add_executable(test_rig_host test_limits.cpp test_trial_table.cpp)
+target_link_libraries(test_rig_host PRIVATE "$<LINK_LIBRARY:WHOLE_ARCHIVE,orni_rig>" orni_warnings
+  GTest::gtest_main)
+gtest_discover_tests(test_rig_host)
+
 # Protocol conformance, one suite for two targets: the simulated rig on a pty and the real MCU
 # image booted in QEMU (rig::QemuBoard). The image is the orni_mcu_image target's when the ARM
 # toolchain is there (built first); ORNI_MCU_IMAGE overrides it. Without it the QEMU cases skip,
 # unless ORNI_REQUIRE_QEMU=1 (scripts/test.sh), which fails them.
 add_executable(test_conformance test_conformance.cpp)
-target_link_libraries(test_conformance PRIVATE orni_rig orni_warnings GTest::gtest_main)
+target_link_libraries(test_conformance PRIVATE orni_rig_sim orni_warnings GTest::gtest_main)
 if(TARGET orni_mcu_image)
   add_dependencies(test_conformance orni_mcu_image)
 endif()
