@@ -33,15 +33,12 @@
 #include <utility>
 #include <vector>
 
+#include "evolve/text.hpp"
+
 namespace orni::evolve {
 namespace {
 
-// Shortest text that reads back as the same double.
-std::string num(double value) {
-  char buf[32];
-  const auto r = std::to_chars(buf, buf + sizeof buf, value);
-  return std::string(buf, r.ptr);
-}
+std::string num(double value) { return shortest_text(value); }
 
 struct Counts {
   int parents = 0;   // top ranks that mate

@@ -5,15 +5,12 @@
 #include <cstddef>
 #include <string>
 
+#include "evolve/text.hpp"
+
 namespace orni::evolve {
 namespace {
 
-// Shortest text that reads back as the same double, so 1.0000001 is not printed as "1".
-std::string format_gene(double value) {
-  char buf[32];
-  const auto result = std::to_chars(buf, buf + sizeof buf, value);
-  return std::string(buf, result.ptr);
-}
+std::string format_gene(double value) { return shortest_text(value); }
 
 }  // namespace
 

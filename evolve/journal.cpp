@@ -30,6 +30,7 @@
 
 #include "evolve/atomic_file.hpp"
 #include "evolve/sqlite.hpp"
+#include "evolve/text.hpp"
 
 // Storage choices, once for the whole file:
 //  * WAL journal mode: `orni report` can read a journal while a run writes it without either
@@ -61,11 +62,7 @@ constexpr int kBusyTimeoutMs = 10000;
 
 // ---- Text encodings -------------------------------------------------------------------------
 
-std::string format_double(double v) {
-  char buf[64];
-  const auto r = std::to_chars(buf, buf + sizeof buf, v);
-  return std::string(buf, r.ptr);
-}
+std::string format_double(double v) { return shortest_text(v); }
 
 bool parse_double(std::string_view s, double& out) {
   if (s.empty()) return false;
@@ -134,15 +131,6 @@ bool decode_metrics(std::string_view s, std::vector<std::pair<std::string, doubl
     }
   }
   return true;
-}
-
-std::string utc_now() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  const std::size_t n = std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return std::string(buf, n);
 }
 
 // ---- The SQLite wrapper (evolve/sqlite.hpp), failing as the journal does -------------------

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <ctime>
 
+#include "evolve/text.hpp"
 #include "protocols/rig.hpp"
 
 namespace orni::rig {
@@ -22,15 +23,6 @@ template <class... A>
 std::string strf(const char* format, A... args) {
   char buf[512];
   std::snprintf(buf, sizeof buf, format, args...);
-  return buf;
-}
-
-std::string utc_now() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
   return buf;
 }
 
@@ -366,7 +358,7 @@ class ServoRun {
     Limits l;
     l.rig_id = s_.rig_id();
     l.tick_us = s_.tick_us();
-    l.calibrated_utc = utc_now();
+    l.calibrated_utc = evolve::utc_now();
     for (std::size_t ch = 0; ch < 3; ++ch) {
       ChannelCalibration& c = l.channel[ch];
       const auto slew = static_cast<std::int32_t>(

@@ -14,6 +14,7 @@
 #include <toml++/toml.h>
 
 #include "evolve/atomic_file.hpp"
+#include "evolve/text.hpp"
 #include "protocols/codec.hpp"
 
 namespace orni::rig {
@@ -99,9 +100,7 @@ const char* kFoundBy[] = {"force", "feedback", "ceiling"};
 
 // The shortest text that reads back as the same double, as a TOML float ("0.8", "30.0").
 std::string toml_float(double v) {
-  char buf[32];
-  const auto r = std::to_chars(buf, buf + sizeof buf, v);
-  std::string s(buf, r.ptr);
+  std::string s = evolve::shortest_text(v);
   if (s.find_first_of(".eEni") == std::string::npos) s += ".0";
   return s;
 }

@@ -5,20 +5,12 @@
 #include <nlohmann/json.hpp>
 
 #include "drivers/link.hpp"
+#include "evolve/text.hpp"
 #include "rig/live.hpp"
 
 namespace orni::rig {
 
 namespace {
-
-std::string utc_now() {
-  char buf[32];
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
 
 std::array<fw::ChannelLimits, 3> channel_limits(const Limits& l) {
   return {l.channel[0].limits, l.channel[1].limits, l.channel[2].limits};
@@ -154,7 +146,7 @@ void RigEvaluator::record(std::int64_t id, const TrialResult& t, const TableBuil
   r.attempt = static_cast<int>(journal_->trials(id).size()) + 1;
   r.outcome = std::string(to_string(t.outcome));
   r.reason = t.reason;
-  r.started_utc = utc_now();
+  r.started_utc = evolve::utc_now();
   r.duration_s = t.duration_s;
   r.summary_json = summary_json(t, b);
   r.table = encode_table(b.table);

@@ -6,6 +6,8 @@
 #include <stdexcept>
 #include <variant>
 
+#include "evolve/text.hpp"
+
 namespace orni::sim {
 namespace {
 
@@ -208,11 +210,7 @@ void for_each_setting(Preset& p, F&& f) {
     Field{&ga.reevaluate_survivors});
 }
 
-std::string format(double v) {
-  char buf[32];
-  auto [end, ec] = std::to_chars(buf, buf + sizeof buf, v);
-  return std::string(buf, end);
-}
+std::string format(double v) { return evolve::shortest_text(v); }
 
 std::string text_of(const Field& f) {
   return std::visit(
