@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <utility>
+
 #include <nlohmann/json.hpp>
 
 #include "rig/live.hpp"
@@ -84,7 +87,221 @@ bool wait_done_or_stop(Session& s, LiveSink* live, std::chrono::milliseconds tim
   return false;
 }
 
+// The last sample before the steady phase (its phase event's sample index, -1: before the
+// first sample), or -2 when no steady phase was seen.
+std::int64_t steady_start(const std::vector<RigEvent>& events) {
+  for (const RigEvent& e : events) {
+    if (e.code == proto::EventCode::phase && e.arg == 1) return e.sample_index;
+  }
+  return -2;
+}
+
+// The longest run of identical consecutive samples (all three axes) that starts in
+// [begin, end), followed past `end`: its length and its first sample's index.
+std::pair<std::size_t, std::uint32_t> longest_identical_run(const std::vector<RigSample>& samples,
+                                                            std::uint32_t begin,
+                                                            std::uint32_t end) {
+  std::size_t run = 0, longest = 0;
+  std::uint32_t longest_at = 0, run_at = 0;
+  const RigSample* prev = nullptr;
+  for (const RigSample& x : samples) {
+    if (x.index < begin) continue;
+    if (prev != nullptr && x.force_mN == prev->force_mN && x.index == prev->index + 1) {
+      ++run;
+    } else {
+      if (x.index >= end) break;  // a run that starts after the window does not count
+      run = 1;
+      run_at = x.index;
+    }
+    if (run > longest) {
+      longest = run;
+      longest_at = run_at;
+    }
+    prev = &x;
+  }
+  return {longest, longest_at};
+}
+
+// The busiest channel's mean commanded speed over the trial as a fraction of its slew limit.
+double duty_of(const std::vector<RigSample>& samples, std::uint32_t sample_rate_hz,
+               const std::array<fw::ChannelLimits, 3>& limits) {
+  double duty = 0;
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    double moved = 0;
+    int steps = 0;
+    for (std::size_t i = 1; i < samples.size(); ++i) {
+      if (samples[i].commanded_us[ch] == 0 || samples[i - 1].commanded_us[ch] == 0) continue;
+      moved += std::abs(int(samples[i].commanded_us[ch]) - int(samples[i - 1].commanded_us[ch]));
+      ++steps;
+    }
+    const double per_step_max = limits[ch].max_speed_us_per_s / double(std::max<std::uint32_t>(1, sample_rate_hz));
+    if (steps > 0 && per_step_max > 0) duty = std::max(duty, moved / steps / per_step_max);
+  }
+  return std::min(1.0, duty);
+}
+
+// Step 1: the load cell read at rest into `r.baseline_N` and checked; why the trial cannot go
+// on, if it cannot (a stuck or drifted cell also sets `pause_run`, a lost link `link_lost`).
+std::optional<std::string> measure_baseline(Session& session, const TrialSpec& spec,
+                                            std::uint32_t sample_rate_hz, TrialResult& r) {
+  session.capture(true);
+  const auto per_sample = std::chrono::milliseconds(1000 / std::max<std::uint32_t>(1, sample_rate_hz) + 1);
+  if (!session.wait_samples(static_cast<std::size_t>(spec.baseline_samples),
+                            per_sample * spec.baseline_samples * 2 + 500ms)) {
+    session.capture(false);
+    r.link_lost = !session.link_up();
+    return "no load-cell samples at rest";
+  }
+  session.capture(false);
+  const std::vector<RigSample> rest = session.take_samples();
+  bool constant = rest.size() >= 20;
+  for (const RigSample& x : rest) {
+    for (int a = 0; a < 3; ++a) {
+      r.baseline_N[static_cast<std::size_t>(a)] += x.force_mN[static_cast<std::size_t>(a)] * 1e-3;
+    }
+    if (x.force_mN != rest.front().force_mN) constant = false;
+  }
+  for (double& b : r.baseline_N) b /= static_cast<double>(rest.size());
+  if (constant) {
+    r.pause_run = true;
+    return "the load cell is stuck: " + std::to_string(rest.size()) + " identical samples at rest";
+  }
+  for (int a = 0; a < 3; ++a) {
+    if (std::abs(r.baseline_N[static_cast<std::size_t>(a)]) > spec.tare_drift_limit_N) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    "the load cell reads %.3f N on %c at rest, beyond the %.3f N tare bound: "
+                    "a damaged gauge or a loose mount?",
+                    r.baseline_N[static_cast<std::size_t>(a)], "xyz"[a], spec.tare_drift_limit_N);
+      r.pause_run = true;
+      return std::string(buf);
+    }
+  }
+  return std::nullopt;
+}
+
+// Steps 2-4 up to the disarm: upload, arm, run the cycles capturing the stream (an operator's
+// stop ramps out through the firmware), then what was captured into `r`; why the trial is
+// aborted, if it is (a fault, the stop, a lost link or a timeout), the rig then made safe.
+std::optional<std::string> play(Session& session, const TableBuild& table, const TrialSpec& spec,
+                                LiveSink* live, TrialResult& r) {
+  // At the table's own sample period: a table built at 2 ms a sample played at the rig's 1 ms
+  // tick would run twice too fast (and its slew checked against the wrong step time).
+  session.upload(table.table, 3, 1, table.sample_tick_us);
+  session.arm();
+  session.capture(true);
+  const int cycles = spec.settle_cycles + spec.measure_cycles;
+  session.run(static_cast<std::uint16_t>(cycles), static_cast<std::uint8_t>(spec.ramp_in_cycles),
+              static_cast<std::uint8_t>(spec.ramp_out_cycles));
+  const double expected_s =
+      (spec.ramp_in_cycles + cycles + spec.ramp_out_cycles) * table.period_s;
+  const auto timeout = std::chrono::milliseconds(static_cast<long>(expected_s * 1500) + 2000);
+  bool stopped = false;
+  const bool done = wait_done_or_stop(session, live, timeout, stopped);
+  if (stopped) {
+    // Through the firmware's own ramp-out, then disarmed; whatever it measured is not scored.
+    if (live != nullptr) live->trial_phase(TrialPhase::stopping);
+    session.stop(static_cast<std::uint8_t>(spec.ramp_out_cycles));
+    const auto ramp_out = std::chrono::milliseconds(
+        static_cast<long>((spec.ramp_out_cycles + 1) * table.period_s * 1500) + 2000);
+    session.wait_state(State::armed, ramp_out);
+  }
+  session.capture(false);
+  r.samples = session.take_samples();
+  r.events = session.take_events();
+  r.faults = session.take_faults();
+  r.samples_lost = 0;
+  for (std::size_t i = 1; i < r.samples.size(); ++i) {
+    r.samples_lost += r.samples[i].index - r.samples[i - 1].index - 1;
+  }
+  if (!r.faults.empty()) {
+    r.fault = r.faults.front().code;
+    r.pause_run = pauses(r.fault);
+    make_safe(session);
+    return fault_text(r.faults.front());
+  }
+  if (stopped) {
+    make_safe(session);
+    r.pause_run = true;
+    return std::string(kOperatorStopReason);
+  }
+  if (!done) {
+    r.link_lost = !session.link_up();
+    make_safe(session);
+    return std::string(r.link_lost ? "the link to the rig was lost mid-trial"
+                                   : "the trial did not end in time");
+  }
+  return std::nullopt;
+}
+
 }  // namespace
+
+std::optional<std::string> score_trial(TrialResult& r, const TrialSpec& spec, double period_s,
+                                       std::uint32_t sample_rate_hz,
+                                       const std::array<fw::ChannelLimits, 3>& limits) {
+  const std::int64_t steady = steady_start(r.events);
+  if (steady < -1) return "no steady phase seen in the events";
+  const double spc_f = period_s * sample_rate_hz;
+  const auto spc = static_cast<std::uint32_t>(std::lround(spc_f));
+  if (spc < 1 || std::abs(spc_f - spc) > 1e-6) {
+    return "the table period is not a whole number of samples";
+  }
+  const auto begin = static_cast<std::uint32_t>(steady + 1) + spec.settle_cycles * spc;
+  const std::uint32_t end = begin + spec.measure_cycles * spc;
+  r.measured_begin = begin;
+  r.measured_end = end;
+  std::vector<double> cyc_sum(static_cast<std::size_t>(spec.measure_cycles), 0.0);
+  std::vector<int> cyc_n(static_cast<std::size_t>(spec.measure_cycles), 0);
+  std::array<double, 3> sum = {0, 0, 0};
+  double lateral = 0;
+  for (const RigSample& x : r.samples) {
+    if (x.index < begin || x.index >= end) continue;
+    std::array<double, 3> f{};
+    for (std::size_t a = 0; a < 3; ++a) {
+      f[a] = x.force_mN[a] * 1e-3 - r.baseline_N[a];
+      sum[a] += f[a];
+      if (std::abs(f[a]) > std::abs(r.peak_force_N[a])) r.peak_force_N[a] = f[a];
+    }
+    lateral += std::hypot(f[0], f[1]);
+    const std::size_t c = (x.index - begin) / spc;
+    cyc_sum[c] += f[2];
+    ++cyc_n[c];
+    ++r.samples_measured;
+  }
+  // A stuck cell in the measured window: a run of identical samples that starts there, followed
+  // past its end (a cell that sticks in the last measured samples shows it in the ramp-out).
+  const auto [longest, longest_at] = longest_identical_run(r.samples, begin, end);
+  if (spec.stuck_samples > 0 && longest >= static_cast<std::size_t>(spec.stuck_samples)) {
+    r.pause_run = true;
+    char buf[200];
+    std::snprintf(buf, sizeof buf,
+                  "the load cell is stuck: %zu identical samples from %.3f s into the measured "
+                  "window; the trial is not scored",
+                  longest, (longest_at - begin) / static_cast<double>(sample_rate_hz));
+    return std::string(buf);
+  }
+  const std::size_t want = static_cast<std::size_t>(spec.measure_cycles) * spc;
+  if (r.samples_measured == 0 ||
+      static_cast<double>(want - r.samples_measured) > spec.max_lost_fraction * static_cast<double>(want)) {
+    return std::to_string(want - r.samples_measured) + " of " + std::to_string(want) +
+           " measured samples lost";
+  }
+  const double n = static_cast<double>(r.samples_measured);
+  for (std::size_t a = 0; a < 3; ++a) r.mean_force_N[a] = sum[a] / n;
+  r.lateral_N = lateral / n;
+  double m = 0, m2 = 0;
+  for (std::size_t c = 0; c < cyc_sum.size(); ++c) {
+    const double v = cyc_n[c] > 0 ? cyc_sum[c] / cyc_n[c] : 0.0;
+    r.cycle_mean_z_N.push_back(v);
+    m += v;
+    m2 += v * v;
+  }
+  const double k = static_cast<double>(r.cycle_mean_z_N.size());
+  r.spread_z_N = k > 1 ? std::sqrt(std::max(0.0, (m2 - m * m / k) / (k - 1))) : 0.0;
+  r.fitness_N = r.mean_force_N[2] - spec.lateral_penalty * r.lateral_N;
+  r.duty = duty_of(r.samples, sample_rate_hz, limits);
+  return std::nullopt;
+}
 
 std::string_view to_string(TrialOutcome o) {
   switch (o) {
@@ -137,91 +354,15 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
     if (stop_asked()) return finish(TrialOutcome::aborted, kOperatorStopBeforeReason);
     // 1. The load cell at rest.
     phase(TrialPhase::baseline);
-    session.capture(true);
-    const auto per_sample = std::chrono::milliseconds(1000 / std::max<std::uint32_t>(1, sample_rate_hz) + 1);
-    if (!session.wait_samples(static_cast<std::size_t>(spec.baseline_samples),
-                              per_sample * spec.baseline_samples * 2 + 500ms)) {
-      session.capture(false);
-      r.link_lost = !session.link_up();
-      return finish(TrialOutcome::aborted, "no load-cell samples at rest");
+    if (auto why = measure_baseline(session, spec, sample_rate_hz, r)) {
+      return finish(TrialOutcome::aborted, std::move(*why));
     }
-    session.capture(false);
-    const std::vector<RigSample> rest = session.take_samples();
-    bool constant = rest.size() >= 20;
-    for (const RigSample& x : rest) {
-      for (int a = 0; a < 3; ++a) {
-        r.baseline_N[static_cast<std::size_t>(a)] += x.force_mN[static_cast<std::size_t>(a)] * 1e-3;
-      }
-      if (x.force_mN != rest.front().force_mN) constant = false;
-    }
-    for (double& b : r.baseline_N) b /= static_cast<double>(rest.size());
-    if (constant) {
-      r.pause_run = true;
-      return finish(TrialOutcome::aborted,
-                    "the load cell is stuck: " + std::to_string(rest.size()) +
-                        " identical samples at rest");
-    }
-    for (int a = 0; a < 3; ++a) {
-      if (std::abs(r.baseline_N[static_cast<std::size_t>(a)]) > spec.tare_drift_limit_N) {
-        char buf[200];
-        std::snprintf(buf, sizeof buf,
-                      "the load cell reads %.3f N on %c at rest, beyond the %.3f N tare bound: "
-                      "a damaged gauge or a loose mount?",
-                      r.baseline_N[static_cast<std::size_t>(a)], "xyz"[a], spec.tare_drift_limit_N);
-        r.pause_run = true;
-        return finish(TrialOutcome::aborted, buf);
-      }
-    }
-
     if (stop_asked()) return finish(TrialOutcome::aborted, kOperatorStopBeforeReason);
 
     // 2-3. Upload, arm, run.
     phase(TrialPhase::upload);
-    // At the table's own sample period: a table built at 2 ms a sample played at the rig's 1 ms
-    // tick would run twice too fast (and its slew checked against the wrong step time).
-    session.upload(table.table, 3, 1, table.sample_tick_us);
-    session.arm();
-    session.capture(true);
-    const int cycles = spec.settle_cycles + spec.measure_cycles;
-    session.run(static_cast<std::uint16_t>(cycles), static_cast<std::uint8_t>(spec.ramp_in_cycles),
-                static_cast<std::uint8_t>(spec.ramp_out_cycles));
-    const double expected_s =
-        (spec.ramp_in_cycles + cycles + spec.ramp_out_cycles) * table.period_s;
-    const auto timeout = std::chrono::milliseconds(static_cast<long>(expected_s * 1500) + 2000);
-    bool stopped = false;
-    const bool done = wait_done_or_stop(session, live, timeout, stopped);
-    if (stopped) {
-      // Through the firmware's own ramp-out, then disarmed; whatever it measured is not scored.
-      phase(TrialPhase::stopping);
-      session.stop(static_cast<std::uint8_t>(spec.ramp_out_cycles));
-      const auto ramp_out = std::chrono::milliseconds(
-          static_cast<long>((spec.ramp_out_cycles + 1) * table.period_s * 1500) + 2000);
-      session.wait_state(State::armed, ramp_out);
-    }
-    session.capture(false);
-    r.samples = session.take_samples();
-    r.events = session.take_events();
-    r.faults = session.take_faults();
-    r.samples_lost = 0;
-    for (std::size_t i = 1; i < r.samples.size(); ++i) {
-      r.samples_lost += r.samples[i].index - r.samples[i - 1].index - 1;
-    }
-    if (!r.faults.empty()) {
-      r.fault = r.faults.front().code;
-      r.pause_run = pauses(r.fault);
-      make_safe(session);
-      return finish(TrialOutcome::aborted, fault_text(r.faults.front()));
-    }
-    if (stopped) {
-      make_safe(session);
-      r.pause_run = true;
-      return finish(TrialOutcome::aborted, kOperatorStopReason);
-    }
-    if (!done) {
-      r.link_lost = !session.link_up();
-      make_safe(session);
-      return finish(TrialOutcome::aborted, r.link_lost ? "the link to the rig was lost mid-trial"
-                                                       : "the trial did not end in time");
+    if (auto why = play(session, table, spec, live, r)) {
+      return finish(TrialOutcome::aborted, std::move(*why));
     }
     session.disarm();
   } catch (const SessionError& e) {
@@ -232,109 +373,13 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
     return finish(TrialOutcome::aborted, e.what());
   }
 
-  // 5. Score the measured cycles.
+  // 5. Score the measured cycles (and the duty, for the cool-down).
   phase(TrialPhase::scoring);
-  std::int64_t steady = -2;
-  for (const RigEvent& e : r.events) {
-    if (e.code == proto::EventCode::phase && e.arg == 1) {
-      steady = e.sample_index;
-      break;
-    }
+  if (auto why = score_trial(r, spec, table.period_s, sample_rate_hz, limits)) {
+    return finish(TrialOutcome::aborted, std::move(*why));
   }
-  if (steady < -1) return finish(TrialOutcome::aborted, "no steady phase seen in the events");
-  const double spc_f = table.period_s * sample_rate_hz;
-  const auto spc = static_cast<std::uint32_t>(std::lround(spc_f));
-  if (spc < 1 || std::abs(spc_f - spc) > 1e-6) {
-    return finish(TrialOutcome::aborted, "the table period is not a whole number of samples");
-  }
-  const auto begin = static_cast<std::uint32_t>(steady + 1) + spec.settle_cycles * spc;
-  const std::uint32_t end = begin + spec.measure_cycles * spc;
-  r.measured_begin = begin;
-  r.measured_end = end;
-  std::vector<double> cyc_sum(static_cast<std::size_t>(spec.measure_cycles), 0.0);
-  std::vector<int> cyc_n(static_cast<std::size_t>(spec.measure_cycles), 0);
-  std::array<double, 3> sum = {0, 0, 0};
-  double lateral = 0;
-  for (const RigSample& x : r.samples) {
-    if (x.index < begin || x.index >= end) continue;
-    std::array<double, 3> f{};
-    for (std::size_t a = 0; a < 3; ++a) {
-      f[a] = x.force_mN[a] * 1e-3 - r.baseline_N[a];
-      sum[a] += f[a];
-      if (std::abs(f[a]) > std::abs(r.peak_force_N[a])) r.peak_force_N[a] = f[a];
-    }
-    lateral += std::hypot(f[0], f[1]);
-    const std::size_t c = (x.index - begin) / spc;
-    cyc_sum[c] += f[2];
-    ++cyc_n[c];
-    ++r.samples_measured;
-  }
-  // A stuck cell in the measured window: a run of identical samples that starts there, followed
-  // past its end (a cell that sticks in the last measured samples shows it in the ramp-out).
-  {
-    std::size_t run = 0, longest = 0;
-    std::uint32_t longest_at = 0, run_at = 0;
-    const RigSample* prev = nullptr;
-    for (const RigSample& x : r.samples) {
-      if (x.index < begin) continue;
-      if (prev != nullptr && x.force_mN == prev->force_mN && x.index == prev->index + 1) {
-        ++run;
-      } else {
-        if (x.index >= end) break;  // a run that starts after the window does not count
-        run = 1;
-        run_at = x.index;
-      }
-      if (run > longest) {
-        longest = run;
-        longest_at = run_at;
-      }
-      prev = &x;
-    }
-    if (spec.stuck_samples > 0 && longest >= static_cast<std::size_t>(spec.stuck_samples)) {
-      r.pause_run = true;
-      char buf[200];
-      std::snprintf(buf, sizeof buf,
-                    "the load cell is stuck: %zu identical samples from %.3f s into the measured "
-                    "window; the trial is not scored",
-                    longest, (longest_at - begin) / static_cast<double>(sample_rate_hz));
-      return finish(TrialOutcome::aborted, buf);
-    }
-  }
-  const std::size_t want = static_cast<std::size_t>(spec.measure_cycles) * spc;
-  if (r.samples_measured == 0 ||
-      static_cast<double>(want - r.samples_measured) > spec.max_lost_fraction * static_cast<double>(want)) {
-    return finish(TrialOutcome::aborted,
-                  std::to_string(want - r.samples_measured) + " of " + std::to_string(want) +
-                      " measured samples lost");
-  }
-  const double n = static_cast<double>(r.samples_measured);
-  for (std::size_t a = 0; a < 3; ++a) r.mean_force_N[a] = sum[a] / n;
-  r.lateral_N = lateral / n;
-  double m = 0, m2 = 0;
-  for (std::size_t c = 0; c < cyc_sum.size(); ++c) {
-    const double v = cyc_n[c] > 0 ? cyc_sum[c] / cyc_n[c] : 0.0;
-    r.cycle_mean_z_N.push_back(v);
-    m += v;
-    m2 += v * v;
-  }
-  const double k = static_cast<double>(r.cycle_mean_z_N.size());
-  r.spread_z_N = k > 1 ? std::sqrt(std::max(0.0, (m2 - m * m / k) / (k - 1))) : 0.0;
-  r.fitness_N = r.mean_force_N[2] - spec.lateral_penalty * r.lateral_N;
 
-  // 6. Duty and cool-down.
-  double duty = 0;
-  for (std::size_t ch = 0; ch < 3; ++ch) {
-    double moved = 0;
-    int steps = 0;
-    for (std::size_t i = 1; i < r.samples.size(); ++i) {
-      if (r.samples[i].commanded_us[ch] == 0 || r.samples[i - 1].commanded_us[ch] == 0) continue;
-      moved += std::abs(int(r.samples[i].commanded_us[ch]) - int(r.samples[i - 1].commanded_us[ch]));
-      ++steps;
-    }
-    const double per_step_max = limits[ch].max_speed_us_per_s / double(std::max<std::uint32_t>(1, sample_rate_hz));
-    if (steps > 0 && per_step_max > 0) duty = std::max(duty, moved / steps / per_step_max);
-  }
-  r.duty = std::min(1.0, duty);
+  // 6. Cool-down.
   r.outcome = TrialOutcome::scored;
   r.duration_s = std::chrono::duration<double>(clock.now() - started).count();
   r.cooldown_s = std::clamp(spec.cooldown_per_duty_s * r.duty * r.duration_s, spec.cooldown_min_s,

@@ -17,6 +17,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -86,6 +87,17 @@ struct TrialResult {
 TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec& spec,
                       std::uint32_t sample_rate_hz, const std::array<fw::ChannelLimits, 3>& limits,
                       bool sleep_cooldown = true);
+
+// Step 5 of the protocol, the scoring, from what a played trial captured: `r.samples`,
+// `r.events` (the steady phase's start) and `r.baseline_N`, for a table of period `period_s`
+// played at `sample_rate_hz`. A pure function (no session, no clock): it fills the measured
+// window, the forces, the cycle means and their spread, the lateral force, the samples measured,
+// the fitness and the duty (busiest channel's mean commanded speed over its slew limit), or
+// returns why the trial cannot be scored (no steady phase, a period that is not whole samples,
+// a stuck cell in the window, which also sets `pause_run`, or too many samples lost).
+std::optional<std::string> score_trial(TrialResult& r, const TrialSpec& spec, double period_s,
+                                       std::uint32_t sample_rate_hz,
+                                       const std::array<fw::ChannelLimits, 3>& limits);
 
 // Binary forms for the journal (docs/rig.md, "Trial records"): little-endian; table: u16 pulses
 // sample-major (3 per sample); samples (journal schema 3): per sample u32 index, u16 seq,

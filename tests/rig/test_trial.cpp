@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <optional>
+#include <string>
 
 #include "evolve/pattern.hpp"
 #include "rig/trial.hpp"
@@ -276,6 +278,106 @@ TEST(TrialBlobs, SamplePhasesFollowThePhaseEventsAndTheMeasuredWindow) {
   EXPECT_EQ(phase(25), "steady");
   EXPECT_EQ(phase(30), "ramp-out");
   EXPECT_EQ(phase(35), "done");
+}
+
+// ---- score_trial: the scoring alone, on samples written by hand ------------------------------
+
+// 1 kHz, a 4 ms period (4 samples a cycle), 1 settle and 2 measured cycles; the steady phase
+// starts after sample 9, so the measured window is [14, 22). Baseline (0, 0, 0.5) N. In the
+// window x = 0.3 N and y = -0.4 N throughout (lateral 0.5 N), z = 1.5, 2.5, 1.5, 2.5 N in cycle 1
+// and 2.5, 3.5, 2.5, 3.5 N in cycle 2, i.e. 1, 2, 1, 2 and 2, 3, 2, 3 N from the baseline:
+// cycle means 1.5 and 2.5 N, mean 2 N, spread sqrt(0.5) N, peak 3 N at sample 19. Outside the
+// window z counts up, so no two neighbours are equal. Channel 0 moves 10 us a sample against a
+// 20000 us/s slew limit (20 us a sample): duty 0.5; channel 1 never moves, channel 2 has no
+// servo frames.
+struct HandTrial {
+  TrialResult r;
+  TrialSpec spec;
+  std::array<fw::ChannelLimits, 3> limits{};
+  HandTrial() {
+    spec.settle_cycles = 1;
+    spec.measure_cycles = 2;
+    spec.lateral_penalty = 0.5;
+    spec.stuck_samples = 5;
+    r.baseline_N = {0, 0, 0.5};
+    for (auto& l : limits) l.max_speed_us_per_s = 20000;
+    RigEvent steady;
+    steady.code = proto::EventCode::phase;
+    steady.arg = 1;
+    steady.sample_index = 9;
+    r.events.push_back(steady);
+    static constexpr std::int16_t kZ[8] = {1500, 2500, 1500, 2500, 2500, 3500, 2500, 3500};
+    for (std::uint32_t i = 0; i < 30; ++i) {
+      RigSample x;
+      x.index = i;
+      x.seq = static_cast<std::uint16_t>(i);
+      const bool in = i >= 14 && i < 22;
+      x.force_mN = {static_cast<std::int16_t>(in ? 300 : 0), static_cast<std::int16_t>(in ? -400 : 0),
+                    static_cast<std::int16_t>(in ? kZ[i - 14] : 100 + 7 * i)};
+      x.commanded_us = {static_cast<std::uint16_t>(1500 + 10 * i), 1500, 0};
+      r.samples.push_back(x);
+    }
+  }
+};
+
+TEST(ScoreTrial, FiguresFromHandWrittenSamples) {
+  HandTrial t;
+  const auto why = score_trial(t.r, t.spec, 0.004, 1000, t.limits);
+  ASSERT_FALSE(why.has_value()) << *why;
+  EXPECT_EQ(t.r.measured_begin, 14);
+  EXPECT_EQ(t.r.measured_end, 22);
+  EXPECT_EQ(t.r.samples_measured, 8u);
+  EXPECT_NEAR(t.r.mean_force_N[0], 0.3, 1e-12);
+  EXPECT_NEAR(t.r.mean_force_N[1], -0.4, 1e-12);
+  EXPECT_NEAR(t.r.mean_force_N[2], 2.0, 1e-12);
+  EXPECT_NEAR(t.r.peak_force_N[0], 0.3, 1e-12);
+  EXPECT_NEAR(t.r.peak_force_N[1], -0.4, 1e-12);
+  EXPECT_NEAR(t.r.peak_force_N[2], 3.0, 1e-12);
+  ASSERT_EQ(t.r.cycle_mean_z_N.size(), 2u);
+  EXPECT_NEAR(t.r.cycle_mean_z_N[0], 1.5, 1e-12);
+  EXPECT_NEAR(t.r.cycle_mean_z_N[1], 2.5, 1e-12);
+  EXPECT_NEAR(t.r.spread_z_N, std::sqrt(0.5), 1e-12);
+  EXPECT_NEAR(t.r.lateral_N, 0.5, 1e-12);
+  EXPECT_NEAR(t.r.fitness_N, 2.0 - 0.5 * 0.5, 1e-12);
+  EXPECT_NEAR(t.r.duty, 0.5, 1e-12);
+  EXPECT_FALSE(t.r.pause_run);
+}
+
+TEST(ScoreTrial, NoSteadyPhaseIsNotScored) {
+  HandTrial t;
+  t.r.events.clear();
+  EXPECT_EQ(score_trial(t.r, t.spec, 0.004, 1000, t.limits),
+            std::optional<std::string>("no steady phase seen in the events"));
+}
+
+TEST(ScoreTrial, APeriodOfNoWholeSamplesIsNotScored) {
+  HandTrial t;
+  EXPECT_EQ(score_trial(t.r, t.spec, 0.0045, 1000, t.limits),
+            std::optional<std::string>("the table period is not a whole number of samples"));
+}
+
+TEST(ScoreTrial, ARunOfIdenticalSamplesFromTheWindowPausesTheRun) {
+  HandTrial t;
+  // Samples 20..24 identical: a run of 5 that starts in the window (at 6 ms) and leaves it.
+  for (std::uint32_t i = 20; i < 25; ++i) t.r.samples[i].force_mN = {1, 2, 3};
+  EXPECT_EQ(score_trial(t.r, t.spec, 0.004, 1000, t.limits),
+            std::optional<std::string>("the load cell is stuck: 5 identical samples from 0.006 s "
+                                       "into the measured window; the trial is not scored"));
+  EXPECT_TRUE(t.r.pause_run);
+}
+
+TEST(ScoreTrial, ARunThatStartsAfterTheWindowDoesNotCount) {
+  HandTrial t;
+  for (std::uint32_t i = 22; i < 29; ++i) t.r.samples[i].force_mN = {1, 2, 3};
+  EXPECT_FALSE(score_trial(t.r, t.spec, 0.004, 1000, t.limits).has_value());
+  EXPECT_FALSE(t.r.pause_run);
+}
+
+TEST(ScoreTrial, OneMeasuredSampleLostInEightIsTooMany) {
+  HandTrial t;  // 1 of 8 is 12.5 %, over the 5 % allowed
+  t.r.samples.erase(t.r.samples.begin() + 16);
+  EXPECT_EQ(score_trial(t.r, t.spec, 0.004, 1000, t.limits),
+            std::optional<std::string>("1 of 8 measured samples lost"));
 }
 
 }  // namespace
