@@ -346,6 +346,18 @@ class ServoRun {
         }
       }
     }
+    set_limit(ch, dir, bound, target, force_N, force_axis, e);
+    jog_to(ch, rest, p_.move_speed_us_per_s, target);
+    return e;
+  }
+
+  // The limit inside the end `e` found going `dir` on channel `ch` (the margin in from it, or the
+  // outer `bound` when none was seen), said, and checked against the range and rest; `target`
+  // is the last commanded pulse, `force_N` on `force_axis` the force there.
+  void set_limit(std::size_t ch, int dir, std::int32_t bound, std::int32_t target, double force_N,
+                 int force_axis, End& e) const {
+    const char* name = dir > 0 ? "up" : "down";
+    const std::int32_t rest = p_.rest_us[ch];
     if (e.found_by == "ceiling") {
       e.limit_us = bound;
       say(strf("calibrate: channel %zu %s: no end of travel up to %d us (the %s), limit %d us", ch,
@@ -373,8 +385,6 @@ class ServoRun {
                                   "(%d us) of rest %d us: no safe travel",
                                   ch, name, e.end_us, p_.margin_us, rest));
     }
-    jog_to(ch, rest, p_.move_speed_us_per_s, target);
-    return e;
   }
 
   // Steps across the found travel at up to the speed ceiling, both ways; the slower speed.
