@@ -2,7 +2,9 @@
 // (rig/rig_status.hpp formats them). `orni rig bringup`: rig/bringup.hpp with the operator on
 // stdin and stdout. `orni rig clear-fault`, `tare`, `estop`: rig/rig_commands.hpp. `orni rig
 // play`: one trial through rig::RigEvaluator, journaled.
+#include <atomic>
 #include <chrono>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -47,23 +49,44 @@ class StdinOperator final : public rig::BringupOperator {
   }
 };
 
+std::atomic<bool> g_bringup_stop{false};
+
+extern "C" void on_bringup_sigint(int) {
+  g_bringup_stop.store(true);
+  std::signal(SIGINT, SIG_DFL);
+}
+
 }  // namespace
 
 int run_rig_bringup(const RigBringupArgs& a) {
   if (a.limits.empty()) throw UsageError("--limits is required");
+  require_output_file("--limits", a.limits);
   require_output_file("--limits", a.limits + ".bringup.json");
   require_output_file("--limits", a.limits + ".bringup.md");
   rig::BringupOptions o;
   o.state_path = a.limits + ".bringup.json";
   o.report_path = a.limits + ".bringup.md";
+  o.limits_path = a.limits;
+  o.loadcell.mass_g = a.mass_g;
+  o.loadcell.sample_timeout_ms = o.servos.sample_timeout_ms = a.sample_timeout_ms;
+  o.interrupt = &g_bringup_stop;
   auto s = open_rig_session(a.link, a.time_scale);
   StdinOperator op;
+  // Ctrl-C: the servo calibration brings the servos back to rest and writes nothing; a second
+  // Ctrl-C kills (the firmware's watchdog then parks the servos).
+  g_bringup_stop.store(false);
+  std::signal(SIGINT, on_bringup_sigint);
   try {
     rig::run_bringup(*s, op, o);
   } catch (const rig::BringupStopped& e) {
+    std::signal(SIGINT, SIG_DFL);
     std::fprintf(stderr, "orni: bringup stopped: %s\n", e.what());
     return 1;
+  } catch (...) {
+    std::signal(SIGINT, SIG_DFL);
+    throw;
   }
+  std::signal(SIGINT, SIG_DFL);
   op.say("bringup: report in " + o.report_path);
   return 0;
 }

@@ -269,9 +269,19 @@ std::uint32_t random_rig_id() {
 
 // One console line: `load.mass_AXIS_g=G` puts a calibration mass of G grams on the stand along
 // AXIS (signed: the way it pulls; 0 takes it off), as an operator hangs one for `orni calibrate
-// loadcell`. The answer is one line on stdout.
+// loadcell`. `estop.press=1` (0) presses (releases) the e-stop button, `estop.open=1` (0) opens
+// (closes) its loop, as an operator does for `orni rig bringup`. The answer is one line on stdout.
 std::string console_line(rig::SimRig& sim, const std::string& line) {
   static const char* const axes[] = {"x", "y", "z"};
+  for (const char* key : {"estop.press=", "estop.open="}) {
+    if (line.rfind(key, 0) != 0) continue;
+    const std::string v = line.substr(std::string(key).size());
+    if (v != "0" && v != "1") return "rig-sim: console: " + std::string(key) + v + ": not 0 or 1";
+    const bool on = v == "1";
+    if (key[6] == 'p') sim.press_estop(on); else sim.open_estop_circuit(on);
+    return std::string("rig-sim: console: the e-stop ") +
+           (key[6] == 'p' ? (on ? "pressed" : "released") : (on ? "loop open" : "loop closed"));
+  }
   for (int a = 0; a < 3; ++a) {
     const std::string key = std::string("load.mass_") + axes[a] + "_g=";
     if (line.rfind(key, 0) != 0) continue;
@@ -290,7 +300,8 @@ std::string console_line(rig::SimRig& sim, const std::string& line) {
     return buf;
   }
   return "rig-sim: console: '" + line +
-         "' is not load.mass_x_g=G, load.mass_y_g=G or load.mass_z_g=G (grams, signed)";
+         "' is not load.mass_x_g=G, load.mass_y_g=G or load.mass_z_g=G (grams, signed), "
+         "estop.press=0|1 or estop.open=0|1";
 }
 
 // The console: lines on stdin until it ends or the rig-sim stops (polled, so Ctrl-C is never

@@ -143,6 +143,8 @@ struct RigBringupArgs {
   std::string link;
   std::string limits;  // the rig's limits file: the bring-up's state and report go beside it
   double time_scale = 1.0;
+  double mass_g = 200;  // the load-cell calibration's known mass
+  double sample_timeout_ms = 250;  // no load-cell sample this long (rig time): the calibrations abort
 };
 // `orni rig bringup`: the guided first power-up (rig/bringup.hpp), answers from stdin.
 int run_rig_bringup(const RigBringupArgs& a);

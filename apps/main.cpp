@@ -450,14 +450,19 @@ int main(int argc, char** argv) {
 
   app::RigBringupArgs rb;
   auto* rig_bringup = rig_cmd->add_subcommand(
-      "bringup", "a guided first power-up: identity, clock check, e-stop; resumable");
+      "bringup", "a guided first power-up: identity, clock check, e-stop, load cell, its "
+                 "calibration, servo calibration, a first play; resumable");
   rig_bringup->add_option("--link", rb.link, "the rig")->required();
   rig_bringup->add_option("--limits", rb.limits,
-                          "the rig's limits file (need not exist yet): the bring-up's state "
+                          "the limits file the servo step writes: the bring-up's state "
                           "(FILE.bringup.json) and report (FILE.bringup.md) go beside it")
       ->required();
   number(rig_bringup, "--time-scale", rb.time_scale, "rig seconds per second (default 1)", 0.01,
          100);
+  number(rig_bringup, "--mass-g", rb.mass_g,
+         "the known mass of the load-cell calibration, g (default 200)", 1, 100000);
+  number(rig_bringup, "--sample-timeout-ms", rb.sample_timeout_ms,
+         "no load-cell sample this long aborts a calibration step, ms (default 250)", 1, 1e6);
 
   app::RigCommandArgs rcmd;
   auto* rig_clear = rig_cmd->add_subcommand(

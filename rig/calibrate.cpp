@@ -3,6 +3,7 @@
 // calibrate_loadcell.cpp, what they share in calibrate_shared.hpp.
 #include "rig/calibrate.hpp"
 
+#include <cmath>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -11,6 +12,22 @@
 #include "rig/calibrate_shared.hpp"
 
 namespace orni::rig {
+
+fw::Config nominal_config(const CalibrationPlan& p) {
+  fw::Config c;
+  for (std::size_t a = 0; a < 3; ++a) {
+    c.gain_uN_per_count[a] = p.nominal_gain_uN_per_count;
+    c.offset_counts[a] = 0;
+    c.force_limit_mN[a] = static_cast<std::int32_t>(std::lround(p.trial_force_limit_N * 1000));
+  }
+  for (std::size_t ch = 0; ch < 3; ++ch) {
+    c.channel[ch] = {p.range_min_us, p.range_max_us, p.rest_us[ch], p.move_speed_us_per_s};
+  }
+  c.watchdog_timeout_ms = p.watchdog_timeout_ms;
+  c.sample_rate_hz = p.sample_rate_hz;
+  return c;
+}
+
 
 using namespace calibration;
 

@@ -134,6 +134,26 @@ struct LoadcellPlan {
 LoadCellCalibration calibrate_loadcell(Session& s, const LoadcellPlan& p, const Operator& op,
                                        const Progress& progress = {});
 
+// The load cell at rest, unloaded (`orni rig bringup`, step loadcell): `samples` readings per
+// axis in counts (the zero found as calibrate_loadcell finds it, at the probe gain), the rig's
+// configuration put back after. Per axis the mean and standard deviation, in counts, and
+// whether every reading was the same (a stuck amplifier: a live 24-bit cell never repeats
+// itself for long), and whether it converts at all: the offsets are then moved by 100 counts,
+// and an axis whose reading does not follow gets no fresh conversions (the firmware streams its
+// last reading: a dead amplifier). A rig without configuration is read at nominal_config().
+// Throws CalibrationError when the rig is not idle or sends no stream.
+struct LoadcellCheck {
+  LoadCellNoise noise;
+  std::array<bool, 3> stuck = {false, false, false};
+  std::array<bool, 3> converts = {true, true, true};
+};
+LoadcellCheck check_loadcell(Session& s, const LoadcellPlan& p, std::size_t samples);
+
+// A configuration for a rig that has none: the plan's nominal load-cell gain, zero offsets, its
+// trial force limit, watchdog and sample rate (what a limits file is committed over), and as
+// channel limits the absolute range, rest and move speed the servo search starts from.
+fw::Config nominal_config(const CalibrationPlan& p = {});
+
 // Commits a limits file's limits (over the rig's configuration, or the plan's defaults when it
 // has none) and checks that the rig then reports the file's limits_crc32. Throws
 // std::invalid_argument when the file is for another rig or tick (check_limits_match),

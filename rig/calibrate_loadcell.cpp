@@ -25,19 +25,8 @@ class LoadcellRun {
       : s_(s), p_(p), op_(op), progress_(progress) {}
 
   LoadCellCalibration run() {
-    if (s_.tick_us() == 0) s_.connect();
-    const RigStatus st = s_.status();
-    if (st.state != State::idle) {
-      throw CalibrationError(std::string("the rig is ") + to_string(st.state) +
-                             (st.state == State::fault ? std::string(" (") + to_string(st.fault) + ")" : "") +
-                             ": load-cell calibration needs it idle");
-    }
-    if (rig_has_config(s_)) {
-      previous_ = s_.read_config();
-      base_ = *previous_;
-    } else if (p_.base) {
-      base_ = *p_.base;
-    } else {
+    begin("load-cell calibration");
+    if (!previous_ && !p_.base) {
       throw CalibrationError("the rig has no committed configuration: calibrate the servos first, "
                              "or give their limits file (--limits) to commit with the gains");
     }
@@ -49,7 +38,58 @@ class LoadcellRun {
     }
   }
 
+  // The cell at rest (check_loadcell): the zero found as the calibration finds it, then `n`
+  // samples in counts (offsets into `offset_out`), no stuck check (the caller judges each axis).
+  // Then the offsets moved by kShift counts: an axis whose reading does not follow has no fresh
+  // conversions (the firmware streams its last reading): `converts` false. The rig's
+  // configuration is put back after.
+  std::vector<RigSample> rest_counts(std::size_t n, std::array<double, 3>& offset_out,
+                                     std::array<bool, 3>& converts) {
+    begin("the load-cell check");
+    if (!previous_) base_ = p_.base ? *p_.base : nominal_config(CalibrationPlan{});
+    stuck_check_ = false;
+    try {
+      std::array<std::int32_t, 3> offset;
+      find_zero(offset);
+      std::vector<RigSample> v = stream_->collect(n);
+      v.resize(n);  // the first n (a frame may bring more)
+      for (std::size_t a = 0; a < 3; ++a) offset_out[a] = offset[a];
+      constexpr std::int32_t kShift = 100;
+      const std::array<double, 3> before = mean_mN(v);
+      std::array<std::int32_t, 3> shifted = offset;
+      for (std::int32_t& o : shifted) o += kShift;
+      set_offsets(shifted);
+      barrier();
+      const std::array<double, 3> after = mean_mN(stream_->collect(stream_->samples_for(20)));
+      for (std::size_t a = 0; a < 3; ++a) {
+        converts[a] = std::abs(counts(after[a] - before[a]) + kShift) < kShift / 2.0;
+      }
+      restore();
+      return v;
+    } catch (const std::exception&) {
+      restore();
+      throw;
+    }
+  }
+
  private:
+  // The rig idle; its configuration (if any) kept as the one to put back and the base.
+  void begin(const char* what) {
+    if (s_.tick_us() == 0) s_.connect();
+    const RigStatus st = s_.status();
+    if (st.state != State::idle) {
+      throw CalibrationError(std::string("the rig is ") + to_string(st.state) +
+                             (st.state == State::fault ? std::string(" (") + to_string(st.fault) + ")" : "") +
+                             ": " + what + " needs it idle");
+    }
+    if (rig_has_config(s_)) {
+      previous_ = s_.read_config();
+      base_ = *previous_;
+    } else if (p_.base) {
+      base_ = *p_.base;
+    }
+  }
+
   void say(const std::string& line) const {
     if (progress_) progress_(line);
   }
@@ -107,7 +147,8 @@ class LoadcellRun {
       probe.offset_counts[a] = offset[a];
     }
     s_.configure(probe);
-    stream_.emplace(s_, base_.sample_rate_hz, p_.stuck_window_ms, p_.sample_timeout_ms);
+    stream_.emplace(s_, base_.sample_rate_hz, stuck_check_ ? p_.stuck_window_ms : 0.0,
+                    p_.sample_timeout_ms);
     stream_->start();
 
     // Find the zero: move the offsets until the stream is inside its range on every axis
@@ -229,9 +270,48 @@ class LoadcellRun {
   std::optional<fw::Config> previous_;
   fw::Config base_;
   std::optional<Stream> stream_;
+  bool stuck_check_ = true;
 };
 
 }  // namespace
+
+LoadcellCheck check_loadcell(Session& s, const LoadcellPlan& p, std::size_t samples) {
+  if (samples < 2 || p.probe_gain_uN_per_count <= 0) {
+    throw CalibrationError("bad load-cell check: at least 2 samples and a probe gain > 0");
+  }
+  const Operator none;
+  LoadcellRun c(s, p, none, {});
+  std::array<double, 3> offset{};
+  std::vector<RigSample> v;
+  LoadcellCheck out;
+  try {
+    v = c.rest_counts(samples, offset, out.converts);
+  } catch (const CalibrationError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw CalibrationError(e.what());
+  }
+  out.noise.samples = static_cast<std::uint32_t>(v.size());
+  const double n = static_cast<double>(v.size());
+  for (std::size_t a = 0; a < 3; ++a) {
+    const auto count = [&](const RigSample& x) {
+      return offset[a] + x.force_mN[a] * 1000.0 / p.probe_gain_uN_per_count;
+    };
+    double sum = 0, sq = 0;
+    out.stuck[a] = true;
+    for (const RigSample& x : v) {
+      sum += count(x);
+      out.stuck[a] = out.stuck[a] && x.force_mN[a] == v.front().force_mN[a];
+    }
+    const double mean = sum / n;
+    for (const RigSample& x : v) sq += (count(x) - mean) * (count(x) - mean);
+    const double var = sq / (n - 1);
+    // As the report and the limits file show them: 0.1 count for the mean, 0.01 for the noise.
+    out.noise.mean_counts[a] = std::round(mean * 10) / 10;
+    out.noise.sd_counts[a] = std::round(std::sqrt(var) * 100) / 100;
+  }
+  return out;
+}
 
 LoadCellCalibration calibrate_loadcell(Session& s, const LoadcellPlan& p, const Operator& op,
                                        const Progress& progress) {

@@ -62,18 +62,7 @@ inline bool rig_has_config(Session& s) {
   }
 }
 
-// A configuration for a rig that has none: the plan's nominal load-cell gain, zero offsets.
-inline fw::Config nominal_config(const CalibrationPlan& p) {
-  fw::Config c;
-  for (std::size_t a = 0; a < 3; ++a) {
-    c.gain_uN_per_count[a] = p.nominal_gain_uN_per_count;
-    c.offset_counts[a] = 0;
-    c.force_limit_mN[a] = static_cast<std::int32_t>(std::lround(p.trial_force_limit_N * 1000));
-  }
-  c.watchdog_timeout_ms = p.watchdog_timeout_ms;
-  c.sample_rate_hz = p.sample_rate_hz;
-  return c;
-}
+// nominal_config: rig/calibrate.hpp (the bring-up uses it too).
 
 // The calibration's view of the load-cell stream: every captured sample passes the anomaly
 // checks (stuck readings, missing samples, the link, rig faults) on its way.

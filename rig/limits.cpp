@@ -96,6 +96,20 @@ std::array<std::int32_t, 3> need3(const toml::table& t, const std::string& key,
   return out;
 }
 
+std::array<double, 3> need3f(const toml::table& t, const std::string& key, const std::string& path,
+                             const std::string& where, double lo, double hi) {
+  const toml::array* a = t.get_as<toml::array>(key);
+  std::array<double, 3> out{};
+  for (std::size_t i = 0; a != nullptr && a->size() == 3 && i < 3; ++i) {
+    const auto v = (*a)[i].value<double>();
+    if (!v || !(*v >= lo && *v <= hi)) break;
+    out[i] = *v;
+    if (i == 2) return out;
+  }
+  bad(path, where + "'" + key + "' must be 3 numbers in " + toml_float(lo) + ".." + toml_float(hi));
+  return out;
+}
+
 const char* kFoundBy[] = {"force", "feedback", "ceiling"};
 
 // The shortest text that reads back as the same double, as a TOML float ("0.8", "30.0").
@@ -185,7 +199,7 @@ namespace {
 
 Limits limits_from(const toml::table& doc, const std::string& path) {
   Limits l;
-  only_keys(doc, {"rig", "channel", "loadcell"}, path, "");
+  only_keys(doc, {"rig", "channel", "loadcell", "loadcell_noise"}, path, "");
   const toml::table* rig = doc.get_as<toml::table>("rig");
   if (rig == nullptr) bad(path, doc.contains("rig") ? "[rig] is not a table" : "missing [rig] table");
   only_keys(*rig, {"id", "tick_us", "calibrated_utc", "limits_crc32"}, path, "[rig] ");
@@ -231,6 +245,19 @@ Limits limits_from(const toml::table& doc, const std::string& path) {
     cal.offset_counts = need3(*lc, "offset_counts", path);
     cal.mass_g = need_in(*lc, "mass_g", path, "[loadcell] ", 1e-3, 1e6, "0.001..1e6 g");
     l.loadcell = cal;
+  }
+  if (doc.contains("loadcell_noise") && doc.get_as<toml::table>("loadcell_noise") == nullptr) {
+    bad(path, "[loadcell_noise] is not a table");
+  }
+  if (const toml::table* n = doc.get_as<toml::table>("loadcell_noise")) {
+    const std::string where = "[loadcell_noise] ";
+    only_keys(*n, {"samples", "mean_counts", "sd_counts"}, path, where);
+    LoadCellNoise noise;
+    noise.samples = need<std::uint32_t>(*n, "samples", path, where);
+    if (noise.samples < 1 || noise.samples > 1000000000) bad(path, where + "'samples' must be 1..1e9");
+    noise.mean_counts = need3f(*n, "mean_counts", path, where, -1.7e7, 1.7e7);
+    noise.sd_counts = need3f(*n, "sd_counts", path, where, 0, 1e7);
+    l.loadcell_noise = noise;
   }
 
   // The limits the firmware would accept: check them as a whole, with a placeholder for
@@ -294,6 +321,16 @@ std::string format_limits(const Limits& l) {
     o << "offset_counts = [" << c.offset_counts[0] << ", " << c.offset_counts[1] << ", "
       << c.offset_counts[2] << "]\n";
     o << "mass_g = " << toml_float(c.mass_g) << "\n";
+  }
+  if (l.loadcell_noise) {
+    const LoadCellNoise& n = *l.loadcell_noise;
+    const auto three = [](const std::array<double, 3>& v) {
+      return "[" + toml_float(v[0]) + ", " + toml_float(v[1]) + ", " + toml_float(v[2]) + "]";
+    };
+    o << "\n[loadcell_noise]\n";
+    o << "samples = " << n.samples << "\n";
+    o << "mean_counts = " << three(n.mean_counts) << "\n";
+    o << "sd_counts = " << three(n.sd_counts) << "\n";
   }
   return o.str();
 }

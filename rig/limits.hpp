@@ -26,6 +26,10 @@
 //   gain_uN_per_count = [1000, 1000, 1000]
 //   offset_counts = [1200, -800, 3500]
 //   mass_g = 200
+//   [loadcell_noise]             # optional: the bring-up's liveness check, the stand unloaded
+//   samples = 1000               # per axis
+//   mean_counts = [1201.4, -799.2, 5461.0]  # raw counts (the amplifier's zero and the weight)
+//   sd_counts = [3.02, 2.97, 3.05]          # the noise
 #pragma once
 
 #include <array>
@@ -54,12 +58,20 @@ struct LoadCellCalibration {
   double mass_g = 0;
 };
 
+// The load cell's noise at rest, unloaded, per axis (orni rig bringup, step loadcell).
+struct LoadCellNoise {
+  std::uint32_t samples = 0;
+  std::array<double, 3> mean_counts = {0, 0, 0};
+  std::array<double, 3> sd_counts = {0, 0, 0};
+};
+
 struct Limits {
   std::uint32_t rig_id = 0;
   std::uint32_t tick_us = 1000;
   std::string calibrated_utc;
   std::array<ChannelCalibration, 3> channel;
   std::optional<LoadCellCalibration> loadcell;
+  std::optional<LoadCellNoise> loadcell_noise;
 
   // fw::limits_crc32 of the channel limits.
   std::uint32_t crc32() const;
@@ -72,7 +84,7 @@ struct Limits {
 // file (looked at before it is opened, so a FIFO never blocks), a missing, unknown or mistyped
 // key (an integer key takes only a TOML integer, 1200.0 is refused; a number key only a finite
 // number, inside its range: margin_us 0..2000, speed_fraction (0, 1], measured speed 0..1e7,
-// mass_g 0.001..1e6), a limit the firmware would refuse, a CRC that does not match the values.
+// mass_g 0.001..1e6, noise samples 1..1e9, sd_counts 0..1e7), a limit the firmware would refuse, a CRC that does not match the values.
 Limits load_limits(const std::string& path);
 // The same checks on TOML text (a journal's stored copy of the limits file); `name` stands for
 // the file in messages.

@@ -1,6 +1,8 @@
 #include "rig/rig_commands.hpp"
 
 #include <chrono>
+#include <cmath>
+#include <numbers>
 
 #include "rig/rig_status.hpp"
 
@@ -83,6 +85,59 @@ CommandOutcome estop(Session& s, std::uint8_t reason) {
     }
   }
   return {false, rig + ": e-stop sent 5 times, but the rig never reported a fault"};
+}
+
+void prepare_trials(Session& s, const Limits& l, const std::string& path, const fw::Config& base) {
+  if (s.status().state == State::fault) s.clear_fault();
+  if (s.status().state != State::idle) s.disarm();
+  s.configure(l.apply_to(base));
+  const auto crc = static_cast<std::uint32_t>(s.get(proto::ConfigKey::limits_crc32).value);
+  if (crc != l.crc32()) {
+    throw LimitsNotEnforced("the rig's limits CRC does not match " + path +
+                            " after upload: refusing to run");
+  }
+  s.tare(200);
+}
+
+TableBuild rest_sine_table(const Limits& l, double fraction, double period_s) {
+  TableBuild b;
+  const double ticks = period_s * 1e6 / l.tick_us;
+  const auto every = static_cast<std::uint32_t>(std::ceil(ticks / fw::kMaxTableSamples));
+  const auto n = static_cast<std::size_t>(std::lround(ticks / every));
+  b.sample_tick_us = static_cast<std::uint16_t>(every * l.tick_us);
+  b.period_s = b.pattern_period_s = static_cast<double>(n) * b.sample_tick_us * 1e-6;
+  std::array<double, 3> amp{};
+  for (std::size_t c = 0; c < 3; ++c) {
+    const fw::ChannelLimits& ch = l.channel[c].limits;
+    amp[c] = fraction * std::min(ch.max_pulse_us - ch.rest_pulse_us, ch.rest_pulse_us - ch.min_pulse_us);
+  }
+  for (std::size_t k = 0; k < n; ++k) {
+    const double ph = std::sin(2 * std::numbers::pi * static_cast<double>(k) / static_cast<double>(n));
+    std::array<std::uint16_t, 3> row{};
+    for (std::size_t c = 0; c < 3; ++c) {
+      row[c] = static_cast<std::uint16_t>(std::lround(l.channel[c].limits.rest_pulse_us + amp[c] * ph));
+    }
+    b.table.push_back(row);
+  }
+  std::array<fw::ChannelLimits, 3> lim{};
+  for (std::size_t c = 0; c < 3; ++c) lim[c] = l.channel[c].limits;
+  if (n < 2) {
+    b.refused = true;
+    b.reason = "a period of " + std::to_string(period_s) + " s is shorter than two ticks";
+  } else if (std::string why = check_table_against(b.table, lim, b.sample_tick_us); !why.empty()) {
+    b.refused = true;
+    b.reason = why;
+  }
+  if (b.refused) b.table.clear();
+  return b;
+}
+
+TrialResult play_table(Session& s, const Limits& l, const std::string& path, const TableBuild& t,
+                       const TrialSpec& spec, const fw::Config& base) {
+  prepare_trials(s, l, path, base);
+  std::array<fw::ChannelLimits, 3> lim{};
+  for (std::size_t c = 0; c < 3; ++c) lim[c] = l.channel[c].limits;
+  return run_trial(s, t, spec, static_cast<std::uint32_t>(base.sample_rate_hz), lim);
 }
 
 }  // namespace orni::rig

@@ -8,7 +8,10 @@
 #include <string>
 #include <string_view>
 
+#include "rig/limits.hpp"
 #include "rig/session.hpp"
+#include "rig/trial.hpp"
+#include "rig/trial_table.hpp"
 
 namespace orni::rig {
 
@@ -33,5 +36,28 @@ CommandOutcome tare(Session& s, std::uint16_t samples);
 // Sends the e-stop message (retried until the rig reports the fault) with host reason
 // `reason`: every servo cut, estop_message latched. ok once the rig reports it.
 CommandOutcome estop(Session& s, std::uint8_t reason);
+
+// Puts a limits file's limits on a rig for trials, as `orni rig play` and `orni evolve --backend
+// rig` do before their first trial: a latched fault cleared, the rig idle, the limits committed
+// over `base` (force limits, watchdog, sample rate; the file's load-cell calibration when it
+// has one), the rig's limits_crc32 checked against the file's, the load cell tared at rest.
+// Throws LimitsNotEnforced when the rig reports another CRC, SessionError when it refuses or
+// does not answer.
+struct LimitsNotEnforced : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+void prepare_trials(Session& s, const Limits& l, const std::string& path, const fw::Config& base);
+
+// The first play of a bring-up: one period of a sine centred on each channel's rest, of
+// `fraction` of its smaller half-travel (rest to the nearer limit), `period_s` long, as a table
+// that `orni rig play TABLE.csv` plays (a sample every whole number of ticks, at most
+// fw::kMaxTableSamples). refused, with the firmware's reason, when it breaks the limits (a slew
+// limit too low for it).
+TableBuild rest_sine_table(const Limits& l, double fraction, double period_s);
+
+// One trial of a table under a limits file on a connected rig: prepare_trials, then run_trial,
+// as `orni rig play TABLE.csv` plays one (its cool-down slept on the session's clock).
+TrialResult play_table(Session& s, const Limits& l, const std::string& path, const TableBuild& t,
+                       const TrialSpec& spec, const fw::Config& base);
 
 }  // namespace orni::rig

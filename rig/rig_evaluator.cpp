@@ -7,6 +7,7 @@
 #include "drivers/link.hpp"
 #include "evolve/text.hpp"
 #include "rig/live.hpp"
+#include "rig/rig_commands.hpp"
 
 namespace orni::rig {
 
@@ -95,15 +96,11 @@ void RigEvaluator::ensure_session() {
       } catch (const std::invalid_argument& e) {
         throw RigPause(e.what());
       }
-      if (s->status().state == proto::State::fault) s->clear_fault();
-      if (s->status().state != proto::State::idle) s->disarm();
-      s->configure(cfg_.limits.apply_to(cfg_.base));
-      const auto crc = static_cast<std::uint32_t>(s->get(proto::ConfigKey::limits_crc32).value);
-      if (crc != cfg_.limits.crc32()) {
-        throw RigPause("the rig's limits CRC does not match " + cfg_.limits_path +
-                       " after upload: refusing to run");
+      try {
+        prepare_trials(*s, cfg_.limits, cfg_.limits_path, cfg_.base);
+      } catch (const LimitsNotEnforced& e) {
+        throw RigPause(e.what());
       }
-      s->tare(200);
       session_ = std::move(s);
       if (log_) {
         log_("rig: connected to rig " + std::to_string(session_->rig_id()) + " on " +

@@ -130,6 +130,9 @@ std::vector<Setting> make_settings() {
   num("faults.stuck_loadcell_into_run_s",
       "load cell repeats its counts from this long after the first run starts (-1 never)",
       [](auto& c) -> auto& { return c.faults.stuck_loadcell_into_run_s; }, -1, 1e9);
+  num("faults.stuck_loadcell_axis",
+      "the amplifier that sticks: -1 all three, 0..2 the HX711 of axis x, y or z alone",
+      [](auto& c) -> auto& { return c.faults.stuck_loadcell_axis; }, -1, 2);
   num("faults.dead_loadcell_at_s", "load cell stops sampling from then on (-1 never)",
       [](auto& c) -> auto& { return c.faults.dead_loadcell_at_s; }, -1, 1e9);
   num("faults.cut_link_at_s", "the link is cut then (-1 never)",
@@ -406,13 +409,15 @@ bool SimRig::hal_read_loadcell(void* ctx, std::int32_t counts[3]) {
   auto* self = static_cast<SimRig*>(ctx);
   if (self->adc_dead_ || !self->adc_ready_) return false;
   self->adc_ready_ = false;
-  if (!self->adc_stuck_) {
+  {
     const LoadCellSim& lc = self->config_.loadcell;
     const double drift =
         lc.drift_counts == 0
             ? 0.0
             : lc.drift_counts * std::sin(2 * kPi * self->time_s() / lc.drift_period_s + self->drift_phase_);
+    const int stuck_axis = self->config_.faults.stuck_loadcell_axis;
     for (std::size_t a = 0; a < 3; ++a) {
+      if (self->adc_stuck_ && (stuck_axis < 0 || static_cast<std::size_t>(stuck_axis) == a)) continue;
       const auto& row = self->cell_from_stand_[a];
       const double f = row[0] * self->force_N_[0] + row[1] * self->force_N_[1] + row[2] * self->force_N_[2];
       const double v = lc.offset_counts[a] + lc.counts_per_N[a] * f + drift +

@@ -94,6 +94,9 @@ struct FaultPlan {
   // The same, this long after the first run starts (the player enters running): a cell that
   // sticks in the middle of a trial, whenever that trial comes.
   double stuck_loadcell_into_run_s = -1;
+  // Which amplifier sticks (stuck_loadcell_at_s, stuck_loadcell_into_run_s): -1 all three (the
+  // board's), 0..2 the HX711 of axis x, y or z alone (its DOUT/SCK lost: the others go on).
+  int stuck_loadcell_axis = -1;
   double dead_loadcell_at_s = -1;   // from then on no samples at all
   double cut_link_at_s = -1;        // the link is cut for good
   // The e-stop button is pressed then, and the e-stop circuit opens then (a cut wire); each

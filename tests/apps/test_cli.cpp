@@ -555,6 +555,64 @@ TEST_F(Cli, RigBringupAsksAndStopsWhenNobodyAnswers) {
                      "--limits");
 }
 
+// Every step of `orni rig bringup` against `orni rig-sim`: the operator's e-stop presses and
+// calibration mass go to the rig-sim's console when the command asks for them, Enter when the
+// rig-sim says they are done; to a limits file with the load-cell calibration and noise.
+TEST_F(Cli, RigBringupEveryStepAgainstARigSim) {
+  RigSimProcess sim(dir_, "--rig rig.id=6", /*console=*/true);
+  Interactive b("rig bringup --time-scale 4 --sample-timeout-ms 20000 --mass-g 200 --limits " +
+                    path("l.toml") + " --link " + sim.link(),
+                path("b.err"));
+  int acks = 0;
+  const auto console = [&](const std::string& line) {
+    sim.console(line);
+    ++acks;
+    const bool answered = orni::test::eventually(
+        [&] {
+          const std::string o = slurp(path("rigsim.out"));
+          int n = 0;
+          for (auto at = o.find("rig-sim: console: "); at != std::string::npos;
+               at = o.find("rig-sim: console: ", at + 1)) {
+            ++n;
+          }
+          return n >= acks;
+        },
+        std::chrono::seconds(20));
+    if (!answered) ADD_FAILURE() << "the rig-sim's console did not answer " << line;
+  };
+  const std::pair<const char*, const char*> deeds[] = {
+      {"Press the e-stop", "estop.press=1"},         {"Release the e-stop", "estop.press=0"},
+      {"Unplug the test connector", "estop.open=1"}, {"Plug the test connector", "estop.open=0"},
+      {"Hang 200 g on +x", "load.mass_x_g=200"},     {"Remove the mass from +x", "load.mass_x_g=0"},
+      {"Hang 200 g on +y", "load.mass_y_g=200"},     {"Remove the mass from +y", "load.mass_y_g=0"},
+      {"Hang 200 g on -z", "load.mass_z_g=-200"},    {"Remove the mass from -z", "load.mass_z_g=0"}};
+  int questions = 0;
+  while (const auto l = b.line()) {
+    const bool yn = l->find("[y/n]") != std::string::npos;
+    const bool enter = l->find("press Enter.") != std::string::npos;
+    if (!yn && !enter) continue;
+    ++questions;
+    for (const auto& [ask, deed] : deeds) {
+      if (l->rfind(ask, 0) == 0) console(deed);
+    }
+    b.answer(yn ? "y" : "");
+  }
+  ASSERT_EQ(b.wait(), 0) << slurp(path("b.err")) << b.out();
+  // identity, 4 + the connector question + 2 (e-stop), unloaded, 6 (masses), servos, play, look.
+  EXPECT_EQ(questions, 1 + 6 + 1 + 6 + 3) << b.out();
+  const orni::rig::Limits l = orni::rig::load_limits(path("l.toml"));
+  EXPECT_EQ(l.rig_id, 6u);
+  ASSERT_TRUE(l.loadcell && l.loadcell_noise);
+  EXPECT_EQ(l.loadcell_noise->samples, 1000u);
+  const std::string report = slurp(path("l.toml.bringup.md"));
+  for (const char* s : {"## estop\n", "## loadcell\n", "## loadcell-cal\n", "## servos\n",
+                        "## first-play\n", "- the operator saw the motion look right\n"}) {
+    EXPECT_NE(report.find(s), std::string::npos) << s << "\n" << report;
+  }
+  EXPECT_NE(b.out().find("bringup: every step passed; the rig's limits are in " + path("l.toml")),
+            std::string::npos) << b.out();
+}
+
 TEST_F(Cli, AFailedCalibrationLeavesTheOutputFileAsItWas) {
   write("l.toml", "precious\n");
   // Stuck from the rig's start: whenever the host comes, its first 200 ms of samples at rest
