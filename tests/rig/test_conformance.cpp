@@ -32,6 +32,7 @@
 #include <thread>
 
 #include "protocols/crc.hpp"
+#include "rig/bringup.hpp"
 #include "rig/pty_endpoint.hpp"
 #include "rig/qemu_board.hpp"
 #include "rig/session.hpp"
@@ -1258,4 +1259,61 @@ TEST(QemuBoard, AMissingEmulatorFailsWithOneLine) {
 }
 
 }  // namespace
+// ---- the bring-up on the emulated board -----------------------------------------------------
+
+// `orni rig bringup` against the real MCU image in QEMU, as far as the emulation goes: identity
+// and the clock step pass (the board reports its clock "not checked": QEMU's RCC and TIM11 are
+// dummies); the e-stop step sees the loop closed but can never see it pressed (GPIO is a dummy
+// reading 0, a closed circuit), so it stops there with the bring-up's own reason; the load-cell
+// and servo steps need devices QEMU 7.2's STM32F405 does not have, and are skipped.
+TEST(QemuBringup, IdentityClockAndTheEStopAsFarAsTheEmulatedBoardGoes) {
+  const std::string image = QemuBoard::default_image();
+  std::string missing;
+  if (!file_exists(image)) missing = "no MCU image at " + image;
+  else if (!in_path("qemu-system-arm")) missing = "no qemu-system-arm in PATH";
+  if (!missing.empty()) {
+    if (require_qemu()) FAIL() << missing << " (ORNI_REQUIRE_QEMU=1)";
+    GTEST_SKIP() << missing;
+  }
+  QemuBoard board{QemuBoardOptions{}};
+  SessionOptions so;
+  so.reply_timeout = std::chrono::milliseconds(1000);  // the emulator competes for the CPU
+  Session s(board.take_link(), so);
+  s.connect(std::chrono::milliseconds(5000));
+  struct Answers final : BringupOperator {
+    std::string ask(const std::string& q) override {
+      asked.push_back(q);
+      return q.find("Is this the rig") != std::string::npos ? "y" : "";
+    }
+    void say(const std::string&) override {}
+    std::vector<std::string> asked;
+  } op;
+  const std::string dir = ::testing::TempDir() + "orni-qemu-bringup-" + std::to_string(::getpid());
+  ::mkdir(dir.c_str(), 0755);
+  BringupOptions o;
+  o.state_path = dir + "/l.toml.bringup.json";
+  o.report_path = dir + "/l.toml.bringup.md";
+  o.limits_path = dir + "/l.toml";
+  o.until = "clock";
+  const BringupOutcome out = run_bringup(s, op, o);
+  EXPECT_EQ(out.passed, (std::vector<std::string>{"identity", "clock"}));
+  o.until = "estop";
+  try {
+    run_bringup(s, op, o);
+    ADD_FAILURE() << "the emulated board showed an e-stop press it cannot make";
+  } catch (const BringupStopped& e) {
+    EXPECT_STREQ(e.what(),
+                 "e-stop: the rig did not show the e-stop pressed within 2000 ms: the input does "
+                 "not follow the button: check the wiring to the e-stop pin");
+  }
+  EXPECT_EQ(op.asked.at(1), "Make sure the e-stop is released, then press Enter.");  // passed
+  for (const char* f : {"/l.toml.bringup.json", "/l.toml.bringup.md"}) ::unlink((dir + f).c_str());
+  ::rmdir(dir.c_str());
+  GTEST_SKIP() << "steps loadcell, loadcell-cal, servos and first-play not run: QEMU 7.2's "
+                  "STM32F405 has no HX711 (GPIO is a dummy: the board streams zero counts, a "
+                  "stuck cell), no servo PWM timers and no servo position feedback (TIM2-5 "
+                  "misbehave with real prescalers), and its e-stop input cannot be pressed or "
+                  "opened (GPIO reads a closed circuit)";
+}
+
 }  // namespace orni::rig::conformance

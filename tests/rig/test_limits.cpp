@@ -208,6 +208,35 @@ TEST_F(LimitsFile, NonFiniteFloatsIntegersAsFloatsAndUnknownKeysAreRefused) {
   EXPECT_EQ(error_of(replace(good, "margin_us = 30.0", "margin_us = 30")), "no error");
 }
 
+// The bring-up's [loadcell_noise]: read back exactly, and read as strictly as the rest.
+TEST_F(LimitsFile, TheLoadCellNoiseRoundTripsAndIsCheckedLikeTheRest) {
+  Limits l = sample();
+  l.loadcell_noise = LoadCellNoise{1000, {1200.1, -799.9, 3009.5}, {3.02, 2.97, 3.05}};
+  const std::string good = format_limits(l);
+  EXPECT_NE(good.find("\n[loadcell_noise]\nsamples = 1000\nmean_counts = [1200.1, -799.9, "
+                      "3009.5]\nsd_counts = [3.02, 2.97, 3.05]\n"),
+            std::string::npos)
+      << good;
+  save_limits(path("n.toml"), l);
+  const Limits r = load_limits(path("n.toml"));
+  ASSERT_TRUE(r.loadcell_noise);
+  EXPECT_EQ(r.loadcell_noise->samples, 1000u);
+  EXPECT_EQ(r.loadcell_noise->mean_counts, l.loadcell_noise->mean_counts);
+  EXPECT_EQ(r.loadcell_noise->sd_counts, l.loadcell_noise->sd_counts);
+  EXPECT_EQ(format_limits(r), good);
+  const std::string p = path("l.toml");
+  EXPECT_EQ(error_of(replace(good, "sd_counts = [3.02, 2.97, 3.05]", "sd_counts = [3.02, nan, 3.05]")),
+            p + ": [loadcell_noise] 'sd_counts' must be 3 numbers in 0.0..1e+07");
+  EXPECT_EQ(error_of(replace(good, "sd_counts = [3.02, 2.97, 3.05]", "sd_counts = [3.02, -1.0, 3.05]")),
+            p + ": [loadcell_noise] 'sd_counts' must be 3 numbers in 0.0..1e+07");
+  EXPECT_EQ(error_of(replace(good, "mean_counts = [1200.1, -799.9, 3009.5]", "mean_counts = [1, 2]")),
+            p + ": [loadcell_noise] 'mean_counts' must be 3 numbers in -1.7e+07..1.7e+07");
+  EXPECT_EQ(error_of(replace(good, "samples = 1000", "samples = 0")),
+            p + ": [loadcell_noise] 'samples' must be 1..1e9");
+  EXPECT_EQ(error_of(replace(good, "samples = 1000", "samples = 1000\nnoise = 1")),
+            p + ": [loadcell_noise] unknown key 'noise'");
+}
+
 // A FIFO (or anything but a regular file) is refused without being opened: reading it would
 // block until a writer came.
 TEST_F(LimitsFile, AFifoIsRefusedWithoutBlocking) {
