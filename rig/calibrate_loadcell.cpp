@@ -280,7 +280,8 @@ LoadcellCheck check_loadcell(Session& s, const LoadcellPlan& p, std::size_t samp
     throw CalibrationError("bad load-cell check: at least 2 samples and a probe gain > 0");
   }
   const Operator none;
-  LoadcellRun c(s, p, none, {});
+  const Progress quiet;  // LoadcellRun keeps references: both outlive it
+  LoadcellRun c(s, p, none, quiet);
   std::array<double, 3> offset{};
   std::vector<RigSample> v;
   LoadcellCheck out;

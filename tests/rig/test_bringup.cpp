@@ -220,9 +220,18 @@ TEST_F(Bringup, EveryStepToALimitsFileThatHoldsWhatCalibrationFinds) {
   Limits alone = calibrated_alone(cfg(), opt_);
   alone.calibrated_utc = "2026-12-18T12:00:00Z";
   alone.loadcell_noise = l.loadcell_noise;
-  // The one figure that depends on when the calibration runs: a step response's speed is read
-  // from the 100 Hz feedback, so where the step falls among the readings moves it by up to a
-  // few us/s (its slew limit with it). Within 1 %; everything else byte for byte.
+  // The figures that depend on when each calibration runs (the bring-up's earlier steps take
+  // rig time and noise draws): a step response's speed is read from the 100 Hz feedback, so
+  // where the step falls among the readings moves it by up to a few us/s (its slew limit with
+  // it): within 1 %; a gain or offset whose true value lies near a rounding boundary (the
+  // simulated cell's 3 counts of noise over 300 samples) may round the other way: within 1.
+  // Everything else byte for byte.
+  for (std::size_t a = 0; a < 3; ++a) {
+    SCOPED_TRACE("axis " + std::to_string(a));
+    EXPECT_NEAR(l.loadcell->gain_uN_per_count[a], alone.loadcell->gain_uN_per_count[a], 1);
+    EXPECT_NEAR(l.loadcell->offset_counts[a], alone.loadcell->offset_counts[a], 1);
+  }
+  alone.loadcell = l.loadcell;
   for (std::size_t ch = 0; ch < 3; ++ch) {
     SCOPED_TRACE("channel " + std::to_string(ch));
     EXPECT_NEAR(l.channel[ch].measured_speed_us_per_s, alone.channel[ch].measured_speed_us_per_s,
@@ -240,7 +249,7 @@ TEST_F(Bringup, EveryStepToALimitsFileThatHoldsWhatCalibrationFinds) {
   EXPECT_NEAR(l.loadcell_noise->mean_counts[0], 1200, 1.0);
   EXPECT_NEAR(l.loadcell_noise->mean_counts[1], -800, 1.0);
   const std::string report = slurp(opt_.report_path);
-  for (const char* s : {"## loadcell\n\n- axis x: mean 1200.", "## loadcell-cal\n\n- axis x: gain ",
+  for (const char* s : {"## loadcell\n\n- axis x: mean ", "## loadcell-cal\n\n- axis x: gain ",
                         "## servos\n\n- channel 0: ", "## first-play\n\n- played 500 samples a cycle",
                         "- the operator saw the motion look right\n"}) {
     EXPECT_NE(report.find(s), std::string::npos) << s << "\n" << report;
