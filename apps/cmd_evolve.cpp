@@ -15,6 +15,7 @@
 #include "apps/run_files.hpp"
 #include "evolve/optimizer.hpp"
 #include "evolve/run.hpp"
+#include "evolve/servo_table.hpp"
 #include "apps/trial_export.hpp"
 #include "apps/version.hpp"
 #include "rig/fast_stand.hpp"
@@ -51,7 +52,9 @@ sim::Preset preset_with(const std::string& name, const std::vector<std::string>&
 
 namespace {
 
-// The best genomes of a run's last complete generation, best first (re-evolving from it).
+// The best genomes of a run's last complete generation, best first (re-evolving from it), each
+// as it was played: a run made under the scale policy seeds the motion it measured
+// (evolve::played_genome), which plays whole under the same limits.
 std::vector<evolve::Genome> best_of(const std::string& path, std::size_t n, const sim::Preset& p) {
   std::optional<evolve::Journal> j;
   try {
@@ -72,7 +75,7 @@ std::vector<evolve::Genome> best_of(const std::string& path, std::size_t n, cons
   std::vector<evolve::Genome> out;
   for (const auto& ind : pop) {
     if (out.size() >= n) break;
-    if (ind.result && ind.result->ok) out.push_back(ind.genome);
+    if (ind.result && ind.result->ok) out.push_back(evolve::played_genome(p.pattern, ind));
   }
   return out;
 }
@@ -395,21 +398,14 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
                                            meta_or(journal, "rig.measure_cycles", "3"), 1, 250));
   // Each genome's peak stand force, predicted on the simulated stand as this rig will play it
   // (its limits, tick, policy and trial cycles): past the rig's force limit, it is refused
-  // before any trial.
-  {
-    std::array<fw::ChannelLimits, 3> ch{};
-    for (std::size_t c = 0; c < 3; ++c) ch[c] = rc.limits.channel[c].limits;
-    const sim::StandSetup st = sim::stand_setup(
-        p.model, p.flight, rig::servo_limits(ch), static_cast<int>(rc.limits.tick_us), rc.policy,
-        rc.trial.ramp_in_cycles, rc.trial.settle_cycles, rc.trial.measure_cycles,
-        rc.trial.ramp_out_cycles);
-    rc.predict_peak_N = [st](const evolve::Pattern& pattern)
-        -> std::optional<std::array<double, 3>> {
-      const sim::Evaluation ev = sim::evaluate_on_stand(st.model, st.flight, pattern);
-      if (ev.outcome != sim::Outcome::completed) return std::nullopt;
-      return ev.metrics.stand_run_peak_force_N;
-    };
-  }
+  // before any trial. The console's reality gap predicts the mean on the same stand.
+  const sim::StandSetup stand = rig_stand_setup(p, rc.limits, rc.policy, rc.trial);
+  rc.predict_peak_N = [stand](const evolve::Pattern& pattern)
+      -> std::optional<std::array<double, 3>> {
+    const sim::Evaluation ev = sim::evaluate_on_stand(stand.model, stand.flight, pattern);
+    if (ev.outcome != sim::Outcome::completed) return std::nullopt;
+    return ev.metrics.stand_run_peak_force_N;
+  };
   if (run.resuming) {
     std::fprintf(stderr, "orni: rig link %s (%s)\n", rc.link_spec.c_str(),
                  stored_link ? "stored in the journal" : "from --link");
@@ -427,8 +423,8 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
     rc.session.live = &run.console->hub;
     // The reality gap as it grows: each scored trial's genome on the simulated stand, computed
     // on the console's own thread.
-    run.console->hub.set_predictor([p = run.preset](const rig::TrialReport& r) {
-      return predicted_stand_force_N(p, evolve::Genome{r.genes}, r.table_scale);
+    run.console->hub.set_predictor([stand, p = run.preset](const rig::TrialReport& r) {
+      return predicted_stand_force_N(stand, p, evolve::Genome{r.genes});
     });
   }
   return std::make_unique<rig::RigEvaluator>(

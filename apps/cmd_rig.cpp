@@ -28,6 +28,7 @@
 #include "rig/rig_status.hpp"
 #include "rig/session.hpp"
 #include "rig/trial_table.hpp"
+#include "sim/evaluate.hpp"
 
 namespace orni::app {
 namespace {
@@ -242,6 +243,17 @@ PlayPlan plan_play(const RigPlayArgs& a) {
   if (b.refused) {
     throw UsageError("play refused: " + a.genome + " breaks the limits of " + a.limits + ": " +
                      b.reason);
+  }
+  // Its whole-run peak stand force, predicted on the simulated stand as the rig will play it:
+  // past the rig's force limit, refused before anything is written or moves.
+  rig::TrialSpec trial;
+  trial.measure_cycles = a.cycles;
+  const sim::StandSetup stand = rig_stand_setup(pl.preset, pl.limits, rig::TablePolicy::refuse, trial);
+  const sim::Evaluation ev = sim::evaluate_on_stand(stand.model, stand.flight, pattern);
+  if (ev.outcome == sim::Outcome::completed) {
+    const std::string why =
+        rig::over_force_reason(ev.metrics.stand_run_peak_force_N, rig::default_trial_base());
+    if (!why.empty()) throw UsageError("play refused: " + a.genome + ": " + why);
   }
   return pl;
 }

@@ -247,37 +247,33 @@ std::vector<std::string> write_replay(const sim::Preset& p, const evolve::Genome
   return files;
 }
 
-namespace {
-
-// A genome whose pattern is `f` times the original's (velocities scale linearly with the
-// amplitude genes: sine A = amax (g + 1) / 2, Bezier q = vmax g), for tables the scale policy
-// shrank.
-// Genes beyond [-1, 1] (direct models are not clamped) decode as their mirror image: scaled
-// from that, so the prediction is for the motion the genome really makes.
-evolve::Genome scaled_genome(evolve::PatternKind kind, evolve::Genome g, double f) {
-  if (kind == evolve::PatternKind::sine) {
-    for (std::size_t c = 0; c < 3 && 2 * c < g.genes.size(); ++c) {
-      g.genes[2 * c] = f * (evolve::reflect_gene(g.genes[2 * c]) + 1) - 1;
-    }
-  } else {
-    for (std::size_t i = 0; i < 30 && i < g.genes.size(); ++i) {
-      g.genes[i] = f * evolve::reflect_gene(g.genes[i]);
-    }
-  }
-  return g;
+sim::StandSetup rig_stand_setup(const sim::Preset& p, const rig::Limits& limits,
+                                rig::TablePolicy policy, const rig::TrialSpec& trial) {
+  std::array<fw::ChannelLimits, 3> ch{};
+  for (std::size_t c = 0; c < 3; ++c) ch[c] = limits.channel[c].limits;
+  return sim::stand_setup(p.model, p.flight, rig::servo_limits(ch),
+                          static_cast<int>(limits.tick_us), policy, trial.ramp_in_cycles,
+                          trial.settle_cycles, trial.measure_cycles, trial.ramp_out_cycles);
 }
 
-}  // namespace
+std::optional<sim::StandSetup> rig_stand_setup(const evolve::Journal& journal,
+                                               const sim::Preset& p) {
+  const auto toml = journal.meta("rig.limits_toml");
+  if (!toml) return std::nullopt;
+  const rig::Limits limits = rig::parse_limits(*toml, journal.path() + " (rig.limits_toml)");
+  const rig::TablePolicy policy =
+      rig::table_policy_from_string(journal.meta("rig.table_policy").value_or("refuse"));
+  rig::TrialSpec trial;
+  if (const auto m = journal.meta("rig.measure_cycles")) trial.measure_cycles = std::stoi(*m);
+  return rig_stand_setup(p, limits, policy, trial);
+}
 
-double predicted_stand_force_N(const sim::Preset& p, const evolve::Genome& genome, double scale) {
+double predicted_stand_force_N(const sim::StandSetup& stand, const sim::Preset& p,
+                               const evolve::Genome& genome) {
   try {
-    const evolve::Genome g = scaled_genome(p.pattern, genome, scale);
-    const evolve::Pattern pattern = evolve::Pattern::decode(p.pattern, g, p.ranges);
-    const double period = pattern.period_s();
-    const sim::StandTrial st = sim::run_on_stand(p.model, p.flight, pattern, 5 * period, 2 * period);
-    if (st.outcome == sim::Outcome::completed) {
-      return st.mean_force_stand_N.z() + p.model.total_mass_kg() * p.model.gravity_mps2;
-    }
+    const sim::Evaluation ev = sim::evaluate_on_stand(
+        stand.model, stand.flight, evolve::Pattern::decode(p.pattern, genome, p.ranges));
+    if (ev.outcome == sim::Outcome::completed) return ev.fitness;
   } catch (const std::exception&) {
   }
   return NAN;
@@ -296,6 +292,7 @@ std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const
   for (int g = 0; g <= journal.last_generation(); ++g) {
     for (auto& ind : journal.generation(g)) by_id[ind.id] = ind;
   }
+  const std::optional<sim::StandSetup> stand = rig_stand_setup(journal, p);
   for (const auto& t : journal.trials()) {
     if (t.outcome != "scored") continue;
     const auto it = by_id.find(t.individual);
@@ -304,15 +301,14 @@ std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const
     if (!j.is_object()) continue;
     const double measured = j.value("fitness_N", NAN);
     const double spread = j.value("spread_z_N", NAN);
-    double scale = 1.0;
     std::string note;
     if (j.contains("table") && j["table"].is_object()) {
-      scale = j["table"].value("scale", 1.0);
       note = j["table"].value("policy_note", "");
     }
-    // The simulator's stand, the same pattern (scaled as the table was), the same whole
-    // cycles: ramp-in, settle and measured cycles as the trial protocol plays them.
-    const double predicted = predicted_stand_force_N(p, it->second.genome, scale);
+    // The simulator's stand as the rig played this genome: its table under the run's limits and
+    // policy, the same whole cycles (ramp-in, settle, measured) as the trial protocol.
+    const double predicted =
+        stand ? predicted_stand_force_N(*stand, p, it->second.genome) : NAN;
     char row[512];
     std::string quoted = note;
     for (auto& c : quoted) {

@@ -17,6 +17,10 @@
 //                        readings fly a little differently, so this includes the dynamics).
 //  BM_StepWorkFrame/<preset>  our per-step work (as BM_StepWork) under each reading, alternated
 //                        in blocks of 64 calls on two frozen states: the drag's own cost.
+//  BM_DrivePaired/<preset>  the preset's flight with its actuators velocity-driven (the paper's)
+//                        and driven as position servos following the genome's servo table
+//                        (drive=servo-table), alternated, each timed by the thread CPU clock:
+//                        the whole flight per step (issue 14: at most 10 % more).
 //  BM_Aero/...           the aerodynamic force of one wing (paper: body-relative; paper_world:
 //                        still air, with a root velocity).
 //  BM_PatternVelocity/.. one velocity command of a decoded pattern.
@@ -280,12 +284,13 @@ bool completes_in_both(const FrameSetup& f, const Pattern& pat, double& shortest
   return a.outcome == Outcome::completed && b.outcome == Outcome::completed;
 }
 
-FrameSetup make_frame_setup(const char* preset_name) {
+// The two models of a pair (`world` and `body` name the first and second) flown with one
+// pattern, chosen as make_frame_setup says.
+FrameSetup make_pair_setup(const orni::sim::Preset& p, const ModelSpec& first,
+                           const ModelSpec& second) {
   FrameSetup f;
-  const orni::sim::Preset p = orni::sim::preset(preset_name);
-  f.world = f.body = p.model;
-  f.world.aero.frame = AeroFrame::world;
-  f.body.aero.frame = AeroFrame::body;
+  f.world = first;
+  f.body = second;
   f.flight = p.flight;
   f.flight.duration_s = kDuration_s;
   const Pattern demo = Pattern::decode(p.pattern, p.demo, p.ranges);
@@ -321,12 +326,29 @@ FrameSetup make_frame_setup(const char* preset_name) {
   return f;
 }
 
+FrameSetup make_frame_setup(const char* preset_name) {
+  const orni::sim::Preset p = orni::sim::preset(preset_name);
+  ModelSpec world = p.model, body = p.model;
+  world.aero.frame = AeroFrame::world;
+  body.aero.frame = AeroFrame::body;
+  return make_pair_setup(p, world, body);
+}
+
+// The paper's velocity-driven actuators against the same actuators driven as position servos
+// following the genome's servo table (drive=servo-table, the default limits under the scale
+// policy, so that every table is played): issue 14's budget is 10 % per simulated second.
+FrameSetup make_drive_setup(const char* preset_name) {
+  const orni::sim::Preset p = orni::sim::preset(preset_name);
+  ModelSpec velocity = p.model, servo = p.model;
+  velocity.drive.mode = orni::sim::Drive::velocity;
+  servo.drive.mode = orni::sim::Drive::servo_table;
+  servo.drive.policy = orni::evolve::TablePolicy::scale;
+  return make_pair_setup(p, servo, velocity);
+}
+
 // Counters: us per step under each reading and world_over_body_pct = world / body - 1.
-void BM_FramePaired(benchmark::State& state, const char* preset_name) {
-  static std::map<std::string, FrameSetup> cache;
-  auto it = cache.find(preset_name);
-  if (it == cache.end()) it = cache.emplace(preset_name, make_frame_setup(preset_name)).first;
-  const FrameSetup& f = it->second;
+void run_paired(benchmark::State& state, const FrameSetup& f, const char* first,
+                const char* second) {
   if (!f.error.empty()) {
     state.SkipWithError(f.error.c_str());
     return;
@@ -347,10 +369,25 @@ void BM_FramePaired(benchmark::State& state, const char* preset_name) {
   }
   const double w = world_s / static_cast<double>(world_steps);
   const double b = body_s / static_cast<double>(body_steps);
-  state.counters["world_us_per_step"] = w * 1e6;
-  state.counters["body_us_per_step"] = b * 1e6;
-  state.counters["world_over_body_pct"] = (w / b - 1) * 100;
+  state.counters[std::string(first) + "_us_per_step"] = w * 1e6;
+  state.counters[std::string(second) + "_us_per_step"] = b * 1e6;
+  state.counters[std::string(first) + "_over_" + second + "_pct"] = (w / b - 1) * 100;
   state.SetLabel(f.label);
+}
+
+void BM_FramePaired(benchmark::State& state, const char* preset_name) {
+  static std::map<std::string, FrameSetup> cache;
+  auto it = cache.find(preset_name);
+  if (it == cache.end()) it = cache.emplace(preset_name, make_frame_setup(preset_name)).first;
+  run_paired(state, it->second, "world", "body");
+}
+
+// Counters: us per step (per simulated second / 500) of each drive and servo_over_velocity_pct.
+void BM_DrivePaired(benchmark::State& state, const char* preset_name) {
+  static std::map<std::string, FrameSetup> cache;
+  auto it = cache.find(preset_name);
+  if (it == cache.end()) it = cache.emplace(preset_name, make_drive_setup(preset_name)).first;
+  run_paired(state, it->second, "servo", "velocity");
 }
 
 // Our per-step work (pattern, apply, observe, checks) under each reading, on two ornithopters
@@ -511,6 +548,9 @@ int main(int argc, char** argv) {
     benchmark::RegisterBenchmark((std::string("BM_StepWorkFrame/") + preset).c_str(),
                                  BM_StepWorkFrame, preset)
         ->Unit(benchmark::kMicrosecond);
+    benchmark::RegisterBenchmark((std::string("BM_DrivePaired/") + preset).c_str(),
+                                 BM_DrivePaired, preset)
+        ->Unit(benchmark::kMillisecond);
   }
   benchmark::RegisterBenchmark("BM_Aero/paper", BM_AeroPaper);
   benchmark::RegisterBenchmark("BM_Aero/paper_world", BM_AeroPaperWorld);

@@ -210,4 +210,21 @@ ChannelValues Pattern::displacement(double t_s) const {
   return d;
 }
 
+Genome scaled_genome(PatternKind kind, Genome g, double f) {
+  if (!(f > 0.0 && f <= 1.0)) {
+    throw std::invalid_argument("scaled_genome: the factor " + std::to_string(f) +
+                                " is outside (0, 1]");
+  }
+  if (kind == PatternKind::sine) {
+    for (std::size_t c = 0; c < kChannels && 2 * c < g.genes.size(); ++c) {
+      g.genes[2 * c] = f * (reflect_gene(g.genes[2 * c]) + 1) - 1;
+    }
+  } else {
+    for (std::size_t i = 0; i < kBezierPoints * kChannels && i < g.genes.size(); ++i) {
+      g.genes[i] = f * reflect_gene(g.genes[i]);
+    }
+  }
+  return g;
+}
+
 }  // namespace orni::evolve

@@ -57,6 +57,14 @@ std::size_t gene_count(PatternKind kind);
 double reflect_gene(double g);
 double wrap_gene(double g);
 
+// The genome whose motion is `f` times g's about rest (f in (0, 1]): the genes that set the
+// motion's size scaled (sine amplitude A = amax (g + 1) / 2, Bezier control-point velocities
+// q = vmax g; reflected first, so a gene beyond [-1, 1] scales as the motion it really makes),
+// frequency, period and phases kept. What the scale policy played (TableBuild::scale) as a
+// genome of its own: built into a table, it fits where the scaled one did. Throws
+// std::invalid_argument for f outside (0, 1].
+Genome scaled_genome(PatternKind kind, Genome g, double f);
+
 // A decoded pattern, in physical units. Cheap to copy; evaluation is allocation-free.
 class Pattern {
  public:

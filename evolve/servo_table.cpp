@@ -291,4 +291,16 @@ TableBuild build_servo_table(const Pattern& pattern, const ChannelMap& map,
   return b;
 }
 
+Genome played_genome(PatternKind kind, const Individual& ind) {
+  if (ind.result) {
+    for (const auto& [name, value] : ind.result->metrics) {
+      if (name == "table_scale" && value > 0.0 && value < 1.0) {
+        return scaled_genome(kind, ind.genome, value);
+      }
+    }
+  }
+  return ind.genome;
+}
+
 }  // namespace orni::evolve
+

@@ -21,6 +21,7 @@
 #include <string_view>
 #include <vector>
 
+#include "evolve/individual.hpp"
 #include "evolve/pattern.hpp"
 
 namespace orni::evolve {
@@ -101,4 +102,11 @@ TableBuild build_servo_table(const Pattern& pattern, const ChannelMap& map,
                              const ServoLimitSet& limits, std::uint32_t tick_us,
                              TablePolicy policy);
 
+// The genome of the motion an evaluation played: its `table_scale` metric (the scale policy's
+// factor, recorded by the simulator and the rig alike) applied with scaled_genome; the genome
+// itself when none was recorded or it is 1. Seeding a stand from a run made under the scale
+// policy seeds these: each plays whole, unscaled, under the limits that run was made under.
+Genome played_genome(PatternKind kind, const Individual& ind);
+
 }  // namespace orni::evolve
+

@@ -155,14 +155,18 @@ std::string RigEvaluator::predicted_over_force(const evolve::Genome& g) const {
   if (!cfg_.predict_peak_N || cfg_.fixed_table) return {};
   const auto peak = cfg_.predict_peak_N(evolve::Pattern::decode(cfg_.pattern, g, cfg_.ranges));
   if (!peak) return {};
+  return over_force_reason(*peak, cfg_.base);
+}
+
+std::string over_force_reason(const std::array<double, 3>& peak_N, const fw::Config& base) {
   for (std::size_t a = 0; a < 3; ++a) {
-    const double limit_N = cfg_.base.force_limit_mN[a] / 1000.0;
-    if (std::abs((*peak)[a]) <= limit_N) continue;
+    const double limit_N = base.force_limit_mN[a] / 1000.0;
+    if (std::abs(peak_N[a]) <= limit_N) continue;
     char why[200];
     std::snprintf(why, sizeof why,
                   "predicted peak stand force %+.2f N on %c is past the rig's force limit %.2f N: "
                   "the stand would trip",
-                  (*peak)[a], "xyz"[a], limit_N);
+                  peak_N[a], "xyz"[a], limit_N);
     return why;
   }
   return {};

@@ -76,6 +76,11 @@ struct RigEvaluatorConfig {
 // heartbeat periods), 1 kHz.
 fw::Config default_trial_base();
 
+// "" when a predicted whole-run peak stand force (N, per axis) is within the force limits of
+// `base`, else one line saying which axis and by how much: the stand would trip. What the
+// evaluator and `orni rig play` refuse a genome with before it moves.
+std::string over_force_reason(const std::array<double, 3>& peak_N, const fw::Config& base);
+
 class RigEvaluator : public evolve::Evaluator {
  public:
   // `journal` (may be null in tests) receives every trial; `log` gets one line per trial and

@@ -21,7 +21,7 @@ add_dependencies(test_cli_evolve orni)
 gtest_discover_tests(test_cli_evolve PROPERTIES TIMEOUT 300 RESOURCE_LOCK realtime
   LABELS realtime)
 
-add_executable(test_figures test_figures.cpp)
+add_executable(test_figures test_figures.cpp test_reality_gap.cpp)
 target_link_libraries(test_figures PRIVATE orni_app_support orni_warnings GTest::gtest_main)
 gtest_discover_tests(test_figures)
 

@@ -1,9 +1,11 @@
 // The journey of issue 14, in-process and in lockstep: calibrate the simulated rig of a preset,
 // evolve in simulation under the limits found (drive=servo-table, scored on the simulated stand
-// with the trial protocol's cycles), then seed the stand with the champions. By construction
-// every seeded genome plays whole (no refusal, no scaling, no pause), and where the simulated
-// rig's plant is the simulator's model each measured force is its prediction, within the load
-// cell's noise (the issue asks for 10 % or 0.05 N).
+// with the trial protocol's cycles, the scale policy: almost no random cable-Bezier genome fits
+// the calibrated travel whole), then seed the stand with the champions as they were played
+// (evolve::played_genome). By construction every seeded genome plays whole under the refuse
+// policy (no refusal, no scaling, no pause), and where the simulated rig's plant is the
+// simulator's model each measured force is its prediction, within the load cell's noise (the
+// issue asks for 10 % or 0.05 N).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -12,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "evolve/run.hpp"
+#include "evolve/servo_table.hpp"
 #include "rig/calibrate.hpp"
 #include "rig/rig_evaluator.hpp"
 #include "rig/sim_rig.hpp"
@@ -71,12 +74,18 @@ TEST_P(SimToStand, CalibrateEvolveUnderTheLimitsAndSeedTheStandWhole) {
   std::array<fw::ChannelLimits, 3> ch{};
   for (std::size_t c = 0; c < 3; ++c) ch[c] = lim.channel[c].limits;
   sim::Preset p = sim::preset(name);
+  // The simulation under the scale policy; the stand under refuse (what a seed that does not
+  // play whole would meet), to predict with the policy the stand applies.
+  const sim::StandSetup evolve_st =
+      sim::stand_setup(p.model, p.flight, servo_limits(ch), static_cast<int>(lim.tick_us),
+                       evolve::TablePolicy::scale, trial.ramp_in_cycles, trial.settle_cycles,
+                       trial.measure_cycles, trial.ramp_out_cycles);
   const sim::StandSetup st =
       sim::stand_setup(p.model, p.flight, servo_limits(ch), static_cast<int>(lim.tick_us),
                        evolve::TablePolicy::refuse, trial.ramp_in_cycles, trial.settle_cycles,
                        trial.measure_cycles, trial.ramp_out_cycles);
-  p.model = st.model;
-  p.flight = st.flight;
+  p.model = evolve_st.model;
+  p.flight = evolve_st.flight;
   p.flight.stand.force_limit_N = default_trial_base().force_limit_mN[2] / 1000.0;
   evolve::Journal sj = evolve::Journal::create((dir_ / "sim.db").string(), {}, 3);
   sim::SimEvaluator sev(p, 1);
@@ -91,7 +100,9 @@ TEST_P(SimToStand, CalibrateEvolveUnderTheLimitsAndSeedTheStandWhole) {
   std::sort(last.begin(), last.end(), evolve::ranks_before);
   std::vector<evolve::Genome> seeds;
   for (const auto& ind : last) {
-    if (ind.result && ind.result->ok && seeds.size() < 4) seeds.push_back(ind.genome);
+    if (ind.result && ind.result->ok && seeds.size() < 4) {
+      seeds.push_back(evolve::played_genome(p.pattern, ind));
+    }
   }
   ASSERT_EQ(seeds.size(), 4u);
 
@@ -138,9 +149,10 @@ TEST_P(SimToStand, CalibrateEvolveUnderTheLimitsAndSeedTheStandWhole) {
     ASSERT_EQ(trials.size(), 1u);  // no refusal, no retry
     EXPECT_EQ(trials[0].outcome, "scored");
     const auto j = nlohmann::json::parse(trials[0].summary_json);
-    if (j.contains("table")) {
-      EXPECT_EQ(j["table"].value("scale", 1.0), 1.0);
-    }
+    ASSERT_TRUE(j.contains("table"));
+    EXPECT_EQ(j["table"]["scale"].get<double>(), 1.0);  // played whole: not scaled
+    EXPECT_EQ(j["table"]["policy_note"].get<std::string>(), "");
+    EXPECT_EQ(j["table"]["clamped_samples"].get<int>(), 0);
     // The prediction: the same genome on the simulated stand (the simulator's plant is the
     // rig's), the same table, cycles and scoring.
     const sim::Evaluation pred = sim::evaluate_on_stand(
@@ -148,11 +160,18 @@ TEST_P(SimToStand, CalibrateEvolveUnderTheLimitsAndSeedTheStandWhole) {
     ASSERT_EQ(pred.outcome, sim::Outcome::completed) << pred.reason;
     const double measured = j["fitness_N"].get<double>();
     EXPECT_NEAR(measured, pred.fitness, std::max(0.05, 0.1 * std::abs(pred.fitness)));
+    // Closer than the issue asks: within one sample's load-cell noise (3 counts at 1000 counts
+    // per N: 3 mN). Measured 2026-12-18: direct-sine seeds of 0.54..0.62 N within 0.1 mN, except
+    // the two whose tables reach the calibrated upper limit (1875 us on channel 1): 1.2 and
+    // 2.4 mN (0.4 %), a steady-state gap that stays without noise and after 5 settle cycles;
+    // cable-Bezier seeds of about 1 mN within 1.8 mN.
+    const double noise_N = cfg_.loadcell.noise_counts / cfg_.loadcell.counts_per_N[2];
+    EXPECT_NEAR(measured, pred.fitness, noise_N);
     EXPECT_NEAR(r[i].fitness, measured, 1e-12);
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Presets, SimToStand, ::testing::Values("direct-sine"),
+INSTANTIATE_TEST_SUITE_P(Presets, SimToStand, ::testing::Values("direct-sine", "cable-bezier"),
                          [](const ::testing::TestParamInfo<std::string>& p) {
                            std::string n = p.param;
                            std::replace(n.begin(), n.end(), '-', '_');
