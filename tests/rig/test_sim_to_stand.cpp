@@ -20,6 +20,7 @@
 #include "rig/sim_rig.hpp"
 #include "sim/evaluate.hpp"
 #include "sim/presets.hpp"
+#include "sim/servo_drive.hpp"
 #include "sim/sim_evaluator.hpp"
 #include "sim/stand.hpp"
 #include "tests/rig/lockstep_rig.hpp"
@@ -153,6 +154,14 @@ TEST_P(SimToStand, CalibrateEvolveUnderTheLimitsAndSeedTheStandWhole) {
     EXPECT_EQ(j["table"]["scale"].get<double>(), 1.0);  // played whole: not scaled
     EXPECT_EQ(j["table"]["policy_note"].get<std::string>(), "");
     EXPECT_EQ(j["table"]["clamped_samples"].get<int>(), 0);
+    // The table the simulator followed is the table uploaded to the rig, byte for byte (the
+    // journal keeps the uploaded one; the firmware accepted it against its CRC-32), at the
+    // same sample period.
+    const evolve::TableBuild followed = sim::drive_table(
+        st.model, evolve::Pattern::decode(p.pattern, seeds[i], p.ranges));
+    ASSERT_FALSE(followed.refused) << followed.reason;
+    EXPECT_EQ(trials[0].table, encode_table(followed.table));
+    EXPECT_EQ(j["table"]["sample_tick_us"].get<int>(), followed.sample_tick_us);
     // The prediction: the same genome on the simulated stand (the simulator's plant is the
     // rig's), the same table, cycles and scoring.
     const sim::Evaluation pred = sim::evaluate_on_stand(
