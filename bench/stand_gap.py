@@ -220,7 +220,7 @@ def report(a, gaps, opts, sim_ns):
             full = [r for r in rows if r["done"]]
             to90 = [r["trials_to_90"] for r in full]
             g["optimizers"][opt] = {"runs": rows, "sim_evaluations": 0 if opt == "ga" else sim_ns.get(gap)}
-            for r in rows:
+            for r in full:  # the figure, like the tables: finished runs only
                 for i, v in enumerate(r["best_so_far"]):
                     if v > float("-inf"):
                         csv_rows.append((gap, opt, int(r["run"].rsplit("-s", 1)[1]), i + 1, v / truth))
@@ -265,6 +265,8 @@ def main():
     ap.add_argument("--gaps", default="none,mild,severe")
     ap.add_argument("--optimizers", default="ga,ga-seeded,cmaes,bobyqa,dlib")
     ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--first-seed", type=int, default=1,
+                    help="runs: start at this seed (a second process taking later seeds)")
     ap.add_argument("--budget", type=int, default=300)
     ap.add_argument("--truth-budget", type=int, default=1500)
     ap.add_argument("--truth-optimizers", default=",".join(TRUTH_OPTIMIZERS))
@@ -286,7 +288,7 @@ def main():
         if os.path.exists(os.path.join(gd, "sim", "run.db")):
             sim_ns[gap] = sim_evaluations(os.path.join(gd, "sim", "run.db"))
     if a.only in (None, "runs"):
-        for seed in range(1, a.seeds + 1):
+        for seed in range(a.first_seed, a.seeds + 1):
             for gap in gaps:
                 stand, limits, simdb = setup[gap]
                 link = "%s,seed=%d" % (stand, seed)
