@@ -6,6 +6,8 @@
 
 #include <filesystem>
 #include <thread>
+
+#include <unistd.h>
 #include <nlohmann/json.hpp>
 
 #include "evolve/ga.hpp"
@@ -101,7 +103,8 @@ class FastStandTest : public ::testing::Test {
  protected:
   void SetUp() override {
     dir_ = fs::temp_directory_path() /
-           ("orni_fast_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+           ("orni_fast_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) +
+            "_" + std::to_string(::getpid()));  // another worktree's run of the same test: its own
     fs::remove_all(dir_);
     fs::create_directories(dir_);
   }
@@ -274,12 +277,18 @@ TEST_F(FastStandTest, FastVsPtyGiveTheSameJournal) {
     c.session.clock = nullptr;
     c.limits.rig_id = rig.config().identity.rig_id;
     evolve::Journal j = evolve::Journal::create(pty_db, {}, 3);
-    {
+    std::string failed;  // the rig's thread is joined before any failure leaves the scope
+    try {
       RigEvaluator ev(c, &j);
-      EXPECT_EQ(evolve::run_evolution(j, ev, run_settings(), {}, no_stop_), evolve::RunStatus::finished);
+      if (evolve::run_evolution(j, ev, run_settings(), {}, no_stop_) != evolve::RunStatus::finished) {
+        failed = "the pty run did not finish";
+      }
+    } catch (const std::exception& e) {
+      failed = e.what();
     }
     rig.request_stop();
     served.join();
+    ASSERT_EQ(failed, "");
   }
   const evolve::Journal fj = evolve::Journal::open_read_only(fast_db);
   const evolve::Journal pj = evolve::Journal::open_read_only(pty_db);
