@@ -41,31 +41,6 @@ extern "C" void on_stop_signal(int) {
   if (g_rig != nullptr) g_rig->request_stop();
 }
 
-const char* state_name(proto::State s) {
-  switch (s) {
-    case proto::State::idle: return "idle";
-    case proto::State::armed: return "armed";
-    case proto::State::running: return "running";
-    case proto::State::fault: return "fault";
-  }
-  return "?";
-}
-
-const char* fault_name(proto::FaultCode f) {
-  switch (f) {
-    case proto::FaultCode::none: return "none";
-    case proto::FaultCode::estop_message: return "estop_message";
-    case proto::FaultCode::estop_input: return "estop_input";
-    case proto::FaultCode::watchdog: return "watchdog";
-    case proto::FaultCode::over_force: return "over_force";
-    case proto::FaultCode::stale_loadcell: return "stale_loadcell";
-    case proto::FaultCode::protocol_version: return "protocol_version";
-    case proto::FaultCode::internal: return "internal";
-    case proto::FaultCode::clock_mismatch: return "clock_mismatch";
-  }
-  return "?";
-}
-
 std::string default_log_path() {
   char buf[64];
   const std::time_t t = std::time(nullptr);
@@ -203,10 +178,10 @@ int run_rig_sim_qemu(const RigSimArgs& a) {
     const auto s = static_cast<proto::State>(st.state);
     const auto fc = static_cast<proto::FaultCode>(st.fault_code);
     if (fc != proto::FaultCode::none && fc != last_fault) {
-      std::printf("rig-sim: t=%.3f s fault %s\n", t_s(), fault_name(fc));
+      std::printf("rig-sim: t=%.3f s fault %s\n", t_s(), proto::to_string(fc));
     }
     if (s != last_state) {
-      std::printf("rig-sim: t=%.3f s %s -> %s\n", t_s(), state_name(last_state), state_name(s));
+      std::printf("rig-sim: t=%.3f s %s -> %s\n", t_s(), proto::to_string(last_state), proto::to_string(s));
     }
     std::fflush(stdout);
     last_state = s;
@@ -454,11 +429,11 @@ int run_rig_sim(const RigSimArgs& a) {
     if (s != last_state || f != last_fault) {
       if (f != proto::FaultCode::none && f != last_fault) {
         if (live) live->hub.fault({f, last_state, 255, 0});
-        std::printf("rig-sim: t=%.3f s fault %s\n", r.time_s(), fault_name(f));
+        std::printf("rig-sim: t=%.3f s fault %s\n", r.time_s(), proto::to_string(f));
       }
       if (s != last_state) {
-        std::printf("rig-sim: t=%.3f s %s -> %s\n", r.time_s(), state_name(last_state),
-                    state_name(s));
+        std::printf("rig-sim: t=%.3f s %s -> %s\n", r.time_s(), proto::to_string(last_state),
+                    proto::to_string(s));
       }
       std::fflush(stdout);
       last_state = s;

@@ -380,10 +380,13 @@ void Core::send_status() {
   s.state = static_cast<std::uint8_t>(state_);
   s.fault_code = static_cast<std::uint8_t>(fault_code_);
   s.protocol_version = proto::kProtocolVersion;
-  s.flags = static_cast<std::uint8_t>((limits_valid_ ? 1u : 0u) | (table_valid_ ? 2u : 0u) |
-                                      (tared_ ? 4u : 0u) | (estop_demand_ ? 8u : 0u) |
-                                      (tare_target_ > 0 ? 16u : 0u) | (rx_lost() > 0 ? 32u : 0u) |
-                                      (calibrating_ ? 64u : 0u) | (estop_held() ? 128u : 0u));
+  using proto::StatusFlag;
+  const auto bit = [](bool on, StatusFlag f) { return on ? proto::flag(f) : 0u; };
+  s.flags = static_cast<std::uint8_t>(
+      bit(limits_valid_, StatusFlag::limits_valid) | bit(table_valid_, StatusFlag::table_valid) |
+      bit(tared_, StatusFlag::tared) | bit(estop_demand_, StatusFlag::estop) |
+      bit(tare_target_ > 0, StatusFlag::taring) | bit(rx_lost() > 0, StatusFlag::rx_lost) |
+      bit(calibrating_, StatusFlag::calibrating) | bit(estop_held(), StatusFlag::estop_held));
   s.rx_frames = rx_frames_;
   s.rx_errors = rx_errors_;
   send(proto::encode(s));
@@ -538,8 +541,8 @@ void Core::on_control(const Frame& f, std::uint32_t now) {
   msg::control m{};
   if (const Reject r = proto::decode(f, m); r != Reject::ok) return reject_frame(f, r, now);
   if (m.key != proto::kControlKey) return reject_frame(f, Reject::bad_key, now);
-  switch (m.op) {
-    case 1:  // arm
+  switch (static_cast<proto::ControlOp>(m.op)) {
+    case proto::ControlOp::arm:
       if (state_ == State::fault) return reject_frame(f, Reject::faulted, now);
       if (state_ == State::armed) return;  // already armed: nothing to do
       if (state_ != State::idle) return reject_frame(f, Reject::wrong_state, now);
@@ -552,12 +555,12 @@ void Core::on_control(const Frame& f, std::uint32_t now) {
       for (int c = 0; c < kChannels; ++c) hold_ps_[c] = rest_ps(active_.channel[c]);
       set_state(State::armed, now);
       return;
-    case 2:  // disarm
+    case proto::ControlOp::disarm:
       if (state_ == State::fault) return reject_frame(f, Reject::faulted, now);
       cancel_motion();
       set_state(State::idle, now);
       return;
-    case 3:  // clear fault
+    case proto::ControlOp::clear_fault:
       if (state_ != State::fault) return reject_frame(f, Reject::wrong_state, now);
       // The input is read now, not at the last tick: a clear must never race a press.
       if (estop_holds_now(now) || !fault_cause_gone(now)) {
@@ -568,13 +571,13 @@ void Core::on_control(const Frame& f, std::uint32_t now) {
       cancel_motion();
       set_state(State::idle, now);
       return;
-    case 4:  // enter calibration mode: only at rest (idle, or a fault whose park has ended)
+    case proto::ControlOp::enter_calibration:  // only at rest (idle, or a fault whose park has ended)
       if (state_ != State::idle && !(state_ == State::fault && !any_pulsing())) {
         return reject_frame(f, Reject::wrong_state, now);
       }
       set_calibrating(true, now);
       return;
-    case 5:  // leave calibration mode
+    case proto::ControlOp::leave_calibration:
       set_calibrating(false, now);
       return;
     default: return reject_frame(f, Reject::out_of_range, now);

@@ -159,8 +159,8 @@ TableVerdict check_table(const std::uint16_t (*samples)[kChannels], std::uint16_
 std::uint32_t table_crc32(const std::uint16_t (*samples)[kChannels], std::uint16_t count,
                           std::uint8_t channels);
 
-// Player phase, as in the event frame's arg.
-enum class Phase : std::uint8_t { ramp_in = 0, steady = 1, ramp_out = 2, done = 3 };
+// Player phase, as in the event frame's arg (protocols/enums.def).
+using proto::Phase;
 
 class Core {
  public:

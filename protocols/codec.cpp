@@ -309,30 +309,4 @@ bool encode_raw(std::uint16_t id, const std::int64_t* values, std::size_t count,
 #undef ORNI_FIELD
 #undef ORNI_END
 
-const char* to_string(Reject r) {
-  switch (r) {
-    case Reject::ok: return "ok";
-    case Reject::unknown_id: return "unknown-id";
-    case Reject::bad_length: return "bad-length";
-    case Reject::out_of_range: return "out-of-range";
-    case Reject::reserved_bits: return "reserved-bits";
-    case Reject::not_ready: return "not-ready";
-    case Reject::unknown_key: return "unknown-key";
-    case Reject::bad_index: return "bad-index";
-    case Reject::wrong_state: return "wrong-state";
-    case Reject::inconsistent: return "inconsistent";
-    case Reject::bad_key: return "bad-key";
-    case Reject::no_limits: return "no-limits";
-    case Reject::no_table: return "no-table";
-    case Reject::crc_mismatch: return "crc-mismatch";
-    case Reject::outside_limits: return "outside-limits";
-    case Reject::slew_exceeded: return "slew-exceeded";
-    case Reject::incomplete_table: return "incomplete-table";
-    case Reject::faulted: return "faulted";
-    case Reject::read_only: return "read-only";
-    case Reject::not_calibrating: return "not-calibrating";
-  }
-  return "invalid";
-}
-
 }  // namespace orni::proto

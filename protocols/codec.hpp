@@ -150,8 +150,4 @@ bool encode_raw(std::uint16_t id, const std::int64_t* values, std::size_t count,
 std::int64_t unpack_field(const Frame& f, const FieldInfo& field);
 void pack_field(Frame& f, const FieldInfo& field, std::int64_t raw);
 
-// "ok", "unknown-id", "bad-length", "out-of-range", ... (kebab-case of the enumerator);
-// "invalid" for a value that is not an enumerator.
-const char* to_string(Reject r);
-
 }  // namespace orni::proto

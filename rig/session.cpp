@@ -26,31 +26,6 @@ std::string key_name(ConfigKey k, std::uint8_t index) {
 }
 }  // namespace
 
-const char* to_string(State s) {
-  switch (s) {
-    case State::idle: return "idle";
-    case State::armed: return "armed";
-    case State::running: return "running";
-    case State::fault: return "fault";
-  }
-  return "unknown";
-}
-
-const char* to_string(proto::FaultCode f) {
-  switch (f) {
-    case proto::FaultCode::none: return "none";
-    case proto::FaultCode::estop_message: return "estop_message";
-    case proto::FaultCode::estop_input: return "estop_input";
-    case proto::FaultCode::watchdog: return "watchdog";
-    case proto::FaultCode::over_force: return "over_force";
-    case proto::FaultCode::stale_loadcell: return "stale_loadcell";
-    case proto::FaultCode::protocol_version: return "protocol_version";
-    case proto::FaultCode::internal: return "internal";
-    case proto::FaultCode::clock_mismatch: return "clock_mismatch";
-  }
-  return "unknown";
-}
-
 Session::Session(std::unique_ptr<drivers::Link> link, SessionOptions options)
     : link_(std::move(link)), options_(options),
       clock_(options.clock != nullptr ? options.clock : &wall_clock()) {
@@ -419,7 +394,8 @@ void Session::calibration_mode(bool on) {
     since = event_no_;
   }
   msg::control m;
-  m.op = on ? 4 : 5;
+  m.op = static_cast<std::uint8_t>(on ? proto::ControlOp::enter_calibration
+                                    : proto::ControlOp::leave_calibration);
   m.key = proto::kControlKey;
   const auto id = static_cast<std::uint16_t>(MessageId::control);
   const bool ok = request(proto::encode(m), [&] {
@@ -527,16 +503,16 @@ void Session::upload(const Table& t, std::uint8_t channels, std::uint8_t table_i
                      std::to_string(options_.attempts) + " uploads");
 }
 
-void Session::control(std::uint8_t op) {
+void Session::control(proto::ControlOp op) {
   msg::control m;
-  m.op = op;
+  m.op = static_cast<std::uint8_t>(op);
   m.key = proto::kControlKey;
   send_msg(m);
 }
 
 void Session::arm() {
   msg::control m;
-  m.op = 1;
+  m.op = static_cast<std::uint8_t>(proto::ControlOp::arm);
   m.key = proto::kControlKey;
   const auto id = static_cast<std::uint16_t>(MessageId::control);
   for (int attempt = 0;; ++attempt) {
@@ -571,7 +547,7 @@ void Session::arm() {
 }
 
 void Session::disarm() {
-  control(2);
+  control(proto::ControlOp::disarm);
   if (!wait_state(State::idle, options_.reply_timeout * options_.attempts)) {
     throw SessionError("the rig did not disarm (state " + std::string(to_string(status().state)) + ")");
   }
@@ -584,7 +560,7 @@ void Session::clear_fault() {
     since = event_no_;
   }
   msg::control m;
-  m.op = 3;
+  m.op = static_cast<std::uint8_t>(proto::ControlOp::clear_fault);
   m.key = proto::kControlKey;
   const auto id = static_cast<std::uint16_t>(MessageId::control);
   const bool ok = request(proto::encode(m), [&] {

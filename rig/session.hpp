@@ -80,11 +80,14 @@ struct RigSample {
   std::array<std::uint16_t, 3> measured_us = {0, 0, 0};
 };
 
-// RigStatus::flags bits the host reads (the status message's flags field; docs/protocol.md
-// lists them all).
-inline constexpr std::uint8_t kStatusTared = 4, kStatusEStop = 8, kStatusTaring = 16,
-                              kStatusRxLost = 32, kStatusCalibrating = 64,
-                              kStatusEStopHeld = 128;
+// RigStatus::flags bits the host reads (the status message's flags field), from the catalogue
+// (protocols/enums.def, StatusFlag).
+inline constexpr std::uint8_t kStatusTared = proto::flag(proto::StatusFlag::tared),
+                              kStatusEStop = proto::flag(proto::StatusFlag::estop),
+                              kStatusTaring = proto::flag(proto::StatusFlag::taring),
+                              kStatusRxLost = proto::flag(proto::StatusFlag::rx_lost),
+                              kStatusCalibrating = proto::flag(proto::StatusFlag::calibrating),
+                              kStatusEStopHeld = proto::flag(proto::StatusFlag::estop_held);
 
 struct RigStatus {
   bool valid = false;  // a status frame has been received
@@ -139,8 +142,8 @@ struct SessionStats {
   std::uint64_t retries = 0;
 };
 
-const char* to_string(proto::State s);
-const char* to_string(proto::FaultCode f);
+// The protocol's names (protocols/enums.def), beside the rig's own to_string overloads.
+using proto::to_string;
 
 class Session {
  public:
@@ -239,7 +242,7 @@ class Session {
   [[noreturn]] void refused(const std::string& what, proto::Reject why);
   void set_all(const fw::Config& c);  // configure without the calibration mode around it
   std::optional<proto::Reject> rejection_of(std::uint16_t id, std::uint64_t since) const;
-  void control(std::uint8_t op);
+  void control(proto::ControlOp op);
 
   std::unique_ptr<drivers::Link> link_;
   SessionOptions options_;

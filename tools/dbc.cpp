@@ -74,7 +74,98 @@ std::string cell(std::string_view s) {
   return out;
 }
 
+const FieldInfo* find_field(const Catalogue& c, std::string_view message, std::string_view field,
+                            const MessageInfo** owner) {
+  for (std::size_t i = 0; i < c.count; ++i) {
+    const MessageInfo& m = c.messages[i];
+    if (message != m.name) continue;
+    for (std::size_t j = 0; j < m.field_count; ++j) {
+      if (field == m.fields[j].name) {
+        if (owner != nullptr) *owner = &m;
+        return &m.fields[j];
+      }
+    }
+  }
+  return nullptr;
+}
+
+std::vector<EnumInfo> make_enums() {
+  std::vector<EnumInfo> r;
+#define ORNI_ENUM(type_, title_, used_in_, name_header_, col1_header_, col2_header_, intro_) \
+  r.push_back({#type_, title_, used_in_, name_header_, col1_header_, col2_header_, intro_, "", false, {}});
+#define ORNI_VALUE(type_, name_, value_, text_, col1_, col2_) \
+  r.back().values.push_back({value_, #name_, text_, col1_, col2_});
+#define ORNI_BIT(type_, name_, bit_, text_, col1_, col2_) \
+  r.back().bits = true;                                  \
+  r.back().values.push_back({bit_, #name_, text_, col1_, col2_});
+#define ORNI_ENUM_END(type_, fallback_, outro_) r.back().outro = outro_;
+#define ORNI_SIGNAL_VALUES(...)
+#include "protocols/enums.def"
+#undef ORNI_ENUM
+#undef ORNI_VALUE
+#undef ORNI_BIT
+#undef ORNI_ENUM_END
+#undef ORNI_SIGNAL_VALUES
+  return r;
+}
+
+const EnumInfo* find_enum(std::string_view type) {
+  for (const EnumInfo& e : enums())
+    if (type == e.type) return &e;
+  return nullptr;
+}
+
+std::vector<SignalValues> make_signal_values() {
+  std::vector<SignalValues> r;
+#define ORNI_ENUM(...)
+#define ORNI_VALUE(...)
+#define ORNI_BIT(...)
+#define ORNI_ENUM_END(...)
+#define ORNI_SIGNAL_VALUES(message_, field_, type_) r.push_back({#message_, #field_, find_enum(#type_)});
+#include "protocols/enums.def"
+#undef ORNI_ENUM
+#undef ORNI_VALUE
+#undef ORNI_BIT
+#undef ORNI_ENUM_END
+#undef ORNI_SIGNAL_VALUES
+  return r;
+}
+
+std::string enum_problem(const Catalogue& c) {
+  for (const EnumInfo& e : enums()) {
+    for (const EnumValue& v : e.values)
+      if (v.text[0] == '\0' || !is_dbc_string(v.text))
+        return std::string("value name of ") + e.type + "::" + v.name +
+               " is empty or has a '\"', '\\' or non-ASCII character";
+  }
+  for (const SignalValues& sv : signal_values()) {
+    const std::string where = std::string(sv.message) + "." + sv.field;
+    const FieldInfo* f = find_field(c, sv.message, sv.field, nullptr);
+    if (f == nullptr) return "values for " + where + ", which is no field of the catalogue";
+    if (sv.type == nullptr || sv.type->bits)
+      return "values for " + where + " name no enumeration of values";
+    for (const EnumValue& v : sv.type->values)
+      if (v.value < f->min || v.value > f->max)
+        return std::string(sv.type->type) + "::" + v.name + " = " + std::to_string(v.value) +
+               " is outside " + where + "'s range";
+  }
+  return "";
+}
+
+// A table cell's content between its bars: " text " or " " when empty.
+std::string padded(std::string_view s) { return s.empty() ? " " : " " + cell(s) + " "; }
+
 }  // namespace
+
+const std::vector<EnumInfo>& enums() {
+  static const std::vector<EnumInfo> kEnums = make_enums();
+  return kEnums;
+}
+
+const std::vector<SignalValues>& signal_values() {
+  static const std::vector<SignalValues> kSignals = make_signal_values();
+  return kSignals;
+}
 
 std::string unit_of(std::string_view name) {
   if (ends_with(name, "_us_per_s")) return "us/s";
@@ -101,7 +192,7 @@ std::string dbc_problem() {
                " has a '\"', '\\' or non-ASCII character";
     }
   }
-  return "";
+  return enum_problem(c);
 }
 
 std::string dbc_text() {
@@ -140,6 +231,35 @@ std::string dbc_text() {
       o << "CM_ SG_ " << m.id << " " << m.fields[j].name << " \"" << m.fields[j].comment
         << "\";\n";
   }
+  for (const SignalValues& sv : signal_values()) {
+    const MessageInfo* m = nullptr;
+    find_field(c, sv.message, sv.field, &m);
+    o << "VAL_ " << m->id << " " << sv.field;
+    for (const EnumValue& v : sv.type->values) o << " " << v.value << " \"" << v.text << "\"";
+    o << " ;\n";
+  }
+  return o.str();
+}
+
+std::string markdown_enums_text() {
+  std::ostringstream o;
+  o << kEnumsBegin
+    << " from protocols/enums.def; do not edit, regenerate with the regen_dbc target -->\n";
+  for (const EnumInfo& e : enums()) {
+    o << "\n### " << e.title << " (" << e.used_in << ")\n\n";
+    if (e.intro[0] != '\0') o << e.intro << "\n\n";
+    const bool col2 = e.col2_header[0] != '\0';
+    o << "| " << (e.bits ? "bit" : "value") << " | " << e.name_header << " | " << e.col1_header
+      << " |" << (col2 ? std::string(" ") + e.col2_header + " |" : "") << "\n";
+    o << "|---|---|---|" << (col2 ? "---|" : "") << "\n";
+    for (const EnumValue& v : e.values) {
+      o << "| " << v.value << " | `" << v.name << "` |" << padded(v.col1) << "|";
+      if (col2) o << padded(v.col2) << "|";
+      o << "\n";
+    }
+    if (e.outro[0] != '\0') o << "\n" << e.outro << "\n";
+  }
+  o << "\n" << kEnumsEnd << "\n";
   return o.str();
 }
 

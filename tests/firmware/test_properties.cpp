@@ -359,37 +359,12 @@ std::uint32_t draw_start() {
       {{1, gen::just<std::uint32_t>(0)}, {1, gen::inRange<std::uint32_t>(0xFFF00000u, 0xFFFFFFFFu)}});
 }
 
-const char* state_name(State s) {
-  switch (s) {
-    case State::idle: return "idle";
-    case State::armed: return "armed";
-    case State::running: return "running";
-    case State::fault: return "fault";
-  }
-  return "?";
-}
-
-const char* fault_name(FaultCode f) {
-  switch (f) {
-    case FaultCode::none: return "-";
-    case FaultCode::estop_message: return "estop_message";
-    case FaultCode::estop_input: return "estop_input";
-    case FaultCode::watchdog: return "watchdog";
-    case FaultCode::over_force: return "over_force";
-    case FaultCode::stale_loadcell: return "stale_loadcell";
-    case FaultCode::protocol_version: return "protocol_version";
-    case FaultCode::internal: return "internal";
-    case FaultCode::clock_mismatch: return "clock_mismatch";
-  }
-  return "?";
-}
-
 RC_GTEST_PROP(FirmwareProperties, OutputsStayInsideLimitsAndSlewWhateverTheHostSends, ()) {
   Scenario s(draw_tick(), draw_start());
   s.setup();
   const int n = *gen::inRange(20, 400);
   for (int i = 0; i < n; ++i) s.act(true);
-  RC_TAG(state_name(s.rig().core().state()), fault_name(s.rig().core().fault_code()));
+  RC_TAG(proto::to_string(s.rig().core().state()), proto::to_string(s.rig().core().fault_code()));
 }
 
 RC_GTEST_PROP(FirmwareProperties, WatchdogParksWithinTheTimeoutWhenHeartbeatsStop, ()) {
@@ -397,7 +372,7 @@ RC_GTEST_PROP(FirmwareProperties, WatchdogParksWithinTheTimeoutWhenHeartbeatsSto
   s.setup();
   const int n = *gen::inRange(0, 200);
   for (int i = 0; i < n; ++i) s.act(true);
-  RC_TAG(state_name(s.rig().core().state()), fault_name(s.rig().core().fault_code()));
+  RC_TAG(proto::to_string(s.rig().core().state()), proto::to_string(s.rig().core().fault_code()));
   // Heartbeats stop now. Random traffic and ticks go on; then plain ticks until well past
   // the timeout.
   const std::uint32_t t_stop = s.rig().now();

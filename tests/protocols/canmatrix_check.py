@@ -2,7 +2,8 @@
 """Cross-checks protocols/rig.dbc and our codec with canmatrix, a DBC implementation nobody here
 wrote: canmatrix loads the DBC, decodes the sample frames our codec encoded (written by
 sample_frames) and must find the same physical values; it also encodes those values and must
-produce our bytes, and its view of every message and signal must match our catalogue.
+produce our bytes, and its view of every message and signal must match our catalogue, the
+named values of every enumerated signal (the DBC's VAL_ tables) included.
 
 Run with Debian's python3 (python3-canmatrix), not a pyenv one first on PATH:
   /usr/bin/python3 canmatrix_check.py --dbc protocols/rig.dbc --samples samples.txt [--helper sample_frames]
@@ -21,7 +22,7 @@ import canmatrix.formats  # noqa: E402
 
 
 def parse_samples(path):
-    messages, fields, frames = {}, {}, []
+    messages, fields, frames, values_of = {}, {}, [], {}
     with open(path, encoding="ascii") as f:
         for lineno, line in enumerate(f, 1):
             parts = line.split()
@@ -37,6 +38,12 @@ def parse_samples(path):
                         "name": parts[3], "start": int(parts[4]), "bits": int(parts[5]),
                         "signed": parts[6] == "s", "min": int(parts[7]), "max": int(parts[8]),
                         "unit": "" if parts[9] == "-" else parts[9]})
+                elif parts[1] == "values":
+                    table = {}
+                    for kv in parts[4:]:
+                        value, name = kv.split("=", 1)
+                        table[int(value)] = name
+                    values_of[(int(parts[2], 16), parts[3])] = table
                 continue
             ident = int(parts[0], 16)
             data = b"" if parts[1] == "-" else bytes.fromhex(parts[1])
@@ -45,7 +52,7 @@ def parse_samples(path):
                 name, value = kv.split("=", 1)
                 values[name] = int(value)
             frames.append((lineno, ident, data, values))
-    return messages, fields, frames
+    return messages, fields, frames, values_of
 
 
 def main():
@@ -59,7 +66,7 @@ def main():
         with open(args.samples, "w", encoding="ascii") as out:
             subprocess.run([args.helper], stdout=out, check=True)
 
-    messages, fields, frames = parse_samples(args.samples)
+    messages, fields, frames, values_of = parse_samples(args.samples)
     db = canmatrix.formats.loadp_flat(args.dbc)
     if db is None:
         print(f"canmatrix could not load {args.dbc}")
@@ -111,9 +118,14 @@ def main():
             if got != want:
                 error(f"{where}.{f['name']}: canmatrix reads (start, bits, little, signed, float, "
                       f"factor, offset, min, max, unit, receivers) {got}, catalogue {want}")
+            named = {int(k): v for k, v in s.values.items()}
+            if named != values_of.get((ident, f["name"]), {}):
+                error(f"{where}.{f['name']}: canmatrix reads the named values {named}, catalogue "
+                      f"{values_of.get((ident, f['name']), {})}")
 
     # Decode our frames with canmatrix; encode our values with canmatrix.
     covered = set()
+    named_decodes = 0
     for lineno, ident, data, values in frames:
         where = f"line {lineno}: 0x{ident:03X} {data.hex().upper()}"
         fr = db.frame_by_id(canmatrix.ArbitrationId(id=ident, extended=False))
@@ -136,6 +148,12 @@ def main():
                 error(f"{where}: {name}: canmatrix {phys}, codec {ours}")
             if decoded[name].raw_value != ours:
                 error(f"{where}: {name}: canmatrix raw {decoded[name].raw_value}, codec {ours}")
+            table = values_of.get((ident, name))
+            if table is not None and ours in table:
+                named_decodes += 1
+                if decoded[name].named_value != table[ours]:
+                    error(f"{where}: {name}: canmatrix shows {decoded[name].named_value!r}, "
+                          f"the catalogue names {ours} {table[ours]!r}")
         try:
             encoded = bytes(fr.encode(values))
         except Exception as e:
@@ -147,13 +165,19 @@ def main():
     missing = sorted(set(messages) - covered)
     if missing:
         error(f"no sample frames for {[hex(i) for i in missing]}")
+    for (ident, name) in [(0x110, "state"), (0x110, "fault_code"), (0x020, "code")]:
+        if not values_of.get((ident, name)):
+            error(f"no named values for 0x{ident:03X} {name} in the samples")
+    if named_decodes < 100:
+        error(f"only {named_decodes} decoded values were named ones")
     if len(frames) < 10 * len(messages):
         error(f"only {len(frames)} sample frames")
 
     if errors:
         print(f"{len(errors)} mismatches between canmatrix ({args.dbc}) and our codec")
         return 1
-    print(f"canmatrix agrees with the codec on {len(frames)} frames of {len(messages)} messages")
+    print(f"canmatrix agrees with the codec on {len(frames)} frames of {len(messages)} messages, "
+          f"and names {named_decodes} enumerated values as the catalogue does")
     return 0
 
 

@@ -1,6 +1,7 @@
 // Prints sample frames of every message, encoded with our codec, for canmatrix_check.py:
 //   # message <id hex> <name> <dlc> <host|rig>
 //   # field <id hex> <name> <start_bit> <bits> <s|u> <min> <max> <unit, "-" when none>
+//   # values <id hex> <field> <value>=<name> ...   (a field that carries an enumeration)
 //   <id hex> <data hex, "-" when empty> <field>=<raw value> ...
 // Values: every field at min, at max, at 0 and -1 where allowed; each field alone at its min
 // with the others at max and the other way round (so a field bleeding into a neighbour shows);
@@ -57,6 +58,13 @@ int main() {
                   static_cast<int>(f.start_bit), static_cast<int>(f.bits), f.is_signed ? 's' : 'u',
                   static_cast<long long>(f.min), static_cast<long long>(f.max),
                   unit.empty() ? "-" : unit.c_str());
+    }
+    for (const orni::tools::SignalValues& sv : orni::tools::signal_values()) {
+      if (std::string(sv.message) != m.name) continue;
+      std::printf("# values %03X %s", static_cast<unsigned>(m.id), sv.field);
+      for (const orni::tools::EnumValue& v : sv.type->values)
+        std::printf(" %lld=%s", static_cast<long long>(v.value), v.text);
+      std::printf("\n");
     }
     const std::size_t n = m.field_count;
     std::vector<std::int64_t> lo(n), hi(n), zero(n), minus_one(n), one(n);

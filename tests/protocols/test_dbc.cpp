@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <fstream>
 #include <map>
+#include <utility>
 #include <regex>
 #include <sstream>
 #include <string>
@@ -37,9 +38,17 @@ struct Message {
   std::vector<Signal> signals;
 };
 
+// A VAL_ line: the named values of one signal.
+struct ValueTable {
+  unsigned id = 0;
+  std::string signal;
+  std::vector<std::pair<long long, std::string>> values;
+};
+
 struct Dbc {
   std::vector<std::string> nodes;
   std::vector<Message> messages;
+  std::vector<ValueTable> value_tables;
   std::vector<std::string> errors;  // lines the parser did not understand
 };
 
@@ -50,6 +59,8 @@ Dbc parse(const std::string& text) {
   static const std::regex cm_bo(R"re(^CM_ BO_ (\d+) "([^"]*)";$)re");
   static const std::regex cm_sg(R"re(^CM_ SG_ (\d+) (\w+) "([^"]*)";$)re");
   static const std::regex bu(R"re(^BU_:((?: \w+)*)$)re");
+  static const std::regex val(R"re(^VAL_ (\d+) (\w+)((?: -?\d+ "[^"]*")*) ;$)re");
+  static const std::regex val_item(R"re( (-?\d+) "([^"]*)")re");
   Dbc d;
   std::map<unsigned, std::size_t> by_id;
   std::istringstream in(text);
@@ -106,6 +117,14 @@ Dbc parse(const std::string& text) {
             found = true;
           }
       if (!found) d.errors.push_back(line);
+    } else if (std::regex_match(line, mt, val)) {
+      ValueTable t;
+      t.id = static_cast<unsigned>(std::stoul(mt[1]));
+      t.signal = mt[2];
+      const std::string items = mt[3];
+      for (std::sregex_iterator it(items.begin(), items.end(), val_item), end; it != end; ++it)
+        t.values.emplace_back(std::stoll((*it)[1]), (*it)[2]);
+      d.value_tables.push_back(t);
     } else if (line.rfind("CM_ \"", 0) == 0 || line.rfind("CM_ BU_ ", 0) == 0) {
       continue;  // file and node comments
     } else {
@@ -113,6 +132,78 @@ Dbc parse(const std::string& text) {
     }
   }
   return d;
+}
+
+// What a strict DBC loader (cantools' strict mode, say) refuses, one line each: a VAL_ that names
+// no message or no signal of it, a value outside its signal's range, a value or name twice in a
+// table, two tables for one signal; messages with the same id or name, a signal twice in a
+// message, signals whose bits overlap or lie past the message's length.
+std::vector<std::string> strict_problems(const Dbc& d) {
+  std::vector<std::string> p;
+  std::map<unsigned, const Message*> by_id;
+  std::map<std::string, int> names;
+  for (const Message& m : d.messages) {
+    if (!by_id.emplace(m.id, &m).second) p.push_back("message id " + std::to_string(m.id) + " twice");
+    if (names[m.name]++ > 0) p.push_back("message name " + m.name + " twice");
+    std::vector<int> owner(64, -1);
+    std::map<std::string, int> signal_names;
+    for (std::size_t i = 0; i < m.signals.size(); ++i) {
+      const Signal& s = m.signals[i];
+      if (signal_names[s.name]++ > 0) p.push_back(m.name + "." + s.name + " twice");
+      for (int b = s.start; b < s.start + s.bits; ++b) {
+        if (b >= 8 * m.dlc) {
+          p.push_back(m.name + "." + s.name + " past the message's " + std::to_string(m.dlc) + " bytes");
+          break;
+        }
+        if (owner[b] >= 0) {
+          p.push_back(m.name + "." + s.name + " overlaps " + m.name + "." + m.signals[owner[b]].name);
+          break;
+        }
+        owner[b] = static_cast<int>(i);
+      }
+    }
+  }
+  std::map<std::pair<unsigned, std::string>, int> tables;
+  for (const ValueTable& t : d.value_tables) {
+    const std::string where = "VAL_ " + std::to_string(t.id) + " " + t.signal;
+    if (tables[{t.id, t.signal}]++ > 0) p.push_back(where + ": a second table for the signal");
+    const auto m = by_id.find(t.id);
+    if (m == by_id.end()) {
+      p.push_back(where + ": no such message");
+      continue;
+    }
+    const Signal* s = nullptr;
+    for (const Signal& c : m->second->signals)
+      if (c.name == t.signal) s = &c;
+    if (s == nullptr) {
+      p.push_back(where + ": no such signal in " + m->second->name);
+      continue;
+    }
+    std::map<long long, int> values;
+    std::map<std::string, int> texts;
+    for (const auto& [v, text] : t.values) {
+      if (v < s->min || v > s->max) p.push_back(where + ": " + std::to_string(v) + " outside the signal's range");
+      if (values[v]++ > 0) p.push_back(where + ": value " + std::to_string(v) + " twice");
+      if (texts[text]++ > 0) p.push_back(where + ": name \"" + text + "\" twice");
+    }
+  }
+  return p;
+}
+
+// The VAL_ tables the catalogue gives (enums.def's signal values), in its order.
+std::vector<ValueTable> catalogue_value_tables() {
+  std::vector<ValueTable> r;
+  std::size_t n = 0;
+  const MessageInfo* cat = proto::all_messages(n);
+  for (const tools::SignalValues& sv : tools::signal_values()) {
+    ValueTable t;
+    for (std::size_t i = 0; i < n; ++i)
+      if (std::string(cat[i].name) == sv.message) t.id = cat[i].id;
+    t.signal = sv.field;
+    for (const tools::EnumValue& v : sv.type->values) t.values.emplace_back(v.value, v.text);
+    r.push_back(t);
+  }
+  return r;
 }
 
 void expect_matches_catalogue(const Dbc& d) {
@@ -146,6 +237,14 @@ void expect_matches_catalogue(const Dbc& d) {
       EXPECT_EQ(s.comment, f.comment) << f.name;
     }
   }
+  const std::vector<ValueTable> want = catalogue_value_tables();
+  ASSERT_EQ(d.value_tables.size(), want.size());
+  for (std::size_t i = 0; i < want.size(); ++i) {
+    SCOPED_TRACE("VAL_ " + want[i].signal);
+    EXPECT_EQ(d.value_tables[i].id, want[i].id);
+    EXPECT_EQ(d.value_tables[i].signal, want[i].signal);
+    EXPECT_EQ(d.value_tables[i].values, want[i].values);
+  }
 }
 
 std::string read_file(const std::string& path) {
@@ -163,6 +262,39 @@ bool has_line(const std::string& text, const std::string& line) {
 }
 
 TEST(Dbc, CatalogueIsWritable) { EXPECT_EQ(tools::dbc_problem(), ""); }
+
+// proto::to_string of a raw value of the enumeration named `type` (a flag: its bit number).
+std::string text_of(const std::string& type, long long v) {
+  using namespace proto;
+  const auto u8 = [](long long x) { return static_cast<std::uint8_t>(x); };
+  if (type == "State") return to_string(static_cast<State>(u8(v)));
+  if (type == "ControlOp") return to_string(static_cast<ControlOp>(u8(v)));
+  if (type == "FaultCode") return to_string(static_cast<FaultCode>(u8(v)));
+  if (type == "Reject") return to_string(static_cast<Reject>(u8(v)));
+  if (type == "ConfigKey") return to_string(static_cast<ConfigKey>(u8(v)));
+  if (type == "EventCode") return to_string(static_cast<EventCode>(u8(v)));
+  if (type == "Phase") return to_string(static_cast<Phase>(u8(v)));
+  if (type == "StatusFlag") return to_string(static_cast<StatusFlag>(u8(1LL << v)));
+  return "no to_string for " + type;
+}
+
+TEST(Enums, ToStringIsTheCatalogueName) {
+  ASSERT_EQ(tools::enums().size(), 8u);
+  for (const tools::EnumInfo& e : tools::enums())
+    for (const tools::EnumValue& v : e.values)
+      EXPECT_EQ(text_of(e.type, v.value), v.text) << e.type << "::" << v.name;
+  // Journals hold these names: they are the enumerators', Reject's in kebab-case.
+  EXPECT_STREQ(proto::to_string(proto::FaultCode::over_force), "over_force");
+  EXPECT_STREQ(proto::to_string(proto::State::running), "running");
+  EXPECT_STREQ(proto::to_string(proto::Reject::out_of_range), "out-of-range");
+  EXPECT_STREQ(proto::to_string(proto::ControlOp::clear_fault), "clear_fault");
+  // Not an enumerator: the enum's fallback.
+  EXPECT_STREQ(proto::to_string(static_cast<proto::FaultCode>(9)), "unknown");
+  EXPECT_STREQ(proto::to_string(static_cast<proto::StatusFlag>(3)), "unknown");
+  EXPECT_STREQ(proto::to_string(static_cast<proto::Reject>(20)), "invalid");
+  EXPECT_EQ(proto::flag(proto::StatusFlag::estop_held), 128);
+  EXPECT_EQ(proto::flag(proto::StatusFlag::limits_valid), 1);
+}
 
 TEST(Dbc, UnitsFromNameSuffixes) {
   EXPECT_EQ(tools::unit_of("force_z_mN"), "mN");
@@ -213,6 +345,56 @@ TEST(Dbc, CommittedFileMatchesCatalogue) {
   expect_matches_catalogue(parse(text));
 }
 
+TEST(Dbc, CommittedFileLoadsStrictly) {
+  const Dbc d = parse(read_file(std::string(ORNI_SOURCE_DIR) + "/protocols/rig.dbc"));
+  EXPECT_TRUE(d.errors.empty()) << d.errors.front();
+  EXPECT_EQ(strict_problems(d), std::vector<std::string>{});
+  // The names CAN tools show for state and fault code.
+  bool state = false, fault_code = false;
+  for (const ValueTable& t : d.value_tables) {
+    if (t.id == 0x110 && t.signal == "state") {
+      state = true;
+      EXPECT_EQ(t.values, (std::vector<std::pair<long long, std::string>>{
+                              {0, "idle"}, {1, "armed"}, {2, "running"}, {3, "fault"}}));
+    }
+    if (t.id == 0x110 && t.signal == "fault_code") {
+      fault_code = true;
+      ASSERT_EQ(t.values.size(), 9u);
+      EXPECT_EQ(t.values[4], (std::pair<long long, std::string>{4, "over_force"}));
+    }
+  }
+  EXPECT_TRUE(state);
+  EXPECT_TRUE(fault_code);
+}
+
+TEST(Dbc, StrictCheckRefusesEachBreak) {
+  // One message of two signals; each case adds one flaw and must be refused for it alone.
+  const std::string base =
+      "BU_: Host Rig\nBO_ 272 status: 2 Rig\n SG_ state : 0|8@1+ (1,0) [0|3] \"\" Host\n"
+      " SG_ code : 8|8@1+ (1,0) [0|255] \"\" Host\n";
+  ASSERT_EQ(strict_problems(parse(base + "VAL_ 272 state 0 \"idle\" 3 \"fault\" ;\n")),
+            std::vector<std::string>{});
+  const std::pair<std::string, std::string> cases[] = {
+      {"VAL_ 273 state 0 \"idle\" ;\n", "VAL_ 273 state: no such message"},
+      {"VAL_ 272 mode 0 \"idle\" ;\n", "VAL_ 272 mode: no such signal in status"},
+      {"VAL_ 272 state 0 \"idle\" 4 \"beyond\" ;\n", "VAL_ 272 state: 4 outside the signal's range"},
+      {"VAL_ 272 state 0 \"idle\" 0 \"again\" ;\n", "VAL_ 272 state: value 0 twice"},
+      {"VAL_ 272 state 0 \"idle\" 1 \"idle\" ;\n", "VAL_ 272 state: name \"idle\" twice"},
+      {"VAL_ 272 state 0 \"idle\" ;\nVAL_ 272 state 1 \"armed\" ;\n",
+       "VAL_ 272 state: a second table for the signal"},
+  };
+  for (const auto& [extra, why] : cases) {
+    const Dbc d = parse(base + extra);
+    EXPECT_TRUE(d.errors.empty()) << extra;
+    EXPECT_EQ(strict_problems(d), std::vector<std::string>{why}) << extra;
+  }
+  const Dbc overlap = parse("BO_ 16 estop: 2 Host\n SG_ a : 0|9@1+ (1,0) [0|511] \"\" Rig\n"
+                            " SG_ b : 8|8@1+ (1,0) [0|255] \"\" Rig\n");
+  EXPECT_EQ(strict_problems(overlap), std::vector<std::string>{"estop.b overlaps estop.a"});
+  const Dbc past = parse("BO_ 16 estop: 1 Host\n SG_ a : 4|8@1+ (1,0) [0|255] \"\" Rig\n");
+  EXPECT_EQ(strict_problems(past), std::vector<std::string>{"estop.a past the message's 1 bytes"});
+}
+
 TEST(Dbc, ParserRejectsWhatItDoesNotKnow) {
   // The parser above is the oracle; make sure it does not wave through a broken line.
   const Dbc d = parse("BU_: Host Rig\nBO_ 16 estop: 1 Host\n SG_ reason : 0|8@1+ (1,0) [0|255] Rig\n");
@@ -234,11 +416,27 @@ TEST(Markdown, TableRowsAndSections) {
     EXPECT_TRUE(has_line(md, std::string("### ") + cat[i].name)) << cat[i].name;
 }
 
+TEST(Markdown, EnumerationTables) {
+  const std::string md = tools::markdown_enums_text();
+  EXPECT_EQ(md.rfind(std::string(tools::kEnumsBegin), 0), 0u);
+  EXPECT_NE(md.find(std::string(tools::kEnumsEnd) + "\n"), std::string::npos);
+  EXPECT_TRUE(has_line(md, "| 3 | `fault` | a fault is latched; only a `control` `clear_fault` leaves it |"));
+  EXPECT_TRUE(has_line(md, "| 0 | `none` | |"));
+  EXPECT_TRUE(has_line(md, "| 12 | `force_limit_mN` | axis | over-force trip when \\|force\\| exceeds it |"));
+  EXPECT_TRUE(has_line(md, "| 7 | `estop_held` | the e-stop holds the rig: demanded, or released less "
+                           "than the debounce time ago (20 ms of steps, `fw::kEstopDebounceUs`; from "
+                           "start-up too); arm and clear are refused (`faulted`) |"));
+  for (const tools::EnumInfo& e : tools::enums())
+    EXPECT_TRUE(has_line(md, std::string("### ") + e.title + " (" + e.used_in + ")")) << e.type;
+}
+
 TEST(Markdown, CommittedDocHoldsTheGeneratedBlock) {
   const std::string path = std::string(ORNI_SOURCE_DIR) + "/docs/protocol.md";
   const std::string doc = read_file(path);
   EXPECT_NE(doc.find(tools::markdown_text()), std::string::npos)
       << path << " does not hold gen_dbc --markdown's output; regenerate with the regen_dbc target";
+  EXPECT_NE(doc.find(tools::markdown_enums_text()), std::string::npos)
+      << path << " does not hold gen_dbc --enums' output; regenerate with the regen_dbc target";
 }
 
 }  // namespace
