@@ -171,7 +171,7 @@ int run_calibrate_loadcell(const CalibrateLoadcellArgs& a) {
   if (limits) {
     check_match(*limits, a.limits, *s);
     rig::CalibrationPlan defaults;
-    fw::Config base;
+    proto::Config base;
     for (std::size_t i = 0; i < 3; ++i) {
       base.gain_uN_per_count[i] = defaults.nominal_gain_uN_per_count;
       base.force_limit_mN[i] = static_cast<std::int32_t>(defaults.trial_force_limit_N * 1000);

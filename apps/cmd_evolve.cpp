@@ -87,7 +87,7 @@ void report_seeding(const std::vector<evolve::Genome>& seeds, const EvolveArgs& 
                     const sim::Preset& p) {
   try {
     const rig::Limits lim = rig::load_limits(a.limits);
-    std::array<fw::ChannelLimits, 3> ch{};
+    std::array<proto::ChannelLimits, 3> ch{};
     for (std::size_t c = 0; c < 3; ++c) ch[c] = lim.channel[c].limits;
     const rig::TablePolicy policy = rig::table_policy_from_string(
         a.table_policy.empty() ? std::string("refuse") : a.table_policy);
@@ -162,7 +162,7 @@ std::optional<evolve::OptimizerSettings> stored_optimizer(const evolve::Journal&
 void under_limits(sim::Preset& p, const EvolveArgs& a) {
   try {
     const rig::Limits lim = rig::load_limits(a.limits);
-    std::array<fw::ChannelLimits, 3> ch{};
+    std::array<proto::ChannelLimits, 3> ch{};
     for (std::size_t c = 0; c < 3; ++c) ch[c] = lim.channel[c].limits;
     p.model.drive.mode = sim::Drive::servo_table;
     p.model.drive.limits = rig::servo_limits(ch);

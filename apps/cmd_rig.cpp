@@ -180,8 +180,8 @@ rig::TableBuild load_table_file(const std::string& path, std::uint32_t sample_ti
     }
     b.table.push_back(row);
   }
-  if (b.table.size() < 2 || b.table.size() > fw::kMaxTableSamples) {
-    throw UsageError(path + ": a table has 2.." + std::to_string(fw::kMaxTableSamples) +
+  if (b.table.size() < 2 || b.table.size() > proto::kMaxTableSamples) {
+    throw UsageError(path + ": a table has 2.." + std::to_string(proto::kMaxTableSamples) +
                      " samples, not " + std::to_string(b.table.size()));
   }
   b.sample_tick_us = static_cast<std::uint16_t>(sample_tick_us);
@@ -208,7 +208,7 @@ PlayPlan plan_play(const RigPlayArgs& a) {
   } catch (const std::invalid_argument& e) {
     throw UsageError(e.what());
   }
-  std::array<fw::ChannelLimits, 3> ch{};
+  std::array<proto::ChannelLimits, 3> ch{};
   for (std::size_t c = 0; c < 3; ++c) ch[c] = pl.limits.channel[c].limits;
   if (table) {
     const std::uint32_t tick = a.sample_tick_us > 0 ? static_cast<std::uint32_t>(a.sample_tick_us)

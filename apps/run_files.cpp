@@ -249,7 +249,7 @@ std::vector<std::string> write_replay(const sim::Preset& p, const evolve::Genome
 
 sim::StandSetup rig_stand_setup(const sim::Preset& p, const rig::Limits& limits,
                                 rig::TablePolicy policy, const rig::TrialSpec& trial) {
-  std::array<fw::ChannelLimits, 3> ch{};
+  std::array<proto::ChannelLimits, 3> ch{};
   for (std::size_t c = 0; c < 3; ++c) ch[c] = limits.channel[c].limits;
   return sim::stand_setup(p.model, p.flight, rig::servo_limits(ch),
                           static_cast<int>(limits.tick_us), policy, trial.ramp_in_cycles,

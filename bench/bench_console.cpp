@@ -107,7 +107,7 @@ void BM_TrialWithConsole(benchmark::State& state) {
     opt.live = &sw;
     Session s(std::move(h), opt);
     s.connect();
-    fw::Config c;
+    proto::Config c;
     for (std::size_t ch = 0; ch < 3; ++ch) c.channel[ch] = {1150, 1850, 1500, 4800};
     for (std::size_t a = 0; a < 3; ++a) {
       c.gain_uN_per_count[a] = 1000;
@@ -119,7 +119,7 @@ void BM_TrialWithConsole(benchmark::State& state) {
     s.configure(c);
     s.tare(100);
     const TableBuild b = flap();
-    const std::array<fw::ChannelLimits, 3> lim = {c.channel[0], c.channel[1], c.channel[2]};
+    const std::array<proto::ChannelLimits, 3> lim = {c.channel[0], c.channel[1], c.channel[2]};
     const clockid_t rig_clock = thread_clock(runner);
     const clockid_t page_clock = console_on ? thread_clock(reader) : rig_clock;
     auto host_cpu = [&] {

@@ -27,7 +27,7 @@ namespace proto = orni::proto;
 namespace msg = orni::proto::msg;
 namespace fw = orni::fw;
 using fw::kChannels;
-using fw::kMaxTableSamples;
+using proto::kMaxTableSamples;
 using fw::Phase;
 using fw::State;
 
@@ -210,7 +210,7 @@ class Bench {
   // Every key of the standard configuration, committed with the last one.
   bool configure() {
     using K = proto::ConfigKey;
-    const fw::Config c = orni::fw::test::standard_config();
+    const proto::Config c = orni::fw::test::standard_config();
     for (std::uint8_t ch = 0; ch < kChannels; ++ch) {
       set(K::channel_min_pulse_us, ch, c.channel[ch].min_pulse_us);
       set(K::channel_max_pulse_us, ch, c.channel[ch].max_pulse_us);
@@ -247,7 +247,7 @@ class Bench {
   static proto::Frame table_end(const TableBuf& t) {
     msg::table_end e;
     e.samples = kMaxTableSamples;
-    e.crc32 = fw::table_crc32(t, kMaxTableSamples, kChannels);
+    e.crc32 = proto::table_crc32(t, kMaxTableSamples, kChannels);
     return proto::encode(e);
   }
   bool table_accepted() const {
@@ -528,7 +528,7 @@ void BM_IngestCommit(benchmark::State& state) {
   } else if (!b.armed_with_table(table)) {
     return state.SkipWithError("setup refused");
   }
-  const fw::Config c = orni::fw::test::standard_config();
+  const proto::Config c = orni::fw::test::standard_config();
   msg::config_set m;
   m.commit = 1;
   if (limits) {

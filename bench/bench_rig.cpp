@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "drivers/link.hpp"
-#include "firmware/core.hpp"
+#include "protocols/contract.hpp"
 #include "protocols/codec.hpp"
 #include "rig/pty_endpoint.hpp"
 #include "rig/qemu_board.hpp"
@@ -193,22 +193,22 @@ void BM_QemuTableUpload(benchmark::State& state) {
   rig::QemuBoard board;
   auto host = board.take_link();
   configure_stream(*host, 100);
-  std::vector<std::array<std::uint16_t, 3>> t(fw::kMaxTableSamples, {1500, 1500, 1500});
-  const auto crc = fw::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
-                                   fw::kMaxTableSamples, 3);
+  std::vector<std::array<std::uint16_t, 3>> t(proto::kMaxTableSamples, {1500, 1500, 1500});
+  const auto crc = proto::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
+                                   proto::kMaxTableSamples, 3);
   std::size_t bytes = 0;
   std::uint64_t failed = 0;
   for (auto _ : state) {
     const std::uint64_t sent0 = host->stats().bytes_sent;
     msg::table_begin b{};
-    b.samples = fw::kMaxTableSamples;
+    b.samples = proto::kMaxTableSamples;
     b.channels = 3;
     b.tick_us = 1000;
     host->send(proto::encode(b));
-    for (std::uint16_t k = 0; k < fw::kMaxTableSamples; ++k) {
+    for (std::uint16_t k = 0; k < proto::kMaxTableSamples; ++k) {
       host->send(proto::encode(msg::table_data{k, t[k][0], t[k][1], t[k][2]}));
     }
-    host->send(proto::encode(msg::table_end{crc, fw::kMaxTableSamples}));
+    host->send(proto::encode(msg::table_end{crc, proto::kMaxTableSamples}));
     bool acked = false;
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
     while (!acked && std::chrono::steady_clock::now() < deadline) {

@@ -36,7 +36,7 @@ void BM_TrialOverhead(benchmark::State& state) {
   {
     Session s(std::move(h));
     s.connect();
-    fw::Config c;
+    proto::Config c;
     for (std::size_t ch = 0; ch < 3; ++ch) c.channel[ch] = {1150, 1850, 1500, 4800};
     for (std::size_t a = 0; a < 3; ++a) {
       c.gain_uN_per_count[a] = 1000;
@@ -53,7 +53,7 @@ void BM_TrialOverhead(benchmark::State& state) {
     for (int k = 0; k < 200; ++k) {
       b.table.push_back({static_cast<std::uint16_t>(std::lround(1500 + 100 * std::sin(2 * M_PI * k / 200.0))), 1500, 1500});
     }
-    const std::array<fw::ChannelLimits, 3> lim = {c.channel[0], c.channel[1], c.channel[2]};
+    const std::array<proto::ChannelLimits, 3> lim = {c.channel[0], c.channel[1], c.channel[2]};
     for (int i = 0; i < load; ++i) {
       burners.emplace_back([&] {
         volatile double x = 0;

@@ -10,7 +10,7 @@
 //
 // A table that would break the limits is refused, or changed by an explicit policy whose effect
 // is recorded with the table (TableBuild). The check here is the planner's, made early; the
-// firmware makes its own (fw::check_table) and has the last word. The two follow the same rules in
+// firmware makes its own (proto::check_table) and has the last word. The two follow the same rules in
 // the same integer arithmetic, and tests/rig/test_trial_table.cpp holds them to the same verdict
 // on adversarial tables.
 #pragma once
@@ -27,7 +27,7 @@
 namespace orni::evolve {
 
 // One servo channel's limits, as the rig's firmware holds them (the same fields as
-// fw::ChannelLimits; evolve does not see the firmware).
+// proto::ChannelLimits; evolve does not see the firmware).
 struct ServoLimits {
   std::int32_t min_pulse_us = 0;
   std::int32_t max_pulse_us = 0;
@@ -40,7 +40,7 @@ using ServoLimitSet = std::array<ServoLimits, kChannels>;
 // One period of pulses, sample-major: table[i][servo channel].
 using ServoTable = std::vector<std::array<std::uint16_t, kChannels>>;
 
-// The firmware's table size (fw::kMaxTableSamples; rig/trial_table.cpp checks they agree).
+// The firmware's table size (proto::kMaxTableSamples; rig/trial_table.cpp checks they agree).
 inline constexpr std::size_t kMaxServoTableSamples = 512;
 
 // Pattern channel c drives servo channel `servo[c]`, `sign[c]` (+1 or -1) times

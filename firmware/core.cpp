@@ -9,6 +9,8 @@ namespace msg = proto::msg;
 using proto::ConfigKey;
 using proto::EventCode;
 using proto::MessageId;
+using proto::inside_limits;
+using proto::step_within_slew;
 
 namespace {
 
@@ -131,34 +133,7 @@ Reject check_index(KeyKind kind, std::uint8_t index) {
   return Reject::unknown_key;
 }
 
-// The storage of a settable key (kind channel, axis or scalar, index checked).
-std::int32_t* slot(Config& c, std::uint8_t key, std::uint8_t index) {
-  switch (static_cast<ConfigKey>(key)) {
-    case ConfigKey::channel_min_pulse_us: return &c.channel[index].min_pulse_us;
-    case ConfigKey::channel_max_pulse_us: return &c.channel[index].max_pulse_us;
-    case ConfigKey::channel_rest_pulse_us: return &c.channel[index].rest_pulse_us;
-    case ConfigKey::channel_max_speed_us_per_s: return &c.channel[index].max_speed_us_per_s;
-    case ConfigKey::loadcell_gain_uN_per_count: return &c.gain_uN_per_count[index];
-    case ConfigKey::loadcell_offset_counts: return &c.offset_counts[index];
-    case ConfigKey::force_limit_mN: return &c.force_limit_mN[index];
-    case ConfigKey::watchdog_timeout_ms: return &c.watchdog_timeout_ms;
-    case ConfigKey::sample_rate_hz: return &c.sample_rate_hz;
-    default: return nullptr;
-  }
-}
-
 std::int64_t rest_ps(const ChannelLimits& c) { return c.rest_pulse_us * kPsPerUs; }
-
-// The two table checks, shared by check_table and the per-sample checks of an upload.
-bool inside_limits(std::int32_t pulse_us, const ChannelLimits& l) {
-  return pulse_us >= l.min_pulse_us && pulse_us <= l.max_pulse_us;
-}
-// A step between samples within max_speed * tick: |delta_us| * 1e6 <= speed_us_per_s * tick_us.
-bool step_within_slew(std::int32_t from_us, std::int32_t to_us, const ChannelLimits& l,
-                      std::uint32_t tick_us) {
-  const std::int64_t delta = abs64(std::int64_t{to_us} - from_us);
-  return delta * kPsPerUs <= std::int64_t{l.max_speed_us_per_s} * std::int64_t{tick_us};
-}
 
 }  // namespace
 
@@ -204,19 +179,6 @@ Reject validate_config(const Config& config, std::uint32_t tick_us, const Ceilin
   return Reject::ok;
 }
 
-std::uint32_t limits_crc32(const Config& config) {
-  std::uint8_t bytes[kChannels * 16];
-  std::uint8_t* p = bytes;
-  for (const ChannelLimits& c : config.channel) {
-    put_le32(p + 0, static_cast<std::uint32_t>(c.min_pulse_us));
-    put_le32(p + 4, static_cast<std::uint32_t>(c.max_pulse_us));
-    put_le32(p + 8, static_cast<std::uint32_t>(c.rest_pulse_us));
-    put_le32(p + 12, static_cast<std::uint32_t>(c.max_speed_us_per_s));
-    p += 16;
-  }
-  return proto::crc32(bytes, sizeof bytes);
-}
-
 void encode_config_image(const Config& config, const Identity& identity,
                          std::uint8_t (&image)[kConfigImageBytes]) {
   put_le32(image + 0, kImageMagic);
@@ -253,55 +215,6 @@ bool decode_config_image(const std::uint8_t* image, std::size_t size, const Iden
   if (validate_config(c, identity.tick_us, ceilings) != Reject::ok) return false;
   config = c;
   return true;
-}
-
-std::uint32_t table_crc32(const std::uint16_t (*samples)[kChannels], std::uint16_t count,
-                          std::uint8_t channels) {
-  std::uint32_t crc = 0;
-  for (std::uint16_t k = 0; k < count; ++k) {
-    std::uint8_t bytes[2 * kChannels] = {};
-    for (std::uint8_t c = 0; c < channels; ++c) {
-      bytes[2 * c] = static_cast<std::uint8_t>(samples[k][c]);
-      bytes[2 * c + 1] = static_cast<std::uint8_t>(samples[k][c] >> 8);
-    }
-    crc = proto::crc32(bytes, static_cast<std::size_t>(2 * channels), crc);
-  }
-  return crc;
-}
-
-TableVerdict check_table(const std::uint16_t (*samples)[kChannels], std::uint16_t count,
-                         std::uint8_t channels, std::uint32_t tick_us, const Config& config) {
-  TableVerdict v;
-  if (count < 2 || count > kMaxTableSamples || channels < 1 || channels > kChannels) {
-    v.result = Reject::out_of_range;
-    return v;
-  }
-  // Every sample inside its channel's [min, max], in sample order.
-  for (std::uint16_t k = 0; k < count; ++k) {
-    for (std::uint8_t c = 0; c < channels; ++c) {
-      if (!inside_limits(samples[k][c], config.channel[c])) {
-        v.result = Reject::outside_limits;
-        v.channel = c;
-        v.index = k;
-        return v;
-      }
-    }
-  }
-  // Every step (k-1 -> k) and the wrap (last -> 0) within max_speed * tick.
-  for (std::uint16_t n = 1; n <= count; ++n) {
-    const std::uint16_t k = n == count ? 0 : n;
-    const std::uint16_t prev = static_cast<std::uint16_t>(n - 1);
-    for (std::uint8_t c = 0; c < channels; ++c) {
-      if (!step_within_slew(samples[prev][c], samples[k][c], config.channel[c], tick_us)) {
-        v.result = Reject::slew_exceeded;
-        v.channel = c;
-        v.index = k;
-        v.detail = n == count ? 1 : 0;
-        return v;
-      }
-    }
-  }
-  return v;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -732,7 +645,7 @@ void Core::on_config_set(const Frame& f, std::uint32_t now) {
   if (result == Reject::ok && state_ == State::running) result = Reject::wrong_state;
   if (result == Reject::ok) result = check_ceiling(static_cast<ConfigKey>(m.key), m.value, ceilings_);
   if (result == Reject::ok) {
-    *slot(pending_, m.key, m.index) = m.value;
+    *proto::config_slot(pending_, static_cast<ConfigKey>(m.key), m.index) = m.value;
     if (m.commit != 0) result = commit(now);
   }
   // The answer holds the value as the rig now has it: the pending copy for a settable key
@@ -741,7 +654,9 @@ void Core::on_config_set(const Frame& f, std::uint32_t now) {
   v.key = m.key;
   v.index = m.index;
   if (kind == KeyKind::channel || kind == KeyKind::axis || kind == KeyKind::scalar) {
-    if (check_index(kind, m.index) == Reject::ok) v.value = *slot(pending_, m.key, m.index);
+    if (check_index(kind, m.index) == Reject::ok) {
+      v.value = *proto::config_slot(pending_, static_cast<ConfigKey>(m.key), m.index);
+    }
   } else if (kind == KeyKind::read_only && m.index == 0) {
     v.value = read_only_value(m.key);
   }
@@ -777,7 +692,7 @@ void Core::on_config_get(const Frame& f, std::uint32_t now) {
         result = Reject::no_limits;
       }
     } else {
-      v.value = *slot(active_, m.key, m.index);
+      v.value = *proto::config_slot(active_, static_cast<ConfigKey>(m.key), m.index);
     }
   }
   v.result = static_cast<std::uint8_t>(result);
@@ -1274,14 +1189,6 @@ void Core::stream(std::uint32_t elapsed) {
     send(proto::encode(lt));
   }
   ++seq_;
-}
-
-std::int32_t& config_value(Config& config, ConfigItem item) {
-  return *slot(config, static_cast<std::uint8_t>(item.key), item.index);
-}
-
-std::int32_t config_value(const Config& config, ConfigItem item) {
-  return config_value(const_cast<Config&>(config), item);
 }
 
 }  // namespace orni::fw

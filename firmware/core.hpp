@@ -10,6 +10,7 @@
 #include <cstdint>
 
 #include "firmware/hal.hpp"
+#include "protocols/contract.hpp"
 #include "protocols/rig.hpp"
 
 namespace orni::fw {
@@ -18,13 +19,24 @@ using proto::FaultCode;
 using proto::Frame;
 using proto::Reject;
 using proto::State;
+// The wire contract the core enforces (protocols/contract.hpp).
+using proto::ChannelLimits;
+using proto::check_table;
+using proto::Config;
+using proto::config_value;
+using proto::ConfigItem;
+using proto::kConfigItemCount;
+using proto::kConfigItems;
+using proto::kMaxTableSamples;
+using proto::kNone;
+using proto::limits_crc32;
+using proto::table_crc32;
+using proto::TableVerdict;
 
 inline constexpr int kChannels = proto::kChannels;
 inline constexpr int kAxes = proto::kAxes;
-inline constexpr std::uint16_t kMaxTableSamples = 512;   // per channel, one period
 inline constexpr std::uint32_t kStatusPeriodUs = 100000; // status frame every 100 ms
 inline constexpr std::uint16_t kNoPulse = 0;             // set_pulse_us(ch, 0): servo limp
-inline constexpr std::uint8_t kNone = 255;               // "no channel / axis" in frames
 // Park holds the rest pulse this long before the pulses stop: a servo lags its pulse by its
 // position loop (a few ms) and its speed, and must be at rest, not on the way, when it goes limp.
 inline constexpr std::uint32_t kParkHoldUs = 250000;
@@ -40,59 +52,6 @@ inline constexpr std::uint32_t kEstopDebounceUs = 20000;
 // The clock check's verdict, as the diagnostics report it (diagnostics_clock.clock_check).
 enum class ClockVerdict : std::uint8_t { not_checked = 0, ok = 1, mismatch = 2 };
 
-// One servo channel's limits (config keys 1..4).
-struct ChannelLimits {
-  std::int32_t min_pulse_us = 0;
-  std::int32_t max_pulse_us = 0;
-  std::int32_t rest_pulse_us = 0;
-  std::int32_t max_speed_us_per_s = 0; // slew limit
-  friend bool operator==(const ChannelLimits&, const ChannelLimits&) = default;
-};
-
-// The settable configuration. All zero at start-up: every key must be set before the first
-// commit succeeds.
-struct Config {
-  ChannelLimits channel[kChannels] = {};
-  std::int32_t gain_uN_per_count[kAxes] = {};
-  std::int32_t offset_counts[kAxes] = {};
-  std::int32_t force_limit_mN[kAxes] = {};
-  std::int32_t watchdog_timeout_ms = 0;
-  std::int32_t sample_rate_hz = 0;
-};
-
-// Every settable configuration value as (key, index): per channel min, max, rest, max_speed;
-// per axis gain, offset, force limit; the watchdog timeout; the sample rate last (a host that
-// sets them all commits with the last). What a host walks to set or read a whole Config.
-struct ConfigItem {
-  proto::ConfigKey key;
-  std::uint8_t index;
-};
-inline constexpr std::size_t kConfigItemCount = kChannels * 4 + kAxes * 3 + 2;
-struct ConfigItems {
-  ConfigItem item[kConfigItemCount];
-};
-constexpr ConfigItems make_config_items() {
-  using K = proto::ConfigKey;
-  constexpr K per_channel[] = {K::channel_min_pulse_us, K::channel_max_pulse_us,
-                               K::channel_rest_pulse_us, K::channel_max_speed_us_per_s};
-  constexpr K per_axis[] = {K::loadcell_gain_uN_per_count, K::loadcell_offset_counts,
-                            K::force_limit_mN};
-  ConfigItems r{};
-  std::size_t n = 0;
-  for (std::uint8_t ch = 0; ch < kChannels; ++ch) {
-    for (K k : per_channel) r.item[n++] = {k, ch};
-  }
-  for (std::uint8_t a = 0; a < kAxes; ++a) {
-    for (K k : per_axis) r.item[n++] = {k, a};
-  }
-  r.item[n++] = {K::watchdog_timeout_ms, 0};
-  r.item[n++] = {K::sample_rate_hz, 0};
-  return r;
-}
-inline constexpr ConfigItems kConfigItems = make_config_items();
-// The value of a settable item in `config` (an item of kConfigItems).
-std::int32_t& config_value(Config& config, ConfigItem item);
-std::int32_t config_value(const Config& config, ConfigItem item);
 
 // A board's hard ceilings: compiled into its image (the MCU board's kBoardCeilings), or given to
 // the simulated rig at its start; no frame can lift them. A config_set past one is refused
@@ -114,10 +73,6 @@ Reject validate_config(const Config& config, std::uint32_t tick_us,
 // The check of one settable value against the ceilings (config_set): ok or out_of_range.
 Reject check_ceiling(proto::ConfigKey key, std::int32_t value, const Ceilings& ceilings);
 
-// CRC-32 (zlib) of the channel limits: for channel 0, 1, 2 in turn, min, max, rest and
-// max_speed, each as a 32-bit little-endian integer (48 bytes).
-std::uint32_t limits_crc32(const Config& config);
-
 // The stored configuration (Hal::load_config / store_config), 112 bytes, little-endian:
 //   0 magic "ORNC", 4 u16 format version (1), 6 u16 length (112), 8 u32 rig_id, 12 u32 tick_us,
 //   16 23 x i32: per channel min, max, rest, max_speed (channel 0, 1, 2), gain x3, offset x3,
@@ -136,28 +91,6 @@ enum class StoredConfig : std::uint8_t {
   loaded,   // a valid image: it is the active configuration
   invalid,  // an image that failed its checks (CRC, magic, rig, tick, values): ignored
 };
-
-// The verdict on a waveform table.
-struct TableVerdict {
-  Reject result = Reject::ok;
-  std::uint8_t channel = kNone;
-  std::uint16_t index = 0;
-  std::uint8_t detail = 0; // slew_exceeded: 1 when the offending step is the wrap last -> first
-};
-
-// Checks table samples (sample-major, kChannels pulses per sample, the first `channels` used)
-// against the channel limits: every sample inside [min, max], every step between consecutive
-// samples and the wrap from the last to the first within max_speed * tick_us. The first failure
-// is the answer: any sample outside its limits before any step, steps in sample order, the wrap
-// last. (The core does the same checks one sample at a time as an upload arrives; this is the
-// whole-table form, used by a commit on the held table and by the host.)
-TableVerdict check_table(const std::uint16_t (*samples)[kChannels], std::uint16_t count,
-                         std::uint8_t channels, std::uint32_t tick_us, const Config& config);
-
-// CRC-32 of table samples as the host computes it: little-endian u16 pulses, sample-major,
-// only the first `channels` channels of each sample.
-std::uint32_t table_crc32(const std::uint16_t (*samples)[kChannels], std::uint16_t count,
-                          std::uint8_t channels);
 
 // Player phase, as in the event frame's arg (protocols/enums.def).
 using proto::Phase;

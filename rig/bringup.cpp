@@ -261,7 +261,7 @@ std::optional<LoadCellNoise> recorded_noise(const State& st) {
 // The load-cell calibration of the step before on the rig (a rig restarted between the two
 // steps has lost it unless its firmware stored it): its configuration, or the nominal one.
 void commit_cal(Session& s, const LoadCellCalibration& c, const CalibrationPlan& plan) {
-  fw::Config cfg = nominal_config(plan);
+  proto::Config cfg = nominal_config(plan);
   try {
     s.get(proto::ConfigKey::limits_crc32);
     cfg = s.read_config();

@@ -13,8 +13,8 @@
 
 namespace orni::rig {
 
-fw::Config nominal_config(const CalibrationPlan& p) {
-  fw::Config c;
+proto::Config nominal_config(const CalibrationPlan& p) {
+  proto::Config c;
   for (std::size_t a = 0; a < 3; ++a) {
     c.gain_uN_per_count[a] = p.nominal_gain_uN_per_count;
     c.offset_counts[a] = 0;
@@ -40,7 +40,7 @@ void upload_limits(Session& s, const Limits& l, const std::string& path,
     throw CalibrationError(std::string("the rig is ") + to_string(st.state) +
                            ": limits are uploaded only to an idle rig");
   }
-  const fw::Config base = rig_has_config(s) ? s.read_config() : nominal_config(defaults);
+  const proto::Config base = rig_has_config(s) ? s.read_config() : nominal_config(defaults);
   try {
     s.configure(l.apply_to(base));
   } catch (const SessionError& e) {
@@ -54,16 +54,16 @@ void upload_limits(Session& s, const Limits& l, const std::string& path,
 }
 
 std::optional<std::string> table_violation(const Limits& l, const Table& t, std::uint8_t channels) {
-  if (t.size() < 2 || t.size() > fw::kMaxTableSamples) {
-    return strf("a table has 2..%u samples, not %zu", unsigned{fw::kMaxTableSamples}, t.size());
+  if (t.size() < 2 || t.size() > proto::kMaxTableSamples) {
+    return strf("a table has 2..%u samples, not %zu", unsigned{proto::kMaxTableSamples}, t.size());
   }
-  const fw::Config c = l.apply_to(fw::Config{});
-  const fw::TableVerdict v =
-      fw::check_table(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
+  const proto::Config c = l.apply_to(proto::Config{});
+  const proto::TableVerdict v =
+      proto::check_table(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
                       static_cast<std::uint16_t>(t.size()), channels, l.tick_us, c);
   if (v.result == proto::Reject::ok) return std::nullopt;
   std::string why = proto::to_string(v.result);
-  if (v.channel != fw::kNone) {
+  if (v.channel != proto::kNone) {
     why += strf(" (channel %u, sample %u%s)", unsigned{v.channel}, unsigned{v.index},
                 v.detail == 1 ? ", the wrap to sample 0" : "");
   }

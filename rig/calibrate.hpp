@@ -125,7 +125,7 @@ struct LoadcellPlan {
   double stuck_window_ms = 200;
   double sample_timeout_ms = 250;
   // The configuration committed with the gains when the rig has none (e.g. a limits file's).
-  std::optional<fw::Config> base;
+  std::optional<proto::Config> base;
 };
 
 // Tare, then the mass on each axis: counts per newton and the zero (counts at rest, the
@@ -152,7 +152,7 @@ LoadcellCheck check_loadcell(Session& s, const LoadcellPlan& p, std::size_t samp
 // A configuration for a rig that has none: the plan's nominal load-cell gain, zero offsets, its
 // trial force limit, watchdog and sample rate (what a limits file is committed over), and as
 // channel limits the absolute range, rest and move speed the servo search starts from.
-fw::Config nominal_config(const CalibrationPlan& p = {});
+proto::Config nominal_config(const CalibrationPlan& p = {});
 
 // Commits a limits file's limits (over the rig's configuration, or the plan's defaults when it
 // has none) and checks that the rig then reports the file's limits_crc32. Throws

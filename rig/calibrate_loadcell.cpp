@@ -140,7 +140,7 @@ class LoadcellRun {
   std::array<double, 3> find_zero(std::array<std::int32_t, 3>& offset) {
     // The probe configuration: the stream reads counts (relative to the offsets). Offsets one
     // off the rig's, so that a tare in place is dropped.
-    fw::Config probe = base_;
+    proto::Config probe = base_;
     for (std::size_t a = 0; a < 3; ++a) {
       probe.gain_uN_per_count[a] = p_.probe_gain_uN_per_count;
       offset[a] = base_.offset_counts[a] + 1;
@@ -235,13 +235,13 @@ class LoadcellRun {
 
   // The gains and offsets committed and read back.
   void commit(const LoadCellCalibration& out) {
-    fw::Config final_config = base_;
+    proto::Config final_config = base_;
     for (std::size_t a = 0; a < 3; ++a) {
       final_config.gain_uN_per_count[a] = out.gain_uN_per_count[a];
       final_config.offset_counts[a] = out.offset_counts[a];
     }
     s_.configure(final_config);
-    const fw::Config back = s_.read_config();
+    const proto::Config back = s_.read_config();
     for (std::size_t a = 0; a < 3; ++a) {
       if (back.gain_uN_per_count[a] != out.gain_uN_per_count[a] ||
           back.offset_counts[a] != out.offset_counts[a]) {
@@ -267,8 +267,8 @@ class LoadcellRun {
   const LoadcellPlan& p_;
   const Operator& op_;
   const Progress& progress_;
-  std::optional<fw::Config> previous_;
-  fw::Config base_;
+  std::optional<proto::Config> previous_;
+  proto::Config base_;
   std::optional<Stream> stream_;
   bool stuck_check_ = true;
 };

@@ -119,8 +119,8 @@ class ServoRun {
     return peak;
   }
 
-  fw::Config with_channels(const std::array<fw::ChannelLimits, 3>& ch, double force_limit_N) const {
-    fw::Config c = base_;
+  proto::Config with_channels(const std::array<proto::ChannelLimits, 3>& ch, double force_limit_N) const {
+    proto::Config c = base_;
     for (std::size_t i = 0; i < 3; ++i) c.channel[i] = ch[i];
     for (std::size_t a = 0; a < 3; ++a) c.force_limit_mN[a] = force_mN(force_limit_N);
     return c;
@@ -129,7 +129,7 @@ class ServoRun {
   Limits calibrate() {
     // 1. The search configuration: the absolute range as limits, the search speed as slew
     // limit, the force ceiling as the firmware's trip.
-    std::array<fw::ChannelLimits, 3> search;
+    std::array<proto::ChannelLimits, 3> search;
     for (std::size_t ch = 0; ch < 3; ++ch) {
       search[ch] = {p_.range_min_us, p_.range_max_us, p_.rest_us[ch], p_.move_speed_us_per_s};
     }
@@ -149,7 +149,7 @@ class ServoRun {
   // Step 1: the search configuration committed, the stream started, which channels have
   // position feedback, the tare, then the search's force trip (from probes of the stand's own
   // motion unless the plan gives it), armed.
-  void start_search(const std::array<fw::ChannelLimits, 3>& search) {
+  void start_search(const std::array<proto::ChannelLimits, 3>& search) {
     // The probes run under the stand's rating; the search under the trip they give.
     s_.configure(with_channels(search, p_.stand_rating_N));
     stream_.emplace(s_, base_.sample_rate_hz, p_.stuck_window_ms, p_.sample_timeout_ms,
@@ -190,7 +190,7 @@ class ServoRun {
   // ceiling: each channel's speed (the given one without feedback).
   std::array<double, 3> measure_speeds(const std::array<End, 3>& lo, const std::array<End, 3>& hi) {
     s_.disarm();
-    std::array<fw::ChannelLimits, 3> found;
+    std::array<proto::ChannelLimits, 3> found;
     for (std::size_t ch = 0; ch < 3; ++ch) {
       found[ch] = {lo[ch].limit_us, hi[ch].limit_us, p_.rest_us[ch], p_.ceiling_speed_us_per_s};
     }
@@ -247,7 +247,7 @@ class ServoRun {
                  ch, speed[ch], slew));
       }
     }
-    fw::Config final_config = l.apply_to(base_);
+    proto::Config final_config = l.apply_to(base_);
     if (!previous_) {
       for (std::size_t a = 0; a < 3; ++a) final_config.force_limit_mN[a] = force_mN(p_.trial_force_limit_N);
     }
@@ -501,8 +501,8 @@ class ServoRun {
   const CalibrationPlan& p_;
   const Progress& progress_;
   const std::atomic<bool>* interrupt_;
-  std::optional<fw::Config> previous_;
-  fw::Config base_;
+  std::optional<proto::Config> previous_;
+  proto::Config base_;
   std::optional<Stream> stream_;
   std::array<bool, 3> feedback_ = {false, false, false};
   std::array<double, 3> channel_s_ = {0, 0, 0};

@@ -14,6 +14,7 @@
 #include <toml++/toml.h>
 
 #include "evolve/atomic_file.hpp"
+#include "firmware/core.hpp"  // validate_config: the commit rule the firmware applies
 #include "evolve/text.hpp"
 #include "protocols/codec.hpp"
 
@@ -147,12 +148,12 @@ void check_found_by(const std::string& v, const std::string& path, const std::st
 }  // namespace
 
 std::uint32_t Limits::crc32() const {
-  fw::Config c;
+  proto::Config c;
   for (std::size_t ch = 0; ch < 3; ++ch) c.channel[ch] = channel[ch].limits;
-  return fw::limits_crc32(c);
+  return proto::limits_crc32(c);
 }
 
-fw::Config Limits::apply_to(fw::Config base) const {
+proto::Config Limits::apply_to(proto::Config base) const {
   for (std::size_t ch = 0; ch < 3; ++ch) base.channel[ch] = channel[ch].limits;
   if (loadcell) {
     for (std::size_t a = 0; a < 3; ++a) {
@@ -262,7 +263,7 @@ Limits limits_from(const toml::table& doc, const std::string& path) {
 
   // The limits the firmware would accept: check them as a whole, with a placeholder for
   // everything else, exactly as a commit will.
-  fw::Config probe;
+  proto::Config probe;
   for (std::size_t a = 0; a < 3; ++a) {
     probe.gain_uN_per_count[a] = 1;
     probe.force_limit_mN[a] = 1000;

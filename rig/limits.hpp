@@ -2,7 +2,7 @@
 // speed, the margins and how each limit was found) and, when the load cell was calibrated, its
 // gain and offset per axis. TOML, written by `orni calibrate`, read by every command that drives
 // a rig. It names the rig it belongs to, and carries the CRC-32 of its channel limits exactly as
-// the firmware computes it (fw::limits_crc32), so the host can check that the rig enforces these
+// the firmware computes it (proto::limits_crc32), so the host can check that the rig enforces these
 // very limits (config key limits_crc32) and that the file was not damaged.
 //
 //   [rig]
@@ -37,12 +37,12 @@
 #include <optional>
 #include <string>
 
-#include "firmware/core.hpp"
+#include "protocols/contract.hpp"
 
 namespace orni::rig {
 
 struct ChannelCalibration {
-  fw::ChannelLimits limits;
+  proto::ChannelLimits limits;
   double margin_us = 0;
   double speed_fraction = 0;
   std::string min_found_by = "ceiling";
@@ -73,11 +73,11 @@ struct Limits {
   std::optional<LoadCellCalibration> loadcell;
   std::optional<LoadCellNoise> loadcell_noise;
 
-  // fw::limits_crc32 of the channel limits.
+  // proto::limits_crc32 of the channel limits.
   std::uint32_t crc32() const;
   // A firmware configuration with these limits (and load-cell calibration, when present) over
   // `base` (force limits, watchdog, sample rate, and gains/offsets when the file has none).
-  fw::Config apply_to(fw::Config base) const;
+  proto::Config apply_to(proto::Config base) const;
 };
 
 // Throws std::invalid_argument with one line naming the file and what is wrong: not a regular

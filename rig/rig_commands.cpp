@@ -87,7 +87,7 @@ CommandOutcome estop(Session& s, std::uint8_t reason) {
   return {false, rig + ": e-stop sent 5 times, but the rig never reported a fault"};
 }
 
-void prepare_trials(Session& s, const Limits& l, const std::string& path, const fw::Config& base) {
+void prepare_trials(Session& s, const Limits& l, const std::string& path, const proto::Config& base) {
   if (s.status().state == State::fault) s.clear_fault();
   if (s.status().state != State::idle) s.disarm();
   s.configure(l.apply_to(base));
@@ -102,13 +102,13 @@ void prepare_trials(Session& s, const Limits& l, const std::string& path, const 
 TableBuild rest_sine_table(const Limits& l, double fraction, double period_s) {
   TableBuild b;
   const double ticks = period_s * 1e6 / l.tick_us;
-  const auto every = static_cast<std::uint32_t>(std::ceil(ticks / fw::kMaxTableSamples));
+  const auto every = static_cast<std::uint32_t>(std::ceil(ticks / proto::kMaxTableSamples));
   const auto n = static_cast<std::size_t>(std::lround(ticks / every));
   b.sample_tick_us = static_cast<std::uint16_t>(every * l.tick_us);
   b.period_s = b.pattern_period_s = static_cast<double>(n) * b.sample_tick_us * 1e-6;
   std::array<double, 3> amp{};
   for (std::size_t c = 0; c < 3; ++c) {
-    const fw::ChannelLimits& ch = l.channel[c].limits;
+    const proto::ChannelLimits& ch = l.channel[c].limits;
     amp[c] = fraction * std::min(ch.max_pulse_us - ch.rest_pulse_us, ch.rest_pulse_us - ch.min_pulse_us);
   }
   for (std::size_t k = 0; k < n; ++k) {
@@ -119,7 +119,7 @@ TableBuild rest_sine_table(const Limits& l, double fraction, double period_s) {
     }
     b.table.push_back(row);
   }
-  std::array<fw::ChannelLimits, 3> lim{};
+  std::array<proto::ChannelLimits, 3> lim{};
   for (std::size_t c = 0; c < 3; ++c) lim[c] = l.channel[c].limits;
   if (n < 2) {
     b.refused = true;
@@ -133,9 +133,9 @@ TableBuild rest_sine_table(const Limits& l, double fraction, double period_s) {
 }
 
 TrialResult play_table(Session& s, const Limits& l, const std::string& path, const TableBuild& t,
-                       const TrialSpec& spec, const fw::Config& base) {
+                       const TrialSpec& spec, const proto::Config& base) {
   prepare_trials(s, l, path, base);
-  std::array<fw::ChannelLimits, 3> lim{};
+  std::array<proto::ChannelLimits, 3> lim{};
   for (std::size_t c = 0; c < 3; ++c) lim[c] = l.channel[c].limits;
   return run_trial(s, t, spec, static_cast<std::uint32_t>(base.sample_rate_hz), lim);
 }

@@ -46,18 +46,18 @@ CommandOutcome estop(Session& s, std::uint8_t reason);
 struct LimitsNotEnforced : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
-void prepare_trials(Session& s, const Limits& l, const std::string& path, const fw::Config& base);
+void prepare_trials(Session& s, const Limits& l, const std::string& path, const proto::Config& base);
 
 // The first play of a bring-up: one period of a sine centred on each channel's rest, of
 // `fraction` of its smaller half-travel (rest to the nearer limit), `period_s` long, as a table
 // that `orni rig play TABLE.csv` plays (a sample every whole number of ticks, at most
-// fw::kMaxTableSamples). refused, with the firmware's reason, when it breaks the limits (a slew
+// proto::kMaxTableSamples). refused, with the firmware's reason, when it breaks the limits (a slew
 // limit too low for it).
 TableBuild rest_sine_table(const Limits& l, double fraction, double period_s);
 
 // One trial of a table under a limits file on a connected rig: prepare_trials, then run_trial,
 // as `orni rig play TABLE.csv` plays one (its cool-down slept on the session's clock).
 TrialResult play_table(Session& s, const Limits& l, const std::string& path, const TableBuild& t,
-                       const TrialSpec& spec, const fw::Config& base);
+                       const TrialSpec& spec, const proto::Config& base);
 
 }  // namespace orni::rig

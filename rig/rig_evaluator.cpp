@@ -13,7 +13,7 @@ namespace orni::rig {
 
 namespace {
 
-std::array<fw::ChannelLimits, 3> channel_limits(const Limits& l) {
+std::array<proto::ChannelLimits, 3> channel_limits(const Limits& l) {
   return {l.channel[0].limits, l.channel[1].limits, l.channel[2].limits};
 }
 
@@ -30,8 +30,8 @@ bool tripped_over_force(const evolve::TrialRecord& p) {
 
 }  // namespace
 
-fw::Config default_trial_base() {
-  fw::Config c;
+proto::Config default_trial_base() {
+  proto::Config c;
   for (std::size_t a = 0; a < 3; ++a) {
     c.gain_uN_per_count[a] = 1000;
     c.force_limit_mN[a] = 20000;
@@ -158,7 +158,7 @@ std::string RigEvaluator::predicted_over_force(const evolve::Genome& g) const {
   return over_force_reason(*peak, cfg_.base);
 }
 
-std::string over_force_reason(const std::array<double, 3>& peak_N, const fw::Config& base) {
+std::string over_force_reason(const std::array<double, 3>& peak_N, const proto::Config& base) {
   for (std::size_t a = 0; a < 3; ++a) {
     const double limit_N = base.force_limit_mN[a] / 1000.0;
     if (std::abs(peak_N[a]) <= limit_N) continue;

@@ -54,7 +54,7 @@ struct RigEvaluatorConfig {
   // A table played as it is for every genome (`orni rig play TABLE.csv`): no pattern decoded,
   // no policy; the host has checked it against the limits, the firmware checks it again.
   std::optional<TableBuild> fixed_table;
-  fw::Config base;                       // force limits, watchdog, sample rate (limits on top)
+  proto::Config base;                       // force limits, watchdog, sample rate (limits on top)
   SessionOptions session;                // its clock also times the back-off
   int attempts = 3;                      // transient aborts per evaluation before pausing
   int repeats = 1;                       // scored trials per genome; the fitness is their mean
@@ -74,12 +74,12 @@ struct RigEvaluatorConfig {
 
 // Sensible base configuration for trials: force limits 20 N per axis, 250 ms watchdog (five
 // heartbeat periods), 1 kHz.
-fw::Config default_trial_base();
+proto::Config default_trial_base();
 
 // "" when a predicted whole-run peak stand force (N, per axis) is within the force limits of
 // `base`, else one line saying which axis and by how much: the stand would trip. What the
 // evaluator and `orni rig play` refuse a genome with before it moves.
-std::string over_force_reason(const std::array<double, 3>& peak_N, const fw::Config& base);
+std::string over_force_reason(const std::array<double, 3>& peak_N, const proto::Config& base);
 
 class RigEvaluator : public evolve::Evaluator {
  public:

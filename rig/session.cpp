@@ -368,7 +368,7 @@ msg::config_value Session::get(ConfigKey key, std::uint8_t index) {
   return v;
 }
 
-void Session::configure(const fw::Config& c) {
+void Session::configure(const proto::Config& c) {
   const State st = status().state;
   const bool at_rest = st == State::idle || st == State::fault;
   if (at_rest) calibration_mode(true);
@@ -411,19 +411,19 @@ void Session::calibration_mode(bool on) {
   }
 }
 
-void Session::set_all(const fw::Config& c) {
-  const auto& items = fw::kConfigItems.item;
-  for (std::size_t i = 0; i < fw::kConfigItemCount; ++i) {
-    const fw::ConfigItem& it = items[i];
-    const std::int32_t want = fw::config_value(c, it);
-    const auto v = set(it.key, it.index, want, i + 1 == fw::kConfigItemCount);
+void Session::set_all(const proto::Config& c) {
+  const auto& items = proto::kConfigItems.item;
+  for (std::size_t i = 0; i < proto::kConfigItemCount; ++i) {
+    const proto::ConfigItem& it = items[i];
+    const std::int32_t want = proto::config_value(c, it);
+    const auto v = set(it.key, it.index, want, i + 1 == proto::kConfigItemCount);
     if (v.value != want) {
       throw SessionError("the rig read back " + key_name(it.key, it.index) + " as " +
                          std::to_string(v.value) + ", not " + std::to_string(want));
     }
   }
   // Read the active configuration back: what was committed is what we meant.
-  const fw::Config back = read_config();
+  const proto::Config back = read_config();
   for (std::size_t ch = 0; ch < 3; ++ch) {
     if (!(back.channel[ch] == c.channel[ch])) {
       throw SessionError("the rig's active limits of channel " + std::to_string(ch) +
@@ -432,18 +432,18 @@ void Session::set_all(const fw::Config& c) {
   }
 }
 
-fw::Config Session::read_config() {
-  fw::Config c;
-  for (const fw::ConfigItem& it : fw::kConfigItems.item) {
-    fw::config_value(c, it) = get(it.key, it.index).value;
+proto::Config Session::read_config() {
+  proto::Config c;
+  for (const proto::ConfigItem& it : proto::kConfigItems.item) {
+    proto::config_value(c, it) = get(it.key, it.index).value;
   }
   return c;
 }
 
 void Session::upload(const Table& t, std::uint8_t channels, std::uint8_t table_id,
                      std::uint32_t sample_tick_us) {
-  if (t.size() < 2 || t.size() > fw::kMaxTableSamples) {
-    throw SessionError("a table has 2.." + std::to_string(fw::kMaxTableSamples) +
+  if (t.size() < 2 || t.size() > proto::kMaxTableSamples) {
+    throw SessionError("a table has 2.." + std::to_string(proto::kMaxTableSamples) +
                        " samples, not " + std::to_string(t.size()));
   }
   const std::uint32_t rig_tick = tick_us_ == 0 ? 1000 : tick_us_;
@@ -453,7 +453,7 @@ void Session::upload(const Table& t, std::uint8_t channels, std::uint8_t table_i
                        " us is not a whole number of the rig's " + std::to_string(rig_tick) +
                        " us ticks up to 65535 us");
   }
-  const auto crc = fw::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
+  const auto crc = proto::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
                                    static_cast<std::uint16_t>(t.size()), channels);
   for (int attempt = 0; attempt < options_.attempts; ++attempt) {
     if (attempt > 0) {

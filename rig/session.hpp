@@ -165,11 +165,11 @@ class Session {
   // rest (idle or faulted) this is a calibration: the rig is put in calibration mode for it and
   // out of it after, since only there may a commit change limits, gains, offsets or the sample
   // rate, or loosen a force limit or the watchdog. Armed, only a tightening is taken.
-  void configure(const fw::Config& c);
+  void configure(const proto::Config& c);
   // Calibration mode on (control op 4, taken only at rest) or off (op 5); waits for the status
   // that shows it; throws SessionError with the rig's reason for a refusal.
   void calibration_mode(bool on);
-  fw::Config read_config();
+  proto::Config read_config();
 
   // Uploads a table of `channels` channels, one sample every `sample_tick_us` (a whole number of
   // the rig's ticks; 0: the rig's tick); throws SessionError with the rig's verdict (reason,
@@ -240,7 +240,7 @@ class Session {
   bool request(const proto::Frame& f, const std::function<bool()>& done,
                std::chrono::milliseconds per_try, int attempts);
   [[noreturn]] void refused(const std::string& what, proto::Reject why);
-  void set_all(const fw::Config& c);  // configure without the calibration mode around it
+  void set_all(const proto::Config& c);  // configure without the calibration mode around it
   std::optional<proto::Reject> rejection_of(std::uint16_t id, std::uint64_t since) const;
   void control(proto::ControlOp op);
 

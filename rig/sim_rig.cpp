@@ -285,7 +285,7 @@ std::optional<std::uint32_t> stored_rig_id(const std::string& flash_file, std::u
                            static_cast<std::uint32_t>(image[9]) << 8 |
                            static_cast<std::uint32_t>(image[10]) << 16 |
                            static_cast<std::uint32_t>(image[11]) << 24;
-  fw::Config config;
+  proto::Config config;
   if (!fw::decode_config_image(image, sizeof image, fw::Identity{id, tick_us}, config)) {
     return std::nullopt;
   }

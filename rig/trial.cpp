@@ -124,7 +124,7 @@ std::pair<std::size_t, std::uint32_t> longest_identical_run(const std::vector<Ri
 
 // The busiest channel's mean commanded speed over the trial as a fraction of its slew limit.
 double duty_of(const std::vector<RigSample>& samples, std::uint32_t sample_rate_hz,
-               const std::array<fw::ChannelLimits, 3>& limits) {
+               const std::array<proto::ChannelLimits, 3>& limits) {
   double duty = 0;
   for (std::size_t ch = 0; ch < 3; ++ch) {
     double moved = 0;
@@ -238,7 +238,7 @@ std::optional<std::string> play(Session& session, const TableBuild& table, const
 
 std::optional<std::string> score_trial(TrialResult& r, const TrialSpec& spec, double period_s,
                                        std::uint32_t sample_rate_hz,
-                                       const std::array<fw::ChannelLimits, 3>& limits) {
+                                       const std::array<proto::ChannelLimits, 3>& limits) {
   const std::int64_t steady = steady_start(r.events);
   if (steady < -1) return "no steady phase seen in the events";
   const double spc_f = period_s * sample_rate_hz;
@@ -313,7 +313,7 @@ std::string_view to_string(TrialOutcome o) {
 }
 
 TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec& spec,
-                      std::uint32_t sample_rate_hz, const std::array<fw::ChannelLimits, 3>& limits,
+                      std::uint32_t sample_rate_hz, const std::array<proto::ChannelLimits, 3>& limits,
                       bool sleep_cooldown) {
   TrialResult r;
   Clock& clock = session.clock();

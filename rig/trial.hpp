@@ -85,7 +85,7 @@ struct TrialResult {
 // protocol or internal fault): the evaluator then pauses it. Does not sleep the cool-down when
 // `sleep_cooldown` is false (tests).
 TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec& spec,
-                      std::uint32_t sample_rate_hz, const std::array<fw::ChannelLimits, 3>& limits,
+                      std::uint32_t sample_rate_hz, const std::array<proto::ChannelLimits, 3>& limits,
                       bool sleep_cooldown = true);
 
 // Step 5 of the protocol, the scoring, from what a played trial captured: `r.samples`,
@@ -97,7 +97,7 @@ TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec
 // a stuck cell in the window, which also sets `pause_run`, or too many samples lost).
 std::optional<std::string> score_trial(TrialResult& r, const TrialSpec& spec, double period_s,
                                        std::uint32_t sample_rate_hz,
-                                       const std::array<fw::ChannelLimits, 3>& limits);
+                                       const std::array<proto::ChannelLimits, 3>& limits);
 
 // Binary forms for the journal (docs/rig.md, "Trial records"): little-endian; table: u16 pulses
 // sample-major (3 per sample); samples (journal schema 3): per sample u32 index, u16 seq,

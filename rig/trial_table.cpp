@@ -8,27 +8,27 @@
 
 namespace orni::rig {
 
-static_assert(evolve::kMaxServoTableSamples == fw::kMaxTableSamples,
+static_assert(evolve::kMaxServoTableSamples == proto::kMaxTableSamples,
               "the planner's table size is the firmware's");
-static_assert(evolve::kChannels == fw::kChannels, "one servo channel per pattern channel");
+static_assert(evolve::kChannels == proto::kChannels, "one servo channel per pattern channel");
 
 namespace {
 
-fw::Config config_of(const std::array<fw::ChannelLimits, 3>& limits) {
-  fw::Config c;
+proto::Config config_of(const std::array<proto::ChannelLimits, 3>& limits) {
+  proto::Config c;
   for (std::size_t ch = 0; ch < 3; ++ch) c.channel[ch] = limits[ch];
   return c;
 }
 
 // The firmware's verdict in the planner's terms, so both are described by one function.
-evolve::TableCheck firmware_check(const Table& t, const std::array<fw::ChannelLimits, 3>& limits,
+evolve::TableCheck firmware_check(const Table& t, const std::array<proto::ChannelLimits, 3>& limits,
                                   std::uint32_t sample_tick_us) {
   evolve::TableCheck v;
-  if (t.size() < 2 || t.size() > fw::kMaxTableSamples) {
+  if (t.size() < 2 || t.size() > proto::kMaxTableSamples) {
     v.rule = evolve::TableCheck::Rule::size;
     return v;
   }
-  const fw::TableVerdict f = fw::check_table(
+  const proto::TableVerdict f = proto::check_table(
       reinterpret_cast<const std::uint16_t(*)[3]>(t.data()), static_cast<std::uint16_t>(t.size()),
       3, sample_tick_us, config_of(limits));
   switch (f.result) {
@@ -45,7 +45,7 @@ evolve::TableCheck firmware_check(const Table& t, const std::array<fw::ChannelLi
 
 }  // namespace
 
-evolve::ServoLimitSet servo_limits(const std::array<fw::ChannelLimits, 3>& limits) {
+evolve::ServoLimitSet servo_limits(const std::array<proto::ChannelLimits, 3>& limits) {
   evolve::ServoLimitSet s;
   for (std::size_t ch = 0; ch < 3; ++ch) {
     s[ch] = {limits[ch].min_pulse_us, limits[ch].max_pulse_us, limits[ch].rest_pulse_us,
@@ -54,14 +54,14 @@ evolve::ServoLimitSet servo_limits(const std::array<fw::ChannelLimits, 3>& limit
   return s;
 }
 
-std::string check_table_against(const Table& table, const std::array<fw::ChannelLimits, 3>& limits,
+std::string check_table_against(const Table& table, const std::array<proto::ChannelLimits, 3>& limits,
                                 std::uint32_t sample_tick_us) {
   return evolve::describe(firmware_check(table, limits, sample_tick_us), table,
                           servo_limits(limits), sample_tick_us);
 }
 
 TableBuild build_table(const evolve::Pattern& pattern, const ChannelMap& map,
-                       const std::array<fw::ChannelLimits, 3>& limits, std::uint32_t tick_us,
+                       const std::array<proto::ChannelLimits, 3>& limits, std::uint32_t tick_us,
                        TablePolicy policy) {
   TableBuild b = evolve::build_servo_table(pattern, map, servo_limits(limits), tick_us, policy);
   if (b.refused) return b;
@@ -76,7 +76,7 @@ TableBuild build_table(const evolve::Pattern& pattern, const ChannelMap& map,
 
 SeedFit fit_seeds(const std::vector<evolve::Genome>& seeds, evolve::PatternKind kind,
                   const evolve::PatternRanges& ranges, const ChannelMap& map,
-                  const std::array<fw::ChannelLimits, 3>& limits, std::uint32_t tick_us,
+                  const std::array<proto::ChannelLimits, 3>& limits, std::uint32_t tick_us,
                   TablePolicy policy) {
   SeedFit f;
   for (const evolve::Genome& g : seeds) {

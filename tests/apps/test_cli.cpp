@@ -921,7 +921,7 @@ TEST_F(Cli, EachRigSimHasItsOwnRigId) {
   ASSERT_EQ(c.status, 0) << c.err;
   EXPECT_NE(c.out.find("rig-sim: rig 5 (set by --rig rig.id)"), std::string::npos) << c.out;
   // Stored in the flash file by the rig that committed it.
-  orni::fw::Config cfg = limits_for(4242).apply_to(orni::fw::Config{});
+  orni::proto::Config cfg = limits_for(4242).apply_to(orni::proto::Config{});
   for (std::size_t ax = 0; ax < 3; ++ax) {
     cfg.gain_uN_per_count[ax] = 1000;
     cfg.force_limit_mN[ax] = 20000;
@@ -1358,7 +1358,7 @@ TEST_F(Cli, CalibrateLoadcellEndToEndAgainstARigSim) {
   const orni::rig::Limits l = orni::rig::load_limits(path("l.toml"));
   ASSERT_TRUE(l.loadcell.has_value());
   auto s = orni::app::open_rig_session(sim.link(), 4);
-  const orni::fw::Config stored = s->read_config();
+  const orni::proto::Config stored = s->read_config();
   for (std::size_t a = 0; a < 3; ++a) {
     SCOPED_TRACE(a);
     const double want = 1e6 / truth[a];  // uN per count

@@ -75,7 +75,7 @@ TEST(RealityGap, PredictsTheTrialAsTheRigPlayedItUnderTheJournalsLimitsAndPolicy
   // The same, computed here: the stand with these limits, scale policy, the trial's cycles.
   rig::TrialSpec trial;
   trial.measure_cycles = 2;
-  std::array<fw::ChannelLimits, 3> ch{};
+  std::array<proto::ChannelLimits, 3> ch{};
   for (std::size_t c = 0; c < 3; ++c) ch[c] = lim.channel[c].limits;
   const sim::StandSetup st = sim::stand_setup(
       p.model, p.flight, rig::servo_limits(ch), 1000, evolve::TablePolicy::scale,

@@ -383,12 +383,12 @@ rig::TrialResult lockstep_trial(rig::LiveSink* live,
   rig::SessionOptions opt;
   opt.live = live;
   rig::test::LockstepRig r(c, 1.0, opt);
-  const fw::Config cfg = rig::test::LockstepHost::config_for(c);
+  const proto::Config cfg = rig::test::LockstepHost::config_for(c);
   r.session().connect();
   r.session().configure(cfg);
   r.session().tare(100);
   if (on_tick) r.clock().on_tick(std::move(on_tick));
-  const std::array<fw::ChannelLimits, 3> lim = {cfg.channel[0], cfg.channel[1], cfg.channel[2]};
+  const std::array<proto::ChannelLimits, 3> lim = {cfg.channel[0], cfg.channel[1], cfg.channel[2]};
   rig::TrialResult t = rig::run_trial(r.session(), small_flap(), {}, 1000, lim, false);
   EXPECT_EQ(r.session().status().state, proto::State::idle);  // disarmed whatever happened
   return t;

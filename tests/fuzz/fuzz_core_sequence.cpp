@@ -25,7 +25,7 @@
 
 using namespace orni;
 using orni::fw::Ceilings;
-using orni::fw::Config;
+using orni::proto::Config;
 using orni::fw::Core;
 using orni::proto::Frame;
 using orni::proto::State;
@@ -72,7 +72,7 @@ struct Rig {
       return;
     }
     FUZZ_CHECK(core != nullptr);
-    const fw::ChannelLimits& lim = core->active_config().channel[ch];
+    const proto::ChannelLimits& lim = core->active_config().channel[ch];
     FUZZ_CHECK(core->state() != State::idle);
     FUZZ_CHECK(us >= lim.min_pulse_us && us <= lim.max_pulse_us);
     if ((!l.valid || l.gap) && feedback) {
@@ -150,13 +150,13 @@ Config draw_config(Input& in) {
 
 void configure(Core& core, const Config& c, std::uint32_t now) {
   core.ingest(control(4), now);
-  for (std::size_t k = 0; k < fw::kConfigItemCount; ++k) {
-    const fw::ConfigItem& it = fw::kConfigItems.item[k];
+  for (std::size_t k = 0; k < proto::kConfigItemCount; ++k) {
+    const proto::ConfigItem& it = proto::kConfigItems.item[k];
     proto::msg::config_set m;
     m.key = static_cast<std::uint8_t>(it.key);
     m.index = it.index;
-    m.value = fw::config_value(c, it);
-    m.commit = k + 1 == fw::kConfigItemCount ? 1 : 0;
+    m.value = proto::config_value(c, it);
+    m.commit = k + 1 == proto::kConfigItemCount ? 1 : 0;
     core.ingest(proto::encode(m), now);
   }
   core.ingest(control(5), now);

@@ -25,7 +25,7 @@
 #include <vector>
 
 #include "drivers/link.hpp"
-#include "firmware/core.hpp"
+#include "protocols/contract.hpp"
 #include "protocols/codec.hpp"
 #include "protocols/framing.hpp"
 
@@ -197,16 +197,16 @@ class Host {
 
   // Every key of c set in calibration mode (control op 4 before, op 5 after: frames are taken
   // in order), the last with commit; throws unless every answer is ok.
-  void configure(const fw::Config& c) {
+  void configure(const proto::Config& c) {
     control(4);
     struct Leave {
       Host* h;
       ~Leave() { h->control(5); }
     } leave{this};
-    for (std::size_t i = 0; i < fw::kConfigItemCount; ++i) {
-      const fw::ConfigItem& it = fw::kConfigItems.item[i];
-      const std::int32_t want = fw::config_value(c, it);
-      const auto v = set(it.key, it.index, want, i + 1 == fw::kConfigItemCount);
+    for (std::size_t i = 0; i < proto::kConfigItemCount; ++i) {
+      const proto::ConfigItem& it = proto::kConfigItems.item[i];
+      const std::int32_t want = proto::config_value(c, it);
+      const auto v = set(it.key, it.index, want, i + 1 == proto::kConfigItemCount);
       if (v.result != 0 || v.value != want) {
         throw std::runtime_error("configure: key " + std::to_string(int(v.key)) + "[" +
                                  std::to_string(int(v.index)) + "] answered result " +
@@ -216,10 +216,10 @@ class Host {
     }
   }
   // The active configuration, read key by key.
-  fw::Config read_config() {
-    fw::Config c;
-    for (const fw::ConfigItem& it : fw::kConfigItems.item) {
-      fw::config_value(c, it) = get(it.key, it.index).value;
+  proto::Config read_config() {
+    proto::Config c;
+    for (const proto::ConfigItem& it : proto::kConfigItems.item) {
+      proto::config_value(c, it) = get(it.key, it.index).value;
     }
     return c;
   }
@@ -253,7 +253,7 @@ class Host {
     msg::table_end e{};
     e.samples = static_cast<std::uint16_t>(t.size());
     e.crc32 = crc ? *crc
-                  : fw::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
+                  : proto::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
                                     static_cast<std::uint16_t>(t.size()), channels);
     send(e);
     return expect<msg::table_ack>(

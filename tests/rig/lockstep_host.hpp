@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "drivers/link.hpp"
-#include "firmware/core.hpp"
+#include "protocols/contract.hpp"
 #include "protocols/codec.hpp"
 #include "protocols/crc.hpp"
 #include "rig/sim_rig.hpp"
@@ -96,9 +96,9 @@ class LockstepHost {
   // Limits wide enough for the default servo (stops 1100..1900): min/max around them, a slew
   // limit below the servo's top speed (6000 us/s), gain 1 mN per count (the default simulated
   // gain is 1000 counts per N), the true offsets.
-  static fw::Config config_for(const SimRigConfig& c, std::int32_t min_us = 1000,
+  static proto::Config config_for(const SimRigConfig& c, std::int32_t min_us = 1000,
                                std::int32_t max_us = 2000) {
-    fw::Config f;
+    proto::Config f;
     for (std::size_t ch = 0; ch < 3; ++ch) {
       f.channel[ch] = {min_us, max_us, static_cast<std::int32_t>(c.servo[ch].zero_us), 5000};
     }
@@ -112,13 +112,13 @@ class LockstepHost {
     return f;
   }
   // Every key of c set in calibration mode (entered before, left after), the last with commit.
-  proto::Reject configure(const fw::Config& c) {
+  proto::Reject configure(const proto::Config& c) {
     control(4);
     const proto::Reject r = configure_as_is(c);
     control(5);
     return r;
   }
-  proto::Reject configure_as_is(const fw::Config& c) {
+  proto::Reject configure_as_is(const proto::Config& c) {
     using K = proto::ConfigKey;
     for (std::uint8_t ch = 0; ch < 3; ++ch) {
       set(K::channel_min_pulse_us, ch, c.channel[ch].min_pulse_us);
@@ -166,7 +166,7 @@ class LockstepHost {
     }
     msg::table_end e;
     e.samples = static_cast<std::uint16_t>(t.size());
-    e.crc32 = fw::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
+    e.crc32 = proto::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
                               static_cast<std::uint16_t>(t.size()), 3);
     send(e);
     auto a = last<msg::table_ack>(m);

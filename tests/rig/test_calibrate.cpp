@@ -62,7 +62,7 @@ void expect_inside_stops(const Limits& l, const SimRigConfig& c, const Calibrati
   for (std::size_t ch = 0; ch < 3; ++ch) {
     SCOPED_TRACE("channel " + std::to_string(ch));
     const ServoSim& s = c.servo[ch];
-    const fw::ChannelLimits& f = l.channel[ch].limits;
+    const proto::ChannelLimits& f = l.channel[ch].limits;
     EXPECT_GE(f.min_pulse_us, s.stop_lo_us);
     EXPECT_LE(f.min_pulse_us, s.stop_lo_us + kInsideTolerance_us);
     EXPECT_LE(f.max_pulse_us, s.stop_hi_us);
@@ -143,7 +143,7 @@ TEST(CalibrateServos, AnInterruptBringsTheServosToRestAndPutsThePreviousConfigur
   const CalibrationPlan plan = test_plan();
   CalRig r(stops_rig(2));
   const Limits first = calibrate_servos(r.session(), plan);
-  const fw::Config before = r.sim().core().active_config();
+  const proto::Config before = r.sim().core().active_config();
   // The second calibration is stopped (Ctrl-C) in the middle of channel 1's search.
   std::atomic<bool> stop{false};
   std::string what;
@@ -389,7 +389,7 @@ TEST(CalibrateLoadcell, FindsTheGainsAndTheZeroOfEveryAxis) {
   const LoadCellCalibration c =
       calibrate_loadcell(r.session(), quick_loadcell_plan(), operator_for(r),
                          [&](const std::string& s) { lines.push_back(s); });
-  const fw::Config back = r.session().read_config();
+  const proto::Config back = r.session().read_config();
   const sim::Vec3 rest_N = r.sim().true_force_N();  // the ornithopter's weight, at rest
   for (std::size_t a = 0; a < 3; ++a) {
     SCOPED_TRACE("axis " + std::to_string(a));
@@ -410,7 +410,7 @@ TEST(CalibrateLoadcell, FindsTheGainsAndTheZeroOfEveryAxis) {
 TEST(CalibrateLoadcell, AZeroThatDoesNotReturnAbortsAndRestoresTheRigsConfiguration) {
   const SimRigConfig cfg = loadcell_rig();
   CalRig r(cfg);
-  const fw::Config before = test::LockstepHost::config_for(cfg);
+  const proto::Config before = test::LockstepHost::config_for(cfg);
   r.session().configure(before);
   try {
     calibrate_loadcell(r.session(), quick_loadcell_plan(), operator_for(r, /*removes=*/false));
@@ -419,7 +419,7 @@ TEST(CalibrateLoadcell, AZeroThatDoesNotReturnAbortsAndRestoresTheRigsConfigurat
     EXPECT_NE(std::string(e.what()).find("axis x: the zero did not return"), std::string::npos)
         << e.what();
   }
-  const fw::Config back = r.session().read_config();
+  const proto::Config back = r.session().read_config();
   for (std::size_t a = 0; a < 3; ++a) {
     EXPECT_EQ(back.gain_uN_per_count[a], before.gain_uN_per_count[a]);
     EXPECT_EQ(back.offset_counts[a], before.offset_counts[a]);
@@ -452,7 +452,7 @@ TEST(SimRigFlash, ARestartedRigKeepsItsCommittedConfiguration) {
   std::remove(path.c_str());
   SimRigConfig cfg = default_sim_rig("direct-sine");
   cfg.flash_file = path;
-  const fw::Config c = test::LockstepHost::config_for(cfg, 1100, 1900);
+  const proto::Config c = test::LockstepHost::config_for(cfg, 1100, 1900);
   {
     test::LockstepHost h(cfg);
     EXPECT_EQ(h.rig().core().stored_config(), fw::StoredConfig::none);

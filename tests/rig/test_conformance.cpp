@@ -139,8 +139,8 @@ bool in_path(const std::string& program) {
 
 // ---- the standard configuration and tables ------------------------------------------------------
 
-fw::Config standard_config() {
-  fw::Config c;
+proto::Config standard_config() {
+  proto::Config c;
   c.channel[0] = {1000, 2000, 1500, 8000};
   c.channel[1] = {1100, 1900, 1450, 6000};
   c.channel[2] = {1200, 1800, 1550, 4000};
@@ -165,7 +165,7 @@ constexpr std::uint32_t kTickUs = 1000;
 // The most a channel's commanded pulse may change between two streamed samples `gap` seqs
 // apart: its slew limit over the sample period plus one tick (a period's ticks can be one more
 // when step times jitter), plus 1 us of rounding.
-std::int32_t slew_bound(const fw::ChannelLimits& l, std::int32_t gap = 1) {
+std::int32_t slew_bound(const proto::ChannelLimits& l, std::int32_t gap = 1) {
   const std::int64_t per =
       std::int64_t{l.max_speed_us_per_s} * (kStreamPeriodUs + kTickUs) / 1000000;
   return static_cast<std::int32_t>(per * gap + 1);
@@ -307,7 +307,7 @@ TEST_P(Conformance, VersionHandshake) {
 
 TEST_P(Conformance, ConfigurationReadsBackEveryKey) {
   Host& h = host();
-  const fw::Config c = standard_config();
+  const proto::Config c = standard_config();
   // Every change below is a calibration: in calibration mode, entered at rest.
   std::size_t mode_from = h.mark();
   h.control(4);
@@ -315,8 +315,8 @@ TEST_P(Conformance, ConfigurationReadsBackEveryKey) {
       mode_from, [](const msg::status& s) { return (s.flags & 64) != 0; }));
   // Before any commit every key reads 0; a set answers with the pending value and leaves the
   // active one alone.
-  for (const fw::ConfigItem& it : fw::kConfigItems.item) {
-    const std::int32_t value = fw::config_value(c, it);
+  for (const proto::ConfigItem& it : proto::kConfigItems.item) {
+    const std::int32_t value = proto::config_value(c, it);
     const auto before = h.get(it.key, it.index);
     EXPECT_EQ(before.result, 0);
     EXPECT_EQ(before.value, 0) << "key " << int(it.key) << "[" << int(it.index) << "]";
@@ -332,7 +332,7 @@ TEST_P(Conformance, ConfigurationReadsBackEveryKey) {
   EXPECT_TRUE(h.wait_for<msg::event>(
       from, [](const msg::event& e) { return e.code == code(EventCode::config_committed); }));
   EXPECT_EQ(h.read_config().channel[1], c.channel[1]);
-  const fw::Config back = h.read_config();
+  const proto::Config back = h.read_config();
   for (int ch = 0; ch < 3; ++ch) EXPECT_EQ(back.channel[ch], c.channel[ch]) << "channel " << ch;
   for (int a = 0; a < 3; ++a) {
     EXPECT_EQ(back.gain_uN_per_count[a], c.gain_uN_per_count[a]);
@@ -343,7 +343,7 @@ TEST_P(Conformance, ConfigurationReadsBackEveryKey) {
   EXPECT_EQ(back.sample_rate_hz, c.sample_rate_hz);
   const auto crc = h.get(ConfigKey::limits_crc32);
   EXPECT_EQ(crc.result, 0);
-  EXPECT_EQ(static_cast<std::uint32_t>(crc.value), fw::limits_crc32(c));
+  EXPECT_EQ(static_cast<std::uint32_t>(crc.value), proto::limits_crc32(c));
   EXPECT_EQ(h.fresh_status().flags & 1, 1);
 
   // Refused sets, each with its reason and the value as the rig has it.
@@ -403,12 +403,12 @@ TEST_P(Conformance, TableUploadsValidAndInvalid) {
   auto ack = h.upload(good, 3, 1000, 7);
   EXPECT_EQ(ack.result, 0);
   EXPECT_EQ(ack.table_id, 7);
-  EXPECT_EQ(ack.channel, fw::kNone);
+  EXPECT_EQ(ack.channel, proto::kNone);
   EXPECT_EQ(h.fresh_status().flags & 2, 2) << "table_valid after an accepted table";
 
   // A wrong CRC; the accepted table_begin has dropped the held table.
   const std::uint32_t crc =
-      fw::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(good.data()), kPeriod, 3);
+      proto::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(good.data()), kPeriod, 3);
   ack = h.upload(good, 3, 1000, 8, crc ^ 1u);
   EXPECT_EQ(ack.result, static_cast<std::uint8_t>(Reject::crc_mismatch));
   EXPECT_EQ(ack.table_id, 8);
@@ -486,7 +486,7 @@ TEST_P(Conformance, RunAndStop) {
       },
       "servo frame at rest");
   EXPECT_EQ(rest.pulse0_us, 1500);
-  const fw::Config c = standard_config();
+  const proto::Config c = standard_config();
   const auto settling = h.all<msg::servo>(from);
   for (std::size_t k = 1; k < settling.size(); ++k) {
     const auto& a = settling[k - 1];
@@ -573,7 +573,7 @@ TEST_P(Conformance, RunAndStop) {
   EXPECT_EQ(servo.back().second.pulse0_us, 1500);
 
   // stop{0} while playing: back to armed at once, slewing to rest.
-  const fw::ChannelLimits ch0 = standard_config().channel[0];
+  const proto::ChannelLimits ch0 = standard_config().channel[0];
   from = h.mark();
   r.cycles = 100;
   r.ramp_in_cycles = 0;
@@ -629,7 +629,7 @@ TEST_P(Conformance, RunAndStop) {
 
 TEST_P(Conformance, HeartbeatWatchdogTripsAndParks) {
   Host& h = armed();
-  const fw::Config c = standard_config();
+  const proto::Config c = standard_config();
   // Two channels away from rest, by jogs.
   std::size_t from = h.mark();
   h.send(msg::jog{0, 1800, 8000});
@@ -668,7 +668,7 @@ TEST_P(Conformance, HeartbeatWatchdogTripsAndParks) {
   const auto frames = h.all<msg::servo>(fault_at);
   const std::int32_t from_us[3] = {1800, 1450, 1700};
   for (int ch = 0; ch < 3; ++ch) {
-    const fw::ChannelLimits& l = c.channel[ch];
+    const proto::ChannelLimits& l = c.channel[ch];
     const auto pulse = [ch](const msg::servo& s) {
       return static_cast<std::int32_t>(ch == 0 ? s.pulse0_us : ch == 1 ? s.pulse1_us : s.pulse2_us);
     };
@@ -709,14 +709,14 @@ TEST_P(Conformance, HeartbeatWatchdogTripsAndParks) {
 
 // The servo frames from `from` on, in sequence: how many pulses were outside [min, max] or
 // moved more than the slew limit allows since the sample before (the first five reported).
-int servo_violations(Host& h, std::size_t from, const fw::Config& c, std::size_t* count = nullptr) {
+int servo_violations(Host& h, std::size_t from, const proto::Config& c, std::size_t* count = nullptr) {
   const auto frames = h.all<msg::servo>(from);
   if (count != nullptr) *count = frames.size();
   int violations = 0;
   for (std::size_t i = 0; i < frames.size(); ++i) {
     const std::int32_t p[3] = {frames[i].pulse0_us, frames[i].pulse1_us, frames[i].pulse2_us};
     for (int ch = 0; ch < 3; ++ch) {
-      const fw::ChannelLimits& l = c.channel[ch];
+      const proto::ChannelLimits& l = c.channel[ch];
       const std::int32_t q = i == 0 ? p[ch]
                                     : std::int32_t{ch == 0   ? frames[i - 1].pulse0_us
                                                    : ch == 1 ? frames[i - 1].pulse1_us
@@ -739,7 +739,7 @@ TEST_P(Conformance, LimitsHoldWhateverTheHostSends) {
   Host& h = configured();
   ASSERT_EQ(h.upload(plateau_table()).result, 0);
   h.arm();
-  const fw::Config c = standard_config();
+  const proto::Config c = standard_config();
   const std::size_t from = h.mark();
   const auto jog_refused = [&](std::uint8_t ch, std::uint16_t target) {
     const std::size_t m = h.mark();
@@ -763,7 +763,7 @@ TEST_P(Conformance, LimitsHoldWhateverTheHostSends) {
     const int what = uniform(0, 9);
     if (what <= 6) {
       const auto ch = static_cast<std::uint8_t>(uniform(0, 2));
-      const fw::ChannelLimits& l = c.channel[ch];
+      const proto::ChannelLimits& l = c.channel[ch];
       const int target = std::clamp(uniform(l.min_pulse_us - 150, l.max_pulse_us + 150), 500, 2500);
       const int speed = uniform(0, 1) ? uniform(1, 65535) : uniform(1, 3 * l.max_speed_us_per_s);
       outside += target < l.min_pulse_us || target > l.max_pulse_us;
@@ -831,7 +831,7 @@ TEST_P(Conformance, LimitsHoldWhateverTheHostSends) {
   EXPECT_EQ(other, 0);
   EXPECT_EQ(wrong_state, widen);
   EXPECT_TRUE(h.all<msg::fault>(from).empty());
-  const fw::Config back = h.read_config();
+  const proto::Config back = h.read_config();
   for (int ch = 0; ch < 3; ++ch) EXPECT_EQ(back.channel[ch], c.channel[ch]);
   EXPECT_EQ(h.fresh_status().state, static_cast<std::uint8_t>(State::armed));
   (void)force;
@@ -868,7 +868,7 @@ TEST_P(Conformance, LimitsHoldWhateverTheHostSends) {
 
 TEST_P(Conformance, FaultsLatchAndClearOnlyOnceTheCauseIsGone) {
   Host& h = armed();
-  const fw::Config c = standard_config();
+  const proto::Config c = standard_config();
   EXPECT_EQ(h.control_and_wait(3, State::idle), Reject::wrong_state) << "clear without a fault";
 
   // E-stop message: pulses cut at once; the cause is gone with the message, so clear is taken.
@@ -1020,7 +1020,7 @@ TEST_P(Conformance, MalformedFramesAndGarbageChangeNothing) {
   Host& h = configured();
   ASSERT_EQ(h.upload(plateau_table()).result, 0);
   h.arm();
-  const fw::Config before = h.read_config();
+  const proto::Config before = h.read_config();
   const std::uint32_t crc_before = static_cast<std::uint32_t>(h.get(ConfigKey::limits_crc32).value);
   const msg::status s0 = h.fresh_status();
   const std::size_t from = h.mark();
@@ -1185,7 +1185,7 @@ TEST_P(Conformance, MalformedFramesAndGarbageChangeNothing) {
   }
   EXPECT_EQ(got, want);
 
-  const fw::Config after = h.read_config();
+  const proto::Config after = h.read_config();
   for (int ch = 0; ch < 3; ++ch) EXPECT_EQ(after.channel[ch], before.channel[ch]);
   for (int a = 0; a < 3; ++a) {
     EXPECT_EQ(after.gain_uN_per_count[a], before.gain_uN_per_count[a]);

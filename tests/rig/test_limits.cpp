@@ -84,7 +84,7 @@ TEST_F(LimitsFile, RoundTripKeepsEveryValue) {
   ASSERT_TRUE(r.loadcell);
   EXPECT_EQ(r.loadcell->gain_uN_per_count[2], -1002);
   EXPECT_EQ(r.crc32(), l.crc32());
-  const fw::Config c = r.apply_to(fw::Config{});
+  const proto::Config c = r.apply_to(proto::Config{});
   EXPECT_EQ(c.channel[1].max_pulse_us, 1890);
   EXPECT_EQ(c.offset_counts[1], -800);
 }
@@ -92,11 +92,11 @@ TEST_F(LimitsFile, RoundTripKeepsEveryValue) {
 TEST_F(LimitsFile, TheCrcIsTheFirmwares) {
   // limits_crc32 over min, max, rest, speed of channels 0..2 as little-endian int32.
   Limits l = sample();
-  fw::Config c;
+  proto::Config c;
   for (std::size_t ch = 0; ch < 3; ++ch) c.channel[ch] = l.channel[ch].limits;
-  EXPECT_EQ(l.crc32(), fw::limits_crc32(c));
+  EXPECT_EQ(l.crc32(), proto::limits_crc32(c));
   l.channel[1].limits.max_speed_us_per_s += 1;
-  EXPECT_NE(l.crc32(), fw::limits_crc32(c));
+  EXPECT_NE(l.crc32(), proto::limits_crc32(c));
 }
 
 TEST_F(LimitsFile, DamageIsNamed) {

@@ -186,14 +186,14 @@ namespace {
 // The refusal `orni rig play` and the evaluator share: a predicted whole-run peak past the
 // rig's force limit (20 N an axis by default), on any axis, with either sign.
 TEST(OverForceReason, RefusesAPeakPastTheLimitOnAnyAxisAndNamesIt) {
-  const fw::Config base = default_trial_base();
+  const proto::Config base = default_trial_base();
   EXPECT_EQ(over_force_reason({19.99, -19.99, 20.0}, base), "");
   EXPECT_EQ(over_force_reason({0.0, 0.0, -20.73}, base),
             "predicted peak stand force -20.73 N on z is past the rig's force limit 20.00 N: "
             "the stand would trip");
   EXPECT_EQ(over_force_reason({20.5, 0.0, 0.0}, base).rfind("predicted peak stand force +20.50 N on x", 0),
             0u);
-  fw::Config tight = base;
+  proto::Config tight = base;
   tight.force_limit_mN[1] = 500;
   EXPECT_EQ(over_force_reason({0.0, 0.6, 0.0}, tight),
             "predicted peak stand force +0.60 N on y is past the rig's force limit 0.50 N: "

@@ -19,8 +19,8 @@ namespace {
 
 using fw::test::Rig;
 
-fw::Config config_with(const evolve::ServoLimitSet& limits) {
-  fw::Config c = fw::test::standard_config();
+proto::Config config_with(const evolve::ServoLimitSet& limits) {
+  proto::Config c = fw::test::standard_config();
   for (std::size_t ch = 0; ch < 3; ++ch) {
     c.channel[ch] = {limits[ch].min_pulse_us, limits[ch].max_pulse_us, limits[ch].rest_pulse_us,
                      limits[ch].max_speed_us_per_s};
@@ -34,7 +34,7 @@ void expect_same_pulses(const evolve::TableBuild& build, const evolve::ServoLimi
                         int ramp_in, int cycles, int ramp_out) {
   ASSERT_FALSE(build.refused) << build.reason;
   Rig rig;
-  const fw::Config config = config_with(limits);
+  const proto::Config config = config_with(limits);
   fw::test::armed(rig, config);
   ASSERT_EQ(rig.upload(build.table, 3, build.sample_tick_us).result,
             static_cast<std::uint8_t>(proto::Reject::ok));
@@ -100,7 +100,7 @@ TEST(ServoDrive, TheSimulatorFollowsTheBytesTheRigIsSent) {
     sim::Preset p = sim::preset(name);
     p.model.drive.mode = sim::Drive::servo_table;
     p.model.drive.policy = evolve::TablePolicy::scale;
-    const std::array<fw::ChannelLimits, 3> rig_limits = {
+    const std::array<proto::ChannelLimits, 3> rig_limits = {
         {{1125, 1875, 1500, 4800}, {1125, 1875, 1500, 4800}, {1125, 1875, 1500, 4800}}};
     for (std::uint64_t seed = 1; seed <= 5; ++seed) {
       const evolve::Pattern pattern = evolve::Pattern::decode(p.pattern, genome(p, seed), p.ranges);
@@ -124,7 +124,7 @@ TEST(ServoDrive, TheSimulatorFollowsTheBytesTheRigIsSent) {
 TEST(ServoDrive, TheSimulatorPredictsTheSimulatedRigsTrialWithinTheLoadCellNoise) {
   for (const char* name : {"direct-sine", "cable-bezier"}) {
     const SimRigConfig c = default_sim_rig(name);
-    fw::Config f = test::LockstepHost::config_for(c, 1125, 1875);
+    proto::Config f = test::LockstepHost::config_for(c, 1125, 1875);
     for (auto& ch : f.channel) ch.max_speed_us_per_s = 4800;
     // The servo model's tick ripple (a first-order servo chasing a per-tick staircase) reaches
     // 24 N within a tick on the cable-Bezier stand; this test is about the prediction, so the
@@ -134,7 +134,7 @@ TEST(ServoDrive, TheSimulatorPredictsTheSimulatedRigsTrialWithinTheLoadCellNoise
     rig.session().connect();
     rig.session().configure(f);
     rig.session().tare(100);
-    const std::array<fw::ChannelLimits, 3> lim = {f.channel[0], f.channel[1], f.channel[2]};
+    const std::array<proto::ChannelLimits, 3> lim = {f.channel[0], f.channel[1], f.channel[2]};
 
     sim::Preset p = sim::preset(name);
     p.model.drive.mode = sim::Drive::servo_table;

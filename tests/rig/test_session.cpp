@@ -23,7 +23,7 @@ SimRigConfig rig_cfg() {
   return c;
 }
 
-fw::Config good_config(const SimRigConfig& c) { return test::LockstepHost::config_for(c); }
+proto::Config good_config(const SimRigConfig& c) { return test::LockstepHost::config_for(c); }
 
 TEST(Session, ConnectReadsTheRigsIdentity) {
   LockstepRig r(rig_cfg());
@@ -52,9 +52,9 @@ TEST(Session, ConnectWithoutARigFailsWithOneLine) {
 TEST(Session, ConfigureReadsEveryValueBack) {
   LockstepRig r(rig_cfg());
   r.session().connect();
-  const fw::Config c = good_config(r.sim().config());
+  const proto::Config c = good_config(r.sim().config());
   r.session().configure(c);
-  const fw::Config back = r.session().read_config();
+  const proto::Config back = r.session().read_config();
   for (std::size_t ch = 0; ch < 3; ++ch) EXPECT_EQ(back.channel[ch], c.channel[ch]);
   EXPECT_EQ(back.offset_counts[2], c.offset_counts[2]);
   EXPECT_EQ(back.sample_rate_hz, 1000);
@@ -71,7 +71,7 @@ TEST(Session, RefusalsCarryTheRigsReason) {
     EXPECT_STREQ(e.what(), "rig refused to arm: no-limits");
     EXPECT_EQ(e.reject, proto::Reject::no_limits);
   }
-  fw::Config c = good_config(r.sim().config());
+  proto::Config c = good_config(r.sim().config());
   c.channel[1].rest_pulse_us = 2500;  // outside [min, max]: the commit is refused
   try {
     r.session().configure(c);

@@ -183,7 +183,7 @@ TEST(SimRig, StopContactBeyondTheForceLimitTripsTheFirmware) {
   c.servo[0].stop_hi_us = 1600;
   c.servo[0].stall_force_N = 8;  // 100 us of overtravel: 5 N of contact
   LockstepHost h(c);
-  fw::Config f = LockstepHost::config_for(c);
+  proto::Config f = LockstepHost::config_for(c);
   // The jog's first 1 us step jolts the stand by 3.2 N (the servo model changes speed within a
   // plant step, and the cell averages over the tick); the weight (-490 mN) plus up to 5 N of
   // contact trips it past that.
@@ -676,7 +676,7 @@ TEST(SimRigSettings, TheStoredRigIdIsTheFlashImages) {
       (std::filesystem::temp_directory_path() / "orni_stored_rig_id.bin").string();
   std::filesystem::remove(path);
   EXPECT_FALSE(stored_rig_id(path, 1000));
-  fw::Config c;
+  proto::Config c;
   for (std::size_t ch = 0; ch < 3; ++ch) c.channel[ch] = {1200, 1800, 1500, 4000};
   for (std::size_t a = 0; a < 3; ++a) {
     c.gain_uN_per_count[a] = 1000;

@@ -72,7 +72,7 @@ TEST_P(SimToStand, CalibrateEvolveUnderTheLimitsAndSeedTheStandWhole) {
   // 2. Evolve in simulation under them, scored as the stand scores (orni evolve --limits F
   //    --set flight.score=stand).
   const TrialSpec trial;
-  std::array<fw::ChannelLimits, 3> ch{};
+  std::array<proto::ChannelLimits, 3> ch{};
   for (std::size_t c = 0; c < 3; ++c) ch[c] = lim.channel[c].limits;
   sim::Preset p = sim::preset(name);
   // The simulation under the scale policy; the stand under refuse (what a seed that does not

@@ -52,7 +52,7 @@ TEST(SocketCanRig, ASessionConfiguresArmsAndCapturesOverVcan0) {
     Session s(drivers::open_link("socketcan:vcan0"), o);
     s.connect();
     EXPECT_EQ(s.rig_id(), 5u);
-    fw::Config fc = test::LockstepHost::config_for(cfg);
+    proto::Config fc = test::LockstepHost::config_for(cfg);
     fc.watchdog_timeout_ms = 1000;  // the emulated CPU falls behind real time (late ticks)
     s.configure(fc);
     s.tare(20);

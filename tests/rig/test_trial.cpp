@@ -19,12 +19,12 @@ namespace {
 using namespace std::chrono_literals;
 using test::LockstepRig;
 
-std::array<fw::ChannelLimits, 3> limits_of(const fw::Config& c) {
+std::array<proto::ChannelLimits, 3> limits_of(const proto::Config& c) {
   return {c.channel[0], c.channel[1], c.channel[2]};
 }
 
 // A 5 Hz flap of +-60 us (6 deg) on channel 0: inside every limit (peak 1885 us/s).
-TableBuild small_flap(const std::array<fw::ChannelLimits, 3>& lim, double amp_us = 60) {
+TableBuild small_flap(const std::array<proto::ChannelLimits, 3>& lim, double amp_us = 60) {
   TableBuild b;
   b.sample_tick_us = 1000;
   for (int k = 0; k < 200; ++k) {
@@ -38,13 +38,13 @@ TableBuild small_flap(const std::array<fw::ChannelLimits, 3>& lim, double amp_us
 }
 
 struct Ready {
-  explicit Ready(SimRigConfig c, fw::Config f) : rig(std::move(c)), cfg(f) {
+  explicit Ready(SimRigConfig c, proto::Config f) : rig(std::move(c)), cfg(f) {
     rig.session().connect();
     rig.session().configure(cfg);
     rig.session().tare(100);
   }
   LockstepRig rig;
-  fw::Config cfg;
+  proto::Config cfg;
 };
 
 SimRigConfig sim_cfg() { return default_sim_rig("direct-sine"); }  // noise 3 counts
@@ -193,7 +193,7 @@ TEST(Trial, TareDriftPausesTheRun) {
 TEST(Trial, OverForceAbortsWithTheFaultAndPausesTheRun) {
   SimRigConfig c = sim_cfg();
   c.servo[0].stop_hi_us = 1540;  // the flap hits a stop and pushes on z
-  fw::Config f = test::LockstepHost::config_for(c);
+  proto::Config f = test::LockstepHost::config_for(c);
   f.force_limit_mN[2] = 1500;
   Ready r(c, f);
   const auto lim = limits_of(r.cfg);
@@ -293,7 +293,7 @@ TEST(TrialBlobs, SamplePhasesFollowThePhaseEventsAndTheMeasuredWindow) {
 struct HandTrial {
   TrialResult r;
   TrialSpec spec;
-  std::array<fw::ChannelLimits, 3> limits{};
+  std::array<proto::ChannelLimits, 3> limits{};
   HandTrial() {
     spec.settle_cycles = 1;
     spec.measure_cycles = 2;

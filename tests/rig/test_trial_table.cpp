@@ -18,7 +18,7 @@ using evolve::Pattern;
 using evolve::PatternKind;
 
 constexpr double kPi = 3.14159265358979323846;
-const std::array<fw::ChannelLimits, 3> kLimits = {{{1130, 1870, 1500, 4800},
+const std::array<proto::ChannelLimits, 3> kLimits = {{{1130, 1870, 1500, 4800},
                                                    {1100, 1900, 1500, 4800},
                                                    {1200, 1800, 1500, 4800}}};
 
@@ -171,7 +171,7 @@ TEST(TrialTable, PolicyNames) {
 namespace orni::rig {
 namespace {
 
-// The planner's check (evolve) and the firmware's (fw::check_table) give the same verdict, the
+// The planner's check (evolve) and the firmware's (proto::check_table) give the same verdict, the
 // same rule at the same channel and sample, on tables built to sit on the boundaries: positions
 // at min - 1, min, max, max + 1 and steps one µs either side of the slew limit, at tick lengths
 // where the limit is not a whole number of µs. 20000 tables from a fixed seed.
@@ -180,7 +180,7 @@ TEST(TrialTable, PlannerAndFirmwareChecksAgreeOnBoundaryTables) {
   auto pick = [&](int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi)(rng); };
   int refused_outside = 0, refused_slew = 0, passed = 0;
   for (int trial = 0; trial < 20000; ++trial) {
-    std::array<fw::ChannelLimits, 3> lim;
+    std::array<proto::ChannelLimits, 3> lim;
     for (auto& l : lim) {
       l.min_pulse_us = pick(900, 1400);
       l.max_pulse_us = pick(1600, 2100);
