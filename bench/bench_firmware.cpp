@@ -19,6 +19,7 @@
 
 #include "firmware/core.hpp"
 #include "protocols/codec.hpp"
+#include "protocols/sequences.hpp"
 #include "tests/firmware/harness.hpp"
 
 namespace {
@@ -209,47 +210,26 @@ class Bench {
   }
   // Every key of the standard configuration, committed with the last one.
   bool configure() {
-    using K = proto::ConfigKey;
-    const proto::Config c = orni::fw::test::standard_config();
-    for (std::uint8_t ch = 0; ch < kChannels; ++ch) {
-      set(K::channel_min_pulse_us, ch, c.channel[ch].min_pulse_us);
-      set(K::channel_max_pulse_us, ch, c.channel[ch].max_pulse_us);
-      set(K::channel_rest_pulse_us, ch, c.channel[ch].rest_pulse_us);
-      set(K::channel_max_speed_us_per_s, ch, c.channel[ch].max_speed_us_per_s);
-    }
-    for (std::uint8_t a = 0; a < fw::kAxes; ++a) {
-      set(K::loadcell_gain_uN_per_count, a, c.gain_uN_per_count[a]);
-      set(K::loadcell_offset_counts, a, c.offset_counts[a]);
-      set(K::force_limit_mN, a, c.force_limit_mN[a]);
-    }
-    set(K::watchdog_timeout_ms, 0, c.watchdog_timeout_ms);
-    set(K::sample_rate_hz, 0, c.sample_rate_hz, true);
+    proto::for_each_config_set(orni::fw::test::standard_config(),
+                               [this](const msg::config_set& m) { send(m); });
     msg::config_value v;
     return reply(v) && v.result == 0;
   }
   // table_begin and every table_data of a full table; table_end is the caller's.
+  static proto::TableUpload upload_of(const TableBuf& t) {
+    proto::TableUpload up;
+    up.samples = t;
+    up.count = kMaxTableSamples;
+    up.tick_us = kTickUs;
+    up.table_id = 7;
+    return up;
+  }
   void upload_open(const TableBuf& t) {
-    msg::table_begin b;
-    b.samples = kMaxTableSamples;
-    b.channels = kChannels;
-    b.tick_us = kTickUs;
-    b.table_id = 7;
-    send(b);
-    for (std::uint16_t k = 0; k < kMaxTableSamples; ++k) {
-      msg::table_data d;
-      d.index = k;
-      d.pulse0_us = t[k][0];
-      d.pulse1_us = t[k][1];
-      d.pulse2_us = t[k][2];
-      send(d);
-    }
+    const proto::TableUpload up = upload_of(t);
+    send(up.begin());
+    for (std::uint16_t k = 0; k < up.count; ++k) send(up.data(k));
   }
-  static proto::Frame table_end(const TableBuf& t) {
-    msg::table_end e;
-    e.samples = kMaxTableSamples;
-    e.crc32 = proto::table_crc32(t, kMaxTableSamples, kChannels);
-    return proto::encode(e);
-  }
+  static proto::Frame table_end(const TableBuf& t) { return proto::encode(upload_of(t).end()); }
   bool table_accepted() const {
     msg::table_ack a;
     return reply(a) && a.result == 0;
@@ -479,20 +459,10 @@ void BM_IngestTableData(benchmark::State& state) {
   make_table(table);
   Bench b;
   if (!b.armed()) return state.SkipWithError("setup refused");
+  const proto::TableUpload up = Bench::upload_of(table);
   std::array<proto::Frame, kMaxTableSamples> data;
-  for (std::uint16_t k = 0; k < kMaxTableSamples; ++k) {
-    msg::table_data d;
-    d.index = k;
-    d.pulse0_us = table[k][0];
-    d.pulse1_us = table[k][1];
-    d.pulse2_us = table[k][2];
-    data[k] = proto::encode(d);
-  }
-  msg::table_begin begin;
-  begin.samples = kMaxTableSamples;
-  begin.channels = kChannels;
-  begin.tick_us = kTickUs;
-  begin.table_id = 7;
+  for (std::uint16_t k = 0; k < kMaxTableSamples; ++k) data[k] = proto::encode(up.data(k));
+  const msg::table_begin begin = up.begin();
   const proto::Frame end = Bench::table_end(table);
   Timings times(static_cast<std::size_t>(state.max_iterations));
   std::size_t k = 0;

@@ -21,6 +21,7 @@
 #include "drivers/link.hpp"
 #include "protocols/contract.hpp"
 #include "protocols/codec.hpp"
+#include "protocols/sequences.hpp"
 #include "rig/pty_endpoint.hpp"
 #include "rig/qemu_board.hpp"
 #include "rig/sim_rig.hpp"
@@ -194,21 +195,15 @@ void BM_QemuTableUpload(benchmark::State& state) {
   auto host = board.take_link();
   configure_stream(*host, 100);
   std::vector<std::array<std::uint16_t, 3>> t(proto::kMaxTableSamples, {1500, 1500, 1500});
-  const auto crc = proto::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
-                                   proto::kMaxTableSamples, 3);
+  proto::TableUpload up;
+  up.samples = reinterpret_cast<const std::uint16_t(*)[proto::kChannels]>(t.data());
+  up.count = proto::kMaxTableSamples;
+  up.tick_us = 1000;
   std::size_t bytes = 0;
   std::uint64_t failed = 0;
   for (auto _ : state) {
     const std::uint64_t sent0 = host->stats().bytes_sent;
-    msg::table_begin b{};
-    b.samples = proto::kMaxTableSamples;
-    b.channels = 3;
-    b.tick_us = 1000;
-    host->send(proto::encode(b));
-    for (std::uint16_t k = 0; k < proto::kMaxTableSamples; ++k) {
-      host->send(proto::encode(msg::table_data{k, t[k][0], t[k][1], t[k][2]}));
-    }
-    host->send(proto::encode(msg::table_end{crc, proto::kMaxTableSamples}));
+    up.send_all([&](const proto::Frame& f) { host->send(f); });
     bool acked = false;
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
     while (!acked && std::chrono::steady_clock::now() < deadline) {

@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "protocols/rig.hpp"
+#include "protocols/sequences.hpp"
 
 namespace orni::rig {
 
@@ -412,16 +413,14 @@ void Session::calibration_mode(bool on) {
 }
 
 void Session::set_all(const proto::Config& c) {
-  const auto& items = proto::kConfigItems.item;
-  for (std::size_t i = 0; i < proto::kConfigItemCount; ++i) {
-    const proto::ConfigItem& it = items[i];
-    const std::int32_t want = proto::config_value(c, it);
-    const auto v = set(it.key, it.index, want, i + 1 == proto::kConfigItemCount);
-    if (v.value != want) {
-      throw SessionError("the rig read back " + key_name(it.key, it.index) + " as " +
-                         std::to_string(v.value) + ", not " + std::to_string(want));
+  proto::for_each_config_set(c, [&](const msg::config_set& m) {
+    const auto key = static_cast<ConfigKey>(m.key);
+    const auto v = set(key, m.index, m.value, m.commit != 0);
+    if (v.value != m.value) {
+      throw SessionError("the rig read back " + key_name(key, m.index) + " as " +
+                         std::to_string(v.value) + ", not " + std::to_string(m.value));
     }
-  }
+  });
   // Read the active configuration back: what was committed is what we meant.
   const proto::Config back = read_config();
   for (std::size_t ch = 0; ch < 3; ++ch) {
@@ -453,8 +452,12 @@ void Session::upload(const Table& t, std::uint8_t channels, std::uint8_t table_i
                        " us is not a whole number of the rig's " + std::to_string(rig_tick) +
                        " us ticks up to 65535 us");
   }
-  const auto crc = proto::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
-                                   static_cast<std::uint16_t>(t.size()), channels);
+  proto::TableUpload up;
+  up.samples = reinterpret_cast<const std::uint16_t(*)[proto::kChannels]>(t.data());
+  up.count = static_cast<std::uint16_t>(t.size());
+  up.channels = channels;
+  up.tick_us = static_cast<std::uint16_t>(tick);
+  up.table_id = table_id;
   for (int attempt = 0; attempt < options_.attempts; ++attempt) {
     if (attempt > 0) {
       std::lock_guard lock(mu_);
@@ -465,24 +468,7 @@ void Session::upload(const Table& t, std::uint8_t channels, std::uint8_t table_i
       std::lock_guard lock(mu_);
       since = ack_no_;
     }
-    msg::table_begin b;
-    b.samples = static_cast<std::uint16_t>(t.size());
-    b.channels = channels;
-    b.tick_us = static_cast<std::uint16_t>(tick);
-    b.table_id = table_id;
-    send_msg(b);
-    for (std::size_t k = 0; k < t.size(); ++k) {
-      msg::table_data d;
-      d.index = static_cast<std::uint16_t>(k);
-      d.pulse0_us = t[k][0];
-      d.pulse1_us = t[k][1];
-      d.pulse2_us = t[k][2];
-      send_msg(d);
-    }
-    msg::table_end e;
-    e.samples = static_cast<std::uint16_t>(t.size());
-    e.crc32 = crc;
-    send_msg(e);
+    up.send_all([this](const proto::Frame& f) { send(f); });
     std::unique_lock lock(mu_);
     const bool got = wait_until(lock, clock_->now() + host_time(options_.reply_timeout),
                                 [&] { return ack_no_ > since || stop_.load(); });

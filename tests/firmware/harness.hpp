@@ -11,6 +11,7 @@
 
 #include "firmware/core.hpp"
 #include "protocols/codec.hpp"
+#include "protocols/sequences.hpp"
 
 namespace orni::fw::test {
 
@@ -253,20 +254,8 @@ class Rig {
   }
   // The same without entering calibration mode.
   Reject configure_as_is(const Config& c) {
-    using K = proto::ConfigKey;
-    for (std::uint8_t ch = 0; ch < 3; ++ch) {
-      set(K::channel_min_pulse_us, ch, c.channel[ch].min_pulse_us);
-      set(K::channel_max_pulse_us, ch, c.channel[ch].max_pulse_us);
-      set(K::channel_rest_pulse_us, ch, c.channel[ch].rest_pulse_us);
-      set(K::channel_max_speed_us_per_s, ch, c.channel[ch].max_speed_us_per_s);
-    }
-    for (std::uint8_t a = 0; a < 3; ++a) {
-      set(K::loadcell_gain_uN_per_count, a, c.gain_uN_per_count[a]);
-      set(K::loadcell_offset_counts, a, c.offset_counts[a]);
-      set(K::force_limit_mN, a, c.force_limit_mN[a]);
-    }
-    set(K::watchdog_timeout_ms, 0, c.watchdog_timeout_ms);
-    return static_cast<Reject>(set(K::sample_rate_hz, 0, c.sample_rate_hz, true).result);
+    proto::for_each_config_set(c, [this](const msg::config_set& m) { send(m); });
+    return static_cast<Reject>(last<msg::config_value>()->result);
   }
 
   void heartbeat(std::uint8_t version = proto::kProtocolVersion) {
@@ -306,25 +295,26 @@ class Rig {
   msg::table_ack upload(const std::vector<std::array<std::uint16_t, 3>>& samples,
                         std::uint8_t channels = 3, std::uint16_t tick_us = 1000,
                         std::uint8_t table_id = 7, std::optional<std::uint32_t> crc = {}) {
-    msg::table_begin b;
-    b.samples = static_cast<std::uint16_t>(samples.size());
-    b.channels = channels;
-    b.tick_us = tick_us;
-    b.table_id = table_id;
-    send(b);
-    for (std::size_t k = 0; k < samples.size(); ++k) {
-      msg::table_data d;
-      d.index = static_cast<std::uint16_t>(k);
-      d.pulse0_us = samples[k][0];
-      d.pulse1_us = samples[k][1];
-      d.pulse2_us = samples[k][2];
-      send(d);
-    }
-    msg::table_end e;
-    e.samples = static_cast<std::uint16_t>(samples.size());
-    e.crc32 = crc ? *crc : crc_of(samples, channels);
+    const proto::TableUpload up = upload_of(samples, channels, tick_us, table_id);
+    send(up.begin());
+    for (std::uint16_t k = 0; k < up.count; ++k) send(up.data(k));
+    msg::table_end e = up.end();
+    if (crc) e.crc32 = *crc;
     send(e);
     return *last<msg::table_ack>();
+  }
+
+  // The frames of an upload of `samples` (protocols/sequences.hpp); `samples` must outlive it.
+  static proto::TableUpload upload_of(const std::vector<std::array<std::uint16_t, 3>>& samples,
+                                      std::uint8_t channels = 3, std::uint16_t tick_us = 1000,
+                                      std::uint8_t table_id = 0) {
+    proto::TableUpload up;
+    up.samples = reinterpret_cast<const std::uint16_t(*)[kChannels]>(samples.data());
+    up.count = static_cast<std::uint16_t>(samples.size());
+    up.channels = channels;
+    up.tick_us = tick_us;
+    up.table_id = table_id;
+    return up;
   }
 
   // The host's CRC of a table: little-endian u16 pulses, sample-major, first `channels`.

@@ -500,25 +500,20 @@ RC_GTEST_PROP(FirmwareProperties, UploadVerdictIsCheckTablesWhateverTheTable, ()
         *gen::weightedOneOf<int>({{3, gen::just(n + 1)}, {1, gen::inRange(0, n + 1)}});
     const Config next = draw_config(tick);
 
-    msg::table_begin b;
-    b.samples = n;
-    b.channels = channels;
-    b.tick_us = static_cast<std::uint16_t>(table_tick);
-    b.table_id = static_cast<std::uint8_t>(u);
-    rig.send(b);
+    proto::TableUpload up;
+    up.samples = reinterpret_cast<const std::uint16_t(*)[kChannels]>(t.data());
+    up.count = n;
+    up.channels = channels;
+    up.tick_us = static_cast<std::uint16_t>(table_tick);
+    up.table_id = static_cast<std::uint8_t>(u);
+    rig.send(up.begin());
     for (std::uint16_t k = 0; k <= n; ++k) {
       if (k == commit_at) RC_ASSERT(rig.configure(next) == Reject::ok);
       if (k == n) break;
-      msg::table_data d;
-      d.index = k;
-      d.pulse0_us = t[k][0];
-      d.pulse1_us = t[k][1];
-      d.pulse2_us = t[k][2];
-      rig.send(d);
+      rig.send(up.data(k));
     }
-    msg::table_end e;
-    e.samples = n;
-    e.crc32 = Rig::crc_of(t, channels) ^ (bad_crc ? 0x00010000u : 0u);
+    msg::table_end e = up.end();
+    e.crc32 ^= bad_crc ? 0x00010000u : 0u;
     const std::size_t mark = rig.mark();
     rig.send(e);
     const auto acks = rig.sent<msg::table_ack>(mark);

@@ -129,26 +129,15 @@ TEST(FirmwareTable, CommitDuringAnUploadJudgesItsSamplesByTheNewLimits) {
   const Table t = {{1950, 1400, 1500}, {1900, 1400, 1500}, {1900, 1400, 1500}};
   // Uploads t with `c` committed between samples 1 and 2.
   auto upload_with_commit = [&](Rig& rig, const Config& c) {
-    msg::table_begin b;
-    b.samples = 3;
-    b.channels = 3;
-    b.tick_us = 1000;
-    rig.send(b);
+    const proto::TableUpload up = Rig::upload_of(t);
+    rig.send(up.begin());
     for (std::uint16_t k = 0; k < 3; ++k) {
       if (k == 2) {
         EXPECT_EQ(rig.configure(c), Reject::ok);
       }
-      msg::table_data d;
-      d.index = k;
-      d.pulse0_us = t[k][0];
-      d.pulse1_us = t[k][1];
-      d.pulse2_us = t[k][2];
-      rig.send(d);
+      rig.send(up.data(k));
     }
-    msg::table_end e;
-    e.samples = 3;
-    e.crc32 = Rig::crc_of(t, 3);
-    rig.send(e);
+    rig.send(up.end());
     return *rig.last<msg::table_ack>();
   };
   Config narrow = standard_config();
@@ -183,24 +172,12 @@ TEST(FirmwareTable, CommitDuringAnUploadJudgesItsSamplesByTheNewLimits) {
 TEST(FirmwareTable, OutOfOrderOrMissingSegments) {
   Rig rig;
   rig.ready();
-  msg::table_begin b;
-  b.samples = 4;
-  b.channels = 3;
-  b.tick_us = 1000;
-  b.table_id = 3;
-  rig.send(b);
+  const proto::TableUpload up = Rig::upload_of(kGood, 3, 1000, 3);
+  rig.send(up.begin());
   for (std::uint16_t k : {std::uint16_t{0}, std::uint16_t{2}, std::uint16_t{1}, std::uint16_t{3}}) {
-    msg::table_data d;
-    d.index = k;
-    d.pulse0_us = kGood[k][0];
-    d.pulse1_us = kGood[k][1];
-    d.pulse2_us = kGood[k][2];
-    rig.send(d);
+    rig.send(up.data(k));
   }
-  msg::table_end e;
-  e.samples = 4;
-  e.crc32 = Rig::crc_of(kGood, 3);
-  rig.send(e);
+  rig.send(up.end());
   auto ack = *rig.last<msg::table_ack>();
   EXPECT_EQ(ack.result, res(Reject::incomplete_table));
   EXPECT_EQ(ack.table_id, 3);
@@ -308,11 +285,7 @@ TEST(FirmwareTable, BeginDiscardsTheOldTable) {
   Rig rig;
   rig.ready();
   ASSERT_EQ(rig.upload(kGood).result, res(Reject::ok));
-  msg::table_begin b;
-  b.samples = 4;
-  b.channels = 3;
-  b.tick_us = 1000;
-  rig.send(b);
+  rig.send(Rig::upload_of(kGood).begin());
   EXPECT_FALSE(rig.core().table_valid());
   rig.heartbeat();
   rig.arm();

@@ -22,6 +22,7 @@
 #include "firmware/core.hpp"
 #include "fuzz_check.hpp"
 #include "protocols/codec.hpp"
+#include "protocols/sequences.hpp"
 
 using namespace orni;
 using orni::fw::Ceilings;
@@ -150,15 +151,8 @@ Config draw_config(Input& in) {
 
 void configure(Core& core, const Config& c, std::uint32_t now) {
   core.ingest(control(4), now);
-  for (std::size_t k = 0; k < proto::kConfigItemCount; ++k) {
-    const proto::ConfigItem& it = proto::kConfigItems.item[k];
-    proto::msg::config_set m;
-    m.key = static_cast<std::uint8_t>(it.key);
-    m.index = it.index;
-    m.value = proto::config_value(c, it);
-    m.commit = k + 1 == proto::kConfigItemCount ? 1 : 0;
-    core.ingest(proto::encode(m), now);
-  }
+  proto::for_each_config_set(
+      c, [&](const proto::msg::config_set& m) { core.ingest(proto::encode(m), now); });
   core.ingest(control(5), now);
 }
 

@@ -1,4 +1,5 @@
-add_executable(test_protocols test_codec.cpp test_dbc.cpp test_crc.cpp test_framing.cpp)
+add_executable(test_protocols test_codec.cpp test_dbc.cpp test_crc.cpp test_framing.cpp
+  test_sequences.cpp)
 target_link_libraries(test_protocols PRIVATE orni_protocols orni_dbc orni_warnings
   GTest::gtest_main)
 target_compile_definitions(test_protocols PRIVATE ORNI_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

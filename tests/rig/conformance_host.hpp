@@ -28,6 +28,7 @@
 #include "protocols/contract.hpp"
 #include "protocols/codec.hpp"
 #include "protocols/framing.hpp"
+#include "protocols/sequences.hpp"
 
 namespace orni::rig::conformance {
 
@@ -203,17 +204,15 @@ class Host {
       Host* h;
       ~Leave() { h->control(5); }
     } leave{this};
-    for (std::size_t i = 0; i < proto::kConfigItemCount; ++i) {
-      const proto::ConfigItem& it = proto::kConfigItems.item[i];
-      const std::int32_t want = proto::config_value(c, it);
-      const auto v = set(it.key, it.index, want, i + 1 == proto::kConfigItemCount);
-      if (v.result != 0 || v.value != want) {
+    proto::for_each_config_set(c, [&](const msg::config_set& m) {
+      const auto v = set(static_cast<proto::ConfigKey>(m.key), m.index, m.value, m.commit != 0);
+      if (v.result != 0 || v.value != m.value) {
         throw std::runtime_error("configure: key " + std::to_string(int(v.key)) + "[" +
                                  std::to_string(int(v.index)) + "] answered result " +
                                  std::to_string(int(v.result)) + " value " +
                                  std::to_string(v.value));
       }
-    }
+    });
   }
   // The active configuration, read key by key.
   proto::Config read_config() {
@@ -230,31 +229,20 @@ class Host {
                         std::uint8_t table_id = 1, std::optional<std::uint32_t> crc = {},
                         std::optional<std::vector<std::uint16_t>> indices = {}) {
     const std::size_t from = mark();
-    msg::table_begin b{};
-    b.samples = static_cast<std::uint16_t>(t.size());
-    b.channels = channels;
-    b.tick_us = tick_us;
-    b.table_id = table_id;
-    send(b);
-    std::vector<std::uint16_t> order;
+    proto::TableUpload up;
+    up.samples = reinterpret_cast<const std::uint16_t(*)[proto::kChannels]>(t.data());
+    up.count = static_cast<std::uint16_t>(t.size());
+    up.channels = channels;
+    up.tick_us = tick_us;
+    up.table_id = table_id;
+    send(up.begin());
     if (indices) {
-      order = *indices;
+      for (std::uint16_t k : *indices) send(up.data(k));
     } else {
-      for (std::size_t k = 0; k < t.size(); ++k) order.push_back(static_cast<std::uint16_t>(k));
+      for (std::uint16_t k = 0; k < up.count; ++k) send(up.data(k));
     }
-    for (std::uint16_t k : order) {
-      msg::table_data d{};
-      d.index = k;
-      d.pulse0_us = t[k][0];
-      d.pulse1_us = t[k][1];
-      d.pulse2_us = t[k][2];
-      send(d);
-    }
-    msg::table_end e{};
-    e.samples = static_cast<std::uint16_t>(t.size());
-    e.crc32 = crc ? *crc
-                  : proto::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
-                                    static_cast<std::uint16_t>(t.size()), channels);
+    msg::table_end e = up.end();
+    if (crc) e.crc32 = *crc;
     send(e);
     return expect<msg::table_ack>(
         from, [](const msg::table_ack&) { return true; }, "table_ack");

@@ -14,6 +14,7 @@
 #include "protocols/contract.hpp"
 #include "protocols/codec.hpp"
 #include "protocols/crc.hpp"
+#include "protocols/sequences.hpp"
 #include "rig/sim_rig.hpp"
 
 namespace orni::rig::test {
@@ -150,25 +151,14 @@ class LockstepHost {
   }
   msg::table_ack upload(const Table& t, std::uint8_t table_id = 1) {
     const std::size_t m = mark();
-    msg::table_begin b;
-    b.samples = static_cast<std::uint16_t>(t.size());
-    b.channels = 3;
-    b.tick_us = static_cast<std::uint16_t>(rig_->config().identity.tick_us);
-    b.table_id = table_id;
-    send(b);
-    for (std::size_t k = 0; k < t.size(); ++k) {
-      msg::table_data d;
-      d.index = static_cast<std::uint16_t>(k);
-      d.pulse0_us = t[k][0];
-      d.pulse1_us = t[k][1];
-      d.pulse2_us = t[k][2];
-      send(d);
-    }
-    msg::table_end e;
-    e.samples = static_cast<std::uint16_t>(t.size());
-    e.crc32 = proto::table_crc32(reinterpret_cast<const std::uint16_t(*)[3]>(t.data()),
-                              static_cast<std::uint16_t>(t.size()), 3);
-    send(e);
+    proto::TableUpload up;
+    up.samples = reinterpret_cast<const std::uint16_t(*)[proto::kChannels]>(t.data());
+    up.count = static_cast<std::uint16_t>(t.size());
+    up.tick_us = static_cast<std::uint16_t>(rig_->config().identity.tick_us);
+    up.table_id = table_id;
+    send(up.begin());
+    for (std::uint16_t k = 0; k < up.count; ++k) send(up.data(k));
+    send(up.end());
     auto a = last<msg::table_ack>(m);
     EXPECT_TRUE(a) << "no table_ack";
     return a.value_or(msg::table_ack{});
