@@ -9,6 +9,7 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "firmware/faults.hpp"
 #include "firmware/hal.hpp"
 #include "protocols/contract.hpp"
 #include "protocols/rig.hpp"
@@ -133,7 +134,7 @@ class Core {
   ClockVerdict clock_verdict() const { return clock_verdict_; }
 
  private:
-  enum class Action : std::uint8_t { none, park, cut };
+  using Action = FaultAction;
 
   struct Player {
     bool starting = false;

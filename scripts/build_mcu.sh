@@ -44,7 +44,7 @@ flags=(-std=c++20 "${cpu[@]}" -Os -g -ffunction-sections -fdata-sections -fno-ex
 
 objs=()
 rm -f "$obj_dir"/*.o
-for src in protocols/*.cpp firmware/core.cpp firmware/mcu/*.cpp; do
+for src in protocols/*.cpp firmware/*.cpp firmware/mcu/*.cpp; do
   [ -f "$src" ] || continue
   obj="$obj_dir/$(echo "$src" | tr '/' '_').o"
   "$CXX" "${flags[@]}" -c "$src" -o "$obj"
