@@ -1,6 +1,6 @@
 // The firmware core: construction, the frame dispatch, the state machine's control ops, and the
 // step that runs every stage in order (docs/firmware.md). Each subject has its own file:
-// config.cpp, upload.cpp, player.cpp, loadcell.cpp, safety.cpp.
+// core_config.cpp, core_upload.cpp, core_player.cpp, core_loadcell.cpp, core_safety.cpp.
 #include "firmware/core.hpp"
 
 #include "firmware/core_internal.hpp"
