@@ -545,7 +545,7 @@ RC_GTEST_PROP(FirmwareProperties, UploadVerdictIsCheckTablesWhateverTheTable, ()
     }
     seen.insert(verdict_name(ack));
     if (commit_at <= n) seen.insert("committed mid-upload");
-    RC_ASSERT(ack.table_id == b.table_id);
+    RC_ASSERT(ack.table_id == up.table_id);
     RC_ASSERT(ack.result == static_cast<std::uint8_t>(want.result));
     RC_ASSERT(ack.channel == want.channel);
     RC_ASSERT(ack.index == want.index);

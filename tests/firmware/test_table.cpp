@@ -184,33 +184,19 @@ TEST(FirmwareTable, OutOfOrderOrMissingSegments) {
   EXPECT_EQ(ack.index, 1);  // the first one missing
 
   // Too few samples sent.
-  rig.send(b);
-  for (std::uint16_t k : {std::uint16_t{0}, std::uint16_t{1}, std::uint16_t{2}}) {
-    msg::table_data d;
-    d.index = k;
-    d.pulse0_us = kGood[k][0];
-    d.pulse1_us = kGood[k][1];
-    d.pulse2_us = kGood[k][2];
-    rig.send(d);
-  }
-  rig.send(e);
+  rig.send(up.begin());
+  for (std::uint16_t k : {std::uint16_t{0}, std::uint16_t{1}, std::uint16_t{2}}) rig.send(up.data(k));
+  rig.send(up.end());
   ack = *rig.last<msg::table_ack>();
   EXPECT_EQ(ack.result, res(Reject::incomplete_table));
   EXPECT_EQ(ack.index, 3);
 
   // table_end counting other samples than table_begin announced.
-  msg::table_end e3 = e;
+  msg::table_end e3 = up.end();
   e3.samples = 3;
   std::size_t m = rig.mark();
-  rig.send(b);
-  for (std::uint16_t k = 0; k < 4; ++k) {
-    msg::table_data d;
-    d.index = k;
-    d.pulse0_us = kGood[k][0];
-    d.pulse1_us = kGood[k][1];
-    d.pulse2_us = kGood[k][2];
-    rig.send(d);
-  }
+  rig.send(up.begin());
+  for (std::uint16_t k = 0; k < 4; ++k) rig.send(up.data(k));
   rig.send(e3);
   EXPECT_EQ(rig.last<msg::table_ack>()->result, res(Reject::incomplete_table));
   EXPECT_EQ(rig.sent<msg::table_ack>(m).size(), 1u);  // one answer per upload
