@@ -46,8 +46,11 @@ TEST(FaultTable, OneRulePerCodeAsTheDocsSay) {
     EXPECT_EQ(documented[name], action_name(r.action)) << name;
   }
   // Only a fault nothing can fix is never cleared; those cut.
-  for (const FaultRule& r : kFaultRules)
-    if (r.clear == FaultClear::never) EXPECT_EQ(r.action, FaultAction::cut) << proto::to_string(r.code);
+  for (const FaultRule& r : kFaultRules) {
+    if (r.clear == FaultClear::never) {
+      EXPECT_EQ(r.action, FaultAction::cut) << proto::to_string(r.code);
+    }
+  }
   EXPECT_EQ(fault_rule(static_cast<proto::FaultCode>(200)).action, FaultAction::cut);
   EXPECT_EQ(fault_rule(static_cast<proto::FaultCode>(200)).clear, FaultClear::never);
 }
