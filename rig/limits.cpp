@@ -14,8 +14,8 @@
 #include <toml++/toml.h>
 
 #include "evolve/atomic_file.hpp"
-#include "firmware/core.hpp"  // validate_config: the commit rule the firmware applies
 #include "evolve/text.hpp"
+#include "firmware/core.hpp"  // validate_config: the commit rule the firmware applies
 #include "protocols/codec.hpp"
 
 namespace orni::rig {
