@@ -154,7 +154,8 @@ std::optional<std::string> measure_baseline(Session& session, const TrialSpec& s
   }
   session.capture(false);
   const std::vector<RigSample> rest = session.take_samples();
-  bool constant = rest.size() >= 20;
+  // Stuck: as many identical readings at rest as make a stuck cell in the run (stuck_samples).
+  bool constant = rest.size() >= static_cast<std::size_t>(std::max(2, spec.stuck_samples));
   for (const RigSample& x : rest) {
     for (int a = 0; a < 3; ++a) {
       r.baseline_N[static_cast<std::size_t>(a)] += x.force_mN[static_cast<std::size_t>(a)] * 1e-3;

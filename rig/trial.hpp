@@ -38,7 +38,8 @@ struct TrialSpec {
   double max_lost_fraction = 0.05;   // more samples lost in the measured window: aborted
   // A run of this many identical samples (all three axes) that starts in the measured window
   // (it is followed into the ramp-out) is a stuck cell: the trial is aborted, never scored, and
-  // the run pauses. A live 24-bit cell never repeats itself 20 times.
+  // the run pauses. A live 24-bit cell never repeats itself 20 times. At rest, a baseline of at
+  // least this many samples, all identical, is a stuck cell too.
   int stuck_samples = 20;
   // Cool-down after a trial: cooldown_per_duty_s x duty x trial seconds, clamped, where duty is
   // the mean commanded servo speed over the trial as a fraction of the slew limit.
