@@ -58,6 +58,11 @@ function(orni_fuzz_target name)
   set_property(GLOBAL APPEND PROPERTY ORNI_FUZZ_TARGETS ${name})
 endfunction()
 
+# Every source of the freestanding layers, so a file split off one of them cannot leave the
+# fuzzers unlinked (the MCU port's own files, firmware/mcu/, are not part of the core).
+file(GLOB ORNI_PROTOCOL_SOURCES CONFIGURE_DEPENDS ${ORNI_ROOT}/protocols/*.cpp)
+file(GLOB ORNI_FIRMWARE_SOURCES CONFIGURE_DEPENDS ${ORNI_ROOT}/firmware/*.cpp)
+
 orni_fuzz_library(orni_fuzz_framing ${ORNI_ROOT}/protocols/crc.cpp
                                     ${ORNI_ROOT}/protocols/framing.cpp)
 orni_fuzz_target(fuzz_packet_decoder orni_fuzz_framing)
@@ -67,7 +72,7 @@ option(ORNI_FUZZ_STRICT_PADDING
        "fuzz_codec: an accepted frame must re-encode to the very same bytes, bits no field covers included (the codec refuses set reserved bits)"
        ON)
 if(EXISTS ${ORNI_ROOT}/protocols/codec.cpp)
-  orni_fuzz_library(orni_fuzz_codec ${ORNI_ROOT}/protocols/codec.cpp)
+  orni_fuzz_library(orni_fuzz_codec ${ORNI_PROTOCOL_SOURCES})
   orni_fuzz_target(fuzz_codec orni_fuzz_codec)
   if(ORNI_FUZZ_STRICT_PADDING)
     target_compile_definitions(fuzz_codec PRIVATE ORNI_FUZZ_STRICT_PADDING=1)
@@ -79,19 +84,16 @@ endif()
 # The firmware core under sequences of frames and ticks, its safety invariants checked on every
 # pulse (built freestanding-style: no exceptions, no RTTI).
 if(EXISTS ${ORNI_ROOT}/firmware/core.cpp)
-  orni_fuzz_library(orni_fuzz_core ${ORNI_ROOT}/firmware/core.cpp ${ORNI_ROOT}/protocols/codec.cpp
-                                   ${ORNI_ROOT}/protocols/crc.cpp)
+  orni_fuzz_library(orni_fuzz_core ${ORNI_FIRMWARE_SOURCES} ${ORNI_PROTOCOL_SOURCES})
   orni_fuzz_target(fuzz_core_sequence orni_fuzz_core)
 endif()
 
 # Seed corpora, generated from the code rather than committed: golden-like packets and one
 # frame per catalogue message. Not instrumented; run by scripts/fuzz.sh before fuzzing.
-add_executable(fuzz_seeds fuzz_seeds.cpp ${ORNI_ROOT}/protocols/crc.cpp
-                          ${ORNI_ROOT}/protocols/framing.cpp)
+add_executable(fuzz_seeds fuzz_seeds.cpp ${ORNI_PROTOCOL_SOURCES})
 target_include_directories(fuzz_seeds PRIVATE ${ORNI_ROOT})
 target_compile_options(fuzz_seeds PRIVATE ${_warn})
 if(TARGET fuzz_codec)
-  target_sources(fuzz_seeds PRIVATE ${ORNI_ROOT}/protocols/codec.cpp)
   target_compile_definitions(fuzz_seeds PRIVATE ORNI_FUZZ_HAVE_CODEC=1)
 endif()
 
