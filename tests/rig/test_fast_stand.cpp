@@ -189,8 +189,11 @@ void expect_same_trial(const evolve::TrialRecord& f, const evolve::TrialRecord& 
   EXPECT_EQ(p.table, f.table);
   nlohmann::json fs = nlohmann::json::parse(f.summary_json), ps = nlohmann::json::parse(p.summary_json);
   std::int64_t settle = -1;  // the first sample of the settle cycle (phase event 1)
+  std::int64_t last_event = -1;  // the rig's last event (the player done): after it, the host
+                                 // disarms when its clock says, on the pty when the pty says
   for (const auto& e : fs["events"]) {
     if (e["code"] == 2 && e["arg"] == 1) settle = e["sample_index"].get<std::int64_t>();
+    last_event = std::max(last_event, e["sample_index"].get<std::int64_t>());
   }
   // The pty's timing: how many samples at rest the capture caught before the run started
   // (the sample indices shift by it), the rig's clock at the start (the events' times shift),
@@ -232,7 +235,7 @@ void expect_same_trial(const evolve::TrialRecord& f, const evolve::TrialRecord& 
     const std::int64_t q = static_cast<std::int64_t>(k) + shift;
     if (q < 0 || q >= static_cast<std::int64_t>(px.size())) continue;
     ++compared;
-    if (static_cast<std::int64_t>(k) < from) continue;
+    if (static_cast<std::int64_t>(k) < from || static_cast<std::int64_t>(k) > last_event) continue;
     const RigSample &a = fx[k], &b = px[static_cast<std::size_t>(q)];
     ASSERT_TRUE(a.force_mN == b.force_mN) << "sample " << k;
     ASSERT_TRUE(a.commanded_us == b.commanded_us) << "sample " << k;
