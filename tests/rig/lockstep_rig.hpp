@@ -67,4 +67,35 @@ class LockstepRig {
   std::unique_ptr<Session> session_;
 };
 
+// For an evaluator that opens its own link (RigEvaluatorConfig::open_link): each open() starts
+// the rig afresh (a rig restarted, its link new) on one stepped clock, which the evaluator's
+// session is given (clock()), so host and rig stay in lockstep across reconnects.
+class ReopeningRig {
+ public:
+  explicit ReopeningRig(double speed) : clock_(speed) {}
+  ~ReopeningRig() { clock_.attach(nullptr); }
+  ReopeningRig(const ReopeningRig&) = delete;
+  ReopeningRig& operator=(const ReopeningRig&) = delete;
+
+  std::unique_ptr<drivers::Link> open(const SimRigConfig& cfg) {
+    auto [h, r] = drivers::make_loopback_pair();
+    clock_.attach(nullptr);
+    sim_.reset();
+    rig_end_ = std::move(r);
+    sim_ = std::make_unique<SimRig>(cfg, *rig_end_);
+    clock_.attach(sim_.get());
+    ++opened_;
+    return std::move(h);
+  }
+  RigClock& clock() { return clock_; }
+  SimRig& sim() { return *sim_; }  // the rig of the last open()
+  int opened() const { return opened_; }
+
+ private:
+  RigClock clock_;
+  std::unique_ptr<drivers::LoopbackLink> rig_end_;
+  std::unique_ptr<SimRig> sim_;
+  int opened_ = 0;
+};
+
 }  // namespace orni::rig::test

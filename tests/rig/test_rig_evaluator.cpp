@@ -26,21 +26,9 @@ class RigEvaluatorTest : public ::testing::Test {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
   }
-  void TearDown() override {
-    clock_.attach(nullptr);
-    fs::remove_all(dir_);
-  }
+  void TearDown() override { fs::remove_all(dir_); }
   // The evaluator's link: each open a rig (re)started, stepped by the session's clock.
-  std::unique_ptr<drivers::Link> open_rig() {
-    auto [h, r] = drivers::make_loopback_pair();
-    clock_.attach(nullptr);
-    sim_.reset();
-    rig_end_ = std::move(r);
-    sim_ = std::make_unique<SimRig>(default_sim_rig("direct-sine"), *rig_end_);
-    clock_.attach(sim_.get());
-    ++opened_;
-    return std::move(h);
-  }
+  std::unique_ptr<drivers::Link> open_rig() { return rig_.open(default_sim_rig("direct-sine")); }
   RigEvaluatorConfig config(std::uint32_t rig_id = 1) {
     RigEvaluatorConfig c;
     c.link_spec = "loopback";
@@ -57,7 +45,7 @@ class RigEvaluatorTest : public ::testing::Test {
     c.limits_path = "test-limits.toml";
     c.base = default_trial_base();
     c.session.time_scale = kSpeed;
-    c.session.clock = &clock_;
+    c.session.clock = &rig_.clock();
     c.sleep_cooldown = false;
     return c;
   }
@@ -69,10 +57,7 @@ class RigEvaluatorTest : public ::testing::Test {
     return j;
   }
   fs::path dir_;
-  test::RigClock clock_{kSpeed};
-  std::unique_ptr<drivers::LoopbackLink> rig_end_;
-  std::unique_ptr<SimRig> sim_;
-  int opened_ = 0;
+  test::ReopeningRig rig_{kSpeed};
 };
 
 TEST_F(RigEvaluatorTest, RepeatsAreAveragedAndEveryTrialIsJournaled) {
@@ -123,7 +108,7 @@ TEST_F(RigEvaluatorTest, ARefusedTableIsAFailedResultWithoutATrial) {
   ASSERT_EQ(j.trials(1).size(), 1u);
   EXPECT_EQ(j.trials(1)[0].outcome, "refused");
   EXPECT_EQ(ev.session(), nullptr);  // the rig was not even contacted
-  EXPECT_EQ(opened_, 0);
+  EXPECT_EQ(rig_.opened(), 0);
 }
 
 TEST_F(RigEvaluatorTest, AGenomePredictedPastTheForceLimitIsRefusedBeforeAnyTrial) {
@@ -148,7 +133,7 @@ TEST_F(RigEvaluatorTest, AGenomePredictedPastTheForceLimitIsRefusedBeforeAnyTria
     EXPECT_EQ(j.trials(1)[0].outcome, "refused");
     EXPECT_EQ(j.trials(1)[0].reason, r[0].reason);
     EXPECT_EQ(ev.session(), nullptr);  // the rig was not even contacted
-    EXPECT_EQ(opened_, 0);
+    EXPECT_EQ(rig_.opened(), 0);
   }
   // Predicted within the limit on every axis (|19.99| <= 20): played and scored.
   c.predict_peak_N = [&](const evolve::Pattern&) -> std::optional<std::array<double, 3>> {
@@ -174,7 +159,7 @@ TEST_F(RigEvaluatorTest, LimitsForAnotherRigPauseBeforeAnythingMoves) {
   } catch (const RigPause& e) {
     EXPECT_STREQ(e.what(), "test-limits.toml: is for rig 9, but this is rig 1");
   }
-  EXPECT_FALSE(sim_->core().limits_valid());
+  EXPECT_FALSE(rig_.sim().core().limits_valid());
 }
 
 }  // namespace

@@ -38,25 +38,12 @@ class SimToStand : public ::testing::TestWithParam<std::string> {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
   }
-  void TearDown() override {
-    clock_.attach(nullptr);
-    fs::remove_all(dir_);
-  }
-  std::unique_ptr<drivers::Link> open_rig() {
-    auto [h, r] = drivers::make_loopback_pair();
-    clock_.attach(nullptr);
-    sim_.reset();
-    rig_end_ = std::move(r);
-    sim_ = std::make_unique<SimRig>(cfg_, *rig_end_);
-    clock_.attach(sim_.get());
-    return std::move(h);
-  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::unique_ptr<drivers::Link> open_rig() { return rig_.open(cfg_); }
 
   fs::path dir_;
   SimRigConfig cfg_;
-  test::RigClock clock_{kSpeed};
-  std::unique_ptr<drivers::LoopbackLink> rig_end_;
-  std::unique_ptr<SimRig> sim_;
+  test::ReopeningRig rig_{kSpeed};
 };
 
 TEST_P(SimToStand, CalibrateEvolveUnderTheLimitsAndSeedTheStandWhole) {
@@ -119,7 +106,7 @@ TEST_P(SimToStand, CalibrateEvolveUnderTheLimitsAndSeedTheStandWhole) {
   c.base = default_trial_base();
   c.trial = trial;
   c.session.time_scale = kSpeed;
-  c.session.clock = &clock_;
+  c.session.clock = &rig_.clock();
   c.sleep_cooldown = false;
   c.predict_peak_N = [&st](const evolve::Pattern& pattern)
       -> std::optional<std::array<double, 3>> {
