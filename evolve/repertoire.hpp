@@ -10,6 +10,7 @@
 // one stand's limits describes what that stand can play.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -48,5 +49,19 @@ struct Repertoire {
 // of the wrong gene count for its pattern, a non-finite number).
 void save_repertoire(const std::string& path, const Repertoire& r);
 Repertoire load_repertoire(const std::string& path);
+
+// --- Helpers shared by the builder, the file and the stand optimiser ---
+
+// The bin of a normalised descriptor d in [0, 1] among `bins` equal bins: floor(d * bins),
+// with d = 1 in the last bin (and anything below 0 in bin 0, above 1 in the last).
+int bin_of(double d, int bins);
+// Row-major index of `cell` in the grid (the last descriptor varies fastest), and the cells.
+std::size_t cell_index(const RepertoireSpec& spec, const std::vector<int>& cell);
+std::size_t cell_count(const RepertoireSpec& spec);
+// Empty when `r` is a well-formed repertoire (what load() checks after parsing: the spec, each
+// elite's cell inside the grid and matching bin_of() of its descriptor, no cell twice,
+// descriptors in [0, 1], finite numbers, the pattern's gene count); otherwise one line.
+// save() refuses a repertoire this rejects.
+std::string validate(const Repertoire& r);
 
 }  // namespace orni::evolve
