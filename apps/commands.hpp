@@ -31,6 +31,20 @@ inline constexpr double kMaxRigSimS = 1e6;
 // A preset with `key=value` overrides applied; UsageError naming a bad name or override.
 sim::Preset preset_with(const std::string& name, const std::vector<std::string>& overrides);
 
+// `orni simulate` (free flight, or clamped to the stand with --stand) and `orni presets [show
+// NAME]` (apps/cmd_simulate.cpp).
+struct SimulateArgs {
+  std::string preset = "direct-sine";
+  std::string genome;  // empty: the preset's demonstration genome
+  std::string trace;   // a CSV trace of every step
+  std::vector<std::string> overrides;
+  double stand_s = 0;  // > 0: on the test stand for this long
+  bool json = false;
+};
+int run_simulate(const SimulateArgs& a);
+// Every preset with its description (name empty), or every setting of one.
+int run_presets(const std::string& name, const std::vector<std::string>& overrides);
+
 struct EvolveArgs {
   std::string preset = "direct-sine";
   std::vector<std::string> overrides;
