@@ -289,7 +289,7 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     if (!ga) {
       evolve::OptimizerSettings os;
       os.kind = kind;
-      os.budget = a.budget > 0 ? a.budget : 300;
+      os.budget = a.budget > 0 ? a.budget : kDefaultBudget;
       os.seed = a.seed;
       os.remeasure_every = a.remeasure_every;
       if (!a.seed_from.empty()) {
@@ -380,7 +380,7 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
   const double scale =
       a.time_scale > 0
           ? a.time_scale
-          : checked_number("the journal's rig.time_scale", meta_or(journal, "rig.time_scale", "1"),
+          : checked_number("the journal's rig.time_scale", meta_or(journal, "rig.time_scale", kDefaultRigTimeScale),
                            0.01, 100);
   rc.session.time_scale = fast ? 1.0 : scale;
   rc.pattern = p.pattern;
@@ -389,13 +389,13 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
   rc.base = rig::default_trial_base();
   rc.repeats = a.repeats > 0 ? a.repeats
                              : static_cast<int>(checked_whole("the journal's rig.repeats",
-                                                              meta_or(journal, "rig.repeats", "1"),
+                                                              meta_or(journal, "rig.repeats", std::to_string(kDefaultRepeats)),
                                                               1, 100));
   rc.trial.measure_cycles =
       a.measure_cycles > 0
           ? a.measure_cycles
           : static_cast<int>(checked_whole("the journal's rig.measure_cycles",
-                                           meta_or(journal, "rig.measure_cycles", "3"), 1, 250));
+                                           meta_or(journal, "rig.measure_cycles", std::to_string(kDefaultMeasureCycles)), 1, 250));
   // Each genome's peak stand force, predicted on the simulated stand as this rig will play it
   // (its limits, tick, policy and trial cycles): past the rig's force limit, it is refused
   // before any trial. The console's reality gap predicts the mean on the same stand.

@@ -73,6 +73,12 @@ struct EvolveArgs {
   double mpi_timeout_s = 60;  // a busy worker silent this long is dead
   std::string console;  // --console [HOST:]PORT: the live console (docs/console.md)
 };
+// What an option EvolveArgs holds as 0 ("not given": a resumed run keeps its journal's) means in
+// a new run; the help shows these.
+inline constexpr int kDefaultBudget = 300;
+inline constexpr int kDefaultRepeats = 1;
+inline constexpr int kDefaultMeasureCycles = 3;
+inline constexpr const char* kDefaultRigTimeScale = "1";
 int run_evolve(const EvolveArgs& a);  // with a.mpi: run_evolve_mpi
 int run_evolve_mpi(const EvolveArgs& a);  // apps/evolve_mpi.cpp (or its stub without MPI)
 struct ReportArgs {

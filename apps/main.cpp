@@ -64,6 +64,33 @@ CLI::Option* number(CLI::App* sub, const std::string& name, T& var, const std::s
   return o;
 }
 
+// An option whose unset value stands for something else (0: the preset's, all cores, derived):
+// no value shown, its help says what is used.
+CLI::Option* unset_means(CLI::Option* o) { return o->default_str(""); }
+
+// CLI11's help, each option's default (captured from its argument struct by
+// always_capture_default, or set where the struct holds 0 for "not given") at the end of its
+// description as "(default X)". CLI11 2.1 would print it after the validator's range
+// ("FLOAT:a number in 0.01..100=1"), where it reads as part of the range. A required option, an
+// empty list and an empty string show none.
+class Help : public CLI::Formatter {
+ public:
+  std::string make_option_opts(const CLI::Option* o) const override {
+    std::string opts = CLI::Formatter::make_option_opts(o);
+    const std::string shown = " " + get_label(o->get_type_name()) + "=" + o->get_default_str();
+    if (o->get_type_size() != 0 && !o->get_type_name().empty() && !o->get_default_str().empty() &&
+        opts.compare(0, shown.size(), shown) == 0) {
+      opts.erase(1 + get_label(o->get_type_name()).size(), 1 + o->get_default_str().size());
+    }
+    return opts;
+  }
+  std::string make_option_desc(const CLI::Option* o) const override {
+    const std::string d = o->get_default_str();
+    if (d.empty() || d == "[]" || o->get_required()) return o->get_description();
+    return o->get_description() + " (default " + d + ")";
+  }
+};
+
 constexpr double kMaxU64 = 18446744073709551615.0;  // rounds up to 2^64: clamped to the type
 
 // The first word that is not a subcommand where one is required ("orni frobnicate", "orni rig
@@ -108,8 +135,9 @@ void add_simulate(CLI::App& app, Commands& cmds) {
   s->add_option("--genome", a->genome, "genome JSON file; default: the demo pattern");
   s->add_option("--trace", a->trace, "write a CSV trace of every step to this file");
   s->add_option("--set", a->overrides, "override a setting, key=value (repeatable)");
-  number(s, "--stand", a->stand_s, "clamp to the test stand for this many seconds (at most 3600)",
-         0.01, app::kMaxStandS);
+  unset_means(number(s, "--stand", a->stand_s,
+                     "clamp to the test stand for this many seconds (at most 3600)", 0.01,
+                     app::kMaxStandS));
   s->add_flag("--json", a->json, "print the result as JSON");
   cmds.push_back({s, [a] { return app::run_simulate(*a); }});
 }
@@ -129,7 +157,7 @@ void add_presets(CLI::App& app, Commands& cmds) {
 
 // `orni evolve`'s options for a rig run and for the optimisers other than the GA.
 void add_evolve_rig_options(CLI::App* e, app::EvolveArgs& a) {
-  e->add_option("--backend", a.backend, "sim (default) or rig: trials on the load-cell stand");
+  e->add_option("--backend", a.backend, "sim or rig: trials on the load-cell stand");
   e->add_option("--link", a.link, "rig: the link, e.g. serial:/dev/ttyACM0@1000000");
   e->add_option("--limits", a.limits,
                 "the limits file of orni calibrate servos: a rig run's limits; in simulation, "
@@ -137,10 +165,11 @@ void add_evolve_rig_options(CLI::App* e, app::EvolveArgs& a) {
   e->add_option("--seed-from", a.seed_from,
                 "rig, or --optimizer cmaes/bobyqa/dlib: start from the best of this run.db");
   e->add_option("--optimizer", a.optimizer,
-                "ga (the paper's, default), cmaes (pagmo2's CMA-ES), bobyqa (NLopt's "
+                "ga (the paper's), cmaes (pagmo2's CMA-ES), bobyqa (NLopt's "
                 "trust-region model) or dlib (dlib's find_max_global), on either backend");
-  number(e, "--budget", a.budget,
-         "cmaes/bobyqa/dlib: evaluations, re-measurements included (default 300)", 1, 1000000);
+  number(e, "--budget", a.budget, "cmaes/bobyqa/dlib: evaluations, re-measurements included",
+         1, 1000000)
+      ->default_str(std::to_string(app::kDefaultBudget));
   number(e, "--remeasure-every", a.remeasure_every,
          "cmaes/bobyqa/dlib: measure the incumbent again every N evaluations (0: never)", 0,
          1000000);
@@ -148,29 +177,33 @@ void add_evolve_rig_options(CLI::App* e, app::EvolveArgs& a) {
                 "a table beyond the limits: refuse (default), clamp or scale (rig, or with "
                 "--limits in simulation)");
   number(e, "--time-scale", a.time_scale, "rig: rig seconds per host second (orni rig-sim --speed)",
-         0.01, 100);
-  number(e, "--repeats", a.repeats, "rig: trials per genome, fitness their mean (default 1)", 1,
-         100);
-  number(e, "--measure-cycles", a.measure_cycles,
-         "rig: flap cycles measured per trial (default 3)", 1, 250);
+         0.01, 100)
+      ->default_str(app::kDefaultRigTimeScale);
+  number(e, "--repeats", a.repeats, "rig: trials per genome, fitness their mean", 1, 100)
+      ->default_str(std::to_string(app::kDefaultRepeats));
+  number(e, "--measure-cycles", a.measure_cycles, "rig: flap cycles measured per trial", 1, 250)
+      ->default_str(std::to_string(app::kDefaultMeasureCycles));
 }
 
 void add_evolve(CLI::App& app, Commands& cmds) {
   auto a = std::make_shared<app::EvolveArgs>();
   auto* e = app.add_subcommand("evolve", "evolve a wing-beat pattern in simulation");
   e->add_option("--preset", a->preset, "preset (orni presets lists them)");
-  number(e, "--generations", a->generations, "generations (default: the preset's)", 1, 1000000);
-  number(e, "--population", a->population, "individuals (default: the preset's)", 2, 1000000);
-  number(e, "--seed", a->seed, "random seed (default 1)", 0, kMaxU64);
-  number(e, "--threads", a->threads,
-         "evaluation threads (default: all cores); with --mpi, per worker rank", 0, 4096);
+  unset_means(
+      number(e, "--generations", a->generations, "generations (default: the preset's)", 1, 1000000));
+  unset_means(
+      number(e, "--population", a->population, "individuals (default: the preset's)", 2, 1000000));
+  number(e, "--seed", a->seed, "random seed", 0, kMaxU64);
+  unset_means(number(e, "--threads", a->threads,
+                     "evaluation threads (default: all cores); with --mpi, per worker rank", 0,
+                     4096));
   e->add_option("--out", a->out, "output directory (default runs/PRESET-sSEED)");
   e->add_option("--resume", a->resume, "continue the run in this journal (run.db)");
   e->add_option("--set", a->overrides, "override a setting, key=value (repeatable)");
-  number(e, "--batch", a->batch,
+  unset_means(number(e, "--batch", a->batch,
          "genomes per batch and journal transaction (default 8/thread; with --mpi 2 per worker "
          "thread)",
-         1, 1000000);
+         1, 1000000));
   add_evolve_rig_options(e, *a);
   auto* mpi_flag = e->add_flag(
       "--mpi", a->mpi,
@@ -178,7 +211,7 @@ void add_evolve(CLI::App& app, Commands& cmds) {
       "and the journal; --threads is per worker)");
   e->add_option("--console", a->console, app::kConsoleHelp);
   number(e, "--mpi-timeout", a->mpi_timeout_s,
-         "seconds of silence after which a busy MPI worker counts as dead (default 60)", 0.1,
+         "seconds of silence after which a busy MPI worker counts as dead", 0.1,
          86400)
       ->needs(mpi_flag);
   cmds.push_back({e, [a] { return app::run_evolve(*a); }});
@@ -207,15 +240,15 @@ void add_report_replay(CLI::App& app, Commands& cmds) {
 void add_rig_sim_log_firmware(CLI::App* r, app::RigSimArgs& a) {
   r->add_option("--log", a.log, "candump session log (default rig-sim-DATE.log)");
   r->add_option("--console", a.console, app::kConsoleHelp);
-  r->add_option("--log-iface", a.log_iface, "interface name in the log (default orni0)");
+  r->add_option("--log-iface", a.log_iface, "interface name in the log");
   number(r, "--log-max-mb", a.log_max_mb,
-         "rotate the log at this size, MB (default 64; 0: never, unbounded)", 0, 1e6);
+         "rotate the log at this size, MB (0: never, unbounded)", 0, 1e6);
   number(r, "--log-keep", a.log_keep,
-         "rotated logs kept, LOG.1 .. LOG.N (default 3: at most 256 MB with the default size)", 0,
+         "rotated logs kept, LOG.1 .. LOG.N (with the defaults at most 256 MB on disk)", 0,
          1000);
   r->add_flag("--list", a.list, "print every --rig setting with its value and exit");
   r->add_option("--firmware", a.firmware,
-                "core: the firmware core on the simulated stand (default); qemu: the real "
+                "core: the firmware core on the simulated stand; qemu: the real "
                 "MCU image in QEMU's emulated STM32F405")
       ->check(CLI::IsMember({"core", "qemu"}));
   r->add_option("--image", a.image,
@@ -231,17 +264,18 @@ void add_rig_sim(CLI::App& app, Commands& cmds) {
       "rig-sim", "serve a simulated rig (real firmware core, simulated stand) on a link");
   r->add_option("--link", a->link,
                 "pty (COBS serial), slcan-pty (an SLCAN adapter), socketcan:IF, "
-                "serial:PATH@BAUD or slcan:PATH (default pty)");
+                "serial:PATH@BAUD or slcan:PATH");
   r->add_option("--pty-link", a->pty_link, "also make this symlink to the pty");
-  r->add_option("--preset", a->preset, "the ornithopter on the stand (default direct-sine)");
+  r->add_option("--preset", a->preset, "the ornithopter on the stand");
   r->add_option("--set", a->preset_overrides, "override a preset setting, key=value");
   r->add_option("--rig", a->rig_settings,
                 "a simulated-rig setting, key=value (servo, load cell, faults; see --list)");
   r->add_option("--gap", a->gap,
-                "the plant's reality gap from the host's model: none (default), mild or "
+                "the plant's reality gap from the host's model: none, mild or "
                 "severe (docs/rig.md); --rig settings then change it one by one");
-  number(r, "--stops-seed", a->stops_seed, "random hidden end stops from this seed", 0, kMaxU64);
-  number(r, "--speed", a->speed, "times real time (default 1)", 0.01, 100);
+  number(r, "--stops-seed", a->stops_seed,
+         "random hidden end stops from this seed (0: the configured stops)", 0, kMaxU64);
+  number(r, "--speed", a->speed, "times real time", 0.01, 100);
   number(r, "--duration", a->duration_s,
          "stop after this much rig time, s (0: at Ctrl-C; at most 1e6)", 0, app::kMaxRigSimS);
   add_rig_sim_log_firmware(r, *a);
@@ -250,48 +284,48 @@ void add_rig_sim(CLI::App& app, Commands& cmds) {
 
 // `orni calibrate servos`' search: jogs, end of travel, speed, timeouts.
 void add_servo_search_options(CLI::App* c, rig::CalibrationPlan& p) {
-  number(c, "--step", p.step_us, "jog step outward, us (default 5)", 1, 100);
-  number(c, "--jog-speed", p.jog_speed_us_per_s, "speed of a step, us/s (default 250)", 1, 65535);
+  number(c, "--step", p.step_us, "jog step outward, us", 1, 100);
+  number(c, "--jog-speed", p.jog_speed_us_per_s, "speed of a step, us/s", 1, 65535);
   number(c, "--move-speed", p.move_speed_us_per_s,
-         "back to rest and within found travel, us/s (default 1000)", 1, 65535);
-  number(c, "--settle-ms", p.settle_ms, "settling after a step, ms (default 20)", 0, 60000);
-  number(c, "--average-ms", p.average_ms, "averaging at a step, ms (default 10)", 0.1, 60000);
+         "back to rest and within found travel, us/s", 1, 65535);
+  number(c, "--settle-ms", p.settle_ms, "settling after a step, ms", 0, 60000);
+  number(c, "--average-ms", p.average_ms, "averaging at a step, ms", 0.1, 60000);
   number(c, "--force-threshold", p.force_threshold_N,
-         "end of travel: force above the baseline, N (default 0.1)", 0.001, 32);
+         "end of travel: force above the baseline, N", 0.001, 32);
   number(c, "--follow-tolerance", p.follow_tolerance_us,
-         "end of travel: measured off the commanded by, us (default 15)", 1, 1000);
-  number(c, "--margin", p.margin_us, "backed off from the end of travel, us (default 30)", 1,
+         "end of travel: measured off the commanded by, us", 1, 1000);
+  number(c, "--margin", p.margin_us, "backed off from the end of travel, us", 1,
          1000);
   number(c, "--speed-fraction", p.speed_fraction,
-         "slew limit as a fraction of the measured speed (default 0.8)", 0.01, 1);
+         "slew limit as a fraction of the measured speed", 0.01, 1);
   number(c, "--sample-timeout-ms", p.sample_timeout_ms,
-         "no load-cell sample this long aborts, ms (default 250)", 1, 600000);
+         "no load-cell sample this long aborts, ms", 1, 600000);
   number(c, "--jog-timeout-slack-ms", p.timeout_slack_ms,
-         "a jog late by this much aborts, ms (default 500)", 0, 600000);
+         "a jog late by this much aborts, ms", 0, 600000);
 }
 
 // `orni calibrate servos`' ceilings and trips, and what it assumes of a rig without
 // configuration.
 void add_servo_safety_options(CLI::App* c, rig::CalibrationPlan& p) {
-  number(c, "--ceiling-force", p.ceiling_force_N, "force ceiling, N (default 1)", 0.001, 32);
-  number(c, "--ceiling-speed", p.ceiling_speed_us_per_s, "speed ceiling, us/s (default 10000)", 1,
+  number(c, "--ceiling-force", p.ceiling_force_N, "force ceiling, N", 0.001, 32);
+  number(c, "--ceiling-speed", p.ceiling_speed_us_per_s, "speed ceiling, us/s", 1,
          65535);
-  number(c, "--ceiling-travel", p.ceiling_travel_us, "travel ceiling from rest, us (default 500)",
+  number(c, "--ceiling-travel", p.ceiling_travel_us, "travel ceiling from rest, us",
          1, 1000);
   number(c, "--stand-rating", p.stand_rating_N,
-         "the stand's load-cell rating: no trip above it, N (default 20)", 0.001, 1000);
+         "the stand's load-cell rating: no trip above it, N", 0.001, 1000);
   number(c, "--trip-headroom", p.trip_headroom,
-         "trips: the force ceiling + this x the probed motion force (default 2)", 1, 100);
-  number(c, "--search-trip", p.search_trip_force_N,
-         "the firmware's force trip while searching, N (default: derived by a probe)", 0.001,
-         1000);
-  number(c, "--step-trip", p.step_trip_force_N,
+         "trips: the force ceiling + this x the probed motion force", 1, 100);
+  unset_means(number(c, "--search-trip", p.search_trip_force_N,
+         "the firmware's force trip while searching, N (default: derived by a probe)",
+         0.001, 1000));
+  unset_means(number(c, "--step-trip", p.step_trip_force_N,
          "the firmware's force trip in the step responses, N (default: derived by a probe)",
-         0.001, 1000);
+         0.001, 1000));
   number(c, "--watchdog-ms", p.watchdog_timeout_ms,
-         "heartbeat watchdog of a rig without configuration, ms (default 200)", 20, 5000);
+         "heartbeat watchdog of a rig without configuration, ms", 20, 5000);
   number(c, "--gain", p.nominal_gain_uN_per_count,
-         "load-cell gain of a rig without configuration, uN per count (default 1000)", -1e6, 1e6);
+         "load-cell gain of a rig without configuration, uN per count", -1e6, 1e6);
 }
 
 void add_calibrate_servos(CLI::App* calibrate, Commands& cmds) {
@@ -301,14 +335,17 @@ void add_calibrate_servos(CLI::App* calibrate, Commands& cmds) {
   c->add_option("--link", a->link, "the rig (serial:PATH@BAUD, slcan:PATH, socketcan:IF)");
   c->add_option("--console", a->console, app::kConsoleHelp);
   c->add_option("--out", a->out, "the limits file to write (replaced whole, on success only)");
-  c->add_option("--range", a->range, "absolute range MIN:MAX in us (default 1000:2000)");
-  c->add_option("--rest", a->rest, "rest pulse, US or US0,US1,US2 (default mid-range)");
+  c->add_option("--range", a->range, "absolute range MIN:MAX in us")
+      ->default_str(std::to_string(a->plan.range_min_us) + ":" +
+                    std::to_string(a->plan.range_max_us));
+  c->add_option("--rest", a->rest, "rest pulse, US or US0,US1,US2 (default: mid-range)");
   add_servo_search_options(c, a->plan);
-  number(c, "--speed", a->speed_us_per_s,
-         "speed of servos without position feedback, us/s (their datasheet)", 1, 65535);
+  unset_means(number(c, "--speed", a->speed_us_per_s,
+                     "speed of servos without position feedback, us/s (their datasheet)", 1,
+                     65535));
   add_servo_safety_options(c, a->plan);
   number(c, "--time-scale", a->time_scale,
-         "rig seconds per second: a simulated rig run with --speed X (default 1)", 0.01, 100);
+         "rig seconds per second: a simulated rig run with --speed X", 0.01, 100);
   c->add_flag("--dry-run", a->dry_run, "print the plan and move nothing");
   cmds.push_back({c, [a] { return app::run_calibrate_servos(*a); }});
 }
@@ -323,15 +360,15 @@ void add_calibrate_loadcell(CLI::App* calibrate, Commands& cmds) {
   c->add_option("--limits", a->limits,
                 "a limits file of this rig: committed with the gains if the rig has no "
                 "configuration, and the calibration written into it");
-  number(c, "--settle-ms", a->plan.settle_ms, "settling after each step, ms (default 1000)", 0,
+  number(c, "--settle-ms", a->plan.settle_ms, "settling after each step, ms", 0,
          600000);
-  number(c, "--average-ms", a->plan.average_ms, "averaging, ms (default 500)", 0.1, 600000);
+  number(c, "--average-ms", a->plan.average_ms, "averaging, ms", 0.1, 600000);
   number(c, "--zero-tolerance", a->plan.zero_tolerance,
-         "zero after removal, fraction of the mass's reading (default 0.02)", 0, 1);
+         "zero after removal, fraction of the mass's reading", 0, 1);
   number(c, "--sample-timeout-ms", a->plan.sample_timeout_ms,
-         "no load-cell sample this long aborts, ms (default 250)", 1, 600000);
+         "no load-cell sample this long aborts, ms", 1, 600000);
   number(c, "--time-scale", a->time_scale,
-         "rig seconds per second: a simulated rig run with --speed X (default 1)", 0.01, 100);
+         "rig seconds per second: a simulated rig run with --speed X", 0.01, 100);
   cmds.push_back({c, [a] { return app::run_calibrate_loadcell(*a); }});
 }
 
@@ -348,7 +385,7 @@ void add_calibrate_limits(CLI::App& app, Commands& cmds) {
       "upload", "commit a limits file to its rig and check the rig's limits_crc32");
   upload->add_option("--link", a->link, "the rig")->required();
   upload->add_option("--limits", a->limits, "the limits file")->required();
-  number(upload, "--time-scale", a->time_scale, "rig seconds per second (default 1)", 0.01, 100);
+  number(upload, "--time-scale", a->time_scale, "rig seconds per second", 0.01, 100);
   cmds.push_back({upload, [a] { return app::run_limits_upload(*a); }});
 }
 
@@ -358,7 +395,7 @@ void add_rig_status_bringup(CLI::App* rig_cmd, Commands& cmds) {
       "status", "the rig's state, e-stop, counters and on-target diagnostics");
   status->add_option("--link", rs->link, "the rig (serial:PATH@BAUD, slcan:PATH, socketcan:IF)")
       ->required();
-  number(status, "--time-scale", rs->time_scale, "rig seconds per second (default 1)", 0.01, 100);
+  number(status, "--time-scale", rs->time_scale, "rig seconds per second", 0.01, 100);
   cmds.push_back({status, [rs] { return app::run_rig_status(*rs); }});
 
   auto rb = std::make_shared<app::RigBringupArgs>();
@@ -370,11 +407,11 @@ void add_rig_status_bringup(CLI::App* rig_cmd, Commands& cmds) {
                       "the limits file the servo step writes: the bring-up's state "
                       "(FILE.bringup.json) and report (FILE.bringup.md) go beside it")
       ->required();
-  number(bringup, "--time-scale", rb->time_scale, "rig seconds per second (default 1)", 0.01, 100);
+  number(bringup, "--time-scale", rb->time_scale, "rig seconds per second", 0.01, 100);
   number(bringup, "--mass-g", rb->mass_g,
-         "the known mass of the load-cell calibration, g (default 200)", 1, 100000);
+         "the known mass of the load-cell calibration, g", 1, 100000);
   number(bringup, "--sample-timeout-ms", rb->sample_timeout_ms,
-         "no load-cell sample this long aborts a calibration step, ms (default 250)", 1, 1e6);
+         "no load-cell sample this long aborts a calibration step, ms", 1, 1e6);
   cmds.push_back({bringup, [rb] { return app::run_rig_bringup(*rb); }});
 }
 
@@ -388,11 +425,11 @@ void add_rig_requests(CLI::App* rig_cmd, Commands& cmds) {
       rig_cmd->add_subcommand("estop", "e-stop the rig: every servo cut, a fault latched");
   for (CLI::App* c : {clear, tare, estop}) {
     c->add_option("--link", a->link, "the rig")->required();
-    number(c, "--time-scale", a->time_scale, "rig seconds per second (default 1)", 0.01, 100);
+    number(c, "--time-scale", a->time_scale, "rig seconds per second", 0.01, 100);
   }
-  number(tare, "--samples", a->tare_samples, "samples averaged (default 200)", 1, 65535);
+  number(tare, "--samples", a->tare_samples, "samples averaged", 1, 65535);
   number(estop, "--reason", a->estop_reason,
-         "reason code reported back in the fault (default 0)", 0, 255);
+         "reason code reported back in the fault", 0, 255);
   cmds.push_back({clear, [a] { return app::run_rig_clear_fault(*a); }});
   cmds.push_back({tare, [a] { return app::run_rig_tare(*a); }});
   cmds.push_back({estop, [a] { return app::run_rig_estop(*a); }});
@@ -406,16 +443,17 @@ void add_rig_play(CLI::App* rig_cmd, Commands& cmds) {
                 "a genome JSON file (a best.json too), or a table FILE.csv: one period, a "
                 "row us0,us1,us2 per sample")
       ->required();
-  number(p, "--sample-tick-us", a->sample_tick_us,
-         "a table's time between samples, us (default: the limits file's tick)", 1, 65535);
+  unset_means(number(p, "--sample-tick-us", a->sample_tick_us,
+                     "a table's time between samples, us (default: the limits file's tick)", 1,
+                     65535));
   p->add_option("--link", a->link, "the rig")->required();
   p->add_option("--limits", a->limits, "the rig's limits file (orni calibrate servos)")
       ->required();
   p->add_option("--journal", a->journal, "the play journal to create (a new file)")->required();
   p->add_option("--preset", a->preset,
                 "the genome's preset (default: the file's \"preset\", else direct-sine)");
-  number(p, "--cycles", a->cycles, "measured flap cycles (default 3)", 1, 250);
-  number(p, "--time-scale", a->time_scale, "rig seconds per second (default 1)", 0.01, 100);
+  number(p, "--cycles", a->cycles, "measured flap cycles", 1, 250);
+  number(p, "--time-scale", a->time_scale, "rig seconds per second", 0.01, 100);
   cmds.push_back({p, [a] { return app::run_rig_play(*a); }});
 }
 
@@ -456,6 +494,8 @@ int main(int argc, char** argv) {
   app::remember_command_line(argc, argv);
   CLI::App app{"Orni: evolve flapping flight in simulation and on the load-cell stand"};
   app.require_subcommand(1);
+  app.formatter(std::make_shared<Help>());
+  app.option_defaults()->always_capture_default();
   app.set_version_flag("--version", std::string("orni ") + app::orni_version(),
                        "print the version (git describe at configure time) and exit");
   Commands cmds;

@@ -1390,3 +1390,57 @@ TEST_F(Cli, VersionAndUnknownSubcommands) {
             std::string::npos);
   EXPECT_EQ(j.meta("orni.resumed_version"), j.meta("orni.version"));
 }
+
+// The help shows each option's default as CLI11 captured it from the argument struct the option
+// fills (or, where the struct holds 0 for "not given", the value a new run uses): the defaults
+// below are read from those structs, so a changed default cannot leave the help behind.
+TEST_F(Cli, HelpShowsTheDefaultsTheCommandUses) {
+  // The entry of `option` in a help text: from its line to the next option's.
+  const auto entry = [](const std::string& help, const std::string& option) {
+    const std::size_t at = help.find("\n  " + option + " ");
+    if (at == std::string::npos) return std::string("(no " + option + ")");
+    return help.substr(at + 1, help.find("\n  -", at + 1) - at - 1);
+  };
+  const auto shown = [](auto value) {
+    std::ostringstream s;
+    s << value;
+    return "(default " + s.str() + ")";
+  };
+  const orni::rig::CalibrationPlan plan;
+  const Result servos = run("calibrate servos --help");
+  ASSERT_EQ(servos.status, 0);
+  EXPECT_NE(entry(servos.out, "--step").find(shown(plan.step_us)), std::string::npos);
+  EXPECT_NE(entry(servos.out, "--jog-speed").find(shown(plan.jog_speed_us_per_s)), std::string::npos);
+  EXPECT_NE(entry(servos.out, "--ceiling-travel").find(shown(plan.ceiling_travel_us)),
+            std::string::npos);
+  EXPECT_NE(entry(servos.out, "--range").find("(default " + std::to_string(plan.range_min_us) + ":" +
+                                              std::to_string(plan.range_max_us) + ")"),
+            std::string::npos);
+  // 0 there means "derived by a probe": no number shown.
+  EXPECT_EQ(entry(servos.out, "--search-trip").find("(default 0)"), std::string::npos);
+  EXPECT_NE(entry(servos.out, "--search-trip").find("(default: derived by a probe)"),
+            std::string::npos);
+
+  const Result loadcell = run("calibrate loadcell --help");
+  const orni::rig::LoadcellPlan lplan;
+  EXPECT_NE(entry(loadcell.out, "--settle-ms").find(shown(lplan.settle_ms)), std::string::npos);
+  // Required: the struct's value is never used, none is shown.
+  EXPECT_EQ(entry(loadcell.out, "--mass-g").find("(default"), std::string::npos);
+
+  const orni::app::RigSimArgs rs;
+  const Result rigsim = run("rig-sim --help");
+  EXPECT_NE(entry(rigsim.out, "--log-iface").find(shown(rs.log_iface)), std::string::npos);
+  EXPECT_NE(entry(rigsim.out, "--log-keep").find(shown(rs.log_keep)), std::string::npos);
+  EXPECT_NE(entry(rigsim.out, "--gap").find(shown(rs.gap)), std::string::npos);
+
+  const orni::app::EvolveArgs ea;
+  const Result evolve = run("evolve --help");
+  EXPECT_NE(entry(evolve.out, "--seed").find(shown(ea.seed)), std::string::npos);
+  EXPECT_NE(entry(evolve.out, "--mpi-timeout").find(shown(ea.mpi_timeout_s)), std::string::npos);
+  EXPECT_NE(entry(evolve.out, "--budget").find(shown(orni::app::kDefaultBudget)), std::string::npos);
+  EXPECT_NE(entry(evolve.out, "--repeats").find(shown(orni::app::kDefaultRepeats)),
+            std::string::npos);
+  EXPECT_EQ(entry(evolve.out, "--generations").find("(default 0)"), std::string::npos);
+  // The range stays the validator's, the default is not glued to it ("..100=1").
+  EXPECT_EQ(evolve.out.find("100=1"), std::string::npos);
+}
