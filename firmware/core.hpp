@@ -51,7 +51,7 @@ inline constexpr std::uint32_t kCalibrationHostTimeoutUs = 1000000;
 inline constexpr std::uint32_t kEstopDebounceUs = 20000;
 
 // The clock check's verdict, as the diagnostics report it (diagnostics_clock.clock_check).
-enum class ClockVerdict : std::uint8_t { not_checked = 0, ok = 1, mismatch = 2 };
+using proto::ClockVerdict;  // protocols/enums.def
 
 
 // A board's hard ceilings: compiled into its image (the MCU board's kBoardCeilings), or given to

@@ -61,7 +61,7 @@ struct Hal {
 };
 
 // Where the core clock comes from, as the board reports it.
-enum class ClockSource : std::uint8_t { unknown = 0, hsi = 1, hse = 2, hse_pll = 3, hsi_pll = 4 };
+using proto::ClockSource;  // protocols/enums.def
 
 struct ClockCheck {
   ClockSource source = ClockSource::unknown;

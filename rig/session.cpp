@@ -728,25 +728,6 @@ SessionStats Session::stats() const {
   return stats_;
 }
 
-const char* to_string(fw::ClockSource s) {
-  switch (s) {
-    case fw::ClockSource::unknown: return "unknown";
-    case fw::ClockSource::hsi: return "HSI";
-    case fw::ClockSource::hse: return "HSE";
-    case fw::ClockSource::hse_pll: return "PLL from HSE";
-    case fw::ClockSource::hsi_pll: return "PLL from HSI";
-  }
-  return "unknown";
-}
-
-const char* to_string(fw::ClockVerdict v) {
-  switch (v) {
-    case fw::ClockVerdict::not_checked: return "not checked";
-    case fw::ClockVerdict::ok: return "as the board definition says";
-    case fw::ClockVerdict::mismatch: return "MISMATCH (fault clock_mismatch)";
-  }
-  return "unknown";
-}
 
 // The three replies carry the request's token: an answer to an earlier request (a retry's
 // first try answered late) is never mixed into this one.

@@ -130,8 +130,6 @@ struct RigDiagnostics {
   std::uint32_t can_overruns = 0;
 };
 
-const char* to_string(fw::ClockSource s);
-const char* to_string(fw::ClockVerdict v);
 
 struct SessionStats {
   std::uint64_t heartbeats_sent = 0;

@@ -12,6 +12,7 @@ With --helper, runs it first and writes its output to --samples. Exits 1 on any 
 import argparse
 import decimal
 import logging
+import re
 import subprocess
 import sys
 
@@ -39,10 +40,11 @@ def parse_samples(path):
                         "signed": parts[6] == "s", "min": int(parts[7]), "max": int(parts[8]),
                         "unit": "" if parts[9] == "-" else parts[9]})
                 elif parts[1] == "values":
-                    table = {}
-                    for kv in parts[4:]:
-                        value, name = kv.split("=", 1)
-                        table[int(value)] = name
+                    # <value>=<name> pairs; a name may hold spaces ("PLL from HSE"), so a
+                    # pair ends where the next " <digits>=" begins.
+                    rest = line.split(None, 4)[4] if len(parts) > 4 else ""
+                    table = {int(v): n.strip()
+                             for v, n in re.findall(r"(\d+)=(.*?)(?=\s+\d+=|$)", rest.strip())}
                     values_of[(int(parts[2], 16), parts[3])] = table
                 continue
             ident = int(parts[0], 16)

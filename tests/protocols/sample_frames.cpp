@@ -1,7 +1,8 @@
 // Prints sample frames of every message, encoded with our codec, for canmatrix_check.py:
 //   # message <id hex> <name> <dlc> <host|rig>
 //   # field <id hex> <name> <start_bit> <bits> <s|u> <min> <max> <unit, "-" when none>
-//   # values <id hex> <field> <value>=<name> ...   (a field that carries an enumeration)
+//   # values <id hex> <field> <value>=<name> ...   (a field that carries an enumeration; a
+//   name may hold spaces: a pair ends where the next " <digits>=" begins)
 //   <id hex> <data hex, "-" when empty> <field>=<raw value> ...
 // Values: every field at min, at max, at 0 and -1 where allowed; each field alone at its min
 // with the others at max and the other way round (so a field bleeding into a neighbour shows);
