@@ -257,6 +257,7 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     run.dir = fs::path(a.resume).parent_path().string();
     if (run.dir.empty()) run.dir = ".";
     run.optimizer = stored_optimizer(*run.journal);
+    if (run.optimizer) run.optimizer->pattern = p.pattern;
   } else {
     p = preset_with(a.preset, a.overrides);
     if (!run_is_rig(a) && !a.limits.empty()) under_limits(p, a);
@@ -292,6 +293,7 @@ PreparedRun prepare_run(const EvolveArgs& a) {
       os.budget = a.budget > 0 ? a.budget : kDefaultBudget;
       os.seed = a.seed;
       os.remeasure_every = a.remeasure_every;
+      os.pattern = p.pattern;
       if (!a.seed_from.empty()) {
         // Folded into the box the optimiser searches: the same patterns (a direct-sine genome
         // may leave [-1, 1]; clipping it would play another pattern).

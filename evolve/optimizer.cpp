@@ -14,6 +14,7 @@
 #include <pagmo/problem.hpp>
 #include <stdexcept>
 
+#include "evolve/gp.hpp"
 #include "evolve/rng.hpp"
 
 namespace orni::evolve {
@@ -24,6 +25,8 @@ std::string_view to_string(OptimizerKind k) {
     case OptimizerKind::cmaes: return "cmaes";
     case OptimizerKind::bobyqa: return "bobyqa";
     case OptimizerKind::dlib: return "dlib";
+    case OptimizerKind::ite: return "ite";
+    case OptimizerKind::ite_bobyqa: return "ite-bobyqa";
   }
   return "?";
 }
@@ -33,7 +36,10 @@ OptimizerKind optimizer_from_string(std::string_view s) {
   if (s == "cmaes") return OptimizerKind::cmaes;
   if (s == "bobyqa") return OptimizerKind::bobyqa;
   if (s == "dlib") return OptimizerKind::dlib;
-  throw std::invalid_argument("optimizer '" + std::string(s) + "' is not ga, cmaes, bobyqa or dlib");
+  if (s == "ite") return OptimizerKind::ite;
+  if (s == "ite-bobyqa") return OptimizerKind::ite_bobyqa;
+  throw std::invalid_argument("optimizer '" + std::string(s) +
+                              "' is not ga, cmaes, bobyqa, dlib, ite or ite-bobyqa");
 }
 
 Genome in_unit_box(PatternKind kind, const Genome& genome) {
@@ -54,6 +60,39 @@ void validate(const OptimizerSettings& s) {
     throw std::invalid_argument("cmaes needs a population of at least 5");
   }
   if (s.remeasure_every < 0) throw std::invalid_argument("remeasure_every must be >= 0");
+  if (!(s.bobyqa_end > 0 && s.bobyqa_end < 1)) {
+    throw std::invalid_argument("bobyqa_end must be in (0, 1)");
+  }
+  const bool ite = s.kind == OptimizerKind::ite || s.kind == OptimizerKind::ite_bobyqa;
+  if (ite && s.repertoire == nullptr) throw std::invalid_argument("ite needs a repertoire");
+  if (ite && (!(s.ite_length_scale > 0) || !(s.ite_noise > 0) || !(s.ite_kappa >= 0) ||
+              !(s.ite_alpha > 0 && s.ite_alpha <= 1) || !(s.refine_step > 0) ||
+              s.refine_step > 2 * s.gene_limit)) {
+    throw std::invalid_argument("ite needs a length scale and noise > 0, kappa >= 0, alpha in "
+                                "(0, 1] and a refine step in (0, 2 x gene limit]");
+  }
+}
+
+std::string repertoire_mismatch(const Repertoire& r, PatternKind kind, std::size_t genes) {
+  if (r.elites.empty()) return "the repertoire has no elites";
+  if (r.pattern != kind) {
+    return "the repertoire holds " + std::string(to_string(r.pattern)) + " patterns, the run " +
+           std::string(to_string(kind)) + " ones";
+  }
+  for (std::size_t i = 0; i < r.elites.size(); ++i) {
+    const Elite& e = r.elites[i];
+    if (e.genome.genes.size() != genes) {
+      return "the repertoire's elite " + std::to_string(i) + " has " +
+             std::to_string(e.genome.genes.size()) + " genes, the run's genomes " +
+             std::to_string(genes);
+    }
+    if (e.descriptor.size() != r.spec.names.size()) {
+      return "the repertoire's elite " + std::to_string(i) + " has " +
+             std::to_string(e.descriptor.size()) + " descriptors, its grid " +
+             std::to_string(r.spec.names.size());
+    }
+  }
+  return "";
 }
 
 namespace {
@@ -242,29 +281,30 @@ void run_cmaes(Oracle& o, const OptimizerSettings& s) {
   }
 }
 
-// BOBYQA: a quadratic model in a trust region, from the first start genome (or the origin);
-// restarted from the best point it found with half the radius when it converges early.
-void run_bobyqa(Oracle& o, const OptimizerSettings& s) {
+// BOBYQA: a quadratic model in a trust region, from `x` with the initial radius `step`, in the
+// box one radius wider than the genes' on every side, each point measured folded into the genes'
+// box (in_unit_box: the very pattern it decodes to). Converged (the radius down to step x
+// bobyqa_end) before the budget, it starts again from the incumbent with the same radius.
+void run_bobyqa_from(Oracle& o, const OptimizerSettings& s, std::vector<double> x, double step) {
   const std::size_t n = o.genes();
-  std::vector<double> x =
-      s.start.empty() ? std::vector<double>(n, 0.0) : clipped(s.start[0].genes, s.gene_limit);
   std::exception_ptr pending;
   struct Ctx {
     Oracle* o;
+    PatternKind pattern;
     std::exception_ptr* pending;
-  } ctx{&o, &pending};
-  double step = s.step;
+  } ctx{&o, s.pattern, &pending};
   for (;;) {
     nlopt::opt opt(nlopt::LN_BOBYQA, static_cast<unsigned>(n));
-    opt.set_lower_bounds(-s.gene_limit);
-    opt.set_upper_bounds(s.gene_limit);
+    opt.set_lower_bounds(-(s.gene_limit + step));
+    opt.set_upper_bounds(s.gene_limit + step);
     opt.set_initial_step(step);
-    opt.set_xtol_abs(1e-9);
+    opt.set_xtol_abs(step * s.bobyqa_end);
     opt.set_max_objective(
         [](unsigned, const double* xs, double*, void* data) -> double {
           auto* c = static_cast<Ctx*>(data);
           try {
-            return c->o->measure(Genome{std::vector<double>(xs, xs + c->o->genes())});
+            const Genome g{std::vector<double>(xs, xs + c->o->genes())};
+            return c->o->measure(in_unit_box(c->pattern, g));
           } catch (...) {
             *c->pending = std::current_exception();
             throw nlopt::forced_stop();
@@ -280,8 +320,57 @@ void run_bobyqa(Oracle& o, const OptimizerSettings& s) {
     }
     if (pending) std::rethrow_exception(pending);
     if (o.used() == before) return;
-    step = std::max(step / 2, 1e-3);
+    if (const auto inc = o.incumbent()) x = inc->genes;
   }
+}
+
+// BOBYQA from the first start genome (or the origin).
+void run_bobyqa(Oracle& o, const OptimizerSettings& s) {
+  const std::size_t n = o.genes();
+  run_bobyqa_from(o, s,
+                  s.start.empty() ? std::vector<double>(n, 0.0) : clipped(s.start[0].genes, s.gene_limit),
+                  s.step);
+}
+
+// Intelligent Trial and Error (Cully et al. 2015, M-BOA): a Gaussian process over the
+// repertoire's descriptor space models the stand's fitness minus the simulator's (each elite's
+// prior mean is its simulated fitness); each trial the elite of the highest upper confidence
+// bound, mean + kappa sd, is measured (folded into the box: the same pattern) and the process
+// told the measurement. Ties go to the elite first in the map, so the run is deterministic.
+// With `hand_over`, returns once ITE has adapted (the best measured >= alpha x the highest UCB);
+// otherwise it chooses by UCB until the budget ends it.
+void run_ite(Oracle& o, const OptimizerSettings& s, bool hand_over) {
+  const Repertoire& r = *s.repertoire;
+  Gp gp(static_cast<int>(r.spec.names.size()), GpKernel{s.ite_length_scale, 1.0, s.ite_noise});
+  std::vector<Genome> genomes;
+  for (const Elite& e : r.elites) genomes.push_back(in_unit_box(r.pattern, e.genome));
+  double best = -std::numeric_limits<double>::infinity();
+  for (;;) {
+    std::size_t pick = 0;
+    double top = -std::numeric_limits<double>::infinity();
+    for (std::size_t i = 0; i < r.elites.size(); ++i) {
+      const Gp::Posterior p = gp.predict(r.elites[i].descriptor);
+      const double ucb = r.elites[i].fitness + p.mean + s.ite_kappa * std::sqrt(p.variance);
+      if (ucb > top) {
+        top = ucb;
+        pick = i;
+      }
+    }
+    if (hand_over && gp.size() > 0 && best >= s.ite_alpha * top) return;
+    const double y = o.measure(genomes[pick]);
+    best = std::max(best, y);
+    gp.add(r.elites[pick].descriptor, y - r.elites[pick].fitness);
+  }
+}
+
+// ITE until it has adapted, then BOBYQA from the incumbent (an elite, the best measured) with
+// the smaller radius refine_step: the map's elites are points, the stand's optimum need not be
+// one.
+void run_ite_bobyqa(Oracle& o, const OptimizerSettings& s) {
+  run_ite(o, s, true);
+  const auto inc = o.incumbent();
+  run_bobyqa_from(o, s, inc ? inc->genes : in_unit_box(s.pattern, s.repertoire->elites[0].genome).genes,
+                  s.refine_step);
 }
 
 // dlib's global search (the method of find_max_global, MaxLIPO+TR: a Lipschitz upper bound of
@@ -327,8 +416,17 @@ RunStatus run_optimizer(Journal& journal, Evaluator& evaluator, const OptimizerS
                                   std::to_string(evaluator.gene_count()));
     }
   }
+  const bool ite =
+      settings.kind == OptimizerKind::ite || settings.kind == OptimizerKind::ite_bobyqa;
+  if (ite) {
+    const std::string why =
+        repertoire_mismatch(*settings.repertoire, settings.pattern, evaluator.gene_count());
+    if (!why.empty()) throw std::invalid_argument(why);
+  }
   Oracle oracle(journal, evaluator, settings, report, stop);
   try {
+    if (settings.kind == OptimizerKind::ite) run_ite(oracle, settings, false);
+    if (settings.kind == OptimizerKind::ite_bobyqa) run_ite_bobyqa(oracle, settings);
     if (settings.kind == OptimizerKind::cmaes) run_cmaes(oracle, settings);
     if (settings.kind == OptimizerKind::bobyqa) run_bobyqa(oracle, settings);
     if (settings.kind == OptimizerKind::dlib) run_dlib(oracle, settings);

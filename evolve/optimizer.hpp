@@ -1,6 +1,9 @@
 // Optimisers other than the paper's GA, behind the same evaluator and journal: CMA-ES (pagmo2),
-// BOBYQA (NLopt) and dlib's global search (find_max_global's MaxLIPO+TR), each started from given genomes (the simulation's best, --seed-from) or
-// from the origin. `orni evolve --optimizer NAME` chooses one; the GA stays run_evolution's.
+// BOBYQA (NLopt) and dlib's global search (find_max_global's MaxLIPO+TR), each started from given
+// genomes (the simulation's best, --seed-from) or from the origin; and Intelligent Trial and
+// Error over a repertoire built in simulation (ite: Cully et al., Nature 2015), alone or handing
+// over to BOBYQA once it has adapted (ite-bobyqa). `orni evolve --optimizer NAME` chooses one; the
+// GA stays run_evolution's.
 //
 // The journal: every evaluation is a generation of one individual (slot 0), origin `proposed`
 // (the optimiser asked for it) or `remeasured` (the incumbent measured again), written before
@@ -22,6 +25,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -29,13 +33,14 @@
 #include "evolve/evaluator.hpp"
 #include "evolve/journal.hpp"
 #include "evolve/pattern.hpp"
+#include "evolve/repertoire.hpp"
 #include "evolve/run.hpp"
 
 namespace orni::evolve {
 
-enum class OptimizerKind { ga, cmaes, bobyqa, dlib };
-std::string_view to_string(OptimizerKind k);
-// ga, cmaes, bobyqa, dlib; std::invalid_argument naming the others for anything else.
+enum class OptimizerKind { ga, cmaes, bobyqa, dlib, ite, ite_bobyqa };
+std::string_view to_string(OptimizerKind k);  // ite_bobyqa: "ite-bobyqa"
+// ga, cmaes, bobyqa, dlib, ite, ite-bobyqa; std::invalid_argument naming them for anything else.
 OptimizerKind optimizer_from_string(std::string_view s);
 
 struct OptimizerSettings {
@@ -47,7 +52,33 @@ struct OptimizerSettings {
   double step = 0.3;          // cmaes sigma0, bobyqa's initial trust radius (gene units); not dlib's
   int population = 8;         // cmaes lambda (>= 5)
   int remeasure_every = 0;    // 0: never
+  // The genomes' pattern: how a gene outside the box reads (in_unit_box). BOBYQA searches a box
+  // one trust radius wider than [-gene_limit, gene_limit] and measures each point folded into
+  // it, so that a start gene near a bound is not moved (Powell's BOBYQA shifts a start within
+  // its initial radius of a bound onto bound -+ radius: the simulation's best was not the first
+  // trial) and a bound is no wall.
+  PatternKind pattern = PatternKind::sine;
+  // BOBYQA stops (and restarts from the incumbent with `step`) when its trust radius falls to
+  // step x bobyqa_end: about where a model step changes the lift by the stand's noise, not 1e-9
+  // (converged that far it measured one point again and again, noise deciding the moves).
+  double bobyqa_end = 0.1;
+  // ite, ite-bobyqa: Intelligent Trial and Error (Cully et al. 2015, M-BOA) over `repertoire`:
+  // a Gaussian process over the normalised descriptor space whose prior mean is each elite's
+  // simulated fitness, Matern 5/2 kernel of unit variance; each trial the elite maximising
+  // mean + kappa sd, measured through the same journal. The defaults are the paper's.
+  std::shared_ptr<const Repertoire> repertoire;
+  double ite_length_scale = 0.4;  // rho, in normalised descriptor units
+  double ite_noise = 0.001;       // sigma^2_noise, the observation noise's variance (N^2)
+  double ite_kappa = 0.05;        // the UCB's kappa
+  // ITE has adapted when the best measured >= alpha x the highest UCB over the map (ite goes on
+  // choosing by UCB to the budget; ite-bobyqa then hands over to BOBYQA).
+  double ite_alpha = 0.9;
+  double refine_step = 0.1;       // ite-bobyqa: BOBYQA's initial trust radius from ITE's best
 };
+
+// Empty when `r` can drive ite on genomes of `kind` with `genes` genes; else one line naming
+// what does not fit (no elites, another pattern, a genome's gene count, a descriptor's size).
+std::string repertoire_mismatch(const Repertoire& r, PatternKind kind, std::size_t genes);
 
 // The genome's equivalent inside [-1, 1]: every gene read as Pattern::decode reads it (sine
 // phase genes wrapped, the others reflected), so it decodes to the very same pattern. A start

@@ -6,8 +6,10 @@
 
 #include <cmath>
 #include <filesystem>
+#include <map>
 
 #include "evolve/optimizer.hpp"
+#include "evolve/rng.hpp"
 
 namespace orni::evolve {
 namespace {
@@ -37,6 +39,27 @@ class Quadratic : public Evaluator {
   std::string describe() const override { return "quadratic"; }
   int calls = 0;
 };
+
+// The quadratic measured with noise: N(0, 0.03^2) from the call count's own stream (the same
+// run, the same noise), about the stand's load-cell noise against its lift.
+class NoisyQuadratic : public Quadratic {
+ public:
+  std::vector<Result> evaluate(std::span<const Genome> batch) override {
+    std::vector<Result> out = Quadratic::evaluate(batch);
+    for (Result& r : out) {
+      Rng rng(99, static_cast<std::uint64_t>(calls));
+      const double u1 = 1.0 - rng.uniform(), u2 = rng.uniform();
+      r.fitness += 0.03 * std::sqrt(-2 * std::log(u1)) * std::cos(2 * M_PI * u2);
+    }
+    return out;
+  }
+};
+
+double true_fitness(const std::vector<double>& g) {
+  double s = 0;
+  for (std::size_t i = 0; i < 7; ++i) s += (g[i] - kOpt[i]) * (g[i] - kOpt[i]);
+  return 2 - s;
+}
 
 class OptimizerTest : public ::testing::Test {
  protected:
@@ -123,6 +146,49 @@ TEST_F(OptimizerTest, DlibsSeedIsItsOwn) {
   const auto a = run("a.db", 11), b = run("b.db", 11), c = run("c.db", 12);
   EXPECT_EQ(a, b);
   EXPECT_NE(a, c);
+}
+
+TEST_F(OptimizerTest, AStartGenomeNearTheBoundsIsBobyqasFirstEvaluationUnmoved) {
+  // Powell's BOBYQA moves a start within its initial radius of a bound onto bound -+ radius
+  // (0.95 to 0.7 with the step 0.3): the simulation's best would not be the first trial.
+  Journal j = journal("b.db");
+  Quadratic q;
+  OptimizerSettings s = settings(OptimizerKind::bobyqa, 20);
+  s.start = {Genome{{0.95, -0.98, 0.9, 1.0, -0.75, 0.2, -0.999}}};
+  run_optimizer(j, q, s, {}, no_stop_);
+  EXPECT_EQ(j.generation(0)[0].genome.genes, s.start[0].genes);
+  // Every point it asks for is measured inside the genes' box (folded: the same pattern).
+  for (int g = 0; g <= j.last_generation(); ++g) {
+    for (double v : j.generation(g)[0].genome.genes) EXPECT_LE(std::abs(v), 1.0) << "evaluation " << g;
+  }
+}
+
+TEST_F(OptimizerTest, BobyqaUnderNoiseGoesOnClimbing) {
+  // With the noise 0.03 and the incumbent re-measured every 10, the best genome by its mean
+  // ends within 0.015 of the optimum's fitness after 300 evaluations from the origin (1.43
+  // below it): 0.008 short. Converging to a radius of 1e-9 (bobyqa_end 3.3e-9, as before), it
+  // measured one point over and over, the noise choosing its moves, and ended 0.031 short.
+  Journal j = journal("n.db");
+  NoisyQuadratic q;
+  OptimizerSettings s = settings(OptimizerKind::bobyqa, 300);
+  s.remeasure_every = 10;
+  run_optimizer(j, q, s, {}, no_stop_);
+  std::map<std::vector<double>, std::pair<double, int>> stats;
+  for (int g = 0; g <= j.last_generation(); ++g) {
+    const Individual ind = j.generation(g)[0];
+    auto& st = stats[ind.genome.genes];
+    st.first += ind.result->fitness;
+    st.second += 1;
+  }
+  std::vector<double> best;
+  double best_mean = -1e300;
+  for (const auto& [g, st] : stats) {
+    if (st.first / st.second > best_mean) {
+      best_mean = st.first / st.second;
+      best = g;
+    }
+  }
+  EXPECT_GT(true_fitness(best), 2 - 0.015);
 }
 
 TEST_F(OptimizerTest, AStartGenomeIsTheFirstEvaluation) {
