@@ -214,7 +214,7 @@ TEST_F(EvolveCli, EachOptimizerRunsTheSameWhateverTheThreads) {
     EXPECT_EQ(a["fitness"], b["fitness"]) << opt;
   }
   EXPECT_EQ(run({"evolve", "--optimizer", "simplex"}), 2);
-  EXPECT_NE(err().find("--optimizer: optimizer 'simplex' is not ga, cmaes, bobyqa or dlib"),
+  EXPECT_NE(err().find("--optimizer: optimizer 'simplex' is not ga, cmaes, bobyqa, dlib, ite or ite-bobyqa"),
             std::string::npos) << err();
   EXPECT_EQ(run({"evolve", "--optimizer", "cmaes", "--population", "10"}), 2);
 }
