@@ -159,7 +159,8 @@ TEST_F(OptimizerTest, AStartGenomeNearTheBoundsIsBobyqasFirstEvaluationUnmoved) 
   EXPECT_EQ(j.generation(0)[0].genome.genes, s.start[0].genes);
   // Every point it asks for is measured inside the genes' box (folded: the same pattern).
   for (int g = 0; g <= j.last_generation(); ++g) {
-    for (double v : j.generation(g)[0].genome.genes) EXPECT_LE(std::abs(v), 1.0) << "evaluation " << g;
+    const std::vector<double> genes = j.generation(g)[0].genome.genes;
+    for (double v : genes) EXPECT_LE(std::abs(v), 1.0) << "evaluation " << g;
   }
 }
 
