@@ -1,9 +1,9 @@
 #include <algorithm>
 #include <csignal>
-#include <memory>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <nlohmann/json.hpp>
 
 #include "apps/checks.hpp"
@@ -14,6 +14,7 @@
 #include "apps/progress.hpp"
 #include "apps/run_files.hpp"
 #include "evolve/optimizer.hpp"
+#include "evolve/repertoire.hpp"
 #include "evolve/run.hpp"
 #include "evolve/servo_table.hpp"
 #include "apps/trial_export.hpp"
@@ -113,9 +114,28 @@ bool run_is_rig(const EvolveArgs& a) { return a.backend == "rig"; }
 
 namespace {
 
+// The repertoire an ite run searches: loaded (a malformed file is one line naming it) and refused
+// when it does not fit the run's pattern; `what` names where its path came from.
+std::shared_ptr<const evolve::Repertoire> load_run_repertoire(const std::string& what,
+                                                              const std::string& path,
+                                                              evolve::PatternKind pattern) {
+  evolve::Repertoire r;
+  try {
+    r = evolve::load_repertoire(path);
+  } catch (const std::exception& e) {
+    throw UsageError(what + ": " + e.what());
+  }
+  const std::string why = evolve::repertoire_mismatch(r, pattern, evolve::gene_count(pattern));
+  if (!why.empty()) throw UsageError(what + ": repertoire " + path + ": " + why);
+  return std::make_shared<const evolve::Repertoire>(std::move(r));
+}
+
 // An optimizer run's settings as journal meta, so that a resume replays the very same one:
-// the kind, budget, seed, step, population, re-measuring, and the start genomes (JSON).
-std::vector<std::pair<std::string, std::string>> optimizer_meta(const evolve::OptimizerSettings& o) {
+// the kind, budget, seed, step, population, re-measuring, the start genomes (JSON) and the
+// repertoire's absolute path (ite: a resume reads it again; replaying, the journal refuses one
+// whose elites changed at the first trial that differs).
+std::vector<std::pair<std::string, std::string>> optimizer_meta(const evolve::OptimizerSettings& o,
+                                                                const std::string& repertoire) {
   nlohmann::json start = nlohmann::json::array();
   for (const evolve::Genome& g : o.start) start.push_back(g.genes);
   char step[32];
@@ -125,10 +145,12 @@ std::vector<std::pair<std::string, std::string>> optimizer_meta(const evolve::Op
           {"optimizer.step", step},
           {"optimizer.population", std::to_string(o.population)},
           {"optimizer.remeasure_every", std::to_string(o.remeasure_every)},
-          {"optimizer.start", start.dump()}};
+          {"optimizer.start", start.dump()},
+          {"optimizer.repertoire", repertoire}};
 }
 
-std::optional<evolve::OptimizerSettings> stored_optimizer(const evolve::Journal& j) {
+std::optional<evolve::OptimizerSettings> stored_optimizer(const evolve::Journal& j,
+                                                        evolve::PatternKind pattern) {
   const auto kind = j.meta("optimizer");
   if (!kind || *kind == "ga") return std::nullopt;
   evolve::OptimizerSettings o;
@@ -146,6 +168,14 @@ std::optional<evolve::OptimizerSettings> stored_optimizer(const evolve::Journal&
         0, 1e9));
     const auto start = nlohmann::json::parse(meta_or(j, "optimizer.start", "[]"));
     for (const auto& g : start) o.start.push_back(evolve::Genome{g.get<std::vector<double>>()});
+    o.pattern = pattern;
+  } catch (const std::exception& e) {
+    throw UsageError(j.path() + ": " + e.what());
+  }
+  if (const std::string rep = meta_or(j, "optimizer.repertoire", ""); !rep.empty()) {
+    o.repertoire = load_run_repertoire(j.path() + "'s optimizer.repertoire", rep, pattern);
+  }
+  try {
     evolve::validate(o);
   } catch (const std::exception& e) {
     throw UsageError(j.path() + ": " + e.what());
@@ -187,7 +217,7 @@ PreparedRun prepare_run(const EvolveArgs& a) {
   }
   const bool ga = kind == evolve::OptimizerKind::ga;
   if (ga && (a.budget != 0 || a.remeasure_every != 0)) {
-    throw UsageError("--budget and --remeasure-every are for --optimizer cmaes, bobyqa or dlib");
+    throw UsageError("--budget and --remeasure-every are for an --optimizer other than ga");
   }
   if (!ga && (a.generations != 0 || a.population != 0)) {
     throw UsageError("--generations and --population are the GA's; --optimizer " + a.optimizer +
@@ -206,7 +236,19 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     throw UsageError("--link, --seed-from, --time-scale, --repeats and --measure-cycles need "
                      "--backend rig (--seed-from: or --optimizer cmaes, bobyqa or dlib)");
   }
+  const bool ite = kind == evolve::OptimizerKind::ite || kind == evolve::OptimizerKind::ite_bobyqa;
+  if (a.resume.empty() && ite && a.repertoire.empty()) {
+    throw UsageError("--optimizer " + a.optimizer + " needs --repertoire FILE (orni repertoire build)");
+  }
+  if (!a.repertoire.empty() && (!ite || !a.resume.empty())) {
+    throw UsageError(a.resume.empty() ? "--repertoire is for --optimizer ite or ite-bobyqa"
+                                      : "--resume reads the journal's repertoire; drop --repertoire");
+  }
+  if (ite && !a.seed_from.empty()) {
+    throw UsageError("--seed-from is not for --optimizer " + a.optimizer + ": it starts from its repertoire");
+  }
   if (a.resume.empty() && !ga && !a.seed_from.empty()) require_input_file("--seed-from", a.seed_from);
+  if (a.resume.empty() && ite) require_input_file("--repertoire", a.repertoire);
   if (a.resume.empty() && a.backend == "sim" && !a.table_policy.empty() && a.limits.empty()) {
     throw UsageError("--table-policy in simulation goes with --limits (or --set drive.policy=)");
   }
@@ -256,8 +298,7 @@ PreparedRun prepare_run(const EvolveArgs& a) {
     }
     run.dir = fs::path(a.resume).parent_path().string();
     if (run.dir.empty()) run.dir = ".";
-    run.optimizer = stored_optimizer(*run.journal);
-    if (run.optimizer) run.optimizer->pattern = p.pattern;
+    run.optimizer = stored_optimizer(*run.journal, p.pattern);
   } else {
     p = preset_with(a.preset, a.overrides);
     if (!run_is_rig(a) && !a.limits.empty()) under_limits(p, a);
@@ -294,6 +335,10 @@ PreparedRun prepare_run(const EvolveArgs& a) {
       os.seed = a.seed;
       os.remeasure_every = a.remeasure_every;
       os.pattern = p.pattern;
+      if (ite) {
+        os.repertoire = load_run_repertoire("--repertoire",
+                                            fs::absolute(a.repertoire).string(), p.pattern);
+      }
       if (!a.seed_from.empty()) {
         // Folded into the box the optimiser searches: the same patterns (a direct-sine genome
         // may leave [-1, 1]; clipping it would play another pattern).
@@ -307,7 +352,9 @@ PreparedRun prepare_run(const EvolveArgs& a) {
         throw UsageError(e.what());
       }
       run.optimizer = os;
-      for (auto& kv : optimizer_meta(os)) meta.push_back(std::move(kv));
+      for (auto& kv : optimizer_meta(os, ite ? fs::absolute(a.repertoire).string() : "")) {
+        meta.push_back(std::move(kv));
+      }
     }
     std::error_code ec;
     fs::create_directories(run.dir, ec);

@@ -64,11 +64,13 @@ struct EvolveArgs {
   double time_scale = 0;        // rig: rig seconds per host second (a faster simulated rig)
   int repeats = 0;              // rig: scored trials per genome (default 1)
   int measure_cycles = 0;       // rig: measured flap cycles per trial (default 3)
-  // --optimizer: ga (the paper's, default) | cmaes | bobyqa | dlib (evolve/optimizer.hpp), for either
-  // backend; the non-GA ones start from --seed-from's best (or the origin).
+  // --optimizer: ga (the paper's, default) | cmaes | bobyqa | dlib | ite | ite-bobyqa
+  // (evolve/optimizer.hpp), for either backend; cmaes, bobyqa and dlib start from --seed-from's
+  // best (or the origin), ite and ite-bobyqa from --repertoire.
   std::string optimizer = "ga";
   int budget = 0;               // non-GA: evaluations, re-measurements included (default 300)
   int remeasure_every = 0;      // non-GA: the incumbent measured again every N (0: never)
+  std::string repertoire;       // ite, ite-bobyqa: the repertoire file (orni repertoire build)
   bool mpi = false;     // rank 0 runs the GA and the journal, the other MPI ranks evaluate
   double mpi_timeout_s = 60;  // a busy worker silent this long is dead
   std::string console;  // --console [HOST:]PORT: the live console (docs/console.md)

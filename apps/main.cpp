@@ -166,12 +166,16 @@ void add_evolve_rig_options(CLI::App* e, app::EvolveArgs& a) {
                 "rig, or --optimizer cmaes/bobyqa/dlib: start from the best of this run.db");
   e->add_option("--optimizer", a.optimizer,
                 "ga (the paper's), cmaes (pagmo2's CMA-ES), bobyqa (NLopt's "
-                "trust-region model) or dlib (dlib's find_max_global), on either backend");
-  number(e, "--budget", a.budget, "cmaes/bobyqa/dlib: evaluations, re-measurements included",
+                "trust-region model), dlib (dlib's find_max_global), ite (Intelligent Trial and "
+                "Error over --repertoire) or ite-bobyqa (ite, then bobyqa from its best), on "
+                "either backend");
+  e->add_option("--repertoire", a.repertoire,
+                "ite, ite-bobyqa: the repertoire of orni repertoire build to search");
+  number(e, "--budget", a.budget, "not the GA: evaluations, re-measurements included",
          1, 1000000)
       ->default_str(std::to_string(app::kDefaultBudget));
   number(e, "--remeasure-every", a.remeasure_every,
-         "cmaes/bobyqa/dlib: measure the incumbent again every N evaluations (0: never)", 0,
+         "not the GA: measure the incumbent again every N evaluations (0: never)", 0,
          1000000);
   e->add_option("--table-policy", a.table_policy,
                 "a table beyond the limits: refuse (default), clamp or scale (rig, or with "

@@ -12,7 +12,7 @@ endif()
 gtest_discover_tests(test_cli PROPERTIES RESOURCE_LOCK realtime LABELS realtime)
 
 add_executable(test_cli_evolve test_cli_evolve.cpp)
-target_link_libraries(test_cli_evolve PRIVATE nlohmann_json::nlohmann_json orni_warnings
+target_link_libraries(test_cli_evolve PRIVATE orni_evolve nlohmann_json::nlohmann_json orni_warnings
   GTest::gtest_main)
 target_compile_definitions(test_cli_evolve PRIVATE ORNI_BINARY="$<TARGET_FILE:orni>")
 target_include_directories(test_cli_evolve PRIVATE ${PROJECT_SOURCE_DIR})

@@ -14,6 +14,7 @@
 #include <thread>
 #include <vector>
 
+#include "evolve/repertoire.hpp"
 #include "tests/apps/run_helpers.hpp"
 
 namespace {
@@ -239,4 +240,86 @@ TEST_F(EvolveCli, AFastStandRunKeepsThePlantOutOfTheJournal) {
   EXPECT_EQ(run({"evolve", "--resume", (dir_ / "a" / "run.db").string()}, "resume"), 2);
   EXPECT_NE(err("resume").find("give --link sim:... again to resume it"), std::string::npos)
       << err("resume");
+}
+
+namespace {
+
+// A repertoire of 12 elites of `kind` on a 3 x 4 grid over two descriptors: the first and third
+// genes from the cell, the others fixed; the simulator's fitness the descriptors' sum.
+void write_repertoire(const fs::path& path, orni::evolve::PatternKind kind) {
+  orni::evolve::Repertoire r;
+  r.pattern = kind;
+  r.spec = {{"a", "b"}, {3, 4}, {0, 0}, {1, 1}};
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 4; ++j) {
+      orni::evolve::Elite e;
+      e.cell = {i, j};
+      e.descriptor = {(i + 0.5) / 3, (j + 0.5) / 4};
+      e.genome.genes.assign(orni::evolve::gene_count(kind), 0.3);
+      e.genome.genes[0] = 2 * e.descriptor[0] - 1;
+      e.genome.genes[2] = 2 * e.descriptor[1] - 1;
+      e.fitness = e.descriptor[0] + e.descriptor[1];
+      r.elites.push_back(e);
+    }
+  }
+  r.evaluations = 12;
+  r.source = "test";
+  orni::evolve::save_repertoire(path.string(), r);
+}
+
+std::vector<std::string> ite_run(const std::string& opt, const fs::path& rep, const fs::path& out,
+                                 int threads) {
+  return {"evolve", "--preset", "direct-sine", "--seed", "3", "--set", "flight.duration_s=0.4",
+          "--optimizer", opt, "--repertoire", rep.string(), "--budget", "12",
+          "--remeasure-every", "5", "--threads", std::to_string(threads), "--out", out.string()};
+}
+
+}  // namespace
+
+TEST_F(EvolveCli, IteRunsTheSameWhateverTheThreads) {
+  const fs::path rep = dir_ / "rep.json";
+  write_repertoire(rep, orni::evolve::PatternKind::sine);
+  for (const std::string opt : {"ite", "ite-bobyqa"}) {
+    ASSERT_EQ(run(ite_run(opt, rep, dir_ / (opt + "1"), 1)), 0) << err();
+    ASSERT_EQ(run(ite_run(opt, rep, dir_ / (opt + "2"), 2)), 0) << err();
+    const std::string csv = slurp(dir_ / (opt + "1") / "generations.csv");
+    EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 13) << opt;
+    EXPECT_EQ(without_wall_time(csv), without_wall_time(slurp(dir_ / (opt + "2") / "generations.csv")));
+    const auto a = nlohmann::json::parse(slurp(dir_ / (opt + "1") / "best.json"));
+    const auto b = nlohmann::json::parse(slurp(dir_ / (opt + "2") / "best.json"));
+    EXPECT_EQ(a["genes"], b["genes"]) << opt;
+    EXPECT_EQ(a["fitness"], b["fitness"]) << opt;
+    // A resume reads the repertoire the journal names (its absolute path), replays, adds none.
+    const std::string db = (dir_ / (opt + "1") / "run.db").string();
+    ASSERT_EQ(run({"evolve", "--resume", db}), 0) << err();
+    EXPECT_EQ(without_wall_time(slurp(dir_ / (opt + "1") / "generations.csv")), without_wall_time(csv));
+  }
+  fs::remove(rep);
+  EXPECT_EQ(run({"evolve", "--resume", (dir_ / "ite1" / "run.db").string()}), 2);
+  EXPECT_NE(err().find("run.db's optimizer.repertoire: repertoire " + fs::absolute(rep).string() +
+                       ": cannot be opened"),
+            std::string::npos) << err();
+}
+
+TEST_F(EvolveCli, ARepertoireThatDoesNotFitIsRefusedInOneLine) {
+  const fs::path bezier = dir_ / "bezier.json", bad = dir_ / "bad.json", rep = dir_ / "rep.json";
+  write_repertoire(bezier, orni::evolve::PatternKind::bezier);
+  write_repertoire(rep, orni::evolve::PatternKind::sine);
+  std::ofstream(bad) << "{\"format\": ";
+  auto refused = [&](const std::vector<std::string>& args, const std::string& want) {
+    EXPECT_EQ(run(args), 2) << want;
+    const std::string e = err();
+    EXPECT_NE(e.find(want), std::string::npos) << e;
+    EXPECT_EQ(std::count(e.begin(), e.end(), '\n'), 1) << e;
+    EXPECT_FALSE(fs::exists(dir_ / "o" / "run.db")) << want;
+  };
+  refused(ite_run("ite", bezier, dir_ / "o", 1),
+          "--repertoire: repertoire " + bezier.string() +
+              ": the repertoire holds bezier patterns, the run sine ones");
+  refused(ite_run("ite-bobyqa", bad, dir_ / "o", 1),
+          "--repertoire: repertoire " + bad.string() + ": is not valid JSON");
+  refused({"evolve", "--optimizer", "ite", "--out", (dir_ / "o").string()},
+          "--optimizer ite needs --repertoire FILE (orni repertoire build)");
+  refused({"evolve", "--optimizer", "bobyqa", "--repertoire", rep.string(), "--out", (dir_ / "o").string()},
+          "--repertoire is for --optimizer ite or ite-bobyqa");
 }
