@@ -528,7 +528,7 @@ int drive_run(PreparedRun& run, evolve::Evaluator& evaluator, int batch) {
   } catch (const rig::RigPause& e) {
     std::signal(SIGINT, SIG_DFL);
     progress.finish();
-    evaluator.close();
+    evaluator.deactivate();
     journal.set_meta("status", "paused");
     std::fprintf(stderr, "orni: run paused: %s; the servos are stopped. Check the rig, then: "
                  "orni evolve --resume %s\n", e.what(), journal.path().c_str());
@@ -547,7 +547,7 @@ int drive_run(PreparedRun& run, evolve::Evaluator& evaluator, int batch) {
                  journal.path().c_str());
     return 130;
   }
-  evaluator.close();
+  evaluator.deactivate();
   journal.set_meta("status", "finished");
   const auto files = write_run_outputs(journal, run.dir);
   std::printf("run finished: %lld evaluations in %s\n",
@@ -593,7 +593,7 @@ int run_evolve(const EvolveArgs& a) {
     evaluator = std::move(se);
   }
   const int code = drive_run(run, *evaluator, batch);
-  evaluator->close();  // stopped by Ctrl-C too: the rig session disarms and lets go
+  evaluator->deactivate();  // stopped by Ctrl-C too: the rig session disarms and lets go
   return code;
 }
 

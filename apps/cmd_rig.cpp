@@ -297,20 +297,20 @@ int run_rig_play(const RigPlayArgs& a) {
   journal.set_meta("status", "running");
   rig::RigEvaluator ev(rc, &journal,
                        [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
-  const std::int64_t ids[] = {0};
-  ev.about_to_evaluate(ids);
+  const evolve::Candidate cand{0, pl.genome};
   const auto t0 = std::chrono::steady_clock::now();
   evolve::Result res;
   try {
-    res = ev.evaluate(std::span<const evolve::Genome>(&pl.genome, 1)).at(0);
+    ev.activate();
+    res = ev.evaluate(std::span<const evolve::Candidate>(&cand, 1)).at(0);
   } catch (const rig::RigPause& e) {
-    ev.close();
+    ev.deactivate();
     journal.set_meta("status", "paused");
     std::fprintf(stderr, "orni: play stopped: %s; the servos are stopped (journal %s)\n",
                  e.what(), a.journal.c_str());
     return 3;
   }
-  ev.close();
+  ev.deactivate();
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const std::pair<std::int64_t, evolve::Result> r[] = {{0, res}};
   journal.record_results(r, wall_s);

@@ -247,6 +247,7 @@ GenerationCost one_generation(const sim::Preset& p, const fs::path& db, int gene
   }
   evolve::Journal j = evolve::Journal::create(db.string(), {{"preset", p.name}}, 1);
   sim::SimEvaluator ev(p, 1);
+  ev.activate();
   const evolve::GaConfig& ga = p.evolution.ga;
   GenerationCost best;
   best.evaluate_s = INFINITY;
@@ -267,10 +268,10 @@ GenerationCost one_generation(const sim::Preset& p, const fs::path& db, int gene
     c.evaluations = static_cast<int>(pending.size());
     for (std::size_t at = 0; at < pending.size(); at += 8) {
       const std::size_t end = std::min(pending.size(), at + 8);
-      std::vector<evolve::Genome> genomes;
-      for (std::size_t i = at; i < end; ++i) genomes.push_back(pending[i]->genome);
+      std::vector<evolve::Candidate> batch;
+      for (std::size_t i = at; i < end; ++i) batch.push_back({pending[i]->id, pending[i]->genome});
       t0 = wall_now_s();
-      std::vector<evolve::Result> results = ev.evaluate(genomes);
+      std::vector<evolve::Result> results = ev.evaluate(batch);
       const double t1 = wall_now_s();
       std::vector<std::pair<std::int64_t, evolve::Result>> rows;
       for (std::size_t i = at; i < end; ++i) rows.emplace_back(pending[i]->id, results[i - at]);

@@ -157,28 +157,32 @@ void MpiEvaluator::close() {
   link_.flush(std::chrono::seconds(1));
 }
 
-std::vector<evolve::Result> MpiEvaluator::evaluate(std::span<const evolve::Genome> batch) {
+void MpiEvaluator::do_activate() {
+  if (closed_) throw std::logic_error("MpiEvaluator activated after close(): its workers have left");
+}
+
+std::vector<evolve::Result> MpiEvaluator::do_evaluate(std::span<const evolve::Candidate> batch) {
   std::vector<evolve::Result> out(batch.size());
   const std::size_t chunk =
       std::max<std::size_t>(1, (batch.size() + 2 * workers_.size() - 1) / (2 * workers_.size()));
-  evaluate_batches(batch, chunk, [&](std::size_t first, std::vector<evolve::Result>&& results) {
+  do_evaluate_batches(batch, chunk, [&](std::size_t first, std::vector<evolve::Result>&& results) {
     std::move(results.begin(), results.end(), out.begin() + static_cast<std::ptrdiff_t>(first));
     return true;
   });
   return out;
 }
 
-void MpiEvaluator::evaluate_batches(std::span<const evolve::Genome> genomes, std::size_t batch_size,
-                                    const evolve::BatchesDone& done) {
+void MpiEvaluator::do_evaluate_batches(std::span<const evolve::Candidate> candidates,
+                                       std::size_t batch_size, const evolve::BatchesDone& done) {
   if (closed_) throw std::logic_error("MpiEvaluator used after close()");
   if (batch_size < 1) throw std::invalid_argument("batch size must be >= 1");
-  const std::size_t nb = (genomes.size() + batch_size - 1) / batch_size;
+  const std::size_t nb = (candidates.size() + batch_size - 1) / batch_size;
   if (nb == 0) return;
   const auto started = clock::now();
   const auto timeout = std::chrono::duration_cast<clock::duration>(timeout_);
   const auto ping_period = timeout / 4;
   auto length = [&](std::size_t b) {
-    return std::min(batch_size, genomes.size() - b * batch_size);
+    return std::min(batch_size, candidates.size() - b * batch_size);
   };
 
   std::vector<std::optional<std::vector<evolve::Result>>> finished(nb);
@@ -266,8 +270,10 @@ void MpiEvaluator::evaluate_batches(std::span<const evolve::Genome> genomes, std
         BatchMsg b;
         b.seq = next_seq_++;
         const std::size_t first = next * batch_size;
-        b.genomes.assign(genomes.begin() + static_cast<std::ptrdiff_t>(first),
-                         genomes.begin() + static_cast<std::ptrdiff_t>(first + length(next)));
+        b.genomes.reserve(length(next));
+        for (std::size_t i = first; i < first + length(next); ++i) {
+          b.genomes.push_back(candidates[i].genome);
+        }
         link_.send(w.rank, kTagBatch, encode(b));
         w.busy = true;
         w.seq = b.seq;
@@ -374,6 +380,7 @@ int run_worker(MpiSession& mpi, const EvaluatorFactory& make, int threads, doubl
   std::unique_ptr<evolve::Evaluator> evaluator;
   try {
     evaluator = make(config.config, threads);
+    evaluator->activate();
   } catch (const std::exception& e) {
     link.send(0, kTagFailed, encode(FailedMsg{e.what()}));
     wait_for_stop();
@@ -414,7 +421,8 @@ int run_worker(MpiSession& mpi, const EvaluatorFactory& make, int threads, doubl
     ++batches;
 
     // Evaluate on other threads; this one keeps talking to rank 0.
-    auto work = std::async(std::launch::async, [&] { return evaluator->evaluate(batch.genomes); });
+    const std::vector<evolve::Candidate> candidates = evolve::numbered(batch.genomes);
+    auto work = std::async(std::launch::async, [&] { return evaluator->evaluate(candidates); });
     bool stop = false;
     while (work.wait_for(beat_period) != std::future_status::ready) {
       link.send(0, kTagHeartbeat, encode(HeartbeatMsg{batch.seq}));

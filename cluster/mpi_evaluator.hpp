@@ -60,19 +60,12 @@ class MpiEvaluator : public evolve::Evaluator {
                double timeout_s);
   ~MpiEvaluator() override;
 
-  std::vector<evolve::Result> evaluate(std::span<const evolve::Genome> batch) override;
-  // Batches go to the workers as they come free; results are reported in batch order, every
-  // run of consecutive finished batches in one call (so one journal transaction when rank 0 is
-  // busy). After a worker is lost, the batches finished by the others are reported (out of
-  // order if need be) before WorkerLost is thrown.
-  void evaluate_batches(std::span<const evolve::Genome> genomes, std::size_t batch_size,
-                        const evolve::BatchesDone& done) override;
   bool deterministic() const override { return local_->deterministic(); }
   std::size_t gene_count() const override { return local_->gene_count(); }
   std::string describe() const override;
   // Tells every worker to leave (they then wait in MPI_Finalize); waits at most 1 s for the
-  // messages to go. Idempotent.
-  void close() override;
+  // messages to go. Idempotent; deactivate() does it too, and so does the destructor.
+  void close();
   // Forgets the workers without telling them anything: for a rank 0 about to end the job with
   // MPI_Abort, which must not find them inside MPI_Finalize (OpenMPI 4.1 with PMIx 4.2 can then
   // leave mpirun hung after every rank has gone; see docs/cluster.md).
@@ -82,6 +75,22 @@ class MpiEvaluator : public evolve::Evaluator {
   // The largest thread count a worker reported.
   int max_worker_threads() const;
   const MpiStats& stats() const { return stats_; }
+
+ protected:
+  // Configuring is the constructor's (the config sent, every hello checked). Activating once
+  // closed is refused (std::logic_error): the workers have left and an MPI job cannot bring
+  // them back, so deactivate() is close(), this evaluator's last word.
+  void do_activate() override;
+  void do_deactivate() override { close(); }
+  // One call of do_evaluate_batches with batches of about half a worker's share.
+  std::vector<evolve::Result> do_evaluate(std::span<const evolve::Candidate> batch) override;
+  // Batches go to the workers as they come free; results are reported in batch order, every
+  // run of consecutive finished batches in one call (so one journal transaction when rank 0 is
+  // busy). After a worker is lost, the batches finished by the others are reported (out of
+  // order if need be) before WorkerLost is thrown. The workers get the genomes only (the wire
+  // has no ids): a worker journals nothing, and numbers its batch's candidates from 0.
+  void do_evaluate_batches(std::span<const evolve::Candidate> candidates, std::size_t batch_size,
+                           const evolve::BatchesDone& done) override;
 
  private:
   struct Worker {

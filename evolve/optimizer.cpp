@@ -164,9 +164,9 @@ class Oracle {
 
   Result run_one(const Individual& ind) {
     const auto t0 = std::chrono::steady_clock::now();
-    const std::int64_t ids[] = {ind.id};
-    eval_.about_to_evaluate(ids);
-    std::vector<Result> out = eval_.evaluate(std::span<const Genome>(&ind.genome, 1));
+    const Candidate c{ind.id, ind.genome};
+    eval_.activate();
+    std::vector<Result> out = eval_.evaluate(std::span<const Candidate>(&c, 1));
     if (out.size() != 1) throw std::runtime_error("the evaluator returned no result");
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const std::pair<std::int64_t, Result> rec{ind.id, out[0]};

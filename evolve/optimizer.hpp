@@ -92,7 +92,8 @@ void validate(const OptimizerSettings& s);
 // Runs until the budget is spent or `stop` becomes true (checked after every evaluation).
 // `report` is called after each evaluation. Throws what the evaluator throws (RigPause) after
 // journaling what was done; JournalError when the journal's evaluations are not the ones this
-// optimiser asks for (another optimiser, seed or start).
+// optimiser asks for (another optimiser, seed or start). The evaluator is activated before
+// each evaluation (nothing when active) and left active: deactivating it is its owner's.
 RunStatus run_optimizer(Journal& journal, Evaluator& evaluator, const OptimizerSettings& settings,
                         const std::function<void(const Progress&)>& report,
                         const std::atomic<bool>& stop);

@@ -56,15 +56,9 @@ RunStatus run_evolution(Journal& journal, Evaluator& evaluator, const RunSetting
       if (!ind.result) pending.push_back(&ind);
     }
     p.generation = g;
-    std::vector<Genome> genomes;
-    genomes.reserve(pending.size());
-    std::vector<std::int64_t> ids;
-    ids.reserve(pending.size());
-    for (const Individual* ind : pending) {
-      genomes.push_back(ind->genome);
-      ids.push_back(ind->id);
-    }
-    evaluator.about_to_evaluate(ids);
+    std::vector<Candidate> batch_of;
+    batch_of.reserve(pending.size());
+    for (const Individual* ind : pending) batch_of.push_back({ind->id, ind->genome});
     // Each report is journaled as it comes; an evaluator working on several batches at once may
     // report them out of order, so which ones arrived is tracked, and each counts once.
     const std::size_t batch = static_cast<std::size_t>(settings.batch_size);
@@ -72,8 +66,7 @@ RunStatus run_evolution(Journal& journal, Evaluator& evaluator, const RunSetting
     std::size_t reported_genomes = 0;
     bool stopping = false;
     auto mark = clock::now();
-    evaluator.evaluate_batches(genomes, batch, [&](std::size_t first,
-                                                   std::vector<Result>&& results) {
+    const BatchesDone journal_them = [&](std::size_t first, std::vector<Result>&& results) {
       const std::size_t end = first + results.size();
       if (first % batch != 0 || results.empty() || end > pending.size() ||
           (end % batch != 0 && end != pending.size())) {
@@ -105,7 +98,13 @@ RunStatus run_evolution(Journal& journal, Evaluator& evaluator, const RunSetting
       if (report) report(p);
       if (stop.load() && reported_genomes < pending.size()) stopping = true;
       return !stopping;
-    });
+    };
+    // Nothing to evaluate (a generation all evaluated before a kill): the evaluator is not
+    // activated for it, so a resumed run with nothing left never reaches the rig.
+    if (!pending.empty()) {
+      evaluator.activate();
+      evaluator.evaluate_batches(batch_of, batch, journal_them);
+    }
     if (reported_genomes < pending.size()) {
       if (stopping) return RunStatus::stopped;
       throw std::runtime_error("evaluator returned " + std::to_string(reported_genomes) +

@@ -42,7 +42,8 @@ enum class RunStatus { finished, stopped };
 // Runs until the last generation is complete or `stop` becomes true (checked after every
 // batch; the batch in flight is always finished and journaled). `report` is called after each
 // batch and after each completed generation. The journal's config/seed are the caller's; this
-// only adds generations and results.
+// only adds generations and results. The evaluator is activated before the first genome it
+// evaluates (if it is not active yet) and left active: deactivating it is its owner's.
 RunStatus run_evolution(Journal& journal, Evaluator& evaluator, const RunSettings& settings,
                         const std::function<void(const Progress&)>& report,
                         const std::atomic<bool>& stop);

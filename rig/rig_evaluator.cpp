@@ -45,9 +45,15 @@ RigEvaluator::RigEvaluator(RigEvaluatorConfig cfg, evolve::Journal* journal,
                            std::function<void(const std::string&)> log)
     : cfg_(std::move(cfg)), journal_(journal), log_(std::move(log)) {}
 
-RigEvaluator::~RigEvaluator() { close(); }
+RigEvaluator::~RigEvaluator() { deactivate(); }
 
-void RigEvaluator::close() {
+void RigEvaluator::do_activate() {
+  if (!cfg_.open_trial_link) ensure_session();
+}
+
+void RigEvaluator::do_deactivate() { drop_session(); }
+
+void RigEvaluator::drop_session() {
   if (session_ && session_->link_up()) {
     try {
       if (session_->status().state != proto::State::idle &&
@@ -65,11 +71,6 @@ std::size_t RigEvaluator::gene_count() const { return evolve::gene_count(cfg_.pa
 std::string RigEvaluator::describe() const {
   return "rig " + cfg_.link_spec + " (limits " + cfg_.limits_path + ", table policy " +
          std::string(to_string(cfg_.policy)) + ")";
-}
-
-void RigEvaluator::about_to_evaluate(std::span<const std::int64_t> ids) {
-  ids_.assign(ids.begin(), ids.end());
-  next_id_ = 0;
 }
 
 void RigEvaluator::ensure_session() {
@@ -256,7 +257,7 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
   for (int transient = 0;;) {
     if (cfg_.open_trial_link) {
       // Fast mode: this attempt on a rig of its own, whatever came before it.
-      close();
+      drop_session();
       const std::uint64_t attempt =
           journal_ != nullptr ? journal_->trials(id).size() + 1 : trials_run_ + 1;
       trial_key_ = static_cast<std::uint64_t>(id + 1) * 1000 + attempt;
@@ -327,14 +328,9 @@ void RigEvaluator::clear_over_force(const std::string& why) {
                  "), and the rig's fault cannot be cleared: " + last);
 }
 
-std::vector<evolve::Result> RigEvaluator::evaluate(std::span<const evolve::Genome> batch) {
+std::vector<evolve::Result> RigEvaluator::do_evaluate(std::span<const evolve::Candidate> batch) {
   std::vector<evolve::Result> out;
-  for (std::size_t i = 0; i < batch.size(); ++i) {
-    // The ids given for this generation, batch after batch; beyond them (a caller that gave
-    // none) ids of this session's own.
-    const std::int64_t id = next_id_ < ids_.size() ? ids_[next_id_++] : local_id_++;
-    out.push_back(evaluate_one(batch[i], id));
-  }
+  for (const evolve::Candidate& c : batch) out.push_back(evaluate_one(c.genome, c.id));
   return out;
 }
 

@@ -1,7 +1,8 @@
 // The rig as an evolve::Evaluator: one trial at a time on the load-cell stand, each attempt
 // journaled (evolve::Journal::add_trial) before its result is returned to the run driver.
 //
-//   - the session is opened on first use and after a lost link, with back-off; each time the
+//   - the session is opened by activate() (in fast mode, for each attempt: every attempt has a
+//     rig of its own) and again after a lost link, with back-off; each time the
 //     rig's identity and tick are checked against the limits file, the limits (and load-cell
 //     calibration) are uploaded and the rig's own limits CRC compared with the file's, and the
 //     load cell is tared;
@@ -89,18 +90,25 @@ class RigEvaluator : public evolve::Evaluator {
                std::function<void(const std::string&)> log = {});
   ~RigEvaluator() override;
 
-  void about_to_evaluate(std::span<const std::int64_t> ids) override;
-  std::vector<evolve::Result> evaluate(std::span<const evolve::Genome> batch) override;
   bool deterministic() const override { return false; }
   std::size_t gene_count() const override;
   std::string describe() const override;
-  void close() override;
 
   std::uint64_t trials_run() const { return trials_run_; }
   std::uint64_t reconnects() const { return reconnects_; }
   Session* session() { return session_.get(); }
 
+ protected:
+  // Connects (RigPause when the rig cannot be reached or refuses the limits file); in fast
+  // mode nothing: each attempt opens its own rig.
+  void do_activate() override;
+  // Disarms the rig if it is armed and closes the session.
+  void do_deactivate() override;
+  // Each candidate's trials journaled under its id.
+  std::vector<evolve::Result> do_evaluate(std::span<const evolve::Candidate> batch) override;
+
  private:
+  void drop_session();
   evolve::Result evaluate_one(const evolve::Genome& g, std::int64_t id);
   std::optional<TableBuild> table_for(const evolve::Genome& g, evolve::Result& res);
   // Empty, or the one-line reason the genome's predicted peak stand force refuses it (a fixed
@@ -118,11 +126,8 @@ class RigEvaluator : public evolve::Evaluator {
   evolve::Journal* journal_;
   std::function<void(const std::string&)> log_;
   std::unique_ptr<Session> session_;
-  std::vector<std::int64_t> ids_;  // about_to_evaluate's, used up in order by evaluate()
-  std::size_t next_id_ = 0;
   std::uint64_t trials_run_ = 0;
   std::uint64_t reconnects_ = 0;
-  std::int64_t local_id_ = 0;  // ids when the run driver gives none (tests)
 };
 
 }  // namespace orni::rig

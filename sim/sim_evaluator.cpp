@@ -88,14 +88,14 @@ evolve::Result SimEvaluator::evaluate_one(const evolve::Genome& genome) const {
   return r;
 }
 
-std::vector<evolve::Result> SimEvaluator::evaluate(std::span<const evolve::Genome> batch) {
+std::vector<evolve::Result> SimEvaluator::do_evaluate(std::span<const evolve::Candidate> batch) {
   std::vector<evolve::Result> out(batch.size());
   std::atomic<std::size_t> next{0};
   std::exception_ptr failure;
   std::atomic<bool> failed{false};
   auto work = [&] {
     try {
-      for (std::size_t i; (i = next.fetch_add(1)) < batch.size();) out[i] = evaluate_one(batch[i]);
+      for (std::size_t i; (i = next.fetch_add(1)) < batch.size();) out[i] = evaluate_one(batch[i].genome);
     } catch (...) {
       if (!failed.exchange(true)) failure = std::current_exception();
     }

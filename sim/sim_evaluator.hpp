@@ -15,8 +15,8 @@ class SimEvaluator : public evolve::Evaluator {
  public:
   // threads = 0: all cores (std::thread::hardware_concurrency, at least 1).
   SimEvaluator(const Preset& preset, int threads);
+  ~SimEvaluator() override { deactivate(); }
 
-  std::vector<evolve::Result> evaluate(std::span<const evolve::Genome> batch) override;
   bool deterministic() const override { return true; }
   std::size_t gene_count() const override;
   std::string describe() const override;
@@ -24,6 +24,11 @@ class SimEvaluator : public evolve::Evaluator {
   int threads() const { return threads_; }
   // One genome, in the calling thread (also what the workers run).
   evolve::Result evaluate_one(const evolve::Genome& genome) const;
+
+ protected:
+  // A batch's threads are started for it and joined before it returns: nothing outlives a
+  // batch, so activate and deactivate have nothing to hold.
+  std::vector<evolve::Result> do_evaluate(std::span<const evolve::Candidate> batch) override;
 
  private:
   Preset preset_;

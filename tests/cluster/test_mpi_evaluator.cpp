@@ -51,9 +51,15 @@ class FakeEvaluator : public evolve::Evaluator {
                  {"third", g.genes.empty() ? 0 : g.genes[0] / 3}};
     return r;
   }
-  std::vector<evolve::Result> evaluate(std::span<const evolve::Genome> batch) override {
+  bool deterministic() const override { return true; }
+  std::size_t gene_count() const override { return genes_; }
+  std::string describe() const override { return "fake"; }
+
+ protected:
+  std::vector<evolve::Result> do_evaluate(std::span<const evolve::Candidate> batch) override {
     std::vector<evolve::Result> out;
-    for (const auto& g : batch) {
+    for (const auto& c : batch) {
+      const evolve::Genome& g = c.genome;
       if (delay_us_ > 0 && !g.genes.empty() && g.genes[0] > 0) {
         std::this_thread::sleep_for(std::chrono::microseconds(delay_us_));
       }
@@ -62,9 +68,6 @@ class FakeEvaluator : public evolve::Evaluator {
     }
     return out;
   }
-  bool deterministic() const override { return true; }
-  std::size_t gene_count() const override { return genes_; }
-  std::string describe() const override { return "fake"; }
 
  private:
   int delay_us_;
@@ -78,7 +81,9 @@ class StampingEvaluator : public FakeEvaluator {
  public:
   StampingEvaluator(int rank, bool slow, std::string tally, std::uintmax_t hold_until)
       : rank_(rank), slow_(slow), tally_(std::move(tally)), hold_until_(hold_until) {}
-  std::vector<evolve::Result> evaluate(std::span<const evolve::Genome> batch) override {
+
+ protected:
+  std::vector<evolve::Result> do_evaluate(std::span<const evolve::Candidate> batch) override {
     std::vector<evolve::Result> out(batch.size());
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
     while (slow_ && tallied() < hold_until_ && std::chrono::steady_clock::now() < deadline) {
@@ -135,13 +140,13 @@ MpiEvaluator connect(ConfigPairs c, double timeout_s = 30) {
   }
 }
 
-std::vector<evolve::Genome> genomes(std::size_t n) {
+std::vector<evolve::Candidate> genomes(std::size_t n) {
   std::vector<evolve::Genome> out;
   for (std::size_t i = 0; i < n; ++i) {
     const double a = std::sin(static_cast<double>(i) * 1.3);
     out.push_back({{a, a * a - 0.5, 1.0 / (1.0 + static_cast<double>(i))}});
   }
-  return out;
+  return evolve::numbered(out);
 }
 
 bool same(const evolve::Result& a, const evolve::Result& b) {
@@ -173,18 +178,41 @@ class MpiEvaluatorTest : public ::testing::Test {
 
 TEST_F(MpiEvaluatorTest, ResultsAreTheLocalOnesBitForBit) {
   MpiEvaluator ev = connect({{"delay_us", "300"}});
+  ev.activate();
   EXPECT_EQ(ev.workers(), 2);
   EXPECT_EQ(ev.gene_count(), 3u);
   EXPECT_NE(ev.describe().find("2 MPI workers"), std::string::npos) << ev.describe();
   const auto g = genomes(101);
   const std::vector<evolve::Result> got = ev.evaluate(g);
   ASSERT_EQ(got.size(), g.size());
-  for (std::size_t i = 0; i < g.size(); ++i) EXPECT_TRUE(same(got[i], FakeEvaluator::of(g[i])));
+  for (std::size_t i = 0; i < g.size(); ++i) EXPECT_TRUE(same(got[i], FakeEvaluator::of(g[i].genome)));
   EXPECT_GT(ev.stats().batches, 2);
+}
+
+// Configured by its constructor (the workers said hello), evaluating only once activated;
+// deactivating is closing (the workers leave), so it is the last transition: activating again is
+// refused, deactivating again is nothing.
+TEST_F(MpiEvaluatorTest, EvaluatesOnlyWhileActiveAndDeactivatingLetsTheWorkersGo) {
+  MpiEvaluator ev = connect({});
+  const auto g = genomes(5);
+  EXPECT_THROW(ev.evaluate(g), evolve::NotActive);
+  EXPECT_EQ(ev.stats().batches, 0);  // nothing was sent
+  ev.activate();
+  EXPECT_EQ(ev.evaluate(g).size(), 5u);
+  ev.deactivate();
+  ev.deactivate();
+  EXPECT_THROW(ev.evaluate(g), evolve::NotActive);
+  try {
+    ev.activate();
+    FAIL() << "activated after its workers left";
+  } catch (const std::logic_error& e) {
+    EXPECT_STREQ(e.what(), "MpiEvaluator activated after close(): its workers have left");
+  }
 }
 
 TEST_F(MpiEvaluatorTest, BatchesAreReportedInOrderEachOnceWholeBatchesOnly) {
   MpiEvaluator ev = connect({{"delay_us", "2000"}});
+  ev.activate();
   const auto g = genomes(64);
   for (std::size_t batch : {1u, 5u, 64u, 100u}) {
     std::size_t expected_first = 0;
@@ -195,14 +223,14 @@ TEST_F(MpiEvaluatorTest, BatchesAreReportedInOrderEachOnceWholeBatchesOnly) {
       const std::size_t end = first + r.size();
       EXPECT_EQ(end % batch, end == g.size() ? g.size() % batch : 0u) << "batch " << batch;
       for (std::size_t i = 0; i < r.size(); ++i)
-        EXPECT_TRUE(same(r[i], FakeEvaluator::of(g[first + i])));
+        EXPECT_TRUE(same(r[i], FakeEvaluator::of(g[first + i].genome)));
       expected_first = first + r.size();
       return true;
     });
     EXPECT_EQ(expected_first, g.size()) << "batch " << batch;
   }
   // Nothing to do is nothing done.
-  ev.evaluate_batches({}, 4, [](std::size_t, std::vector<evolve::Result>&&) {
+  ev.evaluate_batches(std::span<const evolve::Candidate>{}, 4, [](std::size_t, std::vector<evolve::Result>&&) {
     ADD_FAILURE();
     return true;
   });
@@ -210,6 +238,7 @@ TEST_F(MpiEvaluatorTest, BatchesAreReportedInOrderEachOnceWholeBatchesOnly) {
 
 TEST_F(MpiEvaluatorTest, StopFinishesWhatIsInFlightAndStartsNothingMore) {
   MpiEvaluator ev = connect({{"delay_us", "5000"}});
+  ev.activate();
   const auto g = genomes(40);
   std::size_t covered = 0, first_report = 0;
   ev.evaluate_batches(g, 2, [&](std::size_t first, std::vector<evolve::Result>&& r) {
@@ -235,6 +264,7 @@ TEST_F(MpiEvaluatorTest, TheWorkQueueGivesMoreBatchesToTheFasterWorker) {
                              ("orni_mpi_tally_" + std::to_string(::getpid()))).string();
   std::filesystem::remove(tally);
   MpiEvaluator ev = connect({{"slow_rank", "1"}, {"tally", tally}, {"hold_until", "19"}});
+  ev.activate();
   const auto g = genomes(20);
   int by_worker_2 = 0, by_worker_1 = 0;
   ev.evaluate_batches(g, 1, [&](std::size_t first, std::vector<evolve::Result>&& r) {
@@ -254,10 +284,11 @@ TEST_F(MpiEvaluatorTest, TheWorkQueueGivesMoreBatchesToTheFasterWorker) {
 
 TEST_F(MpiEvaluatorTest, AWorkerThatThrowsIsReportedAndTheOthersWorkKeptAndGoOn) {
   MpiEvaluator ev = connect({});
+  ev.activate();
   auto g = genomes(30);
   // Throws in whichever worker gets it: batch 1 (genomes 3-5), which the first hand-out, made
   // before any worker has answered, gives to worker 2 (batch 0 to worker 1).
-  g[4].genes[0] = 42;
+  g[4].genome.genes[0] = 42;
   std::vector<bool> seen(g.size(), false);
   try {
     ev.evaluate_batches(g, 3, [&](std::size_t first, std::vector<evolve::Result>&& r) {
@@ -301,13 +332,14 @@ TEST_F(MpiEvaluatorTest, WorkersThatDisagreeOnTheGenomeAreRefused) {
 TEST(WorkerExit, ASilentWorkerIsLostAfterTheTimeoutAndTheOthersWorkIsKept) {
   if (!worker_exit_run()) GTEST_SKIP() << "needs the worker-exit session";
   MpiEvaluator ev = connect({{"delay_us", "2000"}}, 1.0);
+  ev.activate();
   const auto g = genomes(40);
   std::vector<int> seen(g.size(), 0);
   const auto t0 = std::chrono::steady_clock::now();
   try {
     ev.evaluate_batches(g, 2, [&](std::size_t first, std::vector<evolve::Result>&& r) {
       for (std::size_t i = 0; i < r.size(); ++i) {
-        EXPECT_TRUE(same(r[i], FakeEvaluator::of(g[first + i])));
+        EXPECT_TRUE(same(r[i], FakeEvaluator::of(g[first + i].genome)));
         ++seen[first + i];
       }
       return true;
@@ -331,7 +363,7 @@ TEST(WorkerExit, ASilentWorkerIsLostAfterTheTimeoutAndTheOthersWorkIsKept) {
   // The run could go on with worker 1 alone (orni stops instead, to say so).
   const std::vector<evolve::Result> again = ev.evaluate(g);
   ASSERT_EQ(again.size(), g.size());
-  for (std::size_t i = 0; i < g.size(); ++i) EXPECT_TRUE(same(again[i], FakeEvaluator::of(g[i])));
+  for (std::size_t i = 0; i < g.size(); ++i) EXPECT_TRUE(same(again[i], FakeEvaluator::of(g[i].genome)));
 }
 
 }  // namespace

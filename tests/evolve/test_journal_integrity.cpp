@@ -634,9 +634,16 @@ TEST_F(Integrity, WritesRefuseToBuildOnRowsDamagedSinceOpen) {
 
 class QuadraticEvaluator : public Evaluator {
  public:
-  std::vector<Result> evaluate(std::span<const Genome> batch) override {
+  ~QuadraticEvaluator() override { deactivate(); }
+  bool deterministic() const override { return true; }
+  std::size_t gene_count() const override { return 7; }
+  std::string describe() const override { return "quadratic"; }
+
+ protected:
+  std::vector<Result> do_evaluate(std::span<const Candidate> batch) override {
     std::vector<Result> out;
-    for (const auto& g : batch) {
+    for (const Candidate& c : batch) {
+      const Genome& g = c.genome;
       Result r;
       for (double x : g.genes) r.fitness -= (x - 0.3) * (x - 0.3);
       r.outcome = "completed";
@@ -645,9 +652,6 @@ class QuadraticEvaluator : public Evaluator {
     }
     return out;
   }
-  bool deterministic() const override { return true; }
-  std::size_t gene_count() const override { return 7; }
-  std::string describe() const override { return "quadratic"; }
 };
 
 RunSettings small_run() {

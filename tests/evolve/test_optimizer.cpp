@@ -21,9 +21,17 @@ constexpr double kOpt[7] = {0.31, -0.42, 0.05, 0.77, -0.66, 0.18, -0.09};
 
 class Quadratic : public Evaluator {
  public:
-  std::vector<Result> evaluate(std::span<const Genome> batch) override {
+  ~Quadratic() override { deactivate(); }
+  bool deterministic() const override { return true; }
+  std::size_t gene_count() const override { return 7; }
+  std::string describe() const override { return "quadratic"; }
+  int calls = 0;
+
+ protected:
+  std::vector<Result> do_evaluate(std::span<const Candidate> batch) override {
     std::vector<Result> out;
-    for (const Genome& g : batch) {
+    for (const Candidate& c : batch) {
+      const Genome& g = c.genome;
       double s = 0;
       for (std::size_t i = 0; i < 7; ++i) s += (g.genes[i] - kOpt[i]) * (g.genes[i] - kOpt[i]);
       Result r;
@@ -34,10 +42,6 @@ class Quadratic : public Evaluator {
     }
     return out;
   }
-  bool deterministic() const override { return true; }
-  std::size_t gene_count() const override { return 7; }
-  std::string describe() const override { return "quadratic"; }
-  int calls = 0;
 };
 
 // The quadratic measured with noise: N(0, 0.03^2) from the call count's own stream (the same

@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cstring>
 #include <filesystem>
+#include <map>
 #include <thread>
 
 #include "evolve/rng.hpp"
@@ -23,18 +24,21 @@ namespace fs = std::filesystem;
 // 0.9 "explode". Optionally slow, so a kill can land anywhere.
 class FakeEvaluator : public Evaluator {
  public:
-  // The id each evaluated genome carried (from about_to_evaluate, used up in order); -1 for
-  // a genome evaluated with no id announced.
-  std::vector<std::int64_t> ids_seen;
+  // Each evaluated candidate, as it came: its id and genome.
+  std::vector<Candidate> seen;
   int evaluated_genomes = 0;
-  void about_to_evaluate(std::span<const std::int64_t> ids) override {
-    announced_.assign(ids.begin(), ids.end());  // a stopped generation's rest is dropped
-    next_ = 0;
-  }
   explicit FakeEvaluator(int delay_us = 0) : delay_us_(delay_us) {}
-  std::vector<Result> evaluate(std::span<const Genome> batch) override {
+  ~FakeEvaluator() override { deactivate(); }
+  bool deterministic() const override { return true; }
+  std::size_t gene_count() const override { return 7; }
+  std::string describe() const override { return "fake"; }
+  long calls = 0;
+
+ protected:
+  std::vector<Result> do_evaluate(std::span<const Candidate> batch) override {
     std::vector<Result> out;
-    for (const auto& g : batch) {
+    for (const auto& c : batch) {
+      const Genome& g = c.genome;
       if (delay_us_) std::this_thread::sleep_for(std::chrono::microseconds(delay_us_));
       Result r;
       for (double x : g.genes) r.fitness -= (x - 0.3) * (x - 0.3);
@@ -46,21 +50,15 @@ class FakeEvaluator : public Evaluator {
       }
       r.metrics = {{"sum", g.genes[0] + g.genes[1]}};
       ++evaluated_genomes;
-      ids_seen.push_back(next_ < announced_.size() ? announced_[next_++] : -1);
+      seen.push_back(c);
       out.push_back(std::move(r));
       ++calls;
     }
     return out;
   }
-  bool deterministic() const override { return true; }
-  std::size_t gene_count() const override { return 7; }
-  std::string describe() const override { return "fake"; }
-  long calls = 0;
 
  private:
   int delay_us_;
-  std::vector<std::int64_t> announced_;
-  std::size_t next_ = 0;
 };
 
 RunSettings settings() {
@@ -209,9 +207,11 @@ class ConcurrentEvaluator : public FakeEvaluator {
  public:
   enum class Order { reversed_pairs, partial, twice, missing };
   explicit ConcurrentEvaluator(Order o) : order_(o) {}
-  void evaluate_batches(std::span<const Genome> genomes, std::size_t batch,
-                        const BatchesDone& done) override {
-    const std::vector<Result> all = evaluate(genomes);
+
+ protected:
+  void do_evaluate_batches(std::span<const Candidate> genomes, std::size_t batch,
+                           const BatchesDone& done) override {
+    const std::vector<Result> all = do_evaluate(genomes);
     auto range = [&](std::size_t from, std::size_t to) {
       to = std::min(to, all.size());
       return done(from, std::vector<Result>(all.begin() + static_cast<std::ptrdiff_t>(from),
@@ -320,11 +320,27 @@ TEST_F(RunTest, SeededGenomesTakeTheFirstSlotsAndEvaluatorsLearnTheIds) {
   EXPECT_EQ(g0[0].genome.genes, std::vector<double>(genes, 0.3));
   EXPECT_EQ(g0[1].origin, Origin::seeded);
   EXPECT_EQ(g0[2].origin, Origin::random);
-  // Every evaluated individual's id went to the evaluator before its evaluation, in order.
-  ASSERT_EQ(ev.ids_seen.size(), static_cast<std::size_t>(j.evaluations()));
-  EXPECT_EQ(ev.ids_seen.front(), g0[0].id);
-  EXPECT_EQ(std::count(ev.ids_seen.begin(), ev.ids_seen.end(), -1), 0);
-  for (std::size_t i = 1; i < ev.ids_seen.size(); ++i) EXPECT_GT(ev.ids_seen[i], ev.ids_seen[i - 1]);
+  // Every evaluated individual came to the evaluator with its own id, in order.
+  ASSERT_EQ(ev.seen.size(), static_cast<std::size_t>(j.evaluations()));
+  std::map<std::int64_t, Genome> journaled;
+  for (int g = 0; g <= j.last_generation(); ++g) {
+    for (const auto& ind : j.generation(g)) journaled[ind.id] = ind.genome;
+  }
+  EXPECT_EQ(ev.seen.front().id, g0[0].id);
+  for (std::size_t i = 0; i < ev.seen.size(); ++i) {
+    ASSERT_EQ(journaled.count(ev.seen[i].id), 1u) << i;
+    EXPECT_EQ(ev.seen[i].genome.genes, journaled[ev.seen[i].id].genes) << i;
+    if (i > 0) {
+      EXPECT_GT(ev.seen[i].id, ev.seen[i - 1].id);
+    }
+  }
+  EXPECT_TRUE(ev.active());  // activated by the run, left active for its owner
+  // The same run again: nothing left to evaluate, so the evaluator is never activated (a rig
+  // is not connected to for nothing).
+  FakeEvaluator idle;
+  EXPECT_EQ(run_evolution(j, idle, s, {}, stop), RunStatus::finished);
+  EXPECT_FALSE(idle.active());
+  EXPECT_EQ(idle.evaluated_genomes, 0);
   // A seed genome of the wrong length is refused before anything is written.
   Journal k = Journal::create(path("bad.db"), {{"preset", "fake"}}, 42);
   s.initial_genomes = {Genome{{0.1}}};

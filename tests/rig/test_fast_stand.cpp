@@ -28,16 +28,20 @@ struct Killed {};
 class Killer : public evolve::Evaluator {
  public:
   Killer(evolve::Evaluator& inner, int at, bool after) : inner_(inner), at_(at), after_(after) {}
-  std::vector<evolve::Result> evaluate(std::span<const evolve::Genome> b) override {
+  ~Killer() override { deactivate(); }
+  bool deterministic() const override { return false; }
+  std::size_t gene_count() const override { return inner_.gene_count(); }
+  std::string describe() const override { return "killer"; }
+
+ protected:
+  void do_activate() override { inner_.activate(); }
+  void do_deactivate() override { inner_.deactivate(); }
+  std::vector<evolve::Result> do_evaluate(std::span<const evolve::Candidate> b) override {
     if (++calls_ == at_ && !after_) throw Killed{};
     auto r = inner_.evaluate(b);
     if (calls_ == at_) throw Killed{};
     return r;
   }
-  void about_to_evaluate(std::span<const std::int64_t> ids) override { inner_.about_to_evaluate(ids); }
-  bool deterministic() const override { return false; }
-  std::size_t gene_count() const override { return inner_.gene_count(); }
-  std::string describe() const override { return "killer"; }
 
  private:
   evolve::Evaluator& inner_;
@@ -163,9 +167,9 @@ TEST_F(FastStandTest, EachTrialOnItsOwnRigSeededByItsKey) {
     c.repeats = 2;
     RigEvaluator ev(c, &j);
     const evolve::Genome g{{-0.5, 0.2, -0.8, -0.3, -1, 0, 0.0}};
-    const std::int64_t ids[] = {0};
-    ev.about_to_evaluate(ids);
-    EXPECT_TRUE(ev.evaluate(std::span<const evolve::Genome>(&g, 1))[0].ok);
+    const evolve::Candidate cand{0, g};
+    ev.activate();
+    EXPECT_TRUE(ev.evaluate(std::span<const evolve::Candidate>(&cand, 1))[0].ok);
     std::vector<double> f;
     for (const auto& t : j.trials(0)) f.push_back(nlohmann::json::parse(t.summary_json)["fitness_N"]);
     return f;

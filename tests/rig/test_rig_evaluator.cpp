@@ -66,9 +66,9 @@ TEST_F(RigEvaluatorTest, RepeatsAreAveragedAndEveryTrialIsJournaled) {
   c.repeats = 2;
   RigEvaluator ev(c, &j);
   const evolve::Genome g{{-0.5, 0.2, -0.8, -0.3, -1, 0, 0.0}};
-  const std::int64_t ids[] = {0};
-  ev.about_to_evaluate(ids);
-  const auto r = ev.evaluate(std::span<const evolve::Genome>(&g, 1));
+  const evolve::Candidate cand{0, g};
+  ev.activate();
+  const auto r = ev.evaluate(std::span<const evolve::Candidate>(&cand, 1));
   ASSERT_EQ(r.size(), 1u);
   ASSERT_TRUE(r[0].ok) << r[0].reason;
   const auto trials = j.trials(0);
@@ -85,8 +85,7 @@ TEST_F(RigEvaluatorTest, RepeatsAreAveragedAndEveryTrialIsJournaled) {
   EXPECT_NEAR(r[0].fitness, sum / 2, 1e-12);
   // Evaluated again (a resume after the results were lost): the journaled trials are used,
   // nothing is measured twice.
-  ev.about_to_evaluate(ids);
-  const auto again = ev.evaluate(std::span<const evolve::Genome>(&g, 1));
+  const auto again = ev.evaluate(std::span<const evolve::Candidate>(&cand, 1));
   EXPECT_EQ(j.trials(0).size(), 2u);
   EXPECT_NEAR(again[0].fitness, r[0].fitness, 1e-12);
 }
@@ -99,16 +98,17 @@ TEST_F(RigEvaluatorTest, ARefusedTableIsAFailedResultWithoutATrial) {
   c.ranges.freq_max_hz = 1;
   RigEvaluator ev(c, &j);
   const evolve::Genome g{{1, 0, 1, 0, 1, 0, -1}};
-  const std::int64_t ids[] = {1};
-  ev.about_to_evaluate(ids);
-  const auto r = ev.evaluate(std::span<const evolve::Genome>(&g, 1));
+  const evolve::Candidate cand{1, g};
+  ev.activate();  // connected: limits uploaded, no table
+  const auto r = ev.evaluate(std::span<const evolve::Candidate>(&cand, 1));
   EXPECT_FALSE(r[0].ok);
   EXPECT_EQ(r[0].outcome, "refused");
   EXPECT_NE(r[0].reason.find("is outside 1150..1850 us"), std::string::npos) << r[0].reason;
   ASSERT_EQ(j.trials(1).size(), 1u);
   EXPECT_EQ(j.trials(1)[0].outcome, "refused");
-  EXPECT_EQ(ev.session(), nullptr);  // the rig was not even contacted
-  EXPECT_EQ(rig_.opened(), 0);
+  EXPECT_EQ(rig_.opened(), 1);
+  EXPECT_TRUE(rig_.sim().core().limits_valid());
+  EXPECT_FALSE(rig_.sim().core().table_valid());  // nothing was uploaded to the rig
 }
 
 TEST_F(RigEvaluatorTest, AGenomePredictedPastTheForceLimitIsRefusedBeforeAnyTrial) {
@@ -122,9 +122,9 @@ TEST_F(RigEvaluatorTest, AGenomePredictedPastTheForceLimitIsRefusedBeforeAnyTria
   };
   {
     RigEvaluator ev(c, &j);
-    const std::int64_t ids[] = {1};
-    ev.about_to_evaluate(ids);
-    const auto r = ev.evaluate(std::span<const evolve::Genome>(&g, 1));
+    const evolve::Candidate cand{1, g};
+    ev.activate();
+    const auto r = ev.evaluate(std::span<const evolve::Candidate>(&cand, 1));
     EXPECT_FALSE(r[0].ok);
     EXPECT_EQ(r[0].outcome, "refused");
     EXPECT_EQ(r[0].reason, "predicted peak stand force -20.50 N on y is past the rig's force "
@@ -132,8 +132,7 @@ TEST_F(RigEvaluatorTest, AGenomePredictedPastTheForceLimitIsRefusedBeforeAnyTria
     ASSERT_EQ(j.trials(1).size(), 1u);
     EXPECT_EQ(j.trials(1)[0].outcome, "refused");
     EXPECT_EQ(j.trials(1)[0].reason, r[0].reason);
-    EXPECT_EQ(ev.session(), nullptr);  // the rig was not even contacted
-    EXPECT_EQ(rig_.opened(), 0);
+    EXPECT_FALSE(rig_.sim().core().table_valid());  // nothing was uploaded to the rig
   }
   // Predicted within the limit on every axis (|19.99| <= 20): played and scored.
   c.predict_peak_N = [&](const evolve::Pattern&) -> std::optional<std::array<double, 3>> {
@@ -141,9 +140,9 @@ TEST_F(RigEvaluatorTest, AGenomePredictedPastTheForceLimitIsRefusedBeforeAnyTria
     return std::array<double, 3>{-19.99, 19.99, -19.99};
   };
   RigEvaluator ev(c, &j);
-  const std::int64_t ids[] = {2};
-  ev.about_to_evaluate(ids);
-  const auto r = ev.evaluate(std::span<const evolve::Genome>(&g, 1));
+  const evolve::Candidate cand{2, g};
+  ev.activate();
+  const auto r = ev.evaluate(std::span<const evolve::Candidate>(&cand, 1));
   EXPECT_TRUE(r[0].ok) << r[0].reason;
   ASSERT_EQ(j.trials(2).size(), 1u);
   EXPECT_EQ(j.trials(2)[0].outcome, "scored");
@@ -152,14 +151,62 @@ TEST_F(RigEvaluatorTest, AGenomePredictedPastTheForceLimitIsRefusedBeforeAnyTria
 
 TEST_F(RigEvaluatorTest, LimitsForAnotherRigPauseBeforeAnythingMoves) {
   RigEvaluator ev(config(9), nullptr);
-  const evolve::Genome g{{-0.5, 0.2, -0.8, -0.3, -1, 0, 0.0}};
   try {
-    ev.evaluate(std::span<const evolve::Genome>(&g, 1));
-    FAIL() << "ran with another rig's limits";
+    ev.activate();
+    FAIL() << "connected with another rig's limits";
   } catch (const RigPause& e) {
     EXPECT_STREQ(e.what(), "test-limits.toml: is for rig 9, but this is rig 1");
   }
+  EXPECT_FALSE(ev.active());  // a failed activate leaves it inactive
+  EXPECT_EQ(ev.session(), nullptr);
   EXPECT_FALSE(rig_.sim().core().limits_valid());
+}
+
+// The lifecycle: nothing is evaluated before activate (and the rig is not contacted), deactivate
+// lets the rig go and may be repeated, and activate after it connects again (a run paused and
+// resumed in one process).
+TEST_F(RigEvaluatorTest, EvaluatesOnlyWhileActiveAndReconnectsWhenActivatedAgain) {
+  evolve::Journal j = journal_with(10);
+  RigEvaluator ev(config(), &j);
+  const evolve::Candidate cand{3, {{-0.5, 0.2, -0.8, -0.3, -1, 0, 0.0}}};
+  const std::span<const evolve::Candidate> batch(&cand, 1);
+  try {
+    ev.evaluate(batch);
+    FAIL() << "evaluated before activate()";
+  } catch (const evolve::NotActive& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "evaluate() on an evaluator that is not active (rig loopback (limits "
+              "test-limits.toml, table policy refuse)): activate() it first");
+  }
+  EXPECT_EQ(rig_.opened(), 0);
+  EXPECT_TRUE(j.trials(3).empty());
+
+  ev.activate();
+  EXPECT_TRUE(ev.active());
+  EXPECT_EQ(rig_.opened(), 1);  // connected, identity checked, limits uploaded, tared
+  EXPECT_TRUE(rig_.sim().core().limits_valid());
+  EXPECT_TRUE(rig_.sim().core().tared());
+  ev.activate();  // already active: nothing
+  EXPECT_EQ(rig_.opened(), 1);
+  ASSERT_TRUE(ev.evaluate(batch)[0].ok);
+  EXPECT_EQ(j.trials(3).size(), 1u);
+
+  ev.deactivate();
+  EXPECT_FALSE(ev.active());
+  EXPECT_EQ(ev.session(), nullptr);
+  ev.deactivate();  // twice: nothing
+  EXPECT_EQ(ev.session(), nullptr);
+  EXPECT_THROW(ev.evaluate(batch), evolve::NotActive);
+
+  ev.activate();  // a rig opened afresh: a new session, limits uploaded again
+  EXPECT_EQ(rig_.opened(), 2);
+  ASSERT_NE(ev.session(), nullptr);
+  EXPECT_TRUE(rig_.sim().core().limits_valid());
+  EXPECT_EQ(ev.reconnects(), 0u);  // activated, not a lost link
+  const evolve::Candidate next{4, cand.genome};
+  ASSERT_TRUE(ev.evaluate(std::span<const evolve::Candidate>(&next, 1))[0].ok);
+  EXPECT_EQ(j.trials(4).size(), 1u);
+  EXPECT_EQ(j.trials(3).size(), 1u);
 }
 
 }  // namespace

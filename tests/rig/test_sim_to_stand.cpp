@@ -126,9 +126,9 @@ TEST_P(SimToStand, CalibrateEvolveUnderTheLimitsAndSeedTheStandWhole) {
   }
   rj.add_generation(gen0);
   RigEvaluator rev(c, &rj);
-  std::vector<std::int64_t> ids = {0, 1, 2, 3};
-  rev.about_to_evaluate(ids);
-  const std::vector<evolve::Result> r = rev.evaluate(seeds);  // a pause would throw RigPause
+  rev.activate();
+  // ids 0..3, as journaled; a pause would throw RigPause
+  const std::vector<evolve::Result> r = rev.evaluate(evolve::numbered(seeds));
   ASSERT_EQ(r.size(), seeds.size());
   for (std::size_t i = 0; i < seeds.size(); ++i) {
     SCOPED_TRACE("seed " + std::to_string(i));

@@ -65,9 +65,10 @@ TEST(SimEvaluator, RunIsBitIdenticalWithOneAndThreeThreads) {
 TEST(SimEvaluator, ResultsFollowTheBatchOrderAndCarryTheFlightMetrics) {
   Preset p = small_preset();
   SimEvaluator ev(p, 2);
+  ev.activate();
   const evolve::Genome demo = p.demo;
   evolve::Genome still{{-1, 0, -1, 0, -1, 0, 0}};
-  const auto r = ev.evaluate(std::vector<evolve::Genome>{still, demo, still});
+  const auto r = ev.evaluate(evolve::numbered(std::vector<evolve::Genome>{still, demo, still}));
   ASSERT_EQ(r.size(), 3u);
   EXPECT_EQ(r[0].fitness, r[2].fitness);
   EXPECT_LT(r[0].fitness, 0.0);  // holding still: it falls
@@ -85,14 +86,41 @@ TEST(SimEvaluator, ResultsFollowTheBatchOrderAndCarryTheFlightMetrics) {
   Preset c = preset("cable-sine");
   c.flight.duration_s = 0.2;
   SimEvaluator cable(c, 1);
-  const auto rc = cable.evaluate(std::vector<evolve::Genome>{c.demo});
+  cable.activate();
+  const auto rc = cable.evaluate(evolve::numbered(std::vector<evolve::Genome>{c.demo}));
   EXPECT_EQ(rc[0].metrics[3].first, "peak_actuator_speed_mps");
   EXPECT_EQ(rc[0].metrics[4].first, "peak_actuator_accel_mps2");
   EXPECT_EQ(rc[0].metrics[5].first, "peak_actuator_force_N");
   // A genome the decoder refuses is a failed result, not an exception.
-  const auto bad = ev.evaluate(std::vector<evolve::Genome>{evolve::Genome{{0.1, 0.2}}});
+  const auto bad = ev.evaluate(evolve::numbered(std::vector<evolve::Genome>{evolve::Genome{{0.1, 0.2}}}));
   EXPECT_FALSE(bad[0].ok);
   EXPECT_EQ(bad[0].outcome, "invalid-genome");
+}
+
+TEST(SimEvaluator, EvaluatesOnlyWhileActiveAndTheSameAfterActivatingAgain) {
+  Preset p = small_preset();
+  SimEvaluator ev(p, 2);
+  const std::vector<evolve::Candidate> batch = evolve::numbered(std::vector<evolve::Genome>{p.demo});
+  try {
+    ev.evaluate(batch);
+    FAIL() << "evaluated before activate()";
+  } catch (const evolve::NotActive& e) {
+    EXPECT_EQ(std::string(e.what()), "evaluate() on an evaluator that is not active (" +
+                                         ev.describe() + "): activate() it first");
+  }
+  EXPECT_THROW(ev.evaluate_batches(batch, 1, [](std::size_t, std::vector<evolve::Result>&&) {
+    return true;
+  }), evolve::NotActive);
+  ev.activate();
+  const evolve::Result first = ev.evaluate(batch).at(0);
+  ev.deactivate();
+  ev.deactivate();
+  EXPECT_FALSE(ev.active());
+  EXPECT_THROW(ev.evaluate(batch), evolve::NotActive);
+  ev.activate();
+  const evolve::Result again = ev.evaluate(batch).at(0);
+  EXPECT_EQ(again.fitness, first.fitness);  // bit for bit
+  EXPECT_EQ(again.metrics, first.metrics);
 }
 
 }  // namespace
