@@ -235,17 +235,13 @@ bool evaluate_pending(Journal& journal, Evaluator& evaluator, const std::vector<
     if (!ind.result) pending.push_back(&ind);
   }
   if (pending.empty()) return true;
-  std::vector<Genome> genomes;
-  std::vector<std::int64_t> ids;
-  for (const Individual* ind : pending) {
-    genomes.push_back(ind->genome);
-    ids.push_back(ind->id);
-  }
-  evaluator.about_to_evaluate(ids);
+  std::vector<Candidate> candidates;
+  for (const Individual* ind : pending) candidates.push_back({ind->id, ind->genome});
+  evaluator.activate();
   std::vector<bool> reported((pending.size() + eval_batch - 1) / eval_batch, false);
   std::size_t got = 0;
   auto mark = std::chrono::steady_clock::now();
-  evaluator.evaluate_batches(genomes, eval_batch, [&](std::size_t first, std::vector<Result>&& results) {
+  evaluator.evaluate_batches(candidates, eval_batch, [&](std::size_t first, std::vector<Result>&& results) {
     const std::size_t end = first + results.size();
     if (first % eval_batch != 0 || results.empty() || end > pending.size() ||
         (end % eval_batch != 0 && end != pending.size())) {

@@ -93,6 +93,7 @@ struct MapElitesProgress {
 // evaluate_batches in sub-batches of `eval_batch` genomes (its threads' or workers' share: it
 // changes nothing in the result). `out`, when given, receives the archive as it stands at the
 // end (finished or stopped), `evaluations` and `pattern` set, `source` left to the caller.
+// The evaluator is activated before the first genome it gets and left active for its owner.
 RunStatus run_map_elites(Journal& journal, Evaluator& evaluator, const MapElitesSettings& s,
                          const DescriptorFn& describe, int eval_batch,
                          const std::function<void(const MapElitesProgress&)>& report,

@@ -42,10 +42,16 @@ class Landscape : public Evaluator {
   bool reverse = false;
   int fail_at = -1;
   int calls = 0;
-  std::vector<Result> evaluate(std::span<const Genome> batch) override {
+  bool deterministic() const override { return true; }
+  std::size_t gene_count() const override { return 7; }
+  std::string describe() const override { return "landscape"; }
+
+ protected:
+  std::vector<Result> do_evaluate(std::span<const Candidate> batch) override {
     if (calls++ == fail_at) throw std::runtime_error("killed");
     std::vector<Result> out;
-    for (const Genome& g : batch) {
+    for (const Candidate& c : batch) {
+      const Genome& g = c.genome;
       Result r;
       r.fitness = landscape_fitness(g);
       if (g.genes[1] < -0.9) {
@@ -56,20 +62,17 @@ class Landscape : public Evaluator {
     }
     return out;
   }
-  void evaluate_batches(std::span<const Genome> genomes, std::size_t batch_size,
-                        const BatchesDone& done) override {
-    if (!reverse) return Evaluator::evaluate_batches(genomes, batch_size, done);
+  void do_evaluate_batches(std::span<const Candidate> genomes, std::size_t batch_size,
+                           const BatchesDone& done) override {
+    if (!reverse) return Evaluator::do_evaluate_batches(genomes, batch_size, done);
     std::vector<std::size_t> starts;
     for (std::size_t at = 0; at < genomes.size(); at += batch_size) starts.push_back(at);
     std::reverse(starts.begin(), starts.end());
     for (const std::size_t at : starts) {
       const std::size_t n = std::min(batch_size, genomes.size() - at);
-      if (!done(at, evaluate(genomes.subspan(at, n)))) return;
+      if (!done(at, do_evaluate(genomes.subspan(at, n)))) return;
     }
   }
-  bool deterministic() const override { return true; }
-  std::size_t gene_count() const override { return 7; }
-  std::string describe() const override { return "landscape"; }
 };
 
 MapElitesSettings settings(std::int64_t budget) {
