@@ -123,21 +123,23 @@ std::shared_ptr<Repertoire> map_of_two_bumps() {
 class Stand : public Evaluator {
  public:
   Stand(double a, double b) : a_(a), b_(b) {}
-  std::vector<Result> evaluate(std::span<const Genome> batch) override {
+  bool deterministic() const override { return true; }
+  std::size_t gene_count() const override { return 7; }
+  std::string describe() const override { return "stand"; }
+  int calls = 0;
+
+ protected:
+  std::vector<Result> do_evaluate(std::span<const Candidate> batch) override {
     std::vector<Result> out;
-    for (const Genome& g : batch) {
+    for (const Candidate& c : batch) {
       Result r;
-      r.fitness = bump(g, 1.0, -0.625, 0.625) + bump(g, 2.0, a_, b_);
+      r.fitness = bump(c.genome, 1.0, -0.625, 0.625) + bump(c.genome, 2.0, a_, b_);
       r.outcome = "completed";
       out.push_back(r);
       ++calls;
     }
     return out;
   }
-  bool deterministic() const override { return true; }
-  std::size_t gene_count() const override { return 7; }
-  std::string describe() const override { return "stand"; }
-  int calls = 0;
 
  private:
   double a_, b_;

@@ -47,9 +47,9 @@ class Quadratic : public Evaluator {
 // The quadratic measured with noise: N(0, 0.03^2) from the call count's own stream (the same
 // run, the same noise), about the stand's load-cell noise against its lift.
 class NoisyQuadratic : public Quadratic {
- public:
-  std::vector<Result> evaluate(std::span<const Genome> batch) override {
-    std::vector<Result> out = Quadratic::evaluate(batch);
+ protected:
+  std::vector<Result> do_evaluate(std::span<const Candidate> batch) override {
+    std::vector<Result> out = Quadratic::do_evaluate(batch);
     for (Result& r : out) {
       Rng rng(99, static_cast<std::uint64_t>(calls));
       const double u1 = 1.0 - rng.uniform(), u2 = rng.uniform();
