@@ -11,9 +11,15 @@ evaluations used; and the figure (best-so-far against trials, median and range o
 line per optimiser, one panel per gap), drawn by build/bench/stand_gap_plot. Not run in CI.
 
   /usr/bin/python3 bench/stand_gap.py --orni build/apps/orni --workdir /tmp/stand-gap \\
-      [--gaps none,mild,severe] [--optimizers ga,ga-seeded,cmaes,bobyqa,dlib] [--seeds 5] \\
-      [--budget 300] [--truth-budget 1500] [--only prepare|runs|truth|report] \\
-      [--out docs/figures/stand_gap]
+      [--gaps none,mild,severe] [--optimizers ga,ga-seeded,cmaes,bobyqa,dlib,ite,ite-bobyqa] \\
+      [--seeds 5] [--budget 300] [--truth-budget 1500] [--repertoire-budget 4000] \\
+      [--only prepare|runs|truth|report] [--out docs/figures/stand_gap]
+
+ite and ite-bobyqa search a repertoire built per gap in simulation under that gap's limits with
+the stand's score (orni repertoire build: MAP-Elites; its simulator evaluations are reported as
+the seeding run's are). An optimiser named NAME-old is reported from journals GAP/NAME-old-sSEED
+that an earlier binary left (never run: e.g. bobyqa-old, BOBYQA before its start and
+convergence were fixed).
 
 Resumable and safe to cut off: every run is its own journal under WORKDIR (GAP/OPT-sSEED/run.db,
 GAP/truth-OPT/run.db), marked `done` when it finished; an unfinished one is continued with
@@ -111,13 +117,45 @@ def prepare(orni, gd, gap, nice):
     return stand, limits, simdb
 
 
-def optimizer_command(orni, opt, link, limits, simdb, seed, budget, odir):
+def prepare_repertoire(orni, gd, limits, budget, nice):
+    """The gap's repertoire: MAP-Elites in simulation under its limits (once; resumed if cut)."""
+    rdir = os.path.join(gd, "repertoire")
+    rep = os.path.join(rdir, "repertoire.json")
+    if os.path.exists(os.path.join(rdir, "done")):
+        return rep
+    if os.path.exists(os.path.join(rdir, "run.db")):
+        cmd = [orni, "repertoire", "build", "--resume", "--threads", "1", "--out", rdir]
+    else:
+        shutil.rmtree(rdir, ignore_errors=True)
+        cmd = [orni, "repertoire", "build", "--preset", PRESET, "--limits", limits, "--table-policy",
+               "scale", "--set", "flight.score=stand", "--budget", str(budget), "--threads", "1",
+               "--out", rdir]
+    ok, wall = run(cmd, os.path.join(gd, "repertoire.log"), nice)
+    if not ok:
+        sys.exit("FAIL: the %s repertoire (see %s/repertoire.log)" % (os.path.basename(gd), gd))
+    open(os.path.join(rdir, "done"), "w").write("%.1f\n" % wall)
+    return rep
+
+
+def repertoire_evaluations(gd):
+    rep = os.path.join(gd, "repertoire", "repertoire.json")
+    if not os.path.exists(rep):
+        return None
+    with open(rep) as f:
+        r = json.load(f)
+    return r["evaluations"], len(r["elites"])
+
+
+def optimizer_command(orni, opt, link, limits, simdb, seed, budget, odir, rep=None):
     base = [orni, "evolve", "--backend", "rig", "--link", link, "--limits", limits,
             "--table-policy", "scale", "--seed", str(seed), "--out", odir]
     if opt in ("ga", "ga-seeded"):
         gens = 1 + -(-(budget - GA_POP) // 8)  # 20, then 8 new a generation
         cmd = base + ["--population", str(GA_POP), "--generations", str(gens)]
         return cmd + (["--seed-from", simdb] if opt == "ga-seeded" else [])
+    if opt in ("ite", "ite-bobyqa"):
+        return base + ["--optimizer", opt, "--budget", str(budget), "--repertoire", rep,
+                       "--remeasure-every", "10"]
     return base + ["--optimizer", opt, "--budget", str(budget), "--seed-from", simdb,
                    "--remeasure-every", "10"]
 
@@ -201,6 +239,16 @@ def markdown_table(gap, g, budget):
     return "\n".join(out) + "\n"
 
 
+def sim_evaluations_of(opt, gd, seeding):
+    """The simulator's evaluations an optimiser used: none, the seeding run's or the repertoire's."""
+    if opt == "ga":
+        return 0
+    if opt in ("ite", "ite-bobyqa"):
+        r = repertoire_evaluations(gd)
+        return r[0] if r else None
+    return seeding
+
+
 def report(a, gaps, opts, sim_ns):
     rep = {"preset": PRESET, "budget": a.budget, "seeds": a.seeds, "truth_budget": a.truth_budget, "gaps": {}}
     csv_rows, md = [], []
@@ -210,7 +258,9 @@ def report(a, gaps, opts, sim_ns):
         if truth == float("-inf"):
             print("gap %s: no ground truth yet" % gap)
             continue
-        g = {"ground_truth_N": truth, "found_by": how, "sim_evaluations": sim_ns.get(gap), "optimizers": {}}
+        rep = repertoire_evaluations(gd)
+        g = {"ground_truth_N": truth, "found_by": how, "sim_evaluations": sim_ns.get(gap),
+             "repertoire": {"evaluations": rep[0], "elites": rep[1]} if rep else None, "optimizers": {}}
         print("gap %s: ground truth %.4f N (%s); seeding run %s sim evaluations" % (gap, truth, how, sim_ns.get(gap)))
         for opt in opts:
             rows = [r for r in (run_summary(gd, "%s-s%d" % (opt, s), truth, a.budget)
@@ -219,7 +269,7 @@ def report(a, gaps, opts, sim_ns):
                 continue
             full = [r for r in rows if r["done"]]
             to90 = [r["trials_to_90"] for r in full]
-            g["optimizers"][opt] = {"runs": rows, "sim_evaluations": 0 if opt == "ga" else sim_ns.get(gap)}
+            g["optimizers"][opt] = {"runs": rows, "sim_evaluations": sim_evaluations_of(opt, gd, sim_ns.get(gap))}
             for r in full:  # the figure, like the tables: finished runs only
                 for i, v in enumerate(r["best_so_far"]):
                     if v > float("-inf"):
@@ -269,6 +319,8 @@ def main():
                     help="runs: start at this seed (a second process taking later seeds)")
     ap.add_argument("--budget", type=int, default=300)
     ap.add_argument("--truth-budget", type=int, default=1500)
+    ap.add_argument("--repertoire-budget", type=int, default=4000,
+                    help="simulator evaluations of each gap's repertoire (ite, ite-bobyqa)")
     ap.add_argument("--truth-optimizers", default=",".join(TRUTH_OPTIMIZERS))
     ap.add_argument("--only", choices=["prepare", "runs", "truth", "report"], default=None)
     ap.add_argument("--nice", type=int, default=15)
@@ -285,21 +337,27 @@ def main():
         os.makedirs(gd, exist_ok=True)
         if a.only != "report":
             setup[gap] = prepare(orni, gd, gap, a.nice)
+            if any(o in ("ite", "ite-bobyqa") for o in opts) and a.only in (None, "prepare", "runs"):
+                setup[gap] = setup[gap] + (prepare_repertoire(orni, gd, setup[gap][1], a.repertoire_budget, a.nice),)
+            else:
+                setup[gap] = setup[gap] + (None,)
         if os.path.exists(os.path.join(gd, "sim", "run.db")):
             sim_ns[gap] = sim_evaluations(os.path.join(gd, "sim", "run.db"))
     if a.only in (None, "runs"):
         for seed in range(a.first_seed, a.seeds + 1):
             for gap in gaps:
-                stand, limits, simdb = setup[gap]
+                stand, limits, simdb, rep = setup[gap]
                 link = "%s,seed=%d" % (stand, seed)
                 for opt in opts:
+                    if opt.endswith("-old"):
+                        continue  # an earlier binary's journals, reported, never run
                     name = "%s-s%d" % (opt, seed)
                     run_one(a, orni, os.path.join(a.workdir, gap), name, link,
                             optimizer_command(orni, opt, link, limits, simdb, seed, a.budget,
-                                              os.path.join(a.workdir, gap, name)))
+                                              os.path.join(a.workdir, gap, name), rep))
     if a.only in (None, "truth"):
         for gap in gaps:
-            stand, limits, simdb = setup[gap]
+            stand, limits, simdb, _ = setup[gap]
             quiet = stand + ",seed=1,loadcell.noise_counts=1,loadcell.drift_counts=0"
             for opt in a.truth_optimizers.split(","):
                 tdir = os.path.join(a.workdir, gap, "truth-" + opt)
