@@ -274,12 +274,14 @@ std::string text_of(const std::string& type, long long v) {
   if (type == "ConfigKey") return to_string(static_cast<ConfigKey>(u8(v)));
   if (type == "EventCode") return to_string(static_cast<EventCode>(u8(v)));
   if (type == "Phase") return to_string(static_cast<Phase>(u8(v)));
+  if (type == "ClockSource") return to_string(static_cast<ClockSource>(u8(v)));
+  if (type == "ClockVerdict") return to_string(static_cast<ClockVerdict>(u8(v)));
   if (type == "StatusFlag") return to_string(static_cast<StatusFlag>(u8(1LL << v)));
   return "no to_string for " + type;
 }
 
 TEST(Enums, ToStringIsTheCatalogueName) {
-  ASSERT_EQ(tools::enums().size(), 8u);
+  ASSERT_EQ(tools::enums().size(), 10u);
   for (const tools::EnumInfo& e : tools::enums())
     for (const tools::EnumValue& v : e.values)
       EXPECT_EQ(text_of(e.type, v.value), v.text) << e.type << "::" << v.name;
@@ -288,6 +290,9 @@ TEST(Enums, ToStringIsTheCatalogueName) {
   EXPECT_STREQ(proto::to_string(proto::State::running), "running");
   EXPECT_STREQ(proto::to_string(proto::Reject::out_of_range), "out-of-range");
   EXPECT_STREQ(proto::to_string(proto::ControlOp::clear_fault), "clear_fault");
+  // What `orni rig status` prints of the board's clock (tests/rig/test_diagnostics.cpp too).
+  EXPECT_STREQ(proto::to_string(proto::ClockSource::hse_pll), "PLL from HSE");
+  EXPECT_STREQ(proto::to_string(proto::ClockVerdict::mismatch), "MISMATCH (fault clock_mismatch)");
   // Not an enumerator: the enum's fallback.
   EXPECT_STREQ(proto::to_string(static_cast<proto::FaultCode>(9)), "unknown");
   EXPECT_STREQ(proto::to_string(static_cast<proto::StatusFlag>(3)), "unknown");
