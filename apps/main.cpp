@@ -470,12 +470,21 @@ void add_rig(CLI::App& app, Commands& cmds) {
   add_rig_play(rig_cmd, cmds);
 }
 
-// The line parsed: 0 to go on, else the exit code (help, version, or a usage error printed).
-// Under mpirun every rank parses the same line: one copy of an error is enough.
+// The exit code of a usage error. Under mpirun every rank parses the same line, so rank 0 alone
+// says so and fails; the others leave quietly with 0. Were they to fail too, mpirun would kill
+// the job at the first failed rank, and under load that can be before rank 0 has printed
+// (MpiCli.MpiWithoutMpirunAndBadFlagsAreOneLineUsageErrors once saw no line at all); mpirun's
+// status is still rank 0's 2.
+int usage_error(const char* what) {
+  if (secondary_mpi_rank()) return 0;
+  std::fprintf(stderr, "orni: %s\n", what);
+  return 2;
+}
+
+// The line parsed: -1 to go on, else the exit code (help, version, or a usage error printed).
 int parse(CLI::App& app, int argc, char** argv) {
   if (const std::string bad = unknown_subcommand(app, argc, argv); !bad.empty()) {
-    if (!secondary_mpi_rank()) std::fprintf(stderr, "orni: %s\n", bad.c_str());
-    return 2;
+    return usage_error(bad.c_str());
   }
   try {
     app.parse(argc, argv);
@@ -486,8 +495,7 @@ int parse(CLI::App& app, int argc, char** argv) {
   } catch (const CLI::CallForAllHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    if (!secondary_mpi_rank()) std::fprintf(stderr, "orni: %s\n", e.what());
-    return 2;
+    return usage_error(e.what());
   }
   return -1;
 }

@@ -237,6 +237,19 @@ TEST_F(MpiCli, MpiWithoutMpirunAndBadFlagsAreOneLineUsageErrors) {
   EXPECT_EQ(mpirun(small(dir_ / "c", {"--mpi", "--bogus"})), 2);
   EXPECT_EQ(count_lines_with(err(), "orni: "), 1) << err();
 
+  // Rank 0 slower than the others (a loaded machine): its line still arrives. A worker that
+  // failed on the bad line would have mpirun kill rank 0 before it prints.
+  std::string line = "if [ \"$OMPI_COMM_WORLD_RANK\" = 0 ]; then sleep 1; fi; exec " +
+                     std::string(ORNI_BINARY);
+  for (const std::string& a : small(dir_ / "slow", {"--mpi", "--bogus"})) line += " '" + a + "'";
+  EXPECT_EQ(run(ORNI_MPIEXEC, {"--allow-run-as-root", "--oversubscribe", "-q", "-np", "3",
+                               "/bin/sh", "-c", line}),
+            2);
+  EXPECT_EQ(count_lines_with(err(), "orni: "), 1) << err();
+  EXPECT_NE(err().find("orni: The following argument was not expected: --bogus"),
+            std::string::npos)
+      << err();
+
   // Rank 0's refusal ends the workers too, and mpirun fails with rank 0's status.
   ASSERT_EQ(mpirun(small(dir_ / "d", {"--mpi", "--threads", "1"})), 0) << err();
   EXPECT_EQ(mpirun(small(dir_ / "d", {"--mpi", "--threads", "1"})), 2);
