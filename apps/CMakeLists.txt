@@ -8,7 +8,7 @@ if(NOT orni_git_rc EQUAL 0 OR ORNI_VERSION STREQUAL "")
 endif()
 configure_file(version.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/version.cpp @ONLY)
 
-add_library(orni_app_support ${CMAKE_CURRENT_BINARY_DIR}/version.cpp checks.cpp live_console.cpp genome_file.cpp trace_csv.cpp progress.cpp run_files.cpp cmd_simulate.cpp cmd_evolve.cpp cmd_rig_sim.cpp cmd_calibrate.cpp cmd_rig.cpp figures.cpp trial_export.cpp)
+add_library(orni_app_support ${CMAKE_CURRENT_BINARY_DIR}/version.cpp checks.cpp live_console.cpp genome_file.cpp trace_csv.cpp progress.cpp run_files.cpp cmd_simulate.cpp cmd_evolve.cpp cmd_repertoire.cpp cmd_rig_sim.cpp cmd_calibrate.cpp cmd_rig.cpp figures.cpp trial_export.cpp)
 target_include_directories(orni_app_support PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(orni_app_support PUBLIC orni_sim orni_rig_sim orni_console nlohmann_json::nlohmann_json PkgConfig::CAIRO
   PRIVATE orni_warnings)

@@ -11,6 +11,7 @@
 #include "apps/commands.hpp"
 #include "apps/evolve_run.hpp"
 #include "apps/live_console.hpp"
+#include "apps/repertoire_run.hpp"
 #include "apps/run_files.hpp"
 #include "cluster/mpi_evaluator.hpp"
 #include "sim/sim_evaluator.hpp"
@@ -97,6 +98,43 @@ int run_rank0(cluster::MpiSession& mpi, const EvolveArgs& a) {
   }
 }
 
+// `mpirun -np N orni repertoire build --mpi`: rank 0 runs MAP-Elites and the journal, the
+// workers the simulator from the journal's config, as for `orni evolve --mpi`.
+int run_repertoire_rank0(cluster::MpiSession& mpi, const RepertoireArgs& a) {
+  std::optional<PreparedRepertoire> run;
+  std::unique_ptr<cluster::MpiEvaluator> ev;
+  auto fail = [&](int code, const std::string& line) {
+    if (code != 2 && run && run->journal) run->journal->set_meta("status", "stopped");
+    const std::string hint = code != 2 && run && run->journal
+                                 ? "; the journal is consistent: continue with orni repertoire "
+                                   "build --out " + run->dir + " --resume"
+                                 : "";
+    std::fprintf(stderr, "orni: %s%s\n", line.c_str(), hint.c_str());
+    if (ev) ev->abandon();
+    return code;
+  };
+  try {
+    run.emplace(prepare_repertoire(a));
+    arm_sigterm(run->journal->path());
+    const cluster::ConfigPairs config = run->journal->config();
+    ev = std::make_unique<cluster::MpiEvaluator>(mpi, config, make_simulator(config, 1),
+                                                 a.mpi_timeout_s);
+    const int batch = std::min(run->settings.batch_size, 2 * ev->max_worker_threads());
+    const int code = drive_repertoire(*run, *ev, batch);
+    if (code != 0) ev->abandon();
+    print_stats(*ev);
+    return code;
+  } catch (const cluster::WorkerLost& e) {
+    return fail(1, e.what());
+  } catch (const cluster::WorkerFailed& e) {
+    return fail(1, e.what());
+  } catch (const UsageError& e) {
+    return fail(2, e.what());
+  } catch (const std::exception& e) {
+    return fail(1, e.what());
+  }
+}
+
 }  // namespace
 
 int run_evolve_mpi(const EvolveArgs& a) {
@@ -112,6 +150,21 @@ int run_evolve_mpi(const EvolveArgs& a) {
   // A failing rank 0 ends the job with MPI_Abort: mpirun then fails too whatever its settings,
   // and a worker that is gone cannot make MPI_Finalize wait for it. The workers were not told to
   // stop, so none is inside MPI_Finalize when the abort comes (see MpiEvaluator::abandon).
+  if (code != 0) {
+    std::fflush(stdout);
+    mpi.abort(code);
+  }
+  return 0;
+}
+
+int run_repertoire_build_mpi(const RepertoireArgs& a) {
+  cluster::MpiSession mpi;
+  if (mpi.size() < 2) {
+    throw UsageError("--mpi needs 2 or more MPI processes (mpirun -np N orni repertoire build "
+                     "--mpi ..., N >= 2: rank 0 runs MAP-Elites, the others evaluate)");
+  }
+  if (mpi.rank() != 0) return cluster::run_worker(mpi, make_simulator, a.threads, a.mpi_timeout_s);
+  const int code = run_repertoire_rank0(mpi, a);
   if (code != 0) {
     std::fflush(stdout);
     mpi.abort(code);

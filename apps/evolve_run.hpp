@@ -27,6 +27,11 @@ struct PreparedRun {
   std::optional<evolve::OptimizerSettings> optimizer;
 };
 
+// `--limits F [--table-policy P]` in simulation: the preset plays the servo table under F's
+// limits and tick (drive.mode=servo-table), with P (else the preset's policy); UsageError for a
+// bad file or policy. Also `orni repertoire build`'s.
+void under_limits(sim::Preset& p, const EvolveArgs& a);
+
 // Opens the journal to resume (--resume) or creates a new one in --out; UsageError for flags
 // that do not fit, a journal that exists already or one that cannot be opened.
 PreparedRun prepare_run(const EvolveArgs& a);

@@ -673,6 +673,155 @@ void write_figure(const Figure& fig, const std::string& stem) {
       fig.width_px, fig.height_px, [&](cairo_t* cr) { draw_figure(cr, fig, L); }, stem);
 }
 
+// ---- Heat map ----
+
+Rgb heat_colour(double t) {
+  // Five stops of matplotlib's viridis, linearly between.
+  static constexpr Rgb kStops[] = {{0.267, 0.005, 0.329}, {0.229, 0.322, 0.546},
+                                   {0.128, 0.567, 0.551}, {0.369, 0.789, 0.383},
+                                   {0.993, 0.906, 0.144}};
+  t = std::isfinite(t) ? std::clamp(t, 0.0, 1.0) : 0.0;
+  const double at = t * 4.0;
+  const int i = std::min(3, static_cast<int>(at));
+  const double f = at - i;
+  const Rgb& a = kStops[i];
+  const Rgb& b = kStops[i + 1];
+  return {a.r + f * (b.r - a.r), a.g + f * (b.g - a.g), a.b + f * (b.b - a.b)};
+}
+
+double HeatMapLayout::cell_x_px(int col, const HeatMap& m) const {
+  return left_px + (col + 0.5) * (right_px - left_px) / m.cols;
+}
+double HeatMapLayout::cell_y_px(int row, const HeatMap& m) const {
+  return bottom_px - (row + 0.5) * (bottom_px - top_px) / m.rows;
+}
+
+HeatMapLayout layout_heat_map(const HeatMap& m) {
+  if (m.width_px < 240 || m.width_px > 10000 || m.height_px < 240 || m.height_px > 10000)
+    throw std::invalid_argument("heat map: size must be 240..10000 px each way");
+  if (m.cols < 1 || m.rows < 1 || m.cols > 1000 || m.rows > 1000)
+    throw std::invalid_argument("heat map: 1..1000 columns and rows");
+  if (m.values.size() != static_cast<std::size_t>(m.cols) * static_cast<std::size_t>(m.rows))
+    throw std::invalid_argument("heat map: " + std::to_string(m.values.size()) + " values for " +
+                                std::to_string(m.cols) + " x " + std::to_string(m.rows) + " cells");
+  check_range(m.x, "x");
+  check_range(m.y, "y");
+  HeatMapLayout L;
+  L.left_px = 70;
+  L.top_px = 40;
+  L.right_px = m.width_px - 120;
+  L.bottom_px = m.height_px - 55;
+  if (m.colour_range) {
+    check_range(*m.colour_range, "colour");
+    L.colour = *m.colour_range;
+  } else {
+    bool any = false;
+    for (const double v : m.values) {
+      if (!finite(v)) continue;
+      L.colour = any ? Range{std::min(L.colour.first, v), std::max(L.colour.second, v)} : Range{v, v};
+      any = true;
+    }
+    if (!any) L.colour = {0, 1};
+    if (!(L.colour.first < L.colour.second)) L.colour = {L.colour.first - 0.5, L.colour.first + 0.5};
+  }
+  return L;
+}
+
+namespace {
+
+double heat_t(const HeatMapLayout& L, double v) {
+  return (v - L.colour.first) / (L.colour.second - L.colour.first);
+}
+
+void draw_heat_axes(cairo_t* cr, const HeatMap& m, const HeatMapLayout& L) {
+  cairo_set_source_rgb(cr, 0, 0, 0);
+  cairo_set_line_width(cr, 1);
+  cairo_rectangle(cr, L.left_px - 0.5, L.top_px - 0.5, L.right_px - L.left_px + 1,
+                  L.bottom_px - L.top_px + 1);
+  cairo_stroke(cr);
+  set_font(cr, kTickFont);
+  const Ticks xt = nice_ticks(m.x.first, m.x.second, 6), yt = nice_ticks(m.y.first, m.y.second, 6);
+  const auto xl = tick_labels(xt), yl = tick_labels(yt);
+  for (std::size_t k = 0; k < xl.size(); ++k) {
+    const double px = std::floor(L.left_px + (xt.values[k] - m.x.first) / (m.x.second - m.x.first) *
+                                                 (L.right_px - L.left_px)) + 0.5;
+    cairo_move_to(cr, px, L.bottom_px + 1);
+    cairo_line_to(cr, px, L.bottom_px + 1 + kTickLen);
+    cairo_stroke(cr);
+    show_text(cr, xl[k], px, L.bottom_px + 1 + kTickLen + 3 + kTickFont, Align::centre);
+  }
+  for (std::size_t k = 0; k < yl.size(); ++k) {
+    const double py = std::floor(L.bottom_px - (yt.values[k] - m.y.first) / (m.y.second - m.y.first) *
+                                                   (L.bottom_px - L.top_px)) + 0.5;
+    cairo_move_to(cr, L.left_px - 1, py);
+    cairo_line_to(cr, L.left_px - 1 - kTickLen, py);
+    cairo_stroke(cr);
+    show_text(cr, yl[k], L.left_px - 1 - kTickLen - 3, py + 4, Align::right);
+  }
+  set_font(cr, kTitleFont, true);
+  show_text(cr, m.title, 0.5 * m.width_px, 26, Align::centre);
+  set_font(cr, kLabelFont);
+  show_text(cr, m.x_label, 0.5 * (L.left_px + L.right_px), m.height_px - 12, Align::centre);
+  cairo_save(cr);
+  cairo_translate(cr, 10 + kLabelFont - 2, 0.5 * (L.top_px + L.bottom_px));
+  cairo_rotate(cr, -0.5 * std::numbers::pi);
+  show_text(cr, m.y_label, 0, 0, Align::centre);
+  cairo_restore(cr);
+}
+
+// The colour bar right of the grid: the scale bottom (low) to top (high), ticks and label.
+void draw_colour_bar(cairo_t* cr, const HeatMap& m, const HeatMapLayout& L) {
+  const double x0 = L.right_px + 20, w = 18, top = L.top_px, bottom = L.bottom_px;
+  for (int py = static_cast<int>(top); py < static_cast<int>(bottom); ++py) {
+    set_colour(cr, heat_colour((bottom - py - 0.5) / (bottom - top)));
+    cairo_rectangle(cr, x0, py, w, 1);
+    cairo_fill(cr);
+  }
+  cairo_set_source_rgb(cr, 0, 0, 0);
+  cairo_rectangle(cr, x0 - 0.5, top - 0.5, w + 1, bottom - top + 1);
+  cairo_stroke(cr);
+  set_font(cr, kTickFont);
+  const Ticks t = nice_ticks(L.colour.first, L.colour.second, 5);
+  const auto labels = tick_labels(t);
+  for (std::size_t k = 0; k < labels.size(); ++k) {
+    const double py = std::floor(bottom - heat_t(L, t.values[k]) * (bottom - top)) + 0.5;
+    cairo_move_to(cr, x0 + w, py);
+    cairo_line_to(cr, x0 + w + 4, py);
+    cairo_stroke(cr);
+    show_text(cr, labels[k], x0 + w + 6, py + 4, Align::left);
+  }
+  set_font(cr, kLabelFont);
+  cairo_save(cr);
+  cairo_translate(cr, m.width_px - 10, 0.5 * (top + bottom));
+  cairo_rotate(cr, -0.5 * std::numbers::pi);
+  show_text(cr, m.colour_label, 0, 0, Align::centre);
+  cairo_restore(cr);
+}
+
+void draw_heat_map(cairo_t* cr, const HeatMap& m, const HeatMapLayout& L) {
+  cairo_set_source_rgb(cr, 1, 1, 1);
+  cairo_paint(cr);
+  const double cw = (L.right_px - L.left_px) / m.cols, ch = (L.bottom_px - L.top_px) / m.rows;
+  for (int r = 0; r < m.rows; ++r) {
+    for (int c = 0; c < m.cols; ++c) {
+      const double v = m.values[static_cast<std::size_t>(r) * static_cast<std::size_t>(m.cols) +
+                                static_cast<std::size_t>(c)];
+      set_colour(cr, finite(v) ? heat_colour(heat_t(L, v)) : kEmptyCell);
+      cairo_rectangle(cr, L.left_px + c * cw, L.bottom_px - (r + 1) * ch, cw, ch);
+      cairo_fill(cr);
+    }
+  }
+  draw_heat_axes(cr, m, L);
+  draw_colour_bar(cr, m, L);
+}
+
+}  // namespace
+
+void write_heat_map(const HeatMap& m, const std::string& stem) {
+  const HeatMapLayout L = layout_heat_map(m);
+  write_svg_and_png(m.width_px, m.height_px, [&](cairo_t* cr) { draw_heat_map(cr, m, L); }, stem);
+}
+
 std::array<double, 3> strip_view_direction() {
   return {-std::cos(kElevationRad) * std::cos(kAzimuthRad),
           -std::cos(kElevationRad) * std::sin(kAzimuthRad), -std::sin(kElevationRad)};

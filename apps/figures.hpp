@@ -103,6 +103,34 @@ PlotLayout layout_figure(const Figure& fig);
 // with a one-line message naming the file if a file cannot be written.
 void write_figure(const Figure& fig, const std::string& stem);
 
+// ---- Heat map of a grid (a repertoire's map) ------------------------------------------------
+
+// A grid of cols x rows cells over the data ranges x and y (equal cells), each a value or NaN
+// (an empty cell, drawn light grey), coloured by a viridis-like scale (heat_colour) over
+// `colour_range` (default: the finite values' min..max), with a colour bar on the right.
+struct HeatMap {
+  std::string title, x_label, y_label, colour_label;
+  int cols = 1, rows = 1;
+  std::vector<double> values;  // rows x cols, row-major, row 0 at the bottom (y.first)
+  Range x{0, 1}, y{0, 1};
+  std::optional<Range> colour_range;
+  int width_px = 760, height_px = 560;  // each in [240, 10000]
+};
+// The colour of t in [0, 1] (clamped): dark purple (0) through blue and green to yellow (1).
+Rgb heat_colour(double t);
+inline constexpr Rgb kEmptyCell{0.9, 0.9, 0.9};
+struct HeatMapLayout {
+  double left_px = 0, top_px = 0, right_px = 0, bottom_px = 0;  // the grid's area
+  Range colour{0, 1};
+  // The pixel centre of cell (col, row).
+  double cell_x_px(int col, const HeatMap& m) const;
+  double cell_y_px(int row, const HeatMap& m) const;
+};
+// Validates (std::invalid_argument: sizes, ranges, values length) and lays out.
+HeatMapLayout layout_heat_map(const HeatMap& m);
+// Writes <stem>.svg and <stem>.png as write_figure does (atomic per file).
+void write_heat_map(const HeatMap& m, const std::string& stem);
+
 // ---- Image strip of a flap cycle ----------------------------------------------------------
 //
 // Camera: orthographic, from the front-left and above. It sits along the direction

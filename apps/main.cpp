@@ -221,6 +221,39 @@ void add_evolve(CLI::App& app, Commands& cmds) {
   cmds.push_back({e, [a] { return app::run_evolve(*a); }});
 }
 
+void add_repertoire(CLI::App& app, Commands& cmds) {
+  auto a = std::make_shared<app::RepertoireArgs>();
+  auto* rep = app.add_subcommand("repertoire", "a repertoire of diverse patterns (MAP-Elites)");
+  rep->require_subcommand(1);
+  auto* b = rep->add_subcommand(
+      "build", "MAP-Elites in simulation: DIR/run.db and DIR/repertoire.json (docs/evolution.md)");
+  b->add_option("--preset", a->preset, "preset (default direct-sine)");
+  b->add_option("--set", a->overrides, "override a setting, key=value (repeatable)");
+  b->add_option("--limits", a->limits,
+                "the stand's limits file (orni calibrate servos): play the servo table under it");
+  b->add_option("--table-policy", a->table_policy, "with --limits: refuse, clamp or scale");
+  number(b, "--budget", a->budget, "simulator evaluations (default 4000)", 1, 1e9);
+  auto* seed = number(b, "--seed", a->seed, "random seed (default 1)", 0, kMaxU64);
+  b->add_option("--bins", a->bins, "bins of flap_hz,stroke_us,phase_rad (default 8,8,8)");
+  number(b, "--batch", a->batch, "genomes per MAP-Elites batch and journal generation (default 100)",
+         1, 100000);
+  number(b, "--initial", a->initial, "random genomes before variation, whole batches (default 500)",
+         0, 1e9);
+  b->add_option("--out", a->out, "the build's directory")->required();
+  number(b, "--threads", a->threads, "evaluation threads (default: all cores); with --mpi, per worker",
+         0, 4096);
+  b->add_flag("--resume", a->resume, "continue the build in --out (its journal's settings)");
+  auto* mpi_flag = b->add_flag("--mpi", a->mpi,
+                               "evaluate on MPI worker processes: mpirun -np N orni repertoire build --mpi ...");
+  number(b, "--mpi-timeout", a->mpi_timeout_s,
+         "seconds of silence after which a busy MPI worker counts as dead (default 60)", 0.1, 86400)
+      ->needs(mpi_flag);
+  cmds.push_back({b, [a, seed] {
+                    a->seed_given = seed->count() > 0;
+                    return app::run_repertoire_build(*a);
+                  }});
+}
+
 void add_report_replay(CLI::App& app, Commands& cmds) {
   auto ra = std::make_shared<app::ReportArgs>();
   auto* report = app.add_subcommand("report", "regenerate a run's files from its journal");
@@ -514,6 +547,7 @@ int main(int argc, char** argv) {
   add_simulate(app, cmds);
   add_presets(app, cmds);
   add_evolve(app, cmds);
+  add_repertoire(app, cmds);
   add_report_replay(app, cmds);
   add_rig_sim(app, cmds);
   add_calibrate_limits(app, cmds);

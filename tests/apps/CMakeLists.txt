@@ -37,3 +37,13 @@ if(ORNI_MPI)
   gtest_discover_tests(test_cli_mpi PROPERTIES LABELS "mpi;realtime" TIMEOUT 300
     RESOURCE_LOCK realtime)
 endif()
+
+add_executable(test_cli_repertoire test_cli_repertoire.cpp)
+target_link_libraries(test_cli_repertoire PRIVATE nlohmann_json::nlohmann_json orni_warnings
+  GTest::gtest_main)
+target_compile_definitions(test_cli_repertoire PRIVATE ORNI_BINARY="$<TARGET_FILE:orni>")
+target_include_directories(test_cli_repertoire PRIVATE ${PROJECT_SOURCE_DIR})
+add_dependencies(test_cli_repertoire orni)
+# Real time: SIGKILL and Ctrl-C at moments of the wall clock (see tests/CMakeLists.txt).
+gtest_discover_tests(test_cli_repertoire PROPERTIES TIMEOUT 300 RESOURCE_LOCK realtime
+  LABELS realtime)

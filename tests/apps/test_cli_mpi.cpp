@@ -259,3 +259,41 @@ TEST_F(MpiCli, MpiWithoutMpirunAndBadFlagsAreOneLineUsageErrors) {
 }
 
 }  // namespace
+
+namespace {
+
+// `mpirun -np 3 orni repertoire build --mpi`: two workers build the threaded repertoire, byte for
+// byte, journal included; resumed threaded after a worker dies, the same again.
+const std::vector<std::string> kSmallRepertoire = {
+    "repertoire", "build", "--preset", "direct-sine", "--set", "drive.mode=servo-table",
+    "--set", "drive.policy=scale", "--set", "flight.score=stand", "--budget", "32",
+    "--batch", "8", "--initial", "8", "--bins", "4,4,4", "--seed", "4"};
+
+TEST_F(MpiCli, TwoWorkersBuildTheThreadedRepertoire) {
+  auto build = [&](const fs::path& out, std::vector<std::string> extra) {
+    auto a = kSmallRepertoire;
+    a.insert(a.end(), {"--out", out.string()});
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+  };
+  ASSERT_EQ(orni(build(dir_ / "threads", {"--threads", "2"})), 0) << err();
+  ASSERT_EQ(mpirun(build(dir_ / "mpi", {"--mpi", "--threads", "1"})), 0) << err();
+  EXPECT_NE(err().find("2 MPI workers"), std::string::npos) << err();
+  EXPECT_EQ(slurp(dir_ / "mpi" / "repertoire.json"), slurp(dir_ / "threads" / "repertoire.json"));
+  EXPECT_EQ(rows(dir_ / "mpi" / "run.db", kIndividuals), rows(dir_ / "threads" / "run.db", kIndividuals));
+  EXPECT_EQ(rows(dir_ / "mpi" / "run.db", kGenerations), rows(dir_ / "threads" / "run.db", kGenerations));
+
+  // A worker that dies stops rank 0 with the resume line; resumed with threads, the same bytes.
+  const Env env = {{"ORNI_TEST_MPI_WORKER_EXIT", "2:2"},
+                   {"OMPI_MCA_orte_abort_on_non_zero_status", "0"}};
+  EXPECT_NE(mpirun(build(dir_ / "k", {"--mpi", "--threads", "1", "--mpi-timeout", "3"}), env), 0);
+  EXPECT_NE(err().find("continue with orni repertoire build --out " + (dir_ / "k").string() +
+                       " --resume"),
+            std::string::npos)
+      << err();
+  EXPECT_FALSE(fs::exists(dir_ / "k" / "repertoire.json"));
+  ASSERT_EQ(orni({"repertoire", "build", "--out", (dir_ / "k").string(), "--resume"}), 0) << err();
+  EXPECT_EQ(slurp(dir_ / "k" / "repertoire.json"), slurp(dir_ / "threads" / "repertoire.json"));
+}
+
+}  // namespace

@@ -616,3 +616,61 @@ TEST_F(Figures, AStripKeyNamesItsColoursInABandOfItsOwn) {
   EXPECT_NEAR(p.g, 255 * (0.5 + 0.5 * c.g), 20);
   EXPECT_NEAR(p.b, 255 * (0.5 + 0.5 * c.b), 20);
 }
+
+namespace {
+
+using orni::app::HeatMap;
+
+int channel(double v) { return static_cast<int>(std::lround(v * 255)); }
+
+TEST_F(Figures, HeatMapCellsTakeTheirValuesColourAndEmptyCellsGrey) {
+  HeatMap m;
+  m.title = "repertoire";
+  m.x_label = "flap frequency (Hz)";
+  m.y_label = "stroke (us)";
+  m.colour_label = "fitness (N)";
+  m.cols = 3;
+  m.rows = 2;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  m.values = {0.0, 1.0, nan,   // bottom row
+              0.5, 2.0, 0.25};  // top row
+  m.x = {0.25, 5.0};
+  m.y = {0, 375};
+  orni::app::write_heat_map(m, stem("map"));
+  const Image img = read_png(stem("map") + ".png");
+  ASSERT_EQ(img.width, 760);
+  ASSERT_EQ(img.height, 560);
+  EXPECT_TRUE(fs::exists(stem("map") + ".svg"));
+  const orni::app::HeatMapLayout L = orni::app::layout_heat_map(m);
+  EXPECT_EQ(L.colour, (orni::app::Range{0.0, 2.0}));
+  auto expect_cell = [&](int col, int row, const Rgb& want) {
+    const auto px = img.at(static_cast<int>(L.cell_x_px(col, m)), static_cast<int>(L.cell_y_px(row, m)));
+    EXPECT_NEAR(px.r, channel(want.r), 1) << col << "," << row;
+    EXPECT_NEAR(px.g, channel(want.g), 1) << col << "," << row;
+    EXPECT_NEAR(px.b, channel(want.b), 1) << col << "," << row;
+  };
+  expect_cell(0, 0, orni::app::heat_colour(0.0));
+  expect_cell(1, 0, orni::app::heat_colour(0.5));
+  expect_cell(2, 0, orni::app::kEmptyCell);
+  expect_cell(0, 1, orni::app::heat_colour(0.25));
+  expect_cell(1, 1, orni::app::heat_colour(1.0));
+  expect_cell(2, 1, orni::app::heat_colour(0.125));
+  // The ends of the scale: viridis' dark purple and yellow.
+  EXPECT_NEAR(orni::app::heat_colour(0).r, 0.267, 1e-12);
+  EXPECT_NEAR(orni::app::heat_colour(1).g, 0.906, 1e-12);
+  EXPECT_NEAR(orni::app::heat_colour(7).b, 0.144, 1e-12) << "clamped";
+}
+
+TEST_F(Figures, AMalformedHeatMapIsRefused) {
+  HeatMap m;
+  m.cols = 2;
+  m.rows = 2;
+  m.values = {1, 2, 3};
+  EXPECT_THROW(orni::app::write_heat_map(m, stem("bad")), std::invalid_argument);
+  m.values = {1, 2, 3, 4};
+  m.x = {1, 1};
+  EXPECT_THROW(orni::app::write_heat_map(m, stem("bad")), std::invalid_argument);
+  EXPECT_FALSE(fs::exists(stem("bad") + ".png"));
+}
+
+}  // namespace
