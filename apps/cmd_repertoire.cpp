@@ -26,9 +26,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-constexpr std::int64_t kDefaultBudget = 4000;
-constexpr int kDefaultBatch = 100;
-constexpr int kDefaultInitial = 500;
+constexpr std::int64_t kRepertoireBudget = 4000;
+constexpr int kRepertoireBatch = 100;
+constexpr int kRepertoireInitial = 500;
 
 std::atomic<bool> g_stop{false};
 extern "C" void on_sigint_repertoire(int) {
@@ -119,10 +119,10 @@ PreparedRepertoire prepare_repertoire(const RepertoireArgs& a) {
     throw UsageError(e.what());
   }
   s.pattern = run.preset.pattern;
-  s.budget = a.budget > 0 ? a.budget : kDefaultBudget;
+  s.budget = a.budget > 0 ? a.budget : kRepertoireBudget;
   s.seed = a.seed;
-  s.batch_size = a.batch > 0 ? a.batch : kDefaultBatch;
-  const int initial = a.initial >= 0 ? a.initial : kDefaultInitial;
+  s.batch_size = a.batch > 0 ? a.batch : kRepertoireBatch;
+  const int initial = a.initial >= 0 ? a.initial : kRepertoireInitial;
   s.initial_batches = std::max(1, (initial + s.batch_size - 1) / s.batch_size);
   try {
     evolve::validate(s);
