@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <unistd.h>
+
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
@@ -192,13 +194,22 @@ int drive_repertoire(PreparedRepertoire& run, evolve::Evaluator& evaluator, int 
   }
   journal.set_meta("status", "running");
   ProgressPrinter progress(stderr);
+  const bool terminal = isatty(fileno(stderr)) == 1;
+  const std::size_t cells = evolve::cell_count(s.spec);
   g_stop.store(false);
   std::signal(SIGINT, on_sigint_repertoire);
   evolve::Repertoire rep;
   evolve::RunStatus status;
   try {
     status = evolve::run_map_elites(journal, evaluator, s, sim::table_descriptors(run.preset, s.spec),
-                                    eval_batch, [&](const evolve::MapElitesProgress& p) { progress(p.run); },
+                                    eval_batch, [&](const evolve::MapElitesProgress& p) {
+                                      progress(p.run);
+                                      // Off a terminal, the map's growth too (bench/ reads it).
+                                      if (p.run.generation_finished && !terminal) {
+                                        std::fprintf(stderr, "repertoire: %zu of %zu cells after %lld evaluations, best %.6g\n",
+                                                     p.filled, cells, static_cast<long long>(journal.evaluations()), p.best);
+                                      }
+                                    },
                                     g_stop, &rep);
   } catch (...) {
     std::signal(SIGINT, SIG_DFL);
@@ -213,7 +224,7 @@ int drive_repertoire(PreparedRepertoire& run, evolve::Evaluator& evaluator, int 
                  "--out %s --resume\n", static_cast<long long>(journal.evaluations()), run.dir.c_str());
     return 130;
   }
-  evaluator.close();
+  evaluator.deactivate();
   rep.source = source_line(run.preset, journal);
   const std::string path = run.dir + "/repertoire.json";
   evolve::save_repertoire(path, rep);
@@ -221,7 +232,6 @@ int drive_repertoire(PreparedRepertoire& run, evolve::Evaluator& evaluator, int 
   journal.set_meta("status", "finished");
   double best = 0;
   for (const auto& e : rep.elites) best = std::max(best, e.fitness);
-  const std::size_t cells = evolve::cell_count(s.spec);
   std::printf("repertoire finished: %zu of %zu cells filled (%.1f %%), best %.6g, %lld evaluations\n",
               rep.elites.size(), cells, 100.0 * static_cast<double>(rep.elites.size()) / static_cast<double>(cells),
               best, static_cast<long long>(rep.evaluations));
@@ -235,7 +245,7 @@ int run_repertoire_build(const RepertoireArgs& a) {
   PreparedRepertoire run = prepare_repertoire(a);
   sim::SimEvaluator ev(run.preset, a.threads);
   const int code = drive_repertoire(run, ev, std::min(run.settings.batch_size, 8 * ev.threads()));
-  ev.close();
+  ev.deactivate();
   return code;
 }
 

@@ -96,9 +96,12 @@ TEST_F(RepertoireCli, ABuildLeavesItsJournalRepertoireAndMap) {
   EXPECT_GT(j["elites"].size(), 3u);
   EXPECT_NE(j["source"].get<std::string>().find("flight.score=stand"), std::string::npos);
   EXPECT_NE(slurp(dir_ / "run.out").find("cells filled"), std::string::npos);
-  // Plain lines off a terminal: one per batch.
+  // Plain lines off a terminal: two per batch, the second the map's growth.
   const std::string e = err();
-  EXPECT_EQ(std::count(e.begin(), e.end(), '\n'), 1 + 6) << e;
+  EXPECT_EQ(std::count(e.begin(), e.end(), '\n'), 1 + 2 * 6) << e;
+  EXPECT_NE(e.find("repertoire: " + std::to_string(j["elites"].size()) + " of 64 cells after 48 evaluations"),
+            std::string::npos)
+      << e;
 }
 
 TEST_F(RepertoireCli, TheSameRepertoireForOneAndThreeThreads) {
