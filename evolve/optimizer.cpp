@@ -282,29 +282,26 @@ void run_cmaes(Oracle& o, const OptimizerSettings& s) {
 }
 
 // BOBYQA: a quadratic model in a trust region, from `x` with the initial radius `step`, in the
-// box one radius wider than the genes' on every side, each point measured folded into the genes'
-// box (in_unit_box: the very pattern it decodes to). Converged (the radius down to step x
-// bobyqa_end) before the budget, it starts again from the incumbent with the same radius.
+// genes' box. Converged (the radius down to step x bobyqa_end) before the budget, it starts again
+// from the incumbent with the same radius.
 void run_bobyqa_from(Oracle& o, const OptimizerSettings& s, std::vector<double> x, double step) {
   const std::size_t n = o.genes();
   std::exception_ptr pending;
   struct Ctx {
     Oracle* o;
-    PatternKind pattern;
     std::exception_ptr* pending;
-  } ctx{&o, s.pattern, &pending};
+  } ctx{&o, &pending};
   for (;;) {
     nlopt::opt opt(nlopt::LN_BOBYQA, static_cast<unsigned>(n));
-    opt.set_lower_bounds(-(s.gene_limit + step));
-    opt.set_upper_bounds(s.gene_limit + step);
+    opt.set_lower_bounds(-s.gene_limit);
+    opt.set_upper_bounds(s.gene_limit);
     opt.set_initial_step(step);
     opt.set_xtol_abs(step * s.bobyqa_end);
     opt.set_max_objective(
         [](unsigned, const double* xs, double*, void* data) -> double {
           auto* c = static_cast<Ctx*>(data);
           try {
-            const Genome g{std::vector<double>(xs, xs + c->o->genes())};
-            return c->o->measure(in_unit_box(c->pattern, g));
+            return c->o->measure(Genome{std::vector<double>(xs, xs + c->o->genes())});
           } catch (...) {
             *c->pending = std::current_exception();
             throw nlopt::forced_stop();

@@ -52,11 +52,10 @@ struct OptimizerSettings {
   double step = 0.3;          // cmaes sigma0, bobyqa's initial trust radius (gene units); not dlib's
   int population = 8;         // cmaes lambda (>= 5)
   int remeasure_every = 0;    // 0: never
-  // The genomes' pattern: how a gene outside the box reads (in_unit_box). BOBYQA searches a box
-  // one trust radius wider than [-gene_limit, gene_limit] and measures each point folded into
-  // it, so that a start gene near a bound is not moved (Powell's BOBYQA shifts a start within
-  // its initial radius of a bound onto bound -+ radius: the simulation's best was not the first
-  // trial) and a bound is no wall.
+  // The genomes' pattern (ite: the repertoire's must be the same; its elites are measured
+  // folded into the box, in_unit_box). BOBYQA's start is moved by Powell's rule when it lies
+  // within the initial radius of a bound (onto bound -+ radius): docs/rig.md says what a wider
+  // box that avoided it measured.
   PatternKind pattern = PatternKind::sine;
   // BOBYQA stops (and restarts from the incumbent with `step`) when its trust radius falls to
   // step x bobyqa_end: about where a model step changes the lift by the stand's noise, not 1e-9

@@ -152,22 +152,6 @@ TEST_F(OptimizerTest, DlibsSeedIsItsOwn) {
   EXPECT_NE(a, c);
 }
 
-TEST_F(OptimizerTest, AStartGenomeNearTheBoundsIsBobyqasFirstEvaluationUnmoved) {
-  // Powell's BOBYQA moves a start within its initial radius of a bound onto bound -+ radius
-  // (0.95 to 0.7 with the step 0.3): the simulation's best would not be the first trial.
-  Journal j = journal("b.db");
-  Quadratic q;
-  OptimizerSettings s = settings(OptimizerKind::bobyqa, 20);
-  s.start = {Genome{{0.95, -0.98, 0.9, 1.0, -0.75, 0.2, -0.999}}};
-  run_optimizer(j, q, s, {}, no_stop_);
-  EXPECT_EQ(j.generation(0)[0].genome.genes, s.start[0].genes);
-  // Every point it asks for is measured inside the genes' box (folded: the same pattern).
-  for (int g = 0; g <= j.last_generation(); ++g) {
-    const std::vector<double> genes = j.generation(g)[0].genome.genes;
-    for (double v : genes) EXPECT_LE(std::abs(v), 1.0) << "evaluation " << g;
-  }
-}
-
 TEST_F(OptimizerTest, BobyqaUnderNoiseGoesOnClimbing) {
   // With the noise 0.03 and the incumbent re-measured every 10, the best genome by its mean
   // ends within 0.015 of the optimum's fitness after 300 evaluations from the origin (1.43
