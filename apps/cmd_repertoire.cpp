@@ -230,7 +230,7 @@ int drive_repertoire(PreparedRepertoire& run, evolve::Evaluator& evaluator, int 
   evolve::save_repertoire(path, rep);
   const std::vector<std::string> figures = write_map(rep, run.dir);
   journal.set_meta("status", "finished");
-  double best = 0;
+  double best = rep.elites.empty() ? 0 : rep.elites.front().fitness;
   for (const auto& e : rep.elites) best = std::max(best, e.fitness);
   std::printf("repertoire finished: %zu of %zu cells filled (%.1f %%), best %.6g, %lld evaluations\n",
               rep.elites.size(), cells, 100.0 * static_cast<double>(rep.elites.size()) / static_cast<double>(cells),

@@ -268,6 +268,29 @@ bool evaluate_pending(Journal& journal, Evaluator& evaluator, const std::vector<
   return got == pending.size();
 }
 
+// Plans batch `b` into the journal: its genomes, in slot order, origin random or proposed.
+void add_batch(Journal& journal, const std::vector<Genome>& planned, std::int64_t b, bool random) {
+  std::vector<Individual> plan(planned.size());
+  const std::int64_t id0 = journal.next_id();
+  for (std::size_t i = 0; i < plan.size(); ++i) {
+    plan[i].id = id0 + static_cast<std::int64_t>(i);
+    plan[i].generation = static_cast<int>(b);
+    plan[i].slot = static_cast<int>(i);
+    plan[i].genome = planned[i];
+    plan[i].origin = random ? Origin::random : Origin::proposed;
+  }
+  journal.add_generation(plan);
+}
+
+// The best elite's fitness; 0 for an empty archive.
+double best_fitness(const Archive& archive) {
+  double best = 0;
+  for (std::size_t i = 0; i < archive.filled(); ++i) {
+    best = i == 0 ? archive.elite(i).fitness : std::max(best, archive.elite(i).fitness);
+  }
+  return best;
+}
+
 }  // namespace
 
 RunStatus run_map_elites(Journal& journal, Evaluator& evaluator, const MapElitesSettings& s,
@@ -303,17 +326,7 @@ RunStatus run_map_elites(Journal& journal, Evaluator& evaluator, const MapElites
   for (std::int64_t b = 0; b < batches; ++b) {
     const std::vector<Genome> planned = plan_batch(s, genes, archive, b);
     if (b > last) {
-      std::vector<Individual> plan(planned.size());
-      const std::int64_t id0 = journal.next_id();
-      const bool random = b < s.initial_batches || archive.filled() == 0;
-      for (std::size_t i = 0; i < plan.size(); ++i) {
-        plan[i].id = id0 + static_cast<std::int64_t>(i);
-        plan[i].generation = static_cast<int>(b);
-        plan[i].slot = static_cast<int>(i);
-        plan[i].genome = planned[i];
-        plan[i].origin = random ? Origin::random : Origin::proposed;
-      }
-      journal.add_generation(plan);
+      add_batch(journal, planned, b, b < s.initial_batches || archive.filled() == 0);
     }
     std::vector<Individual> batch = journal.generation(static_cast<int>(b));
     check_planned(batch, planned, b, journal);
@@ -341,8 +354,7 @@ RunStatus run_map_elites(Journal& journal, Evaluator& evaluator, const MapElites
       p.run.summary = journal.summaries().back();
       p.run.elapsed_s = clock.elapsed();
       p.filled = archive.filled();
-      p.best = 0;
-      for (const Elite& e : archive.elites()) p.best = std::max(p.best, e.fitness);
+      p.best = best_fitness(archive);
       if (report) report(p);
       if (stop.load() && b + 1 < batches) return finish(RunStatus::stopped);
     } else {
