@@ -16,6 +16,7 @@
 #include "evolve/optimizer.hpp"
 #include "evolve/repertoire.hpp"
 #include "evolve/run.hpp"
+#include "evolve/seeding.hpp"
 #include "evolve/servo_table.hpp"
 #include "apps/trial_export.hpp"
 #include "apps/version.hpp"
@@ -53,9 +54,7 @@ sim::Preset preset_with(const std::string& name, const std::vector<std::string>&
 
 namespace {
 
-// The best genomes of a run's last complete generation, best first (re-evolving from it), each
-// as it was played: a run made under the scale policy seeds the motion it measured
-// (evolve::played_genome), which plays whole under the same limits.
+// The seeds --seed-from names (evolve::best_of_last_generation), from a run of this pattern.
 std::vector<evolve::Genome> best_of(const std::string& path, std::size_t n, const sim::Preset& p) {
   std::optional<evolve::Journal> j;
   try {
@@ -68,17 +67,11 @@ std::vector<evolve::Genome> best_of(const std::string& path, std::size_t n, cons
     throw UsageError("--seed-from " + path + " evolved " + std::string(evolve::to_string(seeded.pattern)) +
                      " patterns, this run needs " + std::string(evolve::to_string(p.pattern)));
   }
-  int g = j->last_generation();
-  while (g >= 0 && !j->generation_complete(g)) --g;
-  if (g < 0) throw UsageError("--seed-from " + path + " has no complete generation");
-  std::vector<evolve::Individual> pop = j->generation(g);
-  std::sort(pop.begin(), pop.end(), evolve::ranks_before);
-  std::vector<evolve::Genome> out;
-  for (const auto& ind : pop) {
-    if (out.size() >= n) break;
-    if (ind.result && ind.result->ok) out.push_back(evolve::played_genome(p.pattern, ind));
+  try {
+    return evolve::best_of_last_generation(*j, n, p.pattern);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(std::string("--seed-from ") + e.what());
   }
-  return out;
 }
 
 // What the stand's limits and policy make of the seeds, in one line: a seeding from a simulation
@@ -448,7 +441,7 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
   // Each genome's peak stand force, predicted on the simulated stand as this rig will play it
   // (its limits, tick, policy and trial cycles): past the rig's force limit, it is refused
   // before any trial. The console's reality gap predicts the mean on the same stand.
-  const sim::StandSetup stand = rig_stand_setup(p, rc.limits, rc.policy, rc.trial);
+  const sim::StandSetup stand = rig::predicted_stand(p, rc.limits, rc.policy, rc.trial);
   rc.predict_peak_N = [stand](const evolve::Pattern& pattern)
       -> std::optional<std::array<double, 3>> {
     const sim::Evaluation ev = sim::evaluate_on_stand(stand.model, stand.flight, pattern);
@@ -473,7 +466,7 @@ std::unique_ptr<evolve::Evaluator> make_rig_evaluator(const EvolveArgs& a, Prepa
     // The reality gap as it grows: each scored trial's genome on the simulated stand, computed
     // on the console's own thread.
     run.console->hub.set_predictor([stand, p = run.preset](const rig::TrialReport& r) {
-      return predicted_stand_force_N(stand, p, evolve::Genome{r.genes});
+      return rig::predicted_stand_force_N(stand, p, evolve::Genome{r.genes});
     });
   }
   return std::make_unique<rig::RigEvaluator>(

@@ -248,7 +248,7 @@ PlayPlan plan_play(const RigPlayArgs& a) {
   // past the rig's force limit, refused before anything is written or moves.
   rig::TrialSpec trial;
   trial.measure_cycles = a.cycles;
-  const sim::StandSetup stand = rig_stand_setup(pl.preset, pl.limits, rig::TablePolicy::refuse, trial);
+  const sim::StandSetup stand = rig::predicted_stand(pl.preset, pl.limits, rig::TablePolicy::refuse, trial);
   const sim::Evaluation ev = sim::evaluate_on_stand(stand.model, stand.flight, pattern);
   if (ev.outcome == sim::Outcome::completed) {
     const std::string why =

@@ -125,28 +125,6 @@ nlohmann::json decoded_json(const sim::Preset& p, const evolve::Pattern& pat) {
 
 }  // namespace
 
-ConfigPairs config_pairs(const sim::Preset& p) {
-  ConfigPairs out{{"preset", p.name}};
-  for (auto& kv : sim::settings(p)) out.push_back(std::move(kv));
-  return out;
-}
-
-sim::Preset preset_from_config(const ConfigPairs& config) {
-  if (config.empty() || config.front().first != "preset") {
-    throw std::runtime_error("the journal's config does not start with its preset");
-  }
-  try {
-    sim::Preset p = sim::preset(config.front().second);
-    for (std::size_t i = 1; i < config.size(); ++i) {
-      sim::set_setting(p, config[i].first, config[i].second);
-    }
-    return p;
-  } catch (const std::invalid_argument& e) {
-    throw std::runtime_error(std::string("the journal's config does not fit this orni: ") +
-                             e.what());
-  }
-}
-
 bool best_individual(const evolve::Journal& journal, evolve::Individual& out) {
   bool found = false;
   for (int g = 0; g <= journal.last_generation(); ++g) {
@@ -247,38 +225,6 @@ std::vector<std::string> write_replay(const sim::Preset& p, const evolve::Genome
   return files;
 }
 
-sim::StandSetup rig_stand_setup(const sim::Preset& p, const rig::Limits& limits,
-                                rig::TablePolicy policy, const rig::TrialSpec& trial) {
-  std::array<proto::ChannelLimits, 3> ch{};
-  for (std::size_t c = 0; c < 3; ++c) ch[c] = limits.channel[c].limits;
-  return sim::stand_setup(p.model, p.flight, rig::servo_limits(ch),
-                          static_cast<int>(limits.tick_us), policy, trial.ramp_in_cycles,
-                          trial.settle_cycles, trial.measure_cycles, trial.ramp_out_cycles);
-}
-
-std::optional<sim::StandSetup> rig_stand_setup(const evolve::Journal& journal,
-                                               const sim::Preset& p) {
-  const auto toml = journal.meta("rig.limits_toml");
-  if (!toml) return std::nullopt;
-  const rig::Limits limits = rig::parse_limits(*toml, journal.path() + " (rig.limits_toml)");
-  const rig::TablePolicy policy =
-      rig::table_policy_from_string(journal.meta("rig.table_policy").value_or("refuse"));
-  rig::TrialSpec trial;
-  if (const auto m = journal.meta("rig.measure_cycles")) trial.measure_cycles = std::stoi(*m);
-  return rig_stand_setup(p, limits, policy, trial);
-}
-
-double predicted_stand_force_N(const sim::StandSetup& stand, const sim::Preset& p,
-                               const evolve::Genome& genome) {
-  try {
-    const sim::Evaluation ev = sim::evaluate_on_stand(
-        stand.model, stand.flight, evolve::Pattern::decode(p.pattern, genome, p.ranges));
-    if (ev.outcome == sim::Outcome::completed) return ev.fitness;
-  } catch (const std::exception&) {
-  }
-  return NAN;
-}
-
 std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const sim::Preset& p,
                                            const std::string& dir) {
   std::string csv =
@@ -292,7 +238,7 @@ std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const
   for (int g = 0; g <= journal.last_generation(); ++g) {
     for (auto& ind : journal.generation(g)) by_id[ind.id] = ind;
   }
-  const std::optional<sim::StandSetup> stand = rig_stand_setup(journal, p);
+  const std::optional<sim::StandSetup> stand = rig::predicted_stand(journal, p);
   for (const auto& t : journal.trials()) {
     if (t.outcome != "scored") continue;
     const auto it = by_id.find(t.individual);
@@ -308,7 +254,7 @@ std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const
     // The simulator's stand as the rig played this genome: its table under the run's limits and
     // policy, the same whole cycles (ramp-in, settle, measured) as the trial protocol.
     const double predicted =
-        stand ? predicted_stand_force_N(*stand, p, it->second.genome) : NAN;
+        stand ? rig::predicted_stand_force_N(*stand, p, it->second.genome) : NAN;
     char row[512];
     std::string quoted = note;
     for (auto& c : quoted) {

@@ -20,7 +20,7 @@ target_link_libraries(orni_rig PUBLIC orni_drivers orni_firmware orni_protocols 
 set_source_files_properties(qemu_board.cpp PROPERTIES
   COMPILE_DEFINITIONS "ORNI_MCU_IMAGE_DEFAULT=\"${ORNI_MCU_IMAGE}\"")
 
-add_library(orni_rig_sim sim_rig.cpp fast_stand.cpp)
+add_library(orni_rig_sim sim_rig.cpp fast_stand.cpp stand_prediction.cpp)
 target_link_libraries(orni_rig_sim PUBLIC orni_rig orni_sim PRIVATE orni_warnings)
 
 # Every target `target` links, directly or through others (private dependencies of static

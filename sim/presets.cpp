@@ -428,4 +428,26 @@ void apply_override(Preset& p, std::string_view assignment) {
   set_setting(p, assignment.substr(0, eq), assignment.substr(eq + 1));
 }
 
+ConfigPairs config_pairs(const Preset& p) {
+  ConfigPairs out{{"preset", p.name}};
+  for (auto& kv : settings(p)) out.push_back(std::move(kv));
+  return out;
+}
+
+Preset preset_from_config(const ConfigPairs& config) {
+  if (config.empty() || config.front().first != "preset") {
+    throw std::runtime_error("the journal's config does not start with its preset");
+  }
+  try {
+    Preset p = preset(config.front().second);
+    for (std::size_t i = 1; i < config.size(); ++i) {
+      set_setting(p, config[i].first, config[i].second);
+    }
+    return p;
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error(std::string("the journal's config does not fit this orni: ") +
+                             e.what());
+  }
+}
+
 }  // namespace orni::sim

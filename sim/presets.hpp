@@ -48,4 +48,11 @@ void set_setting(Preset& p, std::string_view key, std::string_view value);
 // "key=value" form of set_setting.
 void apply_override(Preset& p, std::string_view assignment);
 
+// A run's config as the journal keeps it: ("preset", name) then every setting.
+using ConfigPairs = std::vector<std::pair<std::string, std::string>>;
+ConfigPairs config_pairs(const Preset& p);
+// Rebuilds the preset from a journal's config; throws std::runtime_error naming an unknown
+// setting or value (a journal from another version of orni).
+Preset preset_from_config(const ConfigPairs& config);
+
 }  // namespace orni::sim
