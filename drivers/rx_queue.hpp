@@ -9,6 +9,8 @@
 #include <mutex>
 #include <optional>
 
+#include "drivers/link.hpp"
+#include "protocols/framing.hpp"
 #include "protocols/rig.hpp"
 
 namespace orni::drivers::detail {
@@ -79,5 +81,21 @@ class RxQueue {
   std::size_t capacity_;
   bool closed_ = false;
 };
+
+// A COBS link's received bytes (proto::feed_bytes) counted in `stats` (bytes, frames, decode
+// errors, queue overflows) and their frames queued: the serial and socket links and the
+// simulated rig's pty. The caller holds the lock that guards `stats`; counted before a frame
+// becomes visible to receive(), so a receiver that got a frame sees it counted.
+inline void receive_cobs(proto::PacketDecoder& decoder, const std::uint8_t* bytes, std::size_t n,
+                         LinkStats& stats, RxQueue& rx) {
+  stats.bytes_received += n;
+  proto::feed_bytes(
+      decoder, bytes, n,
+      [&](const proto::Frame& f) {
+        ++stats.frames_received;
+        if (!rx.push(f)) ++stats.rx_overflows;
+      },
+      [&](proto::DecodeError) { ++stats.decode_errors; });
+}
 
 }  // namespace orni::drivers::detail

@@ -123,4 +123,21 @@ class PacketDecoder {
   DecoderCounters counters_{};
 };
 
+// The one feed loop: `n` bytes off a link into `decoder`; each packet they complete calls
+// on_frame(const Frame&) or on_error(DecodeError). Templates, so freestanding (no heap, no
+// std::function): the MCU's receive interrupt, the host's byte-stream links and the simulated
+// rig's pty all read COBS through it.
+template <class OnFrame, class OnError>
+void feed_bytes(PacketDecoder& decoder, const std::uint8_t* bytes, std::size_t n,
+                OnFrame&& on_frame, OnError&& on_error) {
+  for (std::size_t i = 0; i < n; ++i) {
+    const FeedResult r = decoder.feed(bytes[i]);
+    if (r.status == FeedStatus::frame) {
+      on_frame(r.frame);
+    } else if (r.status == FeedStatus::error) {
+      on_error(r.reason);
+    }
+  }
+}
+
 }  // namespace orni::proto

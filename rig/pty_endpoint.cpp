@@ -271,18 +271,8 @@ void PtyEndpoint::reader_loop() {
 
 void PtyEndpoint::on_bytes(const std::uint8_t* p, std::size_t n) {
   if (framing_ == PtyFraming::cobs) {
-    // Stats are counted before a frame becomes visible to receive().
     std::lock_guard lock(mu_);
-    stats_.bytes_received += n;
-    for (std::size_t i = 0; i < n; ++i) {
-      const proto::FeedResult r = decoder_.feed(p[i]);
-      if (r.status == proto::FeedStatus::frame) {
-        ++stats_.frames_received;
-        if (!rx_.push(r.frame)) ++stats_.rx_overflows;
-      } else if (r.status == proto::FeedStatus::error) {
-        ++stats_.decode_errors;
-      }
-    }
+    drivers::detail::receive_cobs(decoder_, p, n, stats_, rx_);
     return;
   }
   {

@@ -453,8 +453,9 @@ extern "C" void LinkUart_IRQHandler() {
     // Reading DR after SR clears RXNE and ORE (§30.6.1).
     const auto byte = static_cast<std::uint8_t>(reg(U_DR));
     if ((sr & usart1::SR_ORE) != 0) g_rx_overruns = g_rx_overruns + 1;
-    const proto::FeedResult r = g_rx_decoder.feed(byte);
-    if (r.status == proto::FeedStatus::frame) g_rx.push(r.frame);
+    proto::feed_bytes(
+        g_rx_decoder, &byte, 1, [](const proto::Frame& f) { g_rx.push(f); },
+        [](proto::DecodeError) {});  // a refused packet: the decoder counts it
   }
   if ((reg(U_CR1) & usart1::CR1_TXEIE) != 0 && (sr & usart1::SR_TXE) != 0) {
     if (!tx_pump_one()) clear_bits(U_CR1, usart1::CR1_TXEIE);
