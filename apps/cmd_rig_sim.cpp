@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <functional>
 #include <atomic>
 #include <cmath>
 #include <cerrno>
@@ -130,9 +131,8 @@ std::unique_ptr<drivers::Link> open_rig_end(const RigSimArgs& a, rig::PtyEndpoin
   return drivers::open_link(a.link);  // runtime_error: exit 1 with its one line
 }
 
-// --firmware qemu: the MCU image in QEMU's STM32F405, its USART1 bridged frame by frame to the
-// served link. State changes and faults are printed from the status and fault frames it sends.
-int run_rig_sim_qemu(const RigSimArgs& a) {
+// What --firmware qemu refuses: the options of the simulated stand.
+void check_qemu_args(const RigSimArgs& a) {
   if (!a.console.empty()) {
     throw UsageError("--console shows the simulated stand's truth: --firmware core only");
   }
@@ -141,6 +141,80 @@ int run_rig_sim_qemu(const RigSimArgs& a) {
     throw UsageError("--firmware qemu runs the MCU image on its own: --preset, --set, --rig, "
                      "--gap, --stops-seed, --speed and --list belong to the simulated stand");
   }
+}
+
+// The board's state changes and faults, printed as its status frames tell them (t_s: seconds
+// since the start).
+struct StatusWatch {
+  std::function<double()> t_s;
+  proto::State last_state = proto::State::idle;
+  proto::FaultCode last_fault = proto::FaultCode::none;
+
+  void operator()(rig::LinkBridge::Direction d, const proto::Frame& f) {
+    if (d != rig::LinkBridge::Direction::rig_to_host) return;
+    proto::msg::status st{};
+    if (f.id != static_cast<std::uint16_t>(proto::msg::status::kId) ||
+        proto::decode(f, st) != proto::Reject::ok) {
+      return;
+    }
+    const auto s = static_cast<proto::State>(st.state);
+    const auto fc = static_cast<proto::FaultCode>(st.fault_code);
+    if (fc != proto::FaultCode::none && fc != last_fault) {
+      std::printf("rig-sim: t=%.3f s fault %s\n", t_s(), proto::to_string(fc));
+    }
+    if (s != last_state) {
+      std::printf("rig-sim: t=%.3f s %s -> %s\n", t_s(), proto::to_string(last_state), proto::to_string(s));
+    }
+    std::fflush(stdout);
+    last_state = s;
+    last_fault = fc;
+  }
+};
+
+// Serves until Ctrl-C, --duration, QEMU's end or the served link's: 1 when QEMU ended.
+int serve_qemu(const RigSimArgs& a, rig::QemuBoard& board, const drivers::Link& usart,
+               const rig::LinkBridge& bridge, const std::function<double()>& t_s) {
+  g_stop.store(false);
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGTERM, on_stop_signal);
+  int status = 0;
+  while (!g_stop.load()) {
+    if (a.duration_s > 0 && t_s() >= a.duration_s) break;
+    if (!board.running() || !usart.up()) {
+      std::fprintf(stderr, "orni: rig-sim: QEMU %s\n", board.exit_description().c_str());
+      status = 1;
+      break;
+    }
+    if (bridge.done()) {
+      std::printf("rig-sim: t=%.3f s the served link went down\n", t_s());
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  return status;
+}
+
+void print_qemu_summary(double t_s, const rig::LinkBridge& bridge, const drivers::LinkStats& served,
+                        const drivers::LinkStats& board_link, std::uint64_t lines) {
+  using Dir = rig::LinkBridge::Direction;
+  std::printf("rig-sim: stopped after %.3f s: %llu frames to the host, %llu to the board, %llu "
+              "decode errors on the served link, %llu from the board, %llu receive-queue "
+              "overflows on the served link, %llu from the board; %llu lines logged\n",
+              t_s, static_cast<unsigned long long>(bridge.forwarded(Dir::rig_to_host)),
+              static_cast<unsigned long long>(bridge.forwarded(Dir::host_to_rig)),
+              static_cast<unsigned long long>(served.decode_errors),
+              static_cast<unsigned long long>(board_link.decode_errors),
+              static_cast<unsigned long long>(served.rx_overflows),
+              static_cast<unsigned long long>(board_link.rx_overflows),
+              static_cast<unsigned long long>(lines));
+}
+
+// --firmware qemu: the MCU image in QEMU's STM32F405, its USART1 bridged frame by frame to the
+// served link. State changes and faults are printed from the status and fault frames it sends.
+int run_rig_sim_qemu(const RigSimArgs& a) {
+  check_qemu_args(a);
   check_rig_sim_files(a);
   rig::PtyEndpoint* pty = nullptr;
   std::string connect;
@@ -162,66 +236,15 @@ int run_rig_sim_qemu(const RigSimArgs& a) {
   std::fflush(stdout);
 
   const auto t0 = std::chrono::steady_clock::now();
-  const auto t_s = [t0] {
+  const std::function<double()> t_s = [t0] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
-  proto::State last_state = proto::State::idle;
-  proto::FaultCode last_fault = proto::FaultCode::none;
-  using Dir = rig::LinkBridge::Direction;
-  rig::LinkBridge bridge(*usart, *link, &log, [&](Dir d, const proto::Frame& f) {
-    if (d != Dir::rig_to_host) return;
-    proto::msg::status st{};
-    if (f.id != static_cast<std::uint16_t>(proto::msg::status::kId) ||
-        proto::decode(f, st) != proto::Reject::ok) {
-      return;
-    }
-    const auto s = static_cast<proto::State>(st.state);
-    const auto fc = static_cast<proto::FaultCode>(st.fault_code);
-    if (fc != proto::FaultCode::none && fc != last_fault) {
-      std::printf("rig-sim: t=%.3f s fault %s\n", t_s(), proto::to_string(fc));
-    }
-    if (s != last_state) {
-      std::printf("rig-sim: t=%.3f s %s -> %s\n", t_s(), proto::to_string(last_state), proto::to_string(s));
-    }
-    std::fflush(stdout);
-    last_state = s;
-    last_fault = fc;
-  });
-
-  g_stop.store(false);
-  std::signal(SIGINT, on_stop_signal);
-  std::signal(SIGTERM, on_stop_signal);
-  int status = 0;
-  while (!g_stop.load()) {
-    if (a.duration_s > 0 && t_s() >= a.duration_s) break;
-    if (!board.running() || !usart->up()) {
-      std::fprintf(stderr, "orni: rig-sim: QEMU %s\n", board.exit_description().c_str());
-      status = 1;
-      break;
-    }
-    if (bridge.done()) {
-      std::printf("rig-sim: t=%.3f s the served link went down\n", t_s());
-      break;
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  std::signal(SIGINT, SIG_DFL);
-  std::signal(SIGTERM, SIG_DFL);
+  rig::LinkBridge bridge(*usart, *link, &log, StatusWatch{t_s});
+  const int status = serve_qemu(a, board, *usart, bridge, t_s);
   bridge.stop();
   board.stop();
   log.flush();
-  const drivers::LinkStats served = link->stats();
-  const drivers::LinkStats board_link = usart->stats();
-  std::printf("rig-sim: stopped after %.3f s: %llu frames to the host, %llu to the board, %llu "
-              "decode errors on the served link, %llu from the board, %llu receive-queue "
-              "overflows on the served link, %llu from the board; %llu lines logged\n",
-              t_s(), static_cast<unsigned long long>(bridge.forwarded(Dir::rig_to_host)),
-              static_cast<unsigned long long>(bridge.forwarded(Dir::host_to_rig)),
-              static_cast<unsigned long long>(served.decode_errors),
-              static_cast<unsigned long long>(board_link.decode_errors),
-              static_cast<unsigned long long>(served.rx_overflows),
-              static_cast<unsigned long long>(board_link.rx_overflows),
-              static_cast<unsigned long long>(log.lines()));
+  print_qemu_summary(t_s(), bridge, link->stats(), usart->stats(), log.lines());
   return status;
 }
 
@@ -344,12 +367,11 @@ void publish_truth(console::Hub& hub, const rig::SimRig& r, std::uint64_t tick) 
   hub.status(st);
 }
 
-}  // namespace
-
-int run_rig_sim(const RigSimArgs& a) {
-  if (a.firmware == "qemu") return run_rig_sim_qemu(a);
-  if (a.firmware != "core") throw UsageError("--firmware: core or qemu, not '" + a.firmware + "'");
-  if (!a.image.empty()) throw UsageError("--image is for --firmware qemu");
+// The simulated rig --preset, --gap, --rig, --stops-seed and --flash make, with its id: the one
+// set with --rig rig.id=N, else the one its --flash file stored, else a random one (every
+// simulated rig its own, so that a limits file, a journal or a stale path made for one is
+// refused by another). id_source says which.
+rig::SimRigConfig rig_sim_config(const RigSimArgs& a, std::string& id_source) {
   rig::SimRigConfig cfg;
   try {
     cfg = rig::default_sim_rig(a.preset);
@@ -366,10 +388,7 @@ int run_rig_sim(const RigSimArgs& a) {
     throw UsageError(e.what());
   }
   check_rig_sim_files(a);
-  // Every simulated rig its own id, so that a limits file, a journal or a stale path made for
-  // one is refused by another: the one set with --rig rig.id=N, else the one its --flash file
-  // stored, else a random one.
-  std::string id_source = "set by --rig rig.id";
+  id_source = "set by --rig rig.id";
   if (!sets_rig_id(a.rig_settings)) {
     if (const auto stored = rig::stored_rig_id(a.flash, cfg.identity.tick_us)) {
       cfg.identity.rig_id = *stored;
@@ -379,25 +398,12 @@ int run_rig_sim(const RigSimArgs& a) {
       id_source = "random; --rig rig.id=N fixes it";
     }
   }
-  if (a.list) {
-    for (const auto& [k, v] : rig::sim_rig_settings(cfg)) {
-      std::printf("%-34s %-14s # %s\n", k.c_str(), v.c_str(),
-                  std::string(rig::sim_rig_setting_doc(k)).c_str());
-    }
-    return 0;
-  }
+  return cfg;
+}
 
-  // The rig's end of the link.
-  rig::PtyEndpoint* pty = nullptr;
-  std::string connect;
-  std::unique_ptr<drivers::Link> link = open_rig_end(a, pty, connect);
-
-  const auto live = start_console(a.console, "orni rig-sim (the simulated rig's truth)");
-  const std::string log_path = a.log.empty() ? default_log_path() : a.log;
-  rig::CandumpLog log(log_path, a.log_iface, log_rotation(a));
-  rig::SimRig sim(cfg, *link, &log);
-  if (pty != nullptr) sim.set_link_cutter([pty] { pty->cut(); });
-
+void print_rig_sim_start(const RigSimArgs& a, const rig::SimRigConfig& cfg, const rig::SimRig& sim,
+                         const std::string& id_source, const std::string& log_path,
+                         const std::string& connect) {
   std::printf("rig-sim: rig %u (%s), %s on the stand, tick %u us, %.3gx real time\n",
               cfg.identity.rig_id, id_source.c_str(), cfg.preset.c_str(), cfg.identity.tick_us,
               a.speed);
@@ -411,18 +417,18 @@ int run_rig_sim(const RigSimArgs& a) {
   }
   std::printf("rig-sim: connect with %s\n", connect.c_str());
   std::fflush(stdout);
+}
 
-  g_rig = &sim;
-  g_stop.store(false);
-  std::signal(SIGINT, on_stop_signal);
-  std::signal(SIGTERM, on_stop_signal);
-  std::thread console([&sim] { run_console(sim); });
-
-  proto::State last_state = sim.core().state();
-  proto::FaultCode last_fault = sim.core().fault_code();
+// Every tick of the simulated rig: its truth to the live console, its state changes, faults
+// and an injected link cut printed.
+struct TickReport {
+  const std::unique_ptr<LiveConsole>& live;
+  proto::State last_state;
+  proto::FaultCode last_fault;
   bool said_cut = false;
   std::uint64_t ticks = 0;
-  sim.run(a.speed, a.duration_s, [&](const rig::SimRig& r) {
+
+  void operator()(const rig::SimRig& r) {
     if (live) publish_truth(live->hub, r, ticks++);
     const proto::State s = r.core().state();
     const proto::FaultCode f = r.core().fault_code();
@@ -444,7 +450,45 @@ int run_rig_sim(const RigSimArgs& a) {
       std::fflush(stdout);
       said_cut = true;
     }
-  });
+  }
+};
+
+}  // namespace
+
+int run_rig_sim(const RigSimArgs& a) {
+  if (a.firmware == "qemu") return run_rig_sim_qemu(a);
+  if (a.firmware != "core") throw UsageError("--firmware: core or qemu, not '" + a.firmware + "'");
+  if (!a.image.empty()) throw UsageError("--image is for --firmware qemu");
+  std::string id_source;
+  const rig::SimRigConfig cfg = rig_sim_config(a, id_source);
+  if (a.list) {
+    for (const auto& [k, v] : rig::sim_rig_settings(cfg)) {
+      std::printf("%-34s %-14s # %s\n", k.c_str(), v.c_str(),
+                  std::string(rig::sim_rig_setting_doc(k)).c_str());
+    }
+    return 0;
+  }
+
+  // The rig's end of the link.
+  rig::PtyEndpoint* pty = nullptr;
+  std::string connect;
+  std::unique_ptr<drivers::Link> link = open_rig_end(a, pty, connect);
+
+  const auto live = start_console(a.console, "orni rig-sim (the simulated rig's truth)");
+  const std::string log_path = a.log.empty() ? default_log_path() : a.log;
+  rig::CandumpLog log(log_path, a.log_iface, log_rotation(a));
+  rig::SimRig sim(cfg, *link, &log);
+  if (pty != nullptr) sim.set_link_cutter([pty] { pty->cut(); });
+
+  print_rig_sim_start(a, cfg, sim, id_source, log_path, connect);
+
+  g_rig = &sim;
+  g_stop.store(false);
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGTERM, on_stop_signal);
+  std::thread console([&sim] { run_console(sim); });
+
+  sim.run(a.speed, a.duration_s, TickReport{live, sim.core().state(), sim.core().fault_code()});
   g_stop.store(true);
   console.join();
   std::signal(SIGINT, SIG_DFL);
