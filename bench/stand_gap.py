@@ -258,9 +258,10 @@ def report(a, gaps, opts, sim_ns):
         if truth == float("-inf"):
             print("gap %s: no ground truth yet" % gap)
             continue
-        rep = repertoire_evaluations(gd)
+        rinfo = repertoire_evaluations(gd)
         g = {"ground_truth_N": truth, "found_by": how, "sim_evaluations": sim_ns.get(gap),
-             "repertoire": {"evaluations": rep[0], "elites": rep[1]} if rep else None, "optimizers": {}}
+             "repertoire": {"evaluations": rinfo[0], "elites": rinfo[1]} if rinfo else None,
+             "optimizers": {}}
         print("gap %s: ground truth %.4f N (%s); seeding run %s sim evaluations" % (gap, truth, how, sim_ns.get(gap)))
         for opt in opts:
             rows = [r for r in (run_summary(gd, "%s-s%d" % (opt, s), truth, a.budget)
