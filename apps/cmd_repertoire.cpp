@@ -28,9 +28,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-constexpr std::int64_t kRepertoireBudget = 4000;
-constexpr int kRepertoireBatch = 100;
-constexpr int kRepertoireInitial = 500;
 
 std::atomic<bool> g_stop{false};
 extern "C" void on_sigint_repertoire(int) {

@@ -83,6 +83,10 @@ inline constexpr int kDefaultMeasureCycles = 3;
 inline constexpr const char* kDefaultRigTimeScale = "1";
 int run_evolve(const EvolveArgs& a);  // with a.mpi: run_evolve_mpi
 int run_evolve_mpi(const EvolveArgs& a);  // apps/evolve_mpi.cpp (or its stub without MPI)
+// `orni repertoire build`'s defaults (docs/performance.md, "The repertoire in simulation").
+inline constexpr std::int64_t kRepertoireBudget = 4000;
+inline constexpr int kRepertoireBatch = 100;
+inline constexpr int kRepertoireInitial = 500;
 // `orni repertoire build` (apps/cmd_repertoire.cpp): MAP-Elites in simulation, the journal and
 // repertoire.json in --out (docs/evolution.md, "Repertoire").
 struct RepertoireArgs {
@@ -90,12 +94,12 @@ struct RepertoireArgs {
   std::vector<std::string> overrides;
   std::string limits;                // the stand's limits file: drive.mode=servo-table under it
   std::string table_policy;          // with --limits
-  std::int64_t budget = 0;           // 0: 4000 evaluations
+  std::int64_t budget = 0;           // 0: kRepertoireBudget
   std::uint64_t seed = 1;
   bool seed_given = false;
   std::string bins;                  // "8,8,8": flap_hz, stroke_us, phase_rad
-  int batch = 0;                     // genomes per MAP-Elites batch (0: 100)
-  int initial = -1;                  // random genomes first (-1: 500), whole batches
+  int batch = 0;                     // genomes per MAP-Elites batch (0: kRepertoireBatch)
+  int initial = -1;                  // random genomes first (-1: kRepertoireInitial), whole batches
   std::string out;                   // required
   int threads = 0;                   // 0: all cores; with --mpi, per worker
   bool resume = false;

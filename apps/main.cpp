@@ -227,26 +227,30 @@ void add_repertoire(CLI::App& app, Commands& cmds) {
   rep->require_subcommand(1);
   auto* b = rep->add_subcommand(
       "build", "MAP-Elites in simulation: DIR/run.db and DIR/repertoire.json (docs/evolution.md)");
-  b->add_option("--preset", a->preset, "preset (default direct-sine)");
+  b->add_option("--preset", a->preset, "preset (orni presets lists them)")
+      ->default_str("direct-sine");
   b->add_option("--set", a->overrides, "override a setting, key=value (repeatable)");
   b->add_option("--limits", a->limits,
                 "the stand's limits file (orni calibrate servos): play the servo table under it");
   b->add_option("--table-policy", a->table_policy, "with --limits: refuse, clamp or scale");
-  number(b, "--budget", a->budget, "simulator evaluations (default 4000)", 1, 1e9);
-  auto* seed = number(b, "--seed", a->seed, "random seed (default 1)", 0, kMaxU64);
-  b->add_option("--bins", a->bins, "bins of flap_hz,stroke_us,phase_rad (default 8,8,8)");
-  number(b, "--batch", a->batch, "genomes per MAP-Elites batch and journal generation (default 100)",
-         1, 100000);
-  number(b, "--initial", a->initial, "random genomes before variation, whole batches (default 500)",
-         0, 1e9);
+  number(b, "--budget", a->budget, "simulator evaluations", 1, 1e9)
+      ->default_str(std::to_string(app::kRepertoireBudget));
+  auto* seed = number(b, "--seed", a->seed, "random seed", 0, kMaxU64);
+  b->add_option("--bins", a->bins, "bins of flap_hz,stroke_us,phase_rad")->default_str("8,8,8");
+  number(b, "--batch", a->batch, "genomes per MAP-Elites batch and journal generation", 1, 100000)
+      ->default_str(std::to_string(app::kRepertoireBatch));
+  number(b, "--initial", a->initial, "random genomes before variation, rounded up to whole batches",
+         0, 1e9)
+      ->default_str(std::to_string(app::kRepertoireInitial));
   b->add_option("--out", a->out, "the build's directory")->required();
-  number(b, "--threads", a->threads, "evaluation threads (default: all cores); with --mpi, per worker",
-         0, 4096);
+  unset_means(number(b, "--threads", a->threads,
+                     "evaluation threads (default: all cores); with --mpi, per worker rank", 0,
+                     4096));
   b->add_flag("--resume", a->resume, "continue the build in --out (its journal's settings)");
   auto* mpi_flag = b->add_flag("--mpi", a->mpi,
-                               "evaluate on MPI worker processes: mpirun -np N orni repertoire build --mpi ...");
+                               "evaluate on MPI worker processes: mpirun -np N orni repertoire build --mpi ... (rank 0 runs MAP-Elites and the journal)");
   number(b, "--mpi-timeout", a->mpi_timeout_s,
-         "seconds of silence after which a busy MPI worker counts as dead (default 60)", 0.1, 86400)
+         "seconds of silence after which a busy MPI worker counts as dead", 0.1, 86400)
       ->needs(mpi_flag);
   cmds.push_back({b, [a, seed] {
                     a->seed_given = seed->count() > 0;
