@@ -145,6 +145,12 @@ struct Server::Impl : std::enable_shared_from_this<Server::Impl> {
   void accept();
   void tick();
   void shut_down();  // io thread: everything closed, so that io.run() returns
+  // Set by shut_down. Cancelling the timer and closing the acceptor only reach waits still
+  // pending: a frame tick or an accept that has completed but whose handler has not yet run
+  // gets success and would start the next wait, so io.run() never ran out of work and
+  // ~Server's join hung (seen once under load, in Server.ThePageNeedsTheToken). Every handler
+  // looks here first. Only the io thread reads or writes it.
+  bool stopping = false;
 };
 
 // One page's WebSocket: the snapshot, then frames; anything the page sends closes it.
@@ -395,7 +401,7 @@ void Server::Impl::start() {
 
 void Server::Impl::accept() {
   acceptor.async_accept([self = shared_from_this()](beast::error_code ec, tcp::socket s) {
-    if (ec == asio::error::operation_aborted) return;
+    if (ec == asio::error::operation_aborted || self->stopping) return;  // s closes with it
     if (!ec) {
       if (self->connections.load() >= self->opt.max_connections) {
         self->refused(&ServerStats::refused_busy,
@@ -420,7 +426,7 @@ void Server::Impl::accept() {
 void Server::Impl::tick() {
   timer.expires_after(opt.frame_period);
   timer.async_wait([self = shared_from_this()](beast::error_code ec) {
-    if (ec) return;
+    if (ec || self->stopping) return;
     std::erase_if(self->pages, [](const std::weak_ptr<WsSession>& w) { return w.expired(); });
     const auto frame = std::make_shared<const std::string>(self->hub.frame());
     for (const auto& w : self->pages) {
@@ -437,6 +443,7 @@ Server::Server(Hub& hub, ServerOptions options) {
 }
 
 void Server::Impl::shut_down() {
+  stopping = true;
   beast::error_code ignored;
   acceptor.close(ignored);
   timer.cancel();

@@ -213,6 +213,25 @@ http::status upgrade_status(std::uint16_t port, const std::string& target) {
   return res.result();
 }
 
+// A server destroyed while its io thread has work in hand stops: with a frame period of 0 a
+// frame tick completes at every turn of the io loop, so the shutdown nearly always finds one
+// completed but not yet run, which used to arm the next tick, so ~Server's join never returned;
+// a page connecting at the same time leaves an accept completed likewise.
+TEST(Server, StopsWithATickOrAnAcceptInHand) {
+  for (int i = 0; i < 300; ++i) {
+    ServerOptions o;
+    o.frame_period = std::chrono::milliseconds(0);
+    Served s(o);
+    if (i % 3 == 0) {
+      asio::io_context io;
+      tcp::socket c(io);
+      boost::system::error_code ec;
+      c.connect({asio::ip::make_address("127.0.0.1"), s.server->port()}, ec);
+      EXPECT_FALSE(ec) << ec.message();
+    }
+  }
+}
+
 TEST(Server, ThePageNeedsTheToken) {
   Served s;
   const auto port = s.server->port();
