@@ -22,6 +22,7 @@
 #include "apps/version.hpp"
 #include "rig/fast_stand.hpp"
 #include "rig/rig_evaluator.hpp"
+#include "rig/trial_record.hpp"
 #include "sim/evaluate.hpp"
 #include "sim/sim_evaluator.hpp"
 #include "sim/stand.hpp"
@@ -550,9 +551,9 @@ int drive_run(PreparedRun& run, evolve::Evaluator& evaluator, int batch) {
     // A stand run that measured nothing is no result: say so, and exit non-zero.
     std::size_t scored = 0, refused = 0;
     std::string first_refusal;
-    for (const evolve::TrialRecord& t : journal.trials()) {
-      if (t.outcome == "scored") ++scored;
-      if (t.outcome == "refused") {
+    for (const rig::TrialRecord& t : rig::trials(journal)) {
+      if (t.outcome == rig::TrialOutcome::scored) ++scored;
+      if (t.outcome == rig::TrialOutcome::refused) {
         if (refused++ == 0) first_refusal = t.reason;
       }
     }

@@ -11,6 +11,7 @@
 #include "apps/figures.hpp"
 #include "apps/genome_file.hpp"
 #include "apps/trace_csv.hpp"
+#include "rig/trial_record.hpp"
 #include "sim/evaluate.hpp"
 #include "sim/stand.hpp"
 
@@ -239,8 +240,8 @@ std::vector<std::string> write_reality_gap(const evolve::Journal& journal, const
     for (auto& ind : journal.generation(g)) by_id[ind.id] = ind;
   }
   const std::optional<sim::StandSetup> stand = rig::predicted_stand(journal, p);
-  for (const auto& t : journal.trials()) {
-    if (t.outcome != "scored") continue;
+  for (const auto& t : rig::trials(journal)) {
+    if (t.outcome != rig::TrialOutcome::scored) continue;
     const auto it = by_id.find(t.individual);
     if (it == by_id.end()) continue;
     const auto j = nlohmann::json::parse(t.summary_json, nullptr, false);

@@ -8,6 +8,7 @@
 
 #include "apps/figures.hpp"
 #include "rig/trial.hpp"
+#include "rig/trial_record.hpp"
 
 namespace orni::app {
 
@@ -19,7 +20,7 @@ struct TrialPhases {
   std::int64_t measured_from = -1, measured_to = -1;
 };
 
-TrialPhases phases_of(const evolve::TrialRecord& t) {
+TrialPhases phases_of(const rig::TrialRecord& t) {
   TrialPhases p;
   const auto j = nlohmann::json::parse(t.summary_json, nullptr, false);
   if (!j.is_object()) return p;
@@ -37,7 +38,7 @@ TrialPhases phases_of(const evolve::TrialRecord& t) {
   return p;
 }
 
-std::vector<rig::RigSample> samples_of(const evolve::TrialRecord& t, std::size_t number) {
+std::vector<rig::RigSample> samples_of(const rig::TrialRecord& t, std::size_t number) {
   try {
     return rig::decode_samples(t.samples);
   } catch (const std::invalid_argument& e) {
@@ -53,14 +54,14 @@ std::string trials_csv(const evolve::Journal& journal) {
   std::string csv =
       "trial,individual,attempt,outcome,index,seq,phase,fx_N,fy_N,fz_N,cmd0_us,cmd1_us,cmd2_us,"
       "meas0_us,meas1_us,meas2_us\n";
-  const auto trials = journal.trials();
+  const auto trials = rig::trials(journal);
   for (std::size_t n = 0; n < trials.size(); ++n) {
-    const evolve::TrialRecord& t = trials[n];
+    const rig::TrialRecord& t = trials[n];
     const TrialPhases ph = phases_of(t);
     for (const rig::RigSample& x : samples_of(t, n + 1)) {
       char row[256];
       std::snprintf(row, sizeof row, "%zu,%lld,%d,%s,%u,%u,%s,%.3f,%.3f,%.3f,", n + 1,
-                    static_cast<long long>(t.individual), t.attempt, t.outcome.c_str(),
+                    static_cast<long long>(t.individual), t.attempt, std::string(rig::to_string(t.outcome)).c_str(),
                     static_cast<unsigned>(x.index), static_cast<unsigned>(x.seq),
                     std::string(rig::sample_phase(x, ph.events, ph.measured_from, ph.measured_to)).c_str(),
                     x.force_mN[0] * 1e-3, x.force_mN[1] * 1e-3, x.force_mN[2] * 1e-3);
@@ -76,11 +77,11 @@ std::string trials_csv(const evolve::Journal& journal) {
 std::vector<std::string> write_trial_figures(const evolve::Journal& journal,
                                              const std::string& dir) {
   std::vector<std::string> files;
-  const auto trials = journal.trials();
+  const auto trials = rig::trials(journal);
   const std::string sub = dir + "/trials";
   bool made = false;
   for (std::size_t n = 0; n < trials.size(); ++n) {
-    const evolve::TrialRecord& t = trials[n];
+    const rig::TrialRecord& t = trials[n];
     const auto samples = samples_of(t, n + 1);
     if (samples.empty()) continue;
     if (!made) {
@@ -90,7 +91,7 @@ std::vector<std::string> write_trial_figures(const evolve::Journal& journal,
     const TrialPhases ph = phases_of(t);
     Figure f;
     f.title = "Trial " + std::to_string(n + 1) + ": individual " + std::to_string(t.individual) +
-              ", attempt " + std::to_string(t.attempt) + " (" + t.outcome + ")";
+              ", attempt " + std::to_string(t.attempt) + " (" + std::string(rig::to_string(t.outcome)) + ")";
     f.x_label = "time since capture started (s)";
     f.y_label = "force on the stand (N)";
     Series axis[3], window;

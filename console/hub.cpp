@@ -30,7 +30,7 @@ json to_json(const rig::RigFault& f) {
 }
 
 json to_json(const rig::TrialReport& r, std::uint64_t n) {
-  return {{"n", n}, {"individual", r.individual}, {"outcome", r.outcome}, {"reason", r.reason},
+  return {{"n", n}, {"individual", r.individual}, {"outcome", std::string(rig::to_string(r.outcome))}, {"reason", r.reason},
           {"fitness_N", num(r.fitness_N)}, {"spread_N", num(r.spread_N)}};
 }
 
@@ -116,7 +116,7 @@ void Hub::trial_ended(const rig::TrialReport& r) {
     keep(trials_, r, opt_.history);
     ++trials_total_;
     if (new_trials_.size() < opt_.history) new_trials_.push_back(r);
-    if (r.outcome != "scored" || !predict_) return;
+    if (r.outcome != rig::TrialOutcome::scored || !predict_) return;
     if (to_predict_.size() >= kPredictQueue) return;  // the scatter misses a point, no more
     to_predict_.push_back(r);
   }

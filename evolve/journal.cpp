@@ -1428,23 +1428,23 @@ std::int64_t Journal::evaluations() const {
   return st.step() ? st.int64(0) : 0;
 }
 
-void Journal::add_trial(const TrialRecord& t) {
+void Journal::add_attempt(const AttemptRecord& t) {
   sqlite3* db = live(db_, path_);
-  Transaction tx(db, path_, "recording a trial");
+  Transaction tx(db, path_, "recording an attempt");
   {
-    Stmt who(db, path_, "SELECT 1 FROM individuals WHERE id = ?", "recording a trial");
+    Stmt who(db, path_, "SELECT 1 FROM individuals WHERE id = ?", "recording an attempt");
     who.bind(1, t.individual);
     if (!who.step()) {
-      fail(path_, "cannot record a trial: individual " + std::to_string(t.individual) +
+      fail(path_, "cannot record an attempt: individual " + std::to_string(t.individual) +
                       " does not exist");
     }
   }
   std::int64_t id = 1;
   {
-    Stmt next(db, path_, "SELECT COALESCE(MAX(id), 0) + 1 FROM trials", "recording a trial");
+    Stmt next(db, path_, "SELECT COALESCE(MAX(id), 0) + 1 FROM trials", "recording an attempt");
     if (next.step()) id = next.int64(0);
   }
-  Stmt ins(db, path_, insert_sql(kTrials).c_str(), "recording a trial");
+  Stmt ins(db, path_, insert_sql(kTrials).c_str(), "recording an attempt");
   ins.bind(1, id);
   ins.bind(2, t.individual);
   ins.bind(3, t.attempt);
@@ -1453,16 +1453,16 @@ void Journal::add_trial(const TrialRecord& t) {
   ins.bind(6, t.started_utc);
   ins.bind(7, std::isfinite(t.duration_s) ? t.duration_s : 0.0);
   ins.bind(8, t.summary_json);
-  ins.bind_blob(9, t.table);
-  ins.bind_blob(10, t.samples);
+  ins.bind_blob(9, t.input);
+  ins.bind_blob(10, t.output);
   ins.run();
-  count_rows(db, path_, kTrials, 1, "recording a trial");
+  count_rows(db, path_, kTrials, 1, "recording an attempt");
   tx.commit();
 }
 
-std::vector<TrialRecord> Journal::trials(std::int64_t individual) const {
+std::vector<AttemptRecord> Journal::attempts(std::int64_t individual) const {
   sqlite3* db = live(db_, path_);
-  std::vector<TrialRecord> out;
+  std::vector<AttemptRecord> out;
   const std::string cols =
       "SELECT id, individual, attempt, outcome, reason, started_utc, duration_s, summary, "
       "table_data, samples, crc IS " +
@@ -1470,11 +1470,11 @@ std::vector<TrialRecord> Journal::trials(std::int64_t individual) const {
   Stmt q(db, path_,
          (individual < 0 ? cols + " ORDER BY id" : cols + " WHERE individual = ? ORDER BY id")
              .c_str(),
-         "reading trials");
+         "reading attempts");
   if (individual >= 0) q.bind(1, individual);
   while (q.step()) {
     if (q.integer(10) == 0) fail_row(path_, kTrials, std::to_string(q.int64(0)));
-    TrialRecord t;
+    AttemptRecord t;
     t.individual = q.int64(1);
     t.attempt = q.integer(2);
     t.outcome = q.text(3);
@@ -1482,8 +1482,8 @@ std::vector<TrialRecord> Journal::trials(std::int64_t individual) const {
     t.started_utc = q.text(5);
     t.duration_s = q.real(6);
     t.summary_json = q.text(7);
-    t.table = q.blob(8);
-    t.samples = q.blob(9);
+    t.input = q.blob(8);
+    t.output = q.blob(9);
     out.push_back(std::move(t));
   }
   return out;

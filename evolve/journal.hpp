@@ -51,17 +51,22 @@ struct GenerationSummary {
   double wall_s = 0;  // wall-clock time spent evaluating this generation (cumulative on resume)
 };
 
-// One trial: an evaluation attempt on a rig, with what was uploaded and measured.
-struct TrialRecord {
+// One attempt at evaluating an individual, filed by an evaluator that journals its own
+// attempts (the rig, whose trials rig/trial_record.hpp maps onto these). The journal keeps them
+// whole and checksummed and knows nothing of what they mean: `outcome` is the evaluator's word
+// for how the attempt ended, `summary_json` its figures, `input` and `output` its binary data.
+// Stored in the `trials` table (schema 3; columns outcome, reason, started_utc, duration_s,
+// summary, table_data = input, samples = output: docs/rig.md, "Trial records").
+struct AttemptRecord {
   std::int64_t individual = -1;
   int attempt = 0;           // 1, 2, ... for one individual, across resumes
-  std::string outcome;       // scored, refused, aborted, failed
-  std::string reason;        // one line; empty when scored
+  std::string outcome;       // the evaluator's word, never empty
+  std::string reason;        // one line
   std::string started_utc;
   double duration_s = 0;
-  std::string summary_json;  // the evaluator's figures (forces, spread, drops, phases, faults)
-  std::string table;         // binary: the uploaded table
-  std::string samples;       // binary: raw load-cell samples and commanded pulses
+  std::string summary_json;  // a JSON object
+  std::string input;         // binary: what the attempt was given
+  std::string output;        // binary: what it measured
 };
 
 class Journal {
@@ -118,13 +123,13 @@ class Journal {
   std::int64_t next_id() const;  // 1 + the largest id stored (0 when empty)
   std::int64_t evaluations() const;  // results recorded by evaluation (not inherited)
 
-  // ---- trials: evaluation attempts on a rig ---------------------------------------------
-  // Every attempt is written, in its own durable transaction, whatever its outcome; an aborted
-  // one leads to no result and the individual is evaluated again (attempt + 1). Trials are
-  // numbered 1, 2, ... in the order written.
-  void add_trial(const TrialRecord& t);
-  // Trials of one individual (or all with individual = -1), in the order written.
-  std::vector<TrialRecord> trials(std::int64_t individual = -1) const;
+  // ---- attempts: an evaluator's own record of each try (the rig's trials) ----------------
+  // Every attempt is written, in its own durable transaction, whatever its outcome; one that
+  // leads to no result is followed by another (attempt + 1). Numbered 1, 2, ... in the order
+  // written. JournalError for an individual that does not exist.
+  void add_attempt(const AttemptRecord& a);
+  // Attempts of one individual (or all with individual = -1), in the order written.
+  std::vector<AttemptRecord> attempts(std::int64_t individual = -1) const;
 
  private:
   Journal(sqlite3* db, std::string path);

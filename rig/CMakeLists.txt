@@ -9,6 +9,7 @@ find_package(Threads REQUIRED)
 find_package(tomlplusplus REQUIRED)
 
 add_library(orni_rig clock.cpp session.cpp pty_endpoint.cpp limits.cpp trial_table.cpp trial.cpp
+  trial_record.cpp
   live.cpp rig_evaluator.cpp qemu_board.cpp link_bridge.cpp candump_log.cpp calibrate.cpp
   calibrate_servos.cpp calibrate_loadcell.cpp rig_status.cpp rig_commands.cpp bringup.cpp)
 target_include_directories(orni_rig PUBLIC ${PROJECT_SOURCE_DIR})

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "rig/session.hpp"
+#include "rig/trial_record.hpp"
 
 namespace orni::rig {
 
@@ -35,7 +36,7 @@ const char* to_string(TrialPhase p);
 // One trial's end as the live view shows it.
 struct TrialReport {
   std::int64_t individual = -1;
-  std::string outcome;  // scored, refused, aborted
+  TrialOutcome outcome = TrialOutcome::aborted;
   std::string reason;
   double fitness_N = 0;  // scored: the measured fitness
   double spread_N = 0;

@@ -19,7 +19,7 @@ std::array<proto::ChannelLimits, 3> channel_limits(const Limits& l) {
 
 // A journaled trial aborted by an over-force trip of its own (the first fault the rig reported
 // during it; not one latched before it started).
-bool tripped_over_force(const evolve::TrialRecord& p) {
+bool tripped_over_force(const TrialRecord& p) {
   const auto j = nlohmann::json::parse(p.summary_json, nullptr, false);
   if (!j.is_object() || !j.contains("faults") || !j["faults"].is_array() || j["faults"].empty()) {
     return false;
@@ -122,7 +122,7 @@ void RigEvaluator::record(std::int64_t id, const TrialResult& t, const TableBuil
                           const std::vector<double>& genes) {
   ++trials_run_;
   if (cfg_.session.live != nullptr) {
-    cfg_.session.live->trial_ended({id, std::string(to_string(t.outcome)), t.reason, t.fitness_N,
+    cfg_.session.live->trial_ended({id, t.outcome, t.reason, t.fitness_N,
                                     t.spread_z_N, genes, b.scale});
   }
   if (log_) {
@@ -139,17 +139,17 @@ void RigEvaluator::record(std::int64_t id, const TrialResult& t, const TableBuil
     log_(buf);
   }
   if (journal_ == nullptr) return;
-  evolve::TrialRecord r;
+  TrialRecord r;
   r.individual = id;
-  r.attempt = static_cast<int>(journal_->trials(id).size()) + 1;
-  r.outcome = std::string(to_string(t.outcome));
+  r.attempt = static_cast<int>(journal_->attempts(id).size()) + 1;
+  r.outcome = t.outcome;
   r.reason = t.reason;
   r.started_utc = evolve::utc_now();
   r.duration_s = t.duration_s;
   r.summary_json = summary_json(t, b);
   r.table = encode_table(b.table);
   r.samples = encode_samples(t.samples);
-  journal_->add_trial(r);
+  add_trial(*journal_, r);
 }
 
 std::string RigEvaluator::predicted_over_force(const evolve::Genome& g) const {
@@ -215,13 +215,13 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
     res.reason = over;
     return res;
   }
-  std::vector<evolve::TrialRecord> prior;
-  if (journal_ != nullptr) prior = journal_->trials(id);
+  std::vector<TrialRecord> prior;
+  if (journal_ != nullptr) prior = trials(*journal_, id);
   // Scored trials already journaled for this individual (killed after a trial was journaled
   // but before its result was) count: nothing is measured twice.
   std::vector<nlohmann::json> scored;
   for (const auto& p : prior) {
-    if (p.outcome != "scored") continue;
+    if (p.outcome != TrialOutcome::scored) continue;
     auto j = nlohmann::json::parse(p.summary_json, nullptr, false);
     if (j.is_object() && j.contains("fitness_N") && j["fitness_N"].is_number()) {
       scored.push_back(std::move(j));
@@ -259,7 +259,7 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
       // Fast mode: this attempt on a rig of its own, whatever came before it.
       drop_session();
       const std::uint64_t attempt =
-          journal_ != nullptr ? journal_->trials(id).size() + 1 : trials_run_ + 1;
+          journal_ != nullptr ? journal_->attempts(id).size() + 1 : trials_run_ + 1;
       trial_key_ = static_cast<std::uint64_t>(id + 1) * 1000 + attempt;
     }
     ensure_session();
@@ -287,7 +287,7 @@ evolve::Result RigEvaluator::evaluate_one(const evolve::Genome& g, std::int64_t 
     if (t.pause_run) {
       if (t.fault == proto::FaultCode::over_force) {
         for (const auto& p : prior) {
-          if (p.outcome == "aborted" && tripped_over_force(p)) {
+          if (p.outcome == TrialOutcome::aborted && tripped_over_force(p)) {
             res.ok = false;
             res.outcome = "failed";
             res.reason = "over-force again on the same genome: " + t.reason;

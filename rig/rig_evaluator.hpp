@@ -1,5 +1,5 @@
 // The rig as an evolve::Evaluator: one trial at a time on the load-cell stand, each attempt
-// journaled (evolve::Journal::add_trial) before its result is returned to the run driver.
+// journaled (rig::add_trial, rig/trial_record.hpp) before its result is returned to the run driver.
 //
 //   - the session is opened by activate() (in fast mode, for each attempt: every attempt has a
 //     rig of its own) and again after a lost link, with back-off; each time the

@@ -304,15 +304,6 @@ std::optional<std::string> score_trial(TrialResult& r, const TrialSpec& spec, do
   return std::nullopt;
 }
 
-std::string_view to_string(TrialOutcome o) {
-  switch (o) {
-    case TrialOutcome::scored: return "scored";
-    case TrialOutcome::refused: return "refused";
-    case TrialOutcome::aborted: return "aborted";
-  }
-  return "?";
-}
-
 TrialResult run_trial(Session& session, const TableBuild& table, const TrialSpec& spec,
                       std::uint32_t sample_rate_hz, const std::array<proto::ChannelLimits, 3>& limits,
                       bool sleep_cooldown) {

@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "rig/session.hpp"
+#include "rig/trial_record.hpp"
 #include "rig/trial_table.hpp"
 
 namespace orni::rig {
@@ -47,13 +48,6 @@ struct TrialSpec {
   double cooldown_min_s = 0.0;
   double cooldown_max_s = 30.0;
 };
-
-enum class TrialOutcome {
-  scored,   // a fitness
-  refused,  // the table breaks the limits under the refuse policy: never reached the rig
-  aborted,  // interrupted (fault, lost link, timeout, too many samples lost): run it again
-};
-std::string_view to_string(TrialOutcome o);
 
 struct TrialResult {
   TrialOutcome outcome = TrialOutcome::aborted;

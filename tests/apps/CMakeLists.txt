@@ -21,8 +21,9 @@ add_dependencies(test_cli_evolve orni)
 gtest_discover_tests(test_cli_evolve PROPERTIES TIMEOUT 300 RESOURCE_LOCK realtime
   LABELS realtime)
 
-add_executable(test_figures test_figures.cpp test_reality_gap.cpp)
+add_executable(test_figures test_figures.cpp test_reality_gap.cpp test_trial_export.cpp)
 target_link_libraries(test_figures PRIVATE orni_app_support orni_warnings GTest::gtest_main)
+target_compile_definitions(test_figures PRIVATE ORNI_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
 gtest_discover_tests(test_figures)
 
 # `orni evolve --mpi` under mpirun -np 3, against the threaded run. Label `mpi`.

@@ -32,6 +32,7 @@
 #include "rig/limits.hpp"
 #include "rig/session.hpp"
 #include "rig/sim_rig.hpp"
+#include "rig/trial_record.hpp"
 #include "tests/apps/run_helpers.hpp"
 #include "sim/presets.hpp"
 
@@ -1215,9 +1216,9 @@ TEST_F(Cli, RigPlayMeasuresOneTrialWithinTheLimitsAndJournalsIt) {
     auto j = orni::evolve::Journal::open_read_only(path("play.db"));
     EXPECT_EQ(j.meta("kind"), "play");
     EXPECT_EQ(j.meta("status"), "finished");
-    const auto trials = j.trials();
+    const auto trials = orni::rig::trials(j);
     ASSERT_EQ(trials.size(), 1u);
-    EXPECT_EQ(trials[0].outcome, "scored");
+    EXPECT_EQ(trials[0].outcome, orni::rig::TrialOutcome::scored);
     const auto summary = nlohmann::json::parse(trials[0].summary_json);
     EXPECT_EQ(summary["cycle_mean_z_N"].size(), 2u) << summary.dump();
     const auto gen = j.generation(0);
@@ -1260,7 +1261,7 @@ TEST_F(Cli, RigPlayMeasuresOneTrialWithinTheLimitsAndJournalsIt) {
   }
   {
     auto j = orni::evolve::Journal::open_read_only(path("play.db"));
-    const auto t = j.trials().at(0);
+    const auto t = orni::rig::trials(j).at(0);
     EXPECT_EQ(rows, static_cast<int>(t.samples.size() / 24));
     const auto summary = nlohmann::json::parse(t.summary_json);
     EXPECT_EQ(phases["measured"], summary["samples_measured"].get<int>());
@@ -1284,8 +1285,8 @@ TEST_F(Cli, RigPlayMeasuresOneTrialWithinTheLimitsAndJournalsIt) {
   ASSERT_EQ(r.status, 0) << r.err;
   {
     auto j = orni::evolve::Journal::open_read_only(path("table.db"));
-    const auto t = j.trials().at(0);
-    EXPECT_EQ(t.outcome, "scored");
+    const auto t = orni::rig::trials(j).at(0);
+    EXPECT_EQ(t.outcome, orni::rig::TrialOutcome::scored);
     EXPECT_EQ(t.table.size(), 200u * 6u);
     EXPECT_EQ(t.table.substr(0, 6), std::string("\xDC\x05\xDC\x05\xDC\x05", 6));  // 1500 x 3
   }

@@ -15,6 +15,7 @@
 #include "evolve/servo_table.hpp"
 #include "rig/limits.hpp"
 #include "rig/trial.hpp"
+#include "rig/trial_record.hpp"
 #include "sim/evaluate.hpp"
 #include "sim/presets.hpp"
 #include "sim/stand.hpp"
@@ -59,12 +60,12 @@ TEST(RealityGap, PredictsTheTrialAsTheRigPlayedItUnderTheJournalsLimitsAndPolicy
   ind.id = 0;
   ind.genome = p.demo;
   j.add_generation(std::span<const evolve::Individual>(&ind, 1));
-  evolve::TrialRecord t;
+  rig::TrialRecord t;
   t.individual = 0;
   t.attempt = 1;
-  t.outcome = "scored";
+  t.outcome = rig::TrialOutcome::scored;
   t.summary_json = R"({"fitness_N": 0.25, "spread_z_N": 0.001, "table": {"scale": 0.5}})";
-  j.add_trial(t);
+  rig::add_trial(j, t);
 
   const auto files = write_reality_gap(j, p, dir.string());
   ASSERT_EQ(files.size(), 3u);

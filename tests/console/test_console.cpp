@@ -70,8 +70,8 @@ TEST(Hub, TrialsGenerationsAndPhasesReachTheFrameAndTheSnapshot) {
   json f = json::parse(hub.frame());
   EXPECT_EQ(f["phase"], "steady");
   EXPECT_EQ(f["individual"], 7);
-  hub.trial_ended({7, "scored", "", 0.25, 0.01, {0.1}, 1.0});
-  hub.trial_ended({8, "aborted", "x", 0, 0, {0.1}, 1.0});
+  hub.trial_ended({7, rig::TrialOutcome::scored, "", 0.25, 0.01, {0.1}, 1.0});
+  hub.trial_ended({8, rig::TrialOutcome::aborted, "x", 0, 0, {0.1}, 1.0});
   evolve::GenerationSummary g;
   g.generation = 3;
   g.best = 0.5;
@@ -101,8 +101,8 @@ TEST(Hub, TheRealityGapIsPredictedOffTheTrialsThread) {
     cv.notify_all();
     return r.genes.at(0) * 2;
   });
-  hub.trial_ended({4, "aborted", "", 0, 0, {9.0}, 1.0});  // not scored: no point
-  hub.trial_ended({5, "scored", "", 0.3, 0.02, {0.2}, 1.0});
+  hub.trial_ended({4, rig::TrialOutcome::aborted, "", 0, 0, {9.0}, 1.0});  // not scored: no point
+  hub.trial_ended({5, rig::TrialOutcome::scored, "", 0.3, 0.02, {0.2}, 1.0});
   {
     std::unique_lock lock(mu);
     cv.wait(lock, [&] { return predicted_on != std::thread::id(); });

@@ -944,13 +944,13 @@ TEST_F(JournalTest, SigkillAtARandomPointLeavesWholeBatches) {
 namespace orni::evolve {
 namespace {
 
-TEST_F(JournalTest, TrialsKeepEveryAttemptWithItsBlobs) {
+TEST_F(JournalTest, AttemptsAreKeptEachWithItsBlobs) {
   const std::string path = file("run.orni");
   {
     Journal j = Journal::create(path, {}, 1);
-    EXPECT_TRUE(j.trials().empty());  // no table yet: nothing, no error
+    EXPECT_TRUE(j.attempts().empty());  // no table yet: nothing, no error
     j.add_generation(plain_generation(0, 0, 2));
-    TrialRecord t;
+    AttemptRecord t;
     t.individual = 1;
     t.attempt = 1;
     t.outcome = "aborted";
@@ -958,31 +958,31 @@ TEST_F(JournalTest, TrialsKeepEveryAttemptWithItsBlobs) {
     t.started_utc = "2026-12-13T23:59:00Z";
     t.duration_s = 2.5;
     t.summary_json = "{\"mean_fz_N\": 0.1}";
-    t.table = std::string("\x00\x01\xff\x00", 4);  // binary, with NULs
-    t.samples = std::string(1000, '\0');
-    j.add_trial(t);
+    t.input = std::string("\x00\x01\xff\x00", 4);  // binary, with NULs
+    t.output = std::string(1000, '\0');
+    j.add_attempt(t);
     t.attempt = 2;
     t.outcome = "scored";
     t.reason = "";
-    j.add_trial(t);
+    j.add_attempt(t);
     // The same attempt twice is refused: nothing is measured twice by accident.
-    EXPECT_THROW(j.add_trial(t), JournalError);
-    TrialRecord nobody = t;
+    EXPECT_THROW(j.add_attempt(t), JournalError);
+    AttemptRecord nobody = t;
     nobody.individual = 99;
     nobody.attempt = 1;
-    expect_message(journal_error([&] { j.add_trial(nobody); }), path,
-                   "cannot record a trial: individual 99 does not exist");
+    expect_message(journal_error([&] { j.add_attempt(nobody); }), path,
+                   "cannot record an attempt: individual 99 does not exist");
   }
   const Journal r = Journal::open_read_only(path);
-  const auto all = r.trials();
+  const auto all = r.attempts();
   ASSERT_EQ(all.size(), 2u);
   EXPECT_EQ(all[0].outcome, "aborted");
   EXPECT_EQ(all[0].reason, "fault over_force (axis 2, 12000 mN)");
-  EXPECT_EQ(all[0].table, std::string("\x00\x01\xff\x00", 4));
-  EXPECT_EQ(all[0].samples.size(), 1000u);
+  EXPECT_EQ(all[0].input, std::string("\x00\x01\xff\x00", 4));
+  EXPECT_EQ(all[0].output.size(), 1000u);
   EXPECT_EQ(all[1].attempt, 2);
-  EXPECT_EQ(r.trials(1).size(), 2u);
-  EXPECT_TRUE(r.trials(0).empty());
+  EXPECT_EQ(r.attempts(1).size(), 2u);
+  EXPECT_TRUE(r.attempts(0).empty());
 }
 
 }  // namespace

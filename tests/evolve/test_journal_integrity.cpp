@@ -215,7 +215,7 @@ void make_journal(const std::string& path) {
   const std::vector<std::pair<std::int64_t, Result>> r1 = {
       {7, result(0.25, {{"height (m)", 0.3}})}};
   j.record_results(r1, 0.25);
-  TrialRecord t;
+  AttemptRecord t;
   t.individual = 8;
   t.attempt = 1;
   t.outcome = "aborted";
@@ -223,13 +223,13 @@ void make_journal(const std::string& path) {
   t.started_utc = "2026-01-02T03:04:05Z";
   t.duration_s = 2.5;
   t.summary_json = "{\"mean_fz_N\": 0.1}";
-  t.table = std::string("\x00\x01\xff\x00", 4);
-  t.samples = std::string(300, '\x05');
-  j.add_trial(t);
+  t.input = std::string("\x00\x01\xff\x00", 4);
+  t.output = std::string(300, '\x05');
+  j.add_attempt(t);
   t.attempt = 2;
   t.outcome = "scored";
   t.reason = "";
-  j.add_trial(t);
+  j.add_attempt(t);
   j.set_meta("status", "stopped");
 }
 
@@ -273,7 +273,7 @@ TEST_F(Integrity, AnUndamagedJournalOpensBothWays) {
   const std::string before = slurp(path);
   {
     const Journal r = Journal::open_read_only(path);
-    EXPECT_EQ(r.trials().size(), 2u);
+    EXPECT_EQ(r.attempts().size(), 2u);
   }
   EXPECT_TRUE(slurp(path) == before);
   Journal j = Journal::open(path);
@@ -620,11 +620,11 @@ TEST_F(Integrity, WritesRefuseToBuildOnRowsDamagedSinceOpen) {
   EXPECT_NE(msg.find("is corrupt: table individuals, individual 0"), std::string::npos) << msg;
 
   raw(path, "UPDATE census SET rows = 9 WHERE tbl = 'trials'");
-  TrialRecord t;
+  AttemptRecord t;
   t.individual = 9;
   t.attempt = 1;
   t.outcome = "scored";
-  msg = journal_error([&] { j.add_trial(t); });
+  msg = journal_error([&] { j.add_attempt(t); });
   EXPECT_NE(msg.find("is corrupt: table census, row 'trials'"), std::string::npos) << msg;
   EXPECT_EQ(raw_value(path, "SELECT COUNT(*) FROM trials"), "2");
 }

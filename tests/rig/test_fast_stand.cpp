@@ -81,7 +81,7 @@ evolve::RunSettings run_settings() {
 // Everything a journal holds of a run but the trials' wall-clock start times.
 struct Snapshot {
   std::vector<std::tuple<std::int64_t, std::vector<double>, std::string, bool, double>> individuals;
-  std::vector<std::tuple<std::int64_t, int, std::string, std::string, double, std::string,
+  std::vector<std::tuple<std::int64_t, int, TrialOutcome, std::string, double, std::string,
                          std::string, std::string>> trials;
   bool operator==(const Snapshot&) const = default;
 };
@@ -94,7 +94,7 @@ Snapshot snapshot(const evolve::Journal& j) {
                                  i.result && i.result->ok, i.result ? i.result->fitness : 0.0);
     }
   }
-  for (const evolve::TrialRecord& t : j.trials()) {
+  for (const TrialRecord& t : rig::trials(j)) {
     s.trials.emplace_back(t.individual, t.attempt, t.outcome, t.reason, t.duration_s,
                           t.summary_json, t.table, t.samples);
   }
@@ -128,7 +128,7 @@ TEST_F(FastStandTest, ARunKilledAtARandomTrialResumesToTheSameJournal) {
   const Snapshot want = snapshot(evolve::Journal::open_read_only(whole));
   ASSERT_EQ(want.individuals.size(), 8u);  // 4, then 2 offspring and 2 survivors (inherited)
   ASSERT_EQ(want.trials.size(), 4u + 2u);
-  for (const auto& t : want.trials) ASSERT_EQ(std::get<2>(t), "scored") << std::get<3>(t);
+  for (const auto& t : want.trials) ASSERT_EQ(std::get<2>(t), TrialOutcome::scored) << std::get<3>(t);
   // The kill: at a trial drawn from a fixed seed (1..6), once before its trial, once after it
   // was journaled (its result not yet recorded).
   evolve::Rng pick(15, 0);
@@ -171,7 +171,7 @@ TEST_F(FastStandTest, EachTrialOnItsOwnRigSeededByItsKey) {
     ev.activate();
     EXPECT_TRUE(ev.evaluate(std::span<const evolve::Candidate>(&cand, 1))[0].ok);
     std::vector<double> f;
-    for (const auto& t : j.trials(0)) f.push_back(nlohmann::json::parse(t.summary_json)["fitness_N"]);
+    for (const auto& t : rig::trials(j, 0)) f.push_back(nlohmann::json::parse(t.summary_json)["fitness_N"]);
     return f;
   };
   const std::vector<double> a = measure("a.db"), b = measure("b.db");
@@ -184,8 +184,8 @@ TEST_F(FastStandTest, EachTrialOnItsOwnRigSeededByItsKey) {
 
 // One trial of the fast run (f) against the same trial over the pty (p): equal but for the pty's
 // timing (docs/rig.md, "Fast mode"). `first`: the run's first trial.
-void expect_same_trial(const evolve::TrialRecord& f, const evolve::TrialRecord& p, bool first) {
-  ASSERT_EQ(f.outcome, "scored") << f.reason;
+void expect_same_trial(const TrialRecord& f, const TrialRecord& p, bool first) {
+  ASSERT_EQ(f.outcome, TrialOutcome::scored) << f.reason;
   EXPECT_EQ(f.individual, p.individual);
   EXPECT_EQ(f.attempt, p.attempt);
   EXPECT_EQ(p.outcome, f.outcome);
@@ -303,7 +303,7 @@ TEST_F(FastStandTest, FastVsPtyGiveTheSameJournal) {
   const Snapshot fast = snapshot(fj), pty = snapshot(pj);
   ASSERT_EQ(fast.individuals.size(), 8u);
   EXPECT_TRUE(fast.individuals == pty.individuals);
-  const std::vector<evolve::TrialRecord> ft = fj.trials(), pt = pj.trials();
+  const std::vector<TrialRecord> ft = rig::trials(fj), pt = rig::trials(pj);
   ASSERT_EQ(ft.size(), 6u);
   ASSERT_EQ(pt.size(), ft.size());
   for (std::size_t i = 0; i < ft.size(); ++i) {

@@ -71,13 +71,13 @@ TEST_F(RigEvaluatorTest, RepeatsAreAveragedAndEveryTrialIsJournaled) {
   const auto r = ev.evaluate(std::span<const evolve::Candidate>(&cand, 1));
   ASSERT_EQ(r.size(), 1u);
   ASSERT_TRUE(r[0].ok) << r[0].reason;
-  const auto trials = j.trials(0);
+  const auto trials = rig::trials(j, 0);
   ASSERT_EQ(trials.size(), 2u);
   EXPECT_EQ(trials[0].attempt, 1);
   EXPECT_EQ(trials[1].attempt, 2);
   double sum = 0;
   for (const auto& t : trials) {
-    EXPECT_EQ(t.outcome, "scored");
+    EXPECT_EQ(t.outcome, TrialOutcome::scored);
     EXPECT_FALSE(t.table.empty());
     EXPECT_GT(t.samples.size(), 18u * 1000u);  // raw samples of the whole trial
     sum += nlohmann::json::parse(t.summary_json)["fitness_N"].get<double>();
@@ -86,7 +86,7 @@ TEST_F(RigEvaluatorTest, RepeatsAreAveragedAndEveryTrialIsJournaled) {
   // Evaluated again (a resume after the results were lost): the journaled trials are used,
   // nothing is measured twice.
   const auto again = ev.evaluate(std::span<const evolve::Candidate>(&cand, 1));
-  EXPECT_EQ(j.trials(0).size(), 2u);
+  EXPECT_EQ(rig::trials(j, 0).size(), 2u);
   EXPECT_NEAR(again[0].fitness, r[0].fitness, 1e-12);
 }
 
@@ -104,8 +104,8 @@ TEST_F(RigEvaluatorTest, ARefusedTableIsAFailedResultWithoutATrial) {
   EXPECT_FALSE(r[0].ok);
   EXPECT_EQ(r[0].outcome, "refused");
   EXPECT_NE(r[0].reason.find("is outside 1150..1850 us"), std::string::npos) << r[0].reason;
-  ASSERT_EQ(j.trials(1).size(), 1u);
-  EXPECT_EQ(j.trials(1)[0].outcome, "refused");
+  ASSERT_EQ(rig::trials(j, 1).size(), 1u);
+  EXPECT_EQ(rig::trials(j, 1)[0].outcome, TrialOutcome::refused);
   EXPECT_EQ(rig_.opened(), 1);
   EXPECT_TRUE(rig_.sim().core().limits_valid());
   EXPECT_FALSE(rig_.sim().core().table_valid());  // nothing was uploaded to the rig
@@ -129,9 +129,9 @@ TEST_F(RigEvaluatorTest, AGenomePredictedPastTheForceLimitIsRefusedBeforeAnyTria
     EXPECT_EQ(r[0].outcome, "refused");
     EXPECT_EQ(r[0].reason, "predicted peak stand force -20.50 N on y is past the rig's force "
                            "limit 20.00 N: the stand would trip");
-    ASSERT_EQ(j.trials(1).size(), 1u);
-    EXPECT_EQ(j.trials(1)[0].outcome, "refused");
-    EXPECT_EQ(j.trials(1)[0].reason, r[0].reason);
+    ASSERT_EQ(rig::trials(j, 1).size(), 1u);
+    EXPECT_EQ(rig::trials(j, 1)[0].outcome, TrialOutcome::refused);
+    EXPECT_EQ(rig::trials(j, 1)[0].reason, r[0].reason);
     EXPECT_FALSE(rig_.sim().core().table_valid());  // nothing was uploaded to the rig
   }
   // Predicted within the limit on every axis (|19.99| <= 20): played and scored.
@@ -144,8 +144,8 @@ TEST_F(RigEvaluatorTest, AGenomePredictedPastTheForceLimitIsRefusedBeforeAnyTria
   ev.activate();
   const auto r = ev.evaluate(std::span<const evolve::Candidate>(&cand, 1));
   EXPECT_TRUE(r[0].ok) << r[0].reason;
-  ASSERT_EQ(j.trials(2).size(), 1u);
-  EXPECT_EQ(j.trials(2)[0].outcome, "scored");
+  ASSERT_EQ(rig::trials(j, 2).size(), 1u);
+  EXPECT_EQ(rig::trials(j, 2)[0].outcome, TrialOutcome::scored);
   EXPECT_EQ(predicted, 2);
 }
 
@@ -179,7 +179,7 @@ TEST_F(RigEvaluatorTest, EvaluatesOnlyWhileActiveAndReconnectsWhenActivatedAgain
               "test-limits.toml, table policy refuse)): activate() it first");
   }
   EXPECT_EQ(rig_.opened(), 0);
-  EXPECT_TRUE(j.trials(3).empty());
+  EXPECT_TRUE(rig::trials(j, 3).empty());
 
   ev.activate();
   EXPECT_TRUE(ev.active());
@@ -189,7 +189,7 @@ TEST_F(RigEvaluatorTest, EvaluatesOnlyWhileActiveAndReconnectsWhenActivatedAgain
   ev.activate();  // already active: nothing
   EXPECT_EQ(rig_.opened(), 1);
   ASSERT_TRUE(ev.evaluate(batch)[0].ok);
-  EXPECT_EQ(j.trials(3).size(), 1u);
+  EXPECT_EQ(rig::trials(j, 3).size(), 1u);
 
   ev.deactivate();
   EXPECT_FALSE(ev.active());
@@ -205,8 +205,8 @@ TEST_F(RigEvaluatorTest, EvaluatesOnlyWhileActiveAndReconnectsWhenActivatedAgain
   EXPECT_EQ(ev.reconnects(), 0u);  // activated, not a lost link
   const evolve::Candidate next{4, cand.genome};
   ASSERT_TRUE(ev.evaluate(std::span<const evolve::Candidate>(&next, 1))[0].ok);
-  EXPECT_EQ(j.trials(4).size(), 1u);
-  EXPECT_EQ(j.trials(3).size(), 1u);
+  EXPECT_EQ(rig::trials(j, 4).size(), 1u);
+  EXPECT_EQ(rig::trials(j, 3).size(), 1u);
 }
 
 }  // namespace

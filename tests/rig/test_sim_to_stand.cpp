@@ -133,9 +133,9 @@ TEST_P(SimToStand, CalibrateEvolveUnderTheLimitsAndSeedTheStandWhole) {
   for (std::size_t i = 0; i < seeds.size(); ++i) {
     SCOPED_TRACE("seed " + std::to_string(i));
     ASSERT_TRUE(r[i].ok) << r[i].outcome << ": " << r[i].reason;
-    const auto trials = rj.trials(static_cast<std::int64_t>(i));
+    const auto trials = rig::trials(rj, static_cast<std::int64_t>(i));
     ASSERT_EQ(trials.size(), 1u);  // no refusal, no retry
-    EXPECT_EQ(trials[0].outcome, "scored");
+    EXPECT_EQ(trials[0].outcome, TrialOutcome::scored);
     const auto j = nlohmann::json::parse(trials[0].summary_json);
     ASSERT_TRUE(j.contains("table"));
     EXPECT_EQ(j["table"]["scale"].get<double>(), 1.0);  // played whole: not scaled
