@@ -303,8 +303,8 @@ std::vector<std::string> step_servos(Session& s, BringupOperator& op, const Brin
   for (std::size_t ch = 0; ch < 3; ++ch) {
     const ChannelCalibration& c = l.channel[ch];
     found.push_back(strf("channel %zu: %d..%d us (ends by %s, %s), rest %d us, slew limit %d us/s",
-                         ch, c.limits.min_pulse_us, c.limits.max_pulse_us, c.min_found_by.c_str(),
-                         c.max_found_by.c_str(), c.limits.rest_pulse_us,
+                         ch, c.limits.min_pulse_us, c.limits.max_pulse_us, std::string(to_string(c.min_found_by)).c_str(),
+                         std::string(to_string(c.max_found_by)).c_str(), c.limits.rest_pulse_us,
                          c.limits.max_speed_us_per_s));
   }
   found.push_back(strf("wrote %s (limits_crc32 0x%08X)", o.limits_path.c_str(), l.crc32()));

@@ -24,7 +24,7 @@ using proto::State;
 struct End {
   std::int32_t end_us = 0;    // where travel was seen to end (0: not reached)
   std::int32_t limit_us = 0;
-  std::string found_by = "ceiling";
+  FoundBy found_by = FoundBy::ceiling;
 };
 
 class ServoRun {
@@ -330,7 +330,7 @@ class ServoRun {
       }
       if (norm > p_.force_threshold_N) {
         e.end_us = target;
-        e.found_by = "force";
+        e.found_by = FoundBy::force;
         break;
       }
       if (feedback_[ch]) {
@@ -341,7 +341,7 @@ class ServoRun {
         }
         if (std::abs(static_cast<std::int32_t>(measured) - target) > p_.follow_tolerance_us) {
           e.end_us = measured;  // where the horn stopped
-          e.found_by = "feedback";
+          e.found_by = FoundBy::feedback;
           break;
         }
       }
@@ -358,7 +358,7 @@ class ServoRun {
                  int force_axis, End& e) const {
     const char* name = dir > 0 ? "up" : "down";
     const std::int32_t rest = p_.rest_us[ch];
-    if (e.found_by == "ceiling") {
+    if (e.found_by == FoundBy::ceiling) {
       e.limit_us = bound;
       say(strf("calibrate: channel %zu %s: no end of travel up to %d us (the %s), limit %d us", ch,
                name, bound, bound == (dir > 0 ? p_.range_max_us : p_.range_min_us)
@@ -366,7 +366,7 @@ class ServoRun {
                e.limit_us));
     } else {
       e.limit_us = e.end_us - dir * p_.margin_us;
-      if (e.found_by == "force") {
+      if (e.found_by == FoundBy::force) {
         say(strf("calibrate: channel %zu %s: end of travel at %d us (force %+.2f N %s), limit %d us",
                  ch, name, e.end_us, force_N, kAxisName[force_axis], e.limit_us));
       } else {

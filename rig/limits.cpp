@@ -111,8 +111,6 @@ std::array<double, 3> need3f(const toml::table& t, const std::string& key, const
   return out;
 }
 
-const char* kFoundBy[] = {"force", "feedback", "ceiling"};
-
 // The shortest text that reads back as the same double, as a TOML float ("0.8", "30.0").
 std::string toml_float(double v) {
   std::string s = evolve::shortest_text(v);
@@ -138,14 +136,29 @@ std::string toml_string(const std::string& key, const std::string& v) {
   return text;
 }
 
-void check_found_by(const std::string& v, const std::string& path, const std::string& where) {
-  for (const char* k : kFoundBy) {
-    if (v == k) return;
-  }
-  bad(path, where + "found_by '" + v + "' is not force, feedback or ceiling");
+FoundBy found_by_of(const std::string& v, const std::string& path, const std::string& where) {
+  const std::optional<FoundBy> f = found_by_from_string(v);
+  if (!f) bad(path, where + "found_by '" + v + "' is not force, feedback or ceiling");
+  return *f;
 }
 
 }  // namespace
+
+std::string_view to_string(FoundBy f) {
+  switch (f) {
+    case FoundBy::force: return "force";
+    case FoundBy::feedback: return "feedback";
+    case FoundBy::ceiling: return "ceiling";
+  }
+  return "?";
+}
+
+std::optional<FoundBy> found_by_from_string(std::string_view word) {
+  for (const FoundBy f : {FoundBy::force, FoundBy::feedback, FoundBy::ceiling}) {
+    if (to_string(f) == word) return f;
+  }
+  return std::nullopt;
+}
 
 std::uint32_t Limits::crc32() const {
   proto::Config c;
@@ -227,10 +240,10 @@ Limits limits_from(const toml::table& doc, const std::string& path) {
     c.limits.max_speed_us_per_s = need<std::int32_t>(*t, "max_speed_us_per_s", path, where);
     c.margin_us = need_in(*t, "margin_us", path, where, 0, 2000, "0..2000");
     c.speed_fraction = need_in(*t, "speed_fraction", path, where, 1e-9, 1, "(0, 1]");
-    c.min_found_by = need<std::string>(*t, "min_found_by", path, where);
-    c.max_found_by = need<std::string>(*t, "max_found_by", path, where);
-    check_found_by(c.min_found_by, path, where + "min_");
-    check_found_by(c.max_found_by, path, where + "max_");
+    c.min_found_by =
+        found_by_of(need<std::string>(*t, "min_found_by", path, where), path, where + "min_");
+    c.max_found_by =
+        found_by_of(need<std::string>(*t, "max_found_by", path, where), path, where + "max_");
     c.end_min_us = need<std::int32_t>(*t, "end_min_us", path, where);
     c.end_max_us = need<std::int32_t>(*t, "end_max_us", path, where);
     c.measured_speed_us_per_s =
@@ -308,8 +321,8 @@ std::string format_limits(const Limits& l) {
     o << "max_speed_us_per_s = " << c.limits.max_speed_us_per_s << "\n";
     o << "margin_us = " << toml_float(c.margin_us) << "\n";
     o << "speed_fraction = " << toml_float(c.speed_fraction) << "\n";
-    o << "min_found_by = " << toml_string("min_found_by", c.min_found_by) << "\n";
-    o << "max_found_by = " << toml_string("max_found_by", c.max_found_by) << "\n";
+    o << "min_found_by = " << toml_string("min_found_by", std::string(to_string(c.min_found_by))) << "\n";
+    o << "max_found_by = " << toml_string("max_found_by", std::string(to_string(c.max_found_by))) << "\n";
     o << "end_min_us = " << c.end_min_us << "\n";
     o << "end_max_us = " << c.end_max_us << "\n";
     o << "measured_speed_us_per_s = " << toml_float(c.measured_speed_us_per_s) << "\n";

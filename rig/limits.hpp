@@ -36,17 +36,25 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <string_view>
 
 #include "protocols/contract.hpp"
 
 namespace orni::rig {
 
+// How calibration found a channel's end of travel: by the force on the stand, by the servo's
+// position feedback, or not at all (the configured outer bound, the ceiling).
+enum class FoundBy { force, feedback, ceiling };
+// "force", "feedback", "ceiling": the limits file's words.
+std::string_view to_string(FoundBy f);
+std::optional<FoundBy> found_by_from_string(std::string_view word);
+
 struct ChannelCalibration {
   proto::ChannelLimits limits;
   double margin_us = 0;
   double speed_fraction = 0;
-  std::string min_found_by = "ceiling";
-  std::string max_found_by = "ceiling";
+  FoundBy min_found_by = FoundBy::ceiling;
+  FoundBy max_found_by = FoundBy::ceiling;
   std::int32_t end_min_us = 0;
   std::int32_t end_max_us = 0;
   double measured_speed_us_per_s = 0;

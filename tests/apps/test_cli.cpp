@@ -671,7 +671,7 @@ orni::rig::Limits limits_for(std::uint32_t id) {
     c.limits = {1200, 1800, 1500, 4000};
     c.margin_us = 30;
     c.speed_fraction = 0.8;
-    c.min_found_by = c.max_found_by = "force";
+    c.min_found_by = c.max_found_by = orni::rig::FoundBy::force;
     c.measured_speed_us_per_s = 5000;
   }
   return l;

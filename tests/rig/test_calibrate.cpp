@@ -85,8 +85,8 @@ TEST(CalibrateServos, RandomHiddenStopsAreFoundFromInsideAndTheSpeedFromBelow) {
     expect_inside_stops(l, cfg, plan);
     for (std::size_t ch = 0; ch < 3; ++ch) {
       SCOPED_TRACE("channel " + std::to_string(ch));
-      EXPECT_EQ(l.channel[ch].min_found_by, "force");
-      EXPECT_EQ(l.channel[ch].max_found_by, "force");
+      EXPECT_EQ(l.channel[ch].min_found_by, FoundBy::force);
+      EXPECT_EQ(l.channel[ch].max_found_by, FoundBy::force);
       // The servo's top speed is 6000 us/s: measured within 5 %, the slew limit below it.
       EXPECT_NEAR(l.channel[ch].measured_speed_us_per_s, cfg.servo[ch].max_speed_us_per_s, 300);
       EXPECT_LT(l.channel[ch].limits.max_speed_us_per_s, cfg.servo[ch].max_speed_us_per_s);
@@ -203,10 +203,10 @@ TEST(CalibrateServos, FeedbackFindsAStopThatDoesNotPushAndAGivenSpeedStandsInFor
   CalRig r(cfg);
   const Limits l = calibrate_servos(r.session(), plan);
   expect_inside_stops(l, cfg, plan);
-  EXPECT_EQ(l.channel[1].min_found_by, "feedback");
-  EXPECT_EQ(l.channel[1].max_found_by, "feedback");
+  EXPECT_EQ(l.channel[1].min_found_by, FoundBy::feedback);
+  EXPECT_EQ(l.channel[1].max_found_by, FoundBy::feedback);
   EXPECT_NEAR(l.channel[1].end_max_us, cfg.servo[1].stop_hi_us, 1.0);  // where the horn stopped
-  EXPECT_EQ(l.channel[2].max_found_by, "force");
+  EXPECT_EQ(l.channel[2].max_found_by, FoundBy::force);
   EXPECT_EQ(l.channel[2].measured_speed_us_per_s, 5000);
   EXPECT_EQ(l.channel[2].limits.max_speed_us_per_s, 4000);
 }

@@ -29,8 +29,8 @@ Limits sample() {
     c.limits = {lo[ch], hi[ch], 1500, 4800};
     c.margin_us = 30;
     c.speed_fraction = 0.8;
-    c.min_found_by = "force";
-    c.max_found_by = ch == 2 ? "feedback" : "force";
+    c.min_found_by = FoundBy::force;
+    c.max_found_by = ch == 2 ? FoundBy::feedback : FoundBy::force;
     c.end_min_us = lo[ch] - 30;
     c.end_max_us = hi[ch] + 30;
     c.measured_speed_us_per_s = 6000.5;
@@ -119,6 +119,11 @@ TEST_F(LimitsFile, DamageIsNamed) {
             p + ": channel 0: 'rest_pulse_us' is not an integer");
   EXPECT_EQ(error_of(replace(good, "min_found_by = \"force\"", "min_found_by = \"luck\"")),
             p + ": channel 0: min_found_by 'luck' is not force, feedback or ceiling");
+  // The words are the enum's exactly: no case folding, on either end.
+  EXPECT_EQ(error_of(replace(good, "max_found_by = \"feedback\"", "max_found_by = \"Feedback\"")),
+            p + ": channel 2: max_found_by 'Feedback' is not force, feedback or ceiling");
+  EXPECT_EQ(error_of(replace(good, "max_found_by = \"feedback\"", "max_found_by = 3")),
+            p + ": channel 2: 'max_found_by' is not a string");
   EXPECT_NE(error_of("[rig\nid = 1").find(p + ": line 1: "), std::string::npos);
   EXPECT_EQ(error_of(replace(good, "offset_counts = [1200, -800, 3500]", "offset_counts = [1, 2]")),
             p + ": [loadcell] 'offset_counts' must be 3 integers");
