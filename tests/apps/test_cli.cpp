@@ -53,7 +53,10 @@ class Cli : public ::testing::Test {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
   }
-  void TearDown() override { fs::remove_all(dir_); }
+  // A failed test leaves its files (the rig-sim's candump and output) to be read.
+  void TearDown() override {
+    if (!HasFailure()) fs::remove_all(dir_);
+  }
 
   std::string path(const std::string& name) const { return (dir_ / name).string(); }
   void write(const std::string& name, const std::string& text) const {
@@ -310,14 +313,16 @@ TEST_F(Cli, RigSimServesTheMcuImageInQemuOnAPty) {
 
 namespace {
 
-// `orni rig-sim` on a pty in the background, at 4x real time, until the test ends (stopped by
-// its pid).
+// `orni rig-sim` on a pty in the background, at `speed` x real time (4 unless said), until the
+// test ends (stopped by its pid).
 class RigSimProcess {
  public:
   // With `console`, its stdin is a pipe: console() writes a line to it.
-  RigSimProcess(const fs::path& dir, const std::string& args, bool console = false)
+  RigSimProcess(const fs::path& dir, const std::string& args, bool console = false,
+                int speed = 4)
       : pty_((dir / "rig.pty").string()) {
-    const std::string cmd = "exec " + std::string(ORNI_BINARY) + " rig-sim --link pty --speed 4" +
+    const std::string cmd = "exec " + std::string(ORNI_BINARY) + " rig-sim --link pty --speed " +
+                            std::to_string(speed) +
                             " --pty-link " + pty_ + " --log " + (dir / "s.log").string() + " " +
                             args + " >" + (dir / "rigsim.out").string() + " 2>&1" +
                             (console ? "" : " </dev/null");
@@ -559,9 +564,12 @@ TEST_F(Cli, RigBringupAsksAndStopsWhenNobodyAnswers) {
 // Every step of `orni rig bringup` against `orni rig-sim`: the operator's e-stop presses and
 // calibration mass go to the rig-sim's console when the command asks for them, Enter when the
 // rig-sim says they are done; to a limits file with the load-cell calibration and noise.
+// At real time: at 4x the rig's 250 ms heartbeat watchdog is 62 ms of the host's time, and on a
+// busy 2-core machine the host's heartbeats were seen 64 to 197 ms apart (the rig-sim's candump),
+// so the servo step tripped it ("rig refused the jog: faulted", fault watchdog).
 TEST_F(Cli, RigBringupEveryStepAgainstARigSim) {
-  RigSimProcess sim(dir_, "--rig rig.id=6", /*console=*/true);
-  Interactive b("rig bringup --time-scale 4 --sample-timeout-ms 20000 --mass-g 200 --limits " +
+  RigSimProcess sim(dir_, "--rig rig.id=6", /*console=*/true, /*speed=*/1);
+  Interactive b("rig bringup --time-scale 1 --sample-timeout-ms 20000 --mass-g 200 --limits " +
                     path("l.toml") + " --link " + sim.link(),
                 path("b.err"));
   int acks = 0;
@@ -1189,8 +1197,10 @@ TEST_F(Cli, RigClearFaultAfterAnInjectedFaultAndRefusedForOneThatNeverClears) {
             "state: fault, fault clock_mismatch");
 }
 
+// At real time, as the bring-up above: its one trial is exactly one (no abort from a late
+// heartbeat on a busy machine; at 4x one was seen).
 TEST_F(Cli, RigPlayMeasuresOneTrialWithinTheLimitsAndJournalsIt) {
-  RigSimProcess sim(dir_, "--rig rig.id=4");
+  RigSimProcess sim(dir_, "--rig rig.id=4", /*console=*/false, /*speed=*/1);
   orni::rig::Limits wide = limits_for(4);
   for (auto& c : wide.channel) c.limits = {1000, 2000, 1500, 8000};
   orni::rig::save_limits(path("wide.toml"), wide);
@@ -1204,10 +1214,10 @@ TEST_F(Cli, RigPlayMeasuresOneTrialWithinTheLimitsAndJournalsIt) {
   g["genes"] = std::vector<double>{-0.6, -0.5, -1.0, 0.0, -0.6, 0.0, 0.0};
   write("g.json", g.dump());
   // Beyond the limits: one line, before anything is written or moved.
-  expect_refused("rig play " + path("g.json") + " --cycles 2 --time-scale 4 --link " + sim.link() +
+  expect_refused("rig play " + path("g.json") + " --cycles 2 --time-scale 1 --link " + sim.link() +
                      " --limits " + path("narrow.toml") + " --journal " + path("no.db"),
                  "play refused: " + path("g.json") + " breaks the limits of " + path("narrow.toml"));
-  Result r = run("rig play " + path("g.json") + " --cycles 2 --time-scale 4 --link " + sim.link() +
+  Result r = run("rig play " + path("g.json") + " --cycles 2 --time-scale 1 --link " + sim.link() +
                  " --limits " + path("wide.toml") + " --journal " + path("play.db"));
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(r.out.rfind("play: ", 0), 0u) << r.out;
@@ -1280,7 +1290,7 @@ TEST_F(Cli, RigPlayMeasuresOneTrialWithinTheLimitsAndJournalsIt) {
              ",1500,1500\n";
   }
   write("t.csv", table);
-  r = run("rig play " + path("t.csv") + " --cycles 2 --time-scale 4 --link " + sim.link() +
+  r = run("rig play " + path("t.csv") + " --cycles 2 --time-scale 1 --link " + sim.link() +
           " --limits " + path("wide.toml") + " --journal " + path("table.db"));
   ASSERT_EQ(r.status, 0) << r.err;
   {
