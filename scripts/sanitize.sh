@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The unit tests again under the sanitizers, each build in its own directory; scripts/test.sh
-# runs tsan after the main test run (asan by hand: its cost would take CI over budget, see
-# docs/ARCHITECTURE.md).
+# runs asan, then tsan, after the main test run (their cost: docs/ARCHITECTURE.md).
 #   asan  build-asan/: AddressSanitizer (with LeakSanitizer) + UndefinedBehaviorSanitizer, every
-#         unit-test executable (protocols, firmware, drivers, evolve, sim, rig, figures);
+#         unit-test executable (protocols, firmware, drivers, evolve, sim, rig, figures, and
+#         console: the HTTP and WebSocket server that parses what a browser sends; not
+#         cluster's, which needs MPI, left out of these builds);
 #   tsan  build-tsan/: ThreadSanitizer over the suites that run threads: the rig's (the session's
 #         receiver and heartbeat threads against a pty, the pty endpoint, the link bridge), the
 #         conformance suite's host against the simulated rig on its own thread (*/sim only), the
@@ -65,19 +66,32 @@ run() {  # DIR EXECUTABLE [gtest args...]
 }
 
 # The SocketCAN cases skip here (no CAN in this kernel; the VM runs them), QEMU's need the image.
+# The runs go in two lanes at once (2 cores): the suites with real-time parts (pty links, the
+# session's threads, the console's sockets) in one, so no two of them share the machine, the
+# compute-bound ones in the other. A lane stops at its first failure; both are waited for.
 asan() {
   local dir=build-asan t0=$SECONDS
-  configure "$dir" "-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
+  # EIGEN_MALLOC_ALREADY_ALIGNED=1: under ASan Eigen stops trusting malloc's 16-byte alignment
+  # and frees through its own aligned allocator, while libpagmo (Debian's, not instrumented)
+  # allocates CMA-ES's vectors with plain malloc: the inline ~cmaes then read 8 bytes before
+  # each block (a heap-buffer-overflow report, 2026-12-18). ASan's malloc aligns to 16 on
+  # x86_64 as glibc's does, so this is Eigen's setting of every uninstrumented build.
+  configure "$dir" "-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -DEIGEN_MALLOC_ALREADY_ALIGNED=1"
   cmake --build "$dir" -j "$jobs" --target test_protocols test_firmware test_drivers test_evolve \
-    test_sim test_rig test_figures
+    test_sim test_rig test_figures test_console
   echo "sanitize: asan build $((SECONDS - t0)) s"
   export ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:strict_string_checks=1
   export LSAN_OPTIONS="suppressions=$PWD/tests/sanitizers/lsan.supp:print_suppressions=0"
   export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-  for exe in protocols/test_protocols firmware/test_firmware drivers/test_drivers \
-             evolve/test_evolve sim/test_sim rig/test_rig apps/test_figures; do
-    run "$dir" "$exe"
-  done
+  local realtime=(rig/test_rig drivers/test_drivers console/test_console protocols/test_protocols)
+  local compute=(sim/test_sim evolve/test_evolve firmware/test_firmware apps/test_figures)
+  lane() { local exe; for exe in "$@"; do run "$dir" "$exe" || return 1; done; }
+  local a b status=0
+  lane "${realtime[@]}" & a=$!
+  lane "${compute[@]}" & b=$!
+  wait "$a" || status=1
+  wait "$b" || status=1
+  ((status == 0)) || { echo "sanitize: asan failed (logs in $dir)" >&2; exit 1; }
   echo "sanitize: asan total $((SECONDS - t0)) s"
 }
 

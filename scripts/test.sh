@@ -18,8 +18,8 @@ echo "vcan_vm: accelerator $(scripts/vcan_vm.sh accel)"
 # The conformance suite boots the MCU image in QEMU (the orni_mcu_image target built it into
 # $BUILD_DIR/mcu); here a missing image or emulator fails those tests instead of skipping them.
 ORNI_REQUIRE_QEMU=1 ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$(nproc)"
-# The threaded suites again under TSan (build-tsan): scripts/sanitize.sh, whose header says
-# what it found and what it costs. `scripts/sanitize.sh asan` (every unit test under
-# ASan+UBSan, clean on 2026-12-18) is not here: by the figures in docs/ARCHITECTURE.md it would
-# take CI to about 32 min, over the 30 min budget; run it by hand or time it on the CI machine.
+# Every unit-test suite again under ASan+UBSan+LeakSanitizer (build-asan), then the threaded
+# ones under TSan (build-tsan): scripts/sanitize.sh, whose header says what each found and what
+# it costs (docs/ARCHITECTURE.md, "The tests under the sanitizers").
+scripts/sanitize.sh asan
 scripts/sanitize.sh tsan
