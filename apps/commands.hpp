@@ -107,7 +107,7 @@ struct RepertoireArgs {
   double mpi_timeout_s = 60;
 };
 int run_repertoire_build(const RepertoireArgs& a);
-int run_repertoire_build_mpi(const RepertoireArgs& a);  // apps/evolve_mpi.cpp or its stub
+int run_repertoire_build_mpi(const RepertoireArgs& a);  // apps/evolve_mpi.cpp (without MPI: evolve_mpi_off.cpp refuses --mpi)
 
 struct ReportArgs {
   std::string journal;
